@@ -1,0 +1,178 @@
+"""Collapse of a column of elongated grains (the main job).
+
+Rods are rained into a channel box of length L0 behind a gate, settle into a column of
+height H0, the gate is removed and the grains run out until rest. Writes an HDF5 file
+(frames, final state, per-step statistics, parameters) and prints the runout
+(L_inf - L0) / L0, the final height H_inf / L0 and the fit of the orientation
+distribution P(theta) = (1/2pi)(1 + a cos 2(theta - theta*)) in the x-z plane.
+
+    python examples/column_collapse.py                       # small CPU run (about 2 min)
+    python examples/column_collapse.py --device cuda:0 --grains 20000
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+
+import grainwarp as gw  # noqa: E402
+from grainwarp import analysis  # noqa: E402
+from grainwarp.io import RunWriter  # noqa: E402
+from grainwarp.model import quat_rotate_np  # noqa: E402
+from grainwarp.scenes import ColumnSetup, column_collapse  # noqa: E402
+
+
+def parse(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--grains", type=int, default=300, help="number of rods (default 300)")
+    p.add_argument("--aspect", type=float, default=3.0, help="rod aspect ratio length/diameter (1: spheres)")
+    p.add_argument("--spheres", type=int, default=3, help="spheres per rod")
+    p.add_argument("--diameter", type=float, default=0.005, help="rod diameter, m")
+    p.add_argument("--L0", type=float, default=0.05, help="column length behind the gate, m")
+    p.add_argument("--width", type=float, default=0.032, help="channel width, m")
+    p.add_argument("--mu", type=float, default=0.4, help="grain-grain friction")
+    p.add_argument("--mu-wall", type=float, default=0.4, help="grain-wall friction")
+    p.add_argument("--dt", type=float, default=2e-4, help="time step, s")
+    p.add_argument("--tol", type=float, default=1e-3, help="Jacobi tolerance (relative impulse change)")
+    p.add_argument("--max-iter", type=int, default=100, help="Jacobi sweeps per step at most")
+    p.add_argument("--relaxation", type=float, default=1.0, help="Jacobi relaxation in (0, 1]")
+    p.add_argument("--settle-max", type=float, default=0.8, help="longest settling time, s")
+    p.add_argument("--run-max", type=float, default=1.2, help="longest run after the gate opens, s")
+    p.add_argument("--rest", type=float, default=1e-4, help="rest: mean kinetic energy per grain below rest * m g d")
+    p.add_argument("--frame-every", type=float, default=0.02, help="simulated seconds between frames")
+    p.add_argument("--device", default="cpu", help="warp device, e.g. cpu or cuda:0")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default="results/column_collapse.h5", help="HDF5 output file")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p.parse_args(argv)
+
+
+def sphere_world(model, st):
+    sb = model.sphere_body.numpy()
+    return st["x"][sb] + quat_rotate_np(st["q"][sb], model.sphere_offset.numpy())
+
+
+def orientation(model, st):
+    return analysis.fit_orientation(analysis.orientation_angles(model.body_axes(st["q"])))
+
+
+def run_until_rest(sim, t_max, rest_energy, chunk, on_chunk, min_time=0.0):
+    """Step in chunks until the kinetic energy falls below rest_energy (after min_time)
+    or t_max simulated seconds have passed. Returns the time spent."""
+    t_start = sim.time
+    while sim.time - t_start < t_max - 0.5 * sim.dt:
+        sim.step(chunk)
+        on_chunk()
+        if sim.time - t_start >= min_time and sim.kinetic_energy() < rest_energy:
+            break
+    return sim.time - t_start
+
+
+def main(argv=None):
+    a = parse(argv)
+    setup = ColumnSetup(n_grains=a.grains, aspect_ratio=a.aspect, diameter=a.diameter, n_spheres=a.spheres,
+                        L0=a.L0, width=a.width, mu=a.mu, mu_wall=a.mu_wall, seed=a.seed)
+    builder, walls = column_collapse(setup)
+    model = builder.finalize(a.device)
+    solver = gw.SolverSettings(tol=a.tol, max_iter=a.max_iter, relaxation=a.relaxation)
+    sim = gw.Simulation(model, dt=a.dt, gravity=(0, 0, -9.81), solver=solver)
+    m_grain = model.templates[0].mass
+    rest_energy = a.rest * model.n_bodies * m_grain * 9.81 * a.diameter
+    chunk = max(1, int(round(a.frame_every / a.dt)))
+    params = dict(vars(a))
+    params.update(n_spheres_total=model.n_spheres, grain_mass=m_grain, mass_method=model.templates[0].mass_method)
+
+    try:
+        from tqdm import tqdm
+
+        bar = tqdm(total=None, unit="step", disable=a.quiet, desc="settle")
+    except ImportError:  # pragma: no cover
+        bar = None
+
+    with RunWriter(a.out, model, params) as out:
+        def frame():
+            st = sim.state.numpy()
+            out.frame(st)
+            if bar is not None:
+                bar.update(chunk)
+                bar.set_postfix(t=f"{sim.time:.3f}", contacts=int(sim.stats.contacts[-1]), iters=int(sim.stats.iterations[-1]))
+
+        out.frame(sim.state.numpy())
+        wall0 = time.perf_counter()
+        t_settle = run_until_rest(sim, a.settle_max, rest_energy, chunk, frame, min_time=0.1)
+        st0 = sim.state.numpy()
+        sx0 = sphere_world(model, st0)
+        r = model.sphere_radius.numpy()
+        H0 = analysis.deposit_extent(sx0, r)["height"]
+        orient0 = orientation(model, st0)
+        settle_steps = sim.steps_done
+        settled_stats = sim.stats.summary(last=chunk)
+
+        sim.remove_wall(walls["gate"])
+        if bar is not None:
+            bar.set_description("collapse")
+        t_run = run_until_rest(sim, a.run_max, rest_energy, chunk, frame, min_time=0.1)
+        wall = time.perf_counter() - wall0
+        if bar is not None:
+            bar.close()
+        st = sim.state.numpy()
+        ext = analysis.deposit_extent(sphere_world(model, st), r)
+        orient = orientation(model, st)
+        stats = sim.stats.arrays()
+        contact_iters = float(np.sum(stats["contacts"].astype(np.float64) * stats["iterations"]))
+        results = {
+            "H0": H0,
+            "L0": a.L0,
+            "column_aspect_H0_over_L0": H0 / a.L0,
+            "L_inf": ext["front"],
+            "L_inf_max": ext["front_max"],
+            "detached_spheres": ext["detached"],
+            "H_inf": ext["height"],
+            "runout": (ext["front"] - a.L0) / a.L0,
+            "H_inf_over_L0": ext["height"] / a.L0,
+            "orientation_a_initial": orient0["a"],
+            "orientation_theta_star_initial": orient0["theta_star"],
+            "orientation_a_final": orient["a"],
+            "orientation_theta_star_final": orient["theta_star"],
+            "orientation_n": orient["n"],
+            "settle_time": t_settle,
+            "run_time": t_run,
+            "steps": sim.steps_done,
+            "settle_steps": settle_steps,
+            "wall_seconds": wall,
+            "steps_per_second": sim.steps_done / wall,
+            "contact_iterations_per_second": contact_iters / wall,
+            "settled_iterations_mean": settled_stats["iterations_mean"],
+            "settled_residual_max": settled_stats["residual_max"],
+            "at_rest": bool(sim.kinetic_energy() < rest_energy),
+        }
+        for k, v in sim.stats.summary().items():
+            results[f"stats_{k}"] = v
+        out.final(st, stats, results)
+
+    print(f"column: {model.n_bodies} rods (aspect {a.aspect:g}, {a.spheres} spheres), L0 = {a.L0:g} m, "
+          f"H0 = {H0:.4g} m (H0/L0 = {H0 / a.L0:.3f}) on {model.device}")
+    print(f"runout (L_inf - L0)/L0 = {results['runout']:.3f}   H_inf/L0 = {results['H_inf_over_L0']:.3f}   "
+          f"(farthest grain at (x - L0)/L0 = {(ext['front_max'] - a.L0) / a.L0:.3f}, {ext['detached']} spheres detached)")
+    print(f"orientation P(theta) fit (x-z plane): settled a = {orient0['a']:.3f}, theta* = {np.degrees(orient0['theta_star']):.1f} deg;"
+          f" final a = {orient['a']:.3f}, theta* = {np.degrees(orient['theta_star']):.1f} deg (n = {orient['n']}, "
+          f"stderr of a ~ {orient['a_stderr']:.2f})")
+    print(f"settled column: {settled_stats['iterations_mean']:.1f} Jacobi iterations/step, residual <= {settled_stats['residual_max']:.2e}")
+    print(f"{sim.steps_done} steps in {wall:.1f} s: {results['steps_per_second']:.1f} steps/s, "
+          f"{results['contact_iterations_per_second']:.3g} contact-iterations/s; at rest: {results['at_rest']}")
+    print("local-solver paths:", {k[5:]: v for k, v in sim.stats.summary().items() if k.startswith("path_")},
+          "ill-posed:", sim.stats.summary()["ill_posed_total"])
+    print(f"wrote {a.out}")
+    print(json.dumps({k: results[k] for k in ("runout", "H_inf_over_L0", "orientation_a_final", "steps_per_second")}))
+    return results
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,246 @@
+"""ModelBuilder: shapes, grains and walls on the host, then `finalize(device)`."""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from .model import WALL_BOX, WALL_PLANE, Model, Template, matrix_to_quat_np, quat_mul_np, quat_rotate_np
+from .shapes import Shape
+
+
+def _finite(name, a):
+    a = np.asarray(a, dtype=np.float64)
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be finite (no NaN or inf)")
+    return a
+
+
+def _mu(name, mu):
+    mu = float(mu)
+    if not np.isfinite(mu) or mu < 0:
+        raise ValueError(f"{name} must be a finite friction coefficient >= 0, got {mu}")
+    return mu
+
+
+class ModelBuilder:
+    """Collects templates, grains and walls.
+
+    ModelBuilder(dim=3, mu=0.5): mu is the grain-grain Coulomb coefficient (>= 0).
+    Grains are placed by the position of their shape-frame origin (`pos`) and the
+    orientation of their shape frame (`quat`, xyzw); the model stores centres of mass and
+    principal-frame orientations.
+    """
+
+    def __init__(self, dim: int = 3, mu: float = 0.5):
+        if dim != 3:
+            raise ValueError(f"dim must be 3 (the 2D mode is not built yet), got {dim}")
+        self.dim = dim
+        self.mu = _mu("mu", mu)
+        self.templates: list[Template] = []
+        self._grain_template: list[np.ndarray] = []
+        self._x: list[np.ndarray] = []
+        self._q: list[np.ndarray] = []
+        self._v: list[np.ndarray] = []
+        self._w: list[np.ndarray] = []
+        self.walls: list[dict] = []
+
+    # ------------------------------------------------------------------ templates
+    def add_shape(self, shape: Shape, density: float) -> int:
+        """Register a shape with a density (M/L^3, > 0). Returns the template id."""
+        if not isinstance(shape, Shape):
+            raise TypeError("shape must be a grainwarp.shapes.Shape")
+        density = float(density)
+        if not np.isfinite(density) or density <= 0:
+            raise ValueError(f"density must be > 0, got {density}")
+        moments, R = shape.principal_frame()
+        offsets = (shape.centers - shape.centroid) @ R  # rows: R^T (c - com)
+        axis = shape.axis if shape.axis is not None else R[:, int(np.argmin(moments))]
+        axis = np.asarray(axis, dtype=np.float64) @ R
+        self.templates.append(
+            Template(
+                name=shape.name,
+                density=density,
+                mass=density * shape.volume,
+                inertia=density * moments,
+                offsets=offsets,
+                radii=shape.radii.copy(),
+                q_principal=matrix_to_quat_np(R),
+                centroid=shape.centroid.copy(),
+                axis=axis / np.linalg.norm(axis),
+                mass_method=shape.mass_method,
+            )
+        )
+        return len(self.templates) - 1
+
+    # ------------------------------------------------------------------ grains
+    def add_grain(self, template: int, pos, quat=(0.0, 0.0, 0.0, 1.0), vel=(0.0, 0.0, 0.0), omega=(0.0, 0.0, 0.0)) -> int:
+        """Add one grain; returns its body index."""
+        start = self.n_bodies
+        self.add_grains(template, np.reshape(pos, (1, 3)), np.reshape(quat, (1, 4)),
+                        np.reshape(vel, (1, 3)), np.reshape(omega, (1, 3)))
+        return start
+
+    def add_grains(self, template: int, pos, quat=None, vel=None, omega=None) -> np.ndarray:
+        """Add n grains of one template from arrays: pos (n, 3), quat (n, 4) xyzw,
+        vel (n, 3), omega (n, 3) world frame. Returns their body indices."""
+        if not (isinstance(template, (int, np.integer)) and 0 <= template < len(self.templates)):
+            raise ValueError(f"template must be an id from add_shape in [0, {len(self.templates)}), got {template}")
+        pos = _finite("pos", pos).reshape(-1, 3)
+        n = len(pos)
+        quat = _finite("quat", np.tile([0, 0, 0, 1.0], (n, 1)) if quat is None else quat).reshape(-1, 4)
+        vel = _finite("vel", np.zeros((n, 3)) if vel is None else vel).reshape(-1, 3)
+        omega = _finite("omega", np.zeros((n, 3)) if omega is None else omega).reshape(-1, 3)
+        for name, a in (("quat", quat), ("vel", vel), ("omega", omega)):
+            if len(a) != n:
+                raise ValueError(f"{name} has {len(a)} rows but pos has {n}")
+        qn = np.linalg.norm(quat, axis=1)
+        if np.any(qn < 1e-12):
+            raise ValueError("quat must have non-zero norm")
+        quat = quat / qn[:, None]
+        t = self.templates[template]
+        q_body = quat_mul_np(quat, np.broadcast_to(t.q_principal, quat.shape))
+        x_body = pos + quat_rotate_np(quat, np.broadcast_to(t.centroid, pos.shape))
+        first = self.n_bodies
+        self._grain_template.append(np.full(n, template, dtype=np.int32))
+        self._x.append(x_body)
+        self._q.append(q_body)
+        self._v.append(vel)
+        self._w.append(omega)
+        return np.arange(first, first + n)
+
+    @property
+    def n_bodies(self) -> int:
+        return int(sum(len(a) for a in self._x))
+
+    # ------------------------------------------------------------------ walls
+    def add_plane(self, normal, point=(0.0, 0.0, 0.0), mu: float = 0.5, remove_at: float = np.inf, name: str = "") -> int:
+        """An infinite plane through `point` with `normal` pointing to the side grains live
+        on. `remove_at`: time at which the wall disappears (a gate). Returns the wall id."""
+        n = _finite("normal", normal).reshape(3)
+        ln = np.linalg.norm(n)
+        if ln < 1e-12:
+            raise ValueError("normal must have non-zero length")
+        n = n / ln
+        p = _finite("point", point).reshape(3)
+        self.walls.append(dict(kind=WALL_PLANE, normal=n, offset=float(n @ p), lo=np.zeros(3), hi=np.zeros(3),
+                               mu=_mu("mu", mu), remove_at=self._remove_at(remove_at), name=name or f"plane{len(self.walls)}"))
+        return len(self.walls) - 1
+
+    def add_box(self, lo, hi, mu: float = 0.5, remove_at: float = np.inf, name: str = "") -> int:
+        """A solid axis-aligned box [lo, hi] that grains stay out of. Returns the wall id."""
+        lo = _finite("lo", lo).reshape(3)
+        hi = _finite("hi", hi).reshape(3)
+        if np.any(hi <= lo):
+            raise ValueError(f"box needs hi > lo on every axis, got lo={lo}, hi={hi}")
+        self.walls.append(dict(kind=WALL_BOX, normal=np.zeros(3), offset=0.0, lo=lo, hi=hi, mu=_mu("mu", mu),
+                               remove_at=self._remove_at(remove_at), name=name or f"box{len(self.walls)}"))
+        return len(self.walls) - 1
+
+    @staticmethod
+    def _remove_at(t):
+        t = float(t)
+        if np.isnan(t):
+            raise ValueError("remove_at must be a time or inf, got NaN")
+        return t
+
+    # ------------------------------------------------------------------ finalize
+    def finalize(self, device=None, overlap_tol: float = 0.05) -> Model:
+        """Build the Model on `device` ('cpu', 'cuda:0', ...). Raises ValueError when
+        there are no grains, or when two grains (or a grain and a wall) overlap by more
+        than overlap_tol times the smaller sphere radius."""
+        if self.n_bodies == 0:
+            raise ValueError("the scene is empty: add at least one grain before finalize()")
+        if not (np.isfinite(overlap_tol) and overlap_tol >= 0):
+            raise ValueError(f"overlap_tol must be >= 0, got {overlap_tol}")
+        device = wp.get_device(device)
+        tmpl = np.concatenate(self._grain_template)
+        x = np.concatenate(self._x)
+        q = np.concatenate(self._q)
+        counts = np.array([len(self.templates[t].radii) for t in tmpl], dtype=np.int32)
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int32)
+        sph_body = np.repeat(np.arange(len(tmpl), dtype=np.int32), counts)
+        offsets = np.concatenate([self.templates[t].offsets for t in tmpl])
+        radii = np.concatenate([self.templates[t].radii for t in tmpl])
+        mass = np.array([self.templates[t].mass for t in tmpl])
+        inertia = np.stack([self.templates[t].inertia for t in tmpl])
+        sph_x = x[sph_body] + quat_rotate_np(q[sph_body], offsets)
+        _check_overlaps(sph_x, radii, sph_body, self.walls, overlap_tol)
+
+        walls = self.walls or [dict(kind=WALL_PLANE, normal=np.array([0, 0, 1.0]), offset=0.0, lo=np.zeros(3),
+                                    hi=np.zeros(3), mu=0.0, remove_at=-np.inf, name="none")]
+        # a placeholder wall (already removed) keeps arrays non-empty when there are no walls
+        with wp.ScopedDevice(device):
+            f32 = np.float32
+            model = Model(
+                device=device,
+                dim=self.dim,
+                n_bodies=len(tmpl),
+                n_spheres=len(radii),
+                n_walls=len(walls),
+                mu=self.mu,
+                templates=list(self.templates),
+                r_max=float(radii.max()),
+                r_min=float(radii.min()),
+                body_inv_mass=wp.array((1.0 / mass).astype(f32), dtype=float),
+                body_inertia=wp.array(inertia.astype(f32), dtype=wp.vec3),
+                body_inv_inertia=wp.array((1.0 / inertia).astype(f32), dtype=wp.vec3),
+                body_sphere_start=wp.array(starts, dtype=int),
+                body_sphere_count=wp.array(counts, dtype=int),
+                body_template=tmpl,
+                body_mass_host=mass,
+                sphere_body=wp.array(sph_body, dtype=int),
+                sphere_offset=wp.array(offsets.astype(f32), dtype=wp.vec3),
+                sphere_radius=wp.array(radii.astype(f32), dtype=float),
+                wall_kind=wp.array(np.array([w["kind"] for w in walls], dtype=np.int32), dtype=int),
+                wall_normal=wp.array(np.array([w["normal"] for w in walls], dtype=f32), dtype=wp.vec3),
+                wall_offset=wp.array(np.array([w["offset"] for w in walls], dtype=f32), dtype=float),
+                wall_lo=wp.array(np.array([w["lo"] for w in walls], dtype=f32), dtype=wp.vec3),
+                wall_hi=wp.array(np.array([w["hi"] for w in walls], dtype=f32), dtype=wp.vec3),
+                wall_mu=wp.array(np.array([w["mu"] for w in walls], dtype=f32), dtype=float),
+                wall_remove_at=wp.array(np.array([w["remove_at"] for w in walls], dtype=f32), dtype=float),
+                wall_host=[dict(w) for w in self.walls],
+                x0=x,
+                q0=q,
+                v0=np.concatenate(self._v),
+                w0=np.concatenate(self._w),
+            )
+        return model
+
+
+def _check_overlaps(sph_x, radii, sph_body, walls, tol):
+    """Raise if spheres of different grains, or a sphere and an active wall, overlap by
+    more than tol * (smaller radius)."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(sph_x)
+    pairs = tree.query_pairs(r=2.0 * float(radii.max()), output_type="ndarray")
+    if len(pairs):
+        i, j = pairs[:, 0], pairs[:, 1]
+        keep = sph_body[i] != sph_body[j]
+        i, j = i[keep], j[keep]
+        depth = radii[i] + radii[j] - np.linalg.norm(sph_x[i] - sph_x[j], axis=1)
+        lim = tol * np.minimum(radii[i], radii[j])
+        bad = np.nonzero(depth > lim)[0]
+        if len(bad):
+            k = bad[np.argmax(depth[bad] / lim[bad])]
+            raise ValueError(
+                f"grains {sph_body[i[k]]} and {sph_body[j[k]]} overlap by {depth[k]:.3g} at the start, more than "
+                f"overlap_tol={tol} x radius ({lim[k]:.3g}); move them apart or raise overlap_tol"
+            )
+    for w in walls:
+        if not w["remove_at"] > 0:
+            continue
+        if w["kind"] == WALL_PLANE:
+            depth = radii - (sph_x @ w["normal"] - w["offset"])
+        else:
+            inside = np.all((sph_x > w["lo"] - radii[:, None]) & (sph_x < w["hi"] + radii[:, None]), axis=1)
+            closest = np.clip(sph_x, w["lo"], w["hi"])
+            depth = np.where(inside, radii - np.linalg.norm(sph_x - closest, axis=1), -np.inf)
+        bad = np.nonzero(depth > tol * radii)[0]
+        if len(bad):
+            k = bad[np.argmax(depth[bad])]
+            raise ValueError(
+                f"grain {sph_body[k]} overlaps wall {w['name']!r} by {depth[k]:.3g} at the start, more than "
+                f"overlap_tol={tol} x radius; move it or raise overlap_tol"
+            )

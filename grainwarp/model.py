@@ -1,0 +1,241 @@
+"""Model (static), State (per step) and Contacts (fixed capacity) containers.
+
+Units are SI-consistent but free: lengths L, masses M, times T. Every array lives on
+`Model.device`. Bodies are stored in their principal frame: a body-frame point p is at
+x + R(q) p in the world; the body-frame inertia is diagonal.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import warp as wp
+
+WALL_PLANE = 0
+WALL_BOX = 1
+
+
+@dataclass
+class Template:
+    """Host-side record of one grain template (a shape with a density)."""
+
+    name: str
+    density: float
+    mass: float
+    inertia: np.ndarray  # (3,) principal moments, M L^2
+    offsets: np.ndarray  # (k, 3) sphere centres in the principal frame, L
+    radii: np.ndarray  # (k,) L
+    q_principal: np.ndarray  # (4,) xyzw, rotation principal frame -> shape frame
+    centroid: np.ndarray  # (3,) centroid in the shape frame, L
+    axis: np.ndarray  # (3,) long axis in the principal frame (unit)
+    mass_method: str
+
+
+@dataclass
+class Model:
+    """Static description of a scene. Built by `ModelBuilder.finalize(device)`."""
+
+    device: wp.context.Device
+    dim: int
+    n_bodies: int
+    n_spheres: int
+    n_walls: int
+    mu: float  # grain-grain Coulomb coefficient
+    templates: list
+    r_max: float  # largest sphere radius, L
+    r_min: float
+
+    # Bodies (n_bodies,)
+    body_inv_mass: wp.array  # float, 1/M
+    body_inertia: wp.array  # vec3, principal moments, M L^2
+    body_inv_inertia: wp.array  # vec3, 1 / principal moments
+    body_sphere_start: wp.array  # int, first sphere of the body
+    body_sphere_count: wp.array  # int
+    body_template: np.ndarray  # host (n_bodies,) int
+    body_mass_host: np.ndarray  # host (n_bodies,) float64
+
+    # Spheres (n_spheres,), grouped by body
+    sphere_body: wp.array  # int
+    sphere_offset: wp.array  # vec3, body (principal) frame, L
+    sphere_radius: wp.array  # float, L
+
+    # Walls (n_walls,)
+    wall_kind: wp.array  # int: WALL_PLANE or WALL_BOX
+    wall_normal: wp.array  # vec3: plane normal pointing into the free side
+    wall_offset: wp.array  # float: plane is {x : n . x = offset}
+    wall_lo: wp.array  # vec3: box lower corner
+    wall_hi: wp.array  # vec3: box upper corner
+    wall_mu: wp.array  # float: grain-wall Coulomb coefficient
+    wall_remove_at: wp.array  # float: the wall is gone for t >= remove_at (inf: never)
+    wall_host: list  # host dicts describing the walls
+
+    # Initial state (host, float64)
+    x0: np.ndarray  # (n_bodies, 3) centre of mass, L
+    q0: np.ndarray  # (n_bodies, 4) xyzw
+    v0: np.ndarray  # (n_bodies, 3) L/T
+    w0: np.ndarray  # (n_bodies, 3) world angular velocity, 1/T
+
+    def state(self) -> "State":
+        """A fresh State holding the initial conditions."""
+        with wp.ScopedDevice(self.device):
+            return State(
+                body_x=wp.array(self.x0, dtype=wp.vec3),
+                body_q=wp.array(self.q0, dtype=wp.quat),
+                body_v=wp.array(self.v0, dtype=wp.vec3),
+                body_w=wp.array(self.w0, dtype=wp.vec3),
+                time=wp.zeros(1, dtype=float),
+            )
+
+    def body_axes(self, q: np.ndarray) -> np.ndarray:
+        """World long axis of each body (n_bodies, 3) from quaternions q (n_bodies, 4)."""
+        ax = np.stack([self.templates[t].axis for t in self.body_template])
+        return quat_rotate_np(q, ax)
+
+
+@dataclass
+class State:
+    """Per-step state of the bodies (n_bodies,) and the clock."""
+
+    body_x: wp.array  # vec3, centre of mass, L
+    body_q: wp.array  # quat (xyzw), principal frame -> world
+    body_v: wp.array  # vec3, L/T
+    body_w: wp.array  # vec3, world-frame angular velocity, 1/T
+    time: wp.array  # (1,) float, T
+
+    def numpy(self) -> dict:
+        return {
+            "x": self.body_x.numpy(),
+            "q": self.body_q.numpy(),
+            "v": self.body_v.numpy(),
+            "w": self.body_w.numpy(),
+            "time": float(self.time.numpy()[0]),
+        }
+
+    def copy_from(self, other: "State"):
+        for name in ("body_x", "body_q", "body_v", "body_w", "time"):
+            wp.copy(getattr(self, name), getattr(other, name))
+
+
+@dataclass
+class Contacts:
+    """Contact buffers of fixed capacity C. Contact c is valid for c < count[0].
+
+    Contact c pairs sphere `sphere_a[c]` (side a, body body_a) with `partner[c]`: another
+    sphere (partner < n_spheres, side b, body body_b) or wall w (partner = n_spheres + w,
+    body_b = -1). The frame (n, t, s) has n from a to b; the impulse P acts on b as
+    +[n t s] P and on a as its opposite.
+    """
+
+    capacity: int
+    count: wp.array  # (1,) int, contacts written this step (<= capacity)
+    needed: wp.array  # (1,) int, the largest count asked for since the last regrowth
+
+    sphere_count: wp.array  # (n_spheres,) int, contacts owned by each sphere
+    sphere_start: wp.array  # (n_spheres,) int, exclusive scan of sphere_count
+
+    sphere_a: wp.array  # (C,) int
+    partner: wp.array  # (C,) int
+    body_a: wp.array  # (C,) int
+    body_b: wp.array  # (C,) int, -1 for a wall
+    normal: wp.array  # (C,) vec3
+    tangent: wp.array  # (C,) vec3, s = n x t
+    gap: wp.array  # (C,) float, L (negative: overlap)
+    point: wp.array  # (C,) vec3, contact point (mid-gap), L
+    r_a: wp.array  # (C,) vec3, lever arm from body a's centre of mass, L
+    r_b: wp.array  # (C,) vec3
+    W: wp.array  # (C,) mat33, Delassus block in (n, t, s), 1/M
+    Ws: wp.array  # (C,) mat33, the block the sweep solves with (mass-split or W), 1/M
+    mu: wp.array  # (C,) float
+    un0: wp.array  # (C,) float, normal relative velocity at the start of the step, L/T
+    P: wp.array  # (C,) vec3, impulse in (n, t, s), M L/T
+    code: wp.array  # (C,) int, local-solver code of the last sweep
+
+    # warm start: the previous step's contacts
+    prev_sphere_start: wp.array  # (n_spheres,) int
+    prev_sphere_count: wp.array  # (n_spheres,) int
+    prev_partner: wp.array  # (C,) int
+    prev_P_world: wp.array  # (C,) vec3, world-frame impulse
+
+    # body -> contacts list (deterministic gather)
+    body_count: wp.array  # (n_bodies,) int
+    body_start: wp.array  # (n_bodies,) int
+    body_fill: wp.array  # (n_bodies,) int, scratch fill counters
+    body_list: wp.array  # (2C,) int, entries 2 c (side a) or 2 c + 1 (side b)
+
+    @staticmethod
+    def allocate(capacity: int, n_spheres: int, n_bodies: int, device) -> "Contacts":
+        C = int(capacity)
+        with wp.ScopedDevice(device):
+            return Contacts(
+                capacity=C,
+                count=wp.zeros(1, dtype=int),
+                needed=wp.zeros(1, dtype=int),
+                sphere_count=wp.zeros(n_spheres, dtype=int),
+                sphere_start=wp.zeros(n_spheres, dtype=int),
+                sphere_a=wp.zeros(C, dtype=int),
+                partner=wp.zeros(C, dtype=int),
+                body_a=wp.zeros(C, dtype=int),
+                body_b=wp.zeros(C, dtype=int),
+                normal=wp.zeros(C, dtype=wp.vec3),
+                tangent=wp.zeros(C, dtype=wp.vec3),
+                gap=wp.zeros(C, dtype=float),
+                point=wp.zeros(C, dtype=wp.vec3),
+                r_a=wp.zeros(C, dtype=wp.vec3),
+                r_b=wp.zeros(C, dtype=wp.vec3),
+                W=wp.zeros(C, dtype=wp.mat33),
+                Ws=wp.zeros(C, dtype=wp.mat33),
+                mu=wp.zeros(C, dtype=float),
+                un0=wp.zeros(C, dtype=float),
+                P=wp.zeros(C, dtype=wp.vec3),
+                code=wp.zeros(C, dtype=int),
+                prev_sphere_start=wp.zeros(n_spheres, dtype=int),
+                prev_sphere_count=wp.zeros(n_spheres, dtype=int),
+                prev_partner=wp.zeros(C, dtype=int),
+                prev_P_world=wp.zeros(C, dtype=wp.vec3),
+                body_count=wp.zeros(n_bodies, dtype=int),
+                body_start=wp.zeros(n_bodies, dtype=int),
+                body_fill=wp.zeros(n_bodies, dtype=int),
+                body_list=wp.zeros(2 * C, dtype=int),
+            )
+
+
+def quat_rotate_np(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rotate rows of v by unit quaternions q (xyzw), float64."""
+    q = np.asarray(q, dtype=np.float64)
+    v = np.asarray(v, dtype=np.float64)
+    u = q[..., :3]
+    w = q[..., 3:4]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+def quat_mul_np(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product a * b of xyzw quaternions."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    av, aw = a[..., :3], a[..., 3:4]
+    bv, bw = b[..., :3], b[..., 3:4]
+    v = aw * bv + bw * av + np.cross(av, bv)
+    w = aw * bw - np.sum(av * bv, axis=-1, keepdims=True)
+    return np.concatenate([v, w], axis=-1)
+
+
+def matrix_to_quat_np(R: np.ndarray) -> np.ndarray:
+    """Rotation matrix (3, 3) to an xyzw quaternion."""
+    R = np.asarray(R, dtype=np.float64)
+    tr = np.trace(R)
+    if tr > 0:
+        s = np.sqrt(tr + 1.0) * 2
+        q = [(R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, 0.25 * s]
+    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
+        s = np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2]) * 2
+        q = [0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s, (R[2, 1] - R[1, 2]) / s]
+    elif R[1, 1] > R[2, 2]:
+        s = np.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2]) * 2
+        q = [(R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s, (R[0, 2] - R[2, 0]) / s]
+    else:
+        s = np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1]) * 2
+        q = [(R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s, (R[1, 0] - R[0, 1]) / s]
+    q = np.array(q)
+    return q / np.linalg.norm(q)

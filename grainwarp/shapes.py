@@ -1,0 +1,199 @@
+"""Grain shapes: templates of spheres at body-frame offsets, with their mass properties.
+
+A `Shape` is geometry only: sphere centres and radii in the shape's own frame, plus the
+mass properties of the solid per unit density (volume, centroid, inertia tensor about the
+centroid). `ModelBuilder.add_shape(shape, density)` turns it into a template stored in its
+principal frame.
+
+Mass properties:
+- separate or touching spheres (a *cluster*): sums over spheres with the parallel-axis
+  term (exact when no two spheres overlap);
+- collinear overlapping spheres (`rod`): the union is a solid of revolution whose radius
+  profile rho(x) = max_i sqrt(r_i^2 - (x - x_i)^2) is integrated with Gauss-Legendre
+  quadrature on each piece between breakpoints: volume = int pi rho^2, I_axis =
+  int pi rho^4 / 2, I_perp = int (pi rho^4 / 4 + pi rho^2 x^2). The union is counted once;
+- any shape may carry properties computed elsewhere (`Shape(..., volume=, centroid=,
+  inertia=)`), which the builder then uses as given.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+def _as_spheres(centers, radii):
+    c = np.asarray(centers, dtype=np.float64)
+    r = np.asarray(radii, dtype=np.float64)
+    if c.ndim == 1:
+        c = c.reshape(1, -1)
+    if r.ndim == 0:
+        r = np.full(len(c), float(r))
+    if c.ndim != 2 or c.shape[1] != 3:
+        raise ValueError(f"centers must have shape (k, 3), got {c.shape}")
+    if len(c) == 0:
+        raise ValueError("a shape needs at least one sphere (centers is empty)")
+    if r.shape != (len(c),):
+        raise ValueError(f"radii must have shape ({len(c)},) to match centers, got {r.shape}")
+    if not (np.all(np.isfinite(c)) and np.all(np.isfinite(r))):
+        raise ValueError("centers and radii must be finite")
+    if np.any(r <= 0):
+        raise ValueError(f"radii must be > 0, got min {r.min()}")
+    return c, r
+
+
+def cluster_mass_properties(centers, radii):
+    """Volume, centroid and inertia tensor (unit density) of separate spheres: sums with
+    the parallel-axis term. Exact only when no two spheres overlap."""
+    c, r = _as_spheres(centers, radii)
+    v = 4.0 / 3.0 * np.pi * r**3
+    vol = v.sum()
+    com = (v[:, None] * c).sum(0) / vol
+    J = np.zeros((3, 3))
+    for vi, ri, ci in zip(v, r, c):
+        d = ci - com
+        J += 0.4 * vi * ri**2 * np.eye(3) + vi * (d @ d * np.eye(3) - np.outer(d, d))
+    return vol, com, J
+
+
+def max_overlap(centers, radii) -> float:
+    """Largest overlap depth r_i + r_j - |c_i - c_j| over sphere pairs (<= 0: none)."""
+    c, r = _as_spheres(centers, radii)
+    if len(c) < 2:
+        return -np.inf
+    d = np.linalg.norm(c[:, None] - c[None], axis=2)
+    ov = r[:, None] + r[None] - d
+    np.fill_diagonal(ov, -np.inf)
+    return float(ov.max())
+
+
+def revolution_mass_properties(x, radii, n_gauss: int = 16):
+    """Exact-to-quadrature mass properties of the union of spheres centred on the x axis.
+
+    Between consecutive breakpoints (sphere ends and the crossing points of neighbouring
+    profiles) the profile is one smooth sphere cap, so Gauss-Legendre with `n_gauss`
+    points per piece integrates rho^2 and rho^4 (polynomials in x of degree 2 and 4)
+    exactly. Returns (volume, centroid, inertia tensor) for unit density.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    r = np.asarray(radii, dtype=np.float64)
+    pts = set(np.concatenate([x - r, x + r]).tolist())
+    # crossing points of profile pairs: r_i^2 - (s - x_i)^2 = r_j^2 - (s - x_j)^2
+    for i in range(len(x)):
+        for j in range(i + 1, len(x)):
+            if x[i] != x[j]:
+                s = (r[i] ** 2 - r[j] ** 2 - x[i] ** 2 + x[j] ** 2) / (2 * (x[j] - x[i]))
+                pts.add(float(s))
+    lo, hi = float((x - r).min()), float((x + r).max())
+    bps = np.array(sorted(p for p in pts if lo <= p <= hi))
+    gx, gw = np.polynomial.legendre.leggauss(n_gauss)
+    vol = m1 = i_ax = i_perp = 0.0
+    for a, b in zip(bps[:-1], bps[1:]):
+        if b - a <= 0:
+            continue
+        s = 0.5 * (b - a) * gx + 0.5 * (a + b)
+        w = 0.5 * (b - a) * gw
+        rho2 = np.max(np.clip(r[None] ** 2 - (s[:, None] - x[None]) ** 2, 0, None), axis=1)
+        vol += np.sum(w * np.pi * rho2)
+        m1 += np.sum(w * np.pi * rho2 * s)
+        i_ax += np.sum(w * np.pi * rho2**2 / 2)
+        i_perp += np.sum(w * (np.pi * rho2**2 / 4 + np.pi * rho2 * s**2))
+    xc = m1 / vol
+    i_perp -= vol * xc**2
+    return vol, np.array([xc, 0.0, 0.0]), np.diag([i_ax, i_perp, i_perp])
+
+
+@dataclass
+class Shape:
+    """A grain shape: spheres (centres (k, 3) in the shape frame, radii (k,), length units)
+    and mass properties per unit density. Leave volume/centroid/inertia as None to get the
+    cluster sums; give all three to use properties computed elsewhere (exact union etc.)."""
+
+    centers: np.ndarray
+    radii: np.ndarray
+    volume: float | None = None
+    centroid: np.ndarray | None = None
+    inertia: np.ndarray | None = None
+    name: str = "shape"
+    axis: np.ndarray | None = field(default=None)  # shape-frame long axis, for orientation statistics
+
+    def __post_init__(self):
+        self.centers, self.radii = _as_spheres(self.centers, self.radii)
+        given = [self.volume is not None, self.centroid is not None, self.inertia is not None]
+        if any(given) and not all(given):
+            raise ValueError("give all of volume, centroid and inertia, or none of them")
+        if not any(given):
+            if max_overlap(self.centers, self.radii) > 1e-9 * self.radii.min():
+                warnings.warn(
+                    f"shape {self.name!r}: spheres overlap, and cluster sums count the overlap twice; "
+                    "pass volume/centroid/inertia of the union (or use rod() for collinear spheres)",
+                    stacklevel=3,
+                )
+            self.volume, self.centroid, self.inertia = cluster_mass_properties(self.centers, self.radii)
+            self.mass_method = "cluster-sum"
+        else:
+            self.mass_method = "given"
+        self.volume = float(self.volume)
+        self.centroid = np.asarray(self.centroid, dtype=np.float64).reshape(3)
+        self.inertia = np.asarray(self.inertia, dtype=np.float64).reshape(3, 3)
+        if not self.volume > 0:
+            raise ValueError(f"volume must be > 0, got {self.volume}")
+        ev = np.linalg.eigvalsh(0.5 * (self.inertia + self.inertia.T))
+        if ev.min() <= 0:
+            raise ValueError("inertia must be symmetric positive definite")
+
+    @property
+    def bounding_radius(self) -> float:
+        return float(np.max(np.linalg.norm(self.centers - self.centroid, axis=1) + self.radii))
+
+    def principal_frame(self):
+        """(moments (3,), R (3, 3)): inertia = R diag(moments) R^T, det R = +1. R maps
+        principal-frame vectors to the shape frame; R = I when inertia is already diagonal."""
+        J = 0.5 * (self.inertia + self.inertia.T)
+        off = J - np.diag(np.diag(J))
+        if np.abs(off).max() <= 1e-12 * np.abs(J).max():
+            return np.diag(J).copy(), np.eye(3)
+        w, R = np.linalg.eigh(J)
+        if np.linalg.det(R) < 0:
+            R[:, 2] *= -1
+        return w, R
+
+
+def sphere(radius: float) -> Shape:
+    """A single sphere of the given radius."""
+    if not np.isfinite(radius) or radius <= 0:
+        raise ValueError(f"radius must be > 0, got {radius}")
+    return Shape(np.zeros((1, 3)), np.array([float(radius)]), name="sphere", axis=np.array([1.0, 0, 0]))
+
+
+def rod(aspect_ratio: float, diameter: float, n_spheres: int | None = None, overlap: float | None = None) -> Shape:
+    """A straight rod of equal spheres along the shape-frame x axis, tip to tip length
+    aspect_ratio * diameter. Give either n_spheres (>= 2) or overlap in [0, 1) (the fraction
+    of a diameter by which neighbours overlap; 0.5 when neither is given). Mass properties
+    are those of the union of the spheres (solid of revolution, overlap counted once)."""
+    if not np.isfinite(diameter) or diameter <= 0:
+        raise ValueError(f"diameter must be > 0, got {diameter}")
+    if not np.isfinite(aspect_ratio) or aspect_ratio < 1:
+        raise ValueError(f"aspect_ratio must be >= 1, got {aspect_ratio}")
+    length = aspect_ratio * diameter
+    span = length - diameter
+    if n_spheres is not None and overlap is not None:
+        raise ValueError("give n_spheres or overlap, not both")
+    if n_spheres is None:
+        ov = 0.5 if overlap is None else float(overlap)
+        if not 0 <= ov < 1:
+            raise ValueError(f"overlap must be in [0, 1), got {overlap}")
+        n_spheres = int(np.ceil(span / (diameter * (1 - ov)) - 1e-9)) + 1
+    if int(n_spheres) != n_spheres or n_spheres < 1:
+        raise ValueError(f"n_spheres must be an integer >= 1, got {n_spheres}")
+    n_spheres = int(n_spheres)
+    if n_spheres == 1 and span > 0:
+        raise ValueError("n_spheres must be >= 2 for aspect_ratio > 1")
+    xs = np.linspace(-span / 2, span / 2, n_spheres) if n_spheres > 1 else np.zeros(1)
+    r = np.full(n_spheres, diameter / 2)
+    centers = np.stack([xs, np.zeros_like(xs), np.zeros_like(xs)], 1)
+    vol, com, J = revolution_mass_properties(xs, r)
+    return Shape(centers, r, volume=vol, centroid=com, inertia=J, name=f"rod{aspect_ratio:g}x{n_spheres}",
+                 axis=np.array([1.0, 0, 0]))

@@ -1,0 +1,354 @@
+"""Simulation: Moreau-Jean time stepping with the Jacobi nonsmooth contact solver."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from .kernels import bodies as kb
+from .kernels import body_contacts as kbc
+from .kernels import contact_frame as kcf
+from .kernels import detection as kd
+from .kernels import jacobi as kj
+from .local import PATH_NAMES
+from .model import Contacts, Model, State
+
+LAWS = {"quasi_inelastic": 0, "restitution": 1}
+
+
+@dataclass
+class SolverSettings:
+    """Jacobi solver settings.
+
+    tol: convergence when max |P^{k+1} - P^k| <= tol * max |P^{k+1}| (over contacts).
+    max_iter: cap on sweeps per step (a step that reaches it is counted as unconverged).
+    relaxation: omega in (0, 1], P^{k+1} = P^k + omega (P_hat - P^k).
+    mass_split: solve each contact with the mass-split block W_s (bodies' mobility scaled
+      by their contact counts) instead of W; the plain sweep (False) diverges in piles
+      where bodies carry many contacts unless omega is small.
+    warm_start: start from the previous step's impulses of persisting contacts.
+    """
+
+    tol: float = 1e-4
+    max_iter: int = 200
+    relaxation: float = 1.0
+    mass_split: bool = True
+    warm_start: bool = True
+
+
+class StepStats:
+    """Per-step statistics gathered on the host after each `Simulation.step(n)`.
+
+    Arrays (one entry per step): time, iterations, residual, contacts, one count per
+    local-solver path (separate, stick, newton, fallback, unresolved), ill_posed (contacts
+    with mu |W_nT| >= W_nn) and max_overlap (deepest overlap among pushing contacts, L).
+    """
+
+    INT_FIELDS = ("iterations", "contacts") + PATH_NAMES + ("ill_posed",)
+    FLOAT_FIELDS = ("residual", "max_overlap", "time")
+
+    def __init__(self):
+        self._chunks_i = []
+        self._chunks_f = []
+
+    def append(self, si: np.ndarray, sf: np.ndarray):
+        self._chunks_i.append(si[:, : kj.S_NONFINITE].copy())
+        self._chunks_f.append(sf.copy())
+
+    def __len__(self):
+        return int(sum(len(c) for c in self._chunks_i))
+
+    def arrays(self) -> dict:
+        si = np.concatenate(self._chunks_i) if self._chunks_i else np.zeros((0, kj.S_NONFINITE), np.int32)
+        sf = np.concatenate(self._chunks_f) if self._chunks_f else np.zeros((0, kj.N_STATS_FLOAT), np.float32)
+        out = {name: si[:, k] for k, name in enumerate(self.INT_FIELDS)}
+        out.update({name: sf[:, k] for k, name in enumerate(self.FLOAT_FIELDS)})
+        return out
+
+    def __getattr__(self, name):
+        if name in self.INT_FIELDS or name in self.FLOAT_FIELDS:
+            return self.arrays()[name]
+        raise AttributeError(name)
+
+    def summary(self, last: int | None = None) -> dict:
+        a = self.arrays()
+        sl = slice(-last, None) if last else slice(None)
+        it = a["iterations"][sl]
+        out = {
+            "steps": int(len(it)),
+            "iterations_mean": float(it.mean()) if len(it) else 0.0,
+            "iterations_max": int(it.max()) if len(it) else 0,
+            "residual_max": float(a["residual"][sl].max()) if len(it) else 0.0,
+            "contacts_mean": float(a["contacts"][sl].mean()) if len(it) else 0.0,
+            "ill_posed_total": int(a["ill_posed"][sl].sum()),
+        }
+        for p in PATH_NAMES:
+            out[f"path_{p}"] = int(a[p][sl].sum())
+        return out
+
+
+class Simulation:
+    """Moreau-Jean NSCD of a Model.
+
+    Simulation(model, dt, gravity=(0, 0, -9.81), law='quasi_inelastic', restitution=0.0,
+               alert=None, solver=SolverSettings(), capacity=None, use_graph=None)
+
+    alert: gap below which a pair becomes a contact (default 0.1 r_min). capacity: initial
+    contact capacity (grows automatically). use_graph: capture each step as a CUDA graph
+    (default: on for CUDA devices).
+    """
+
+    HISTORY = 256  # device-side per-step statistics slots between host reads
+
+    def __init__(self, model: Model, dt: float, gravity=(0.0, 0.0, -9.81), law: str = "quasi_inelastic",
+                 restitution: float = 0.0, alert: float | None = None, solver: SolverSettings | None = None,
+                 capacity: int | None = None, use_graph: bool | None = None):
+        dt = float(dt)
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be > 0, got {dt}")
+        g = np.asarray(gravity, dtype=np.float64).reshape(3)
+        if not np.all(np.isfinite(g)):
+            raise ValueError("gravity must be finite")
+        if law not in LAWS:
+            raise ValueError(f"law must be one of {sorted(LAWS)}, got {law!r}")
+        if not (0.0 <= restitution <= 1.0):
+            raise ValueError(f"restitution must be in [0, 1], got {restitution}")
+        self.solver = solver or SolverSettings()
+        s = self.solver
+        if not (0.0 < s.relaxation <= 1.0):
+            raise ValueError(f"relaxation must be in (0, 1], got {s.relaxation}")
+        if not (s.tol > 0):
+            raise ValueError(f"tol must be > 0, got {s.tol}")
+        if not (int(s.max_iter) >= 1):
+            raise ValueError(f"max_iter must be >= 1, got {s.max_iter}")
+        self.alert = 0.1 * model.r_min if alert is None else float(alert)
+        if not (np.isfinite(self.alert) and self.alert >= 0):
+            raise ValueError(f"alert must be >= 0, got {alert}")
+        self.model = model
+        self.device = model.device
+        self.dt = dt
+        self.gravity = wp.vec3(*g.astype(np.float32))
+        self.law = LAWS[law]
+        self.restitution = float(restitution)
+        self.use_graph = self.device.is_cuda if use_graph is None else bool(use_graph and self.device.is_cuda)
+        self.stats = StepStats()
+        self.steps_done = 0
+        self.query_radius = 2.0 * model.r_max + self.alert
+
+        m = model
+        self.t0 = 0.0
+        with wp.ScopedDevice(self.device):
+            self.state = m.state()
+            self._backup = m.state()
+            self.sphere_x = wp.zeros(m.n_spheres, dtype=wp.vec3)
+            self.v_free = wp.zeros(m.n_bodies, dtype=wp.vec3)
+            self.w_free = wp.zeros(m.n_bodies, dtype=wp.vec3)
+            self.inv_I_world = wp.zeros(m.n_bodies, dtype=wp.mat33)
+            self.step_counter = wp.zeros(1, dtype=int)
+            self._backup_counter = wp.zeros(1, dtype=int)
+            self.iter_state = wp.zeros(2, dtype=int)
+            self.iter_max = wp.zeros(2, dtype=float)
+            self.cond = wp.zeros(1, dtype=int)
+            self.stats_int = wp.zeros((self.HISTORY, kj.N_STATS_INT), dtype=int)
+            self.stats_float = wp.zeros((self.HISTORY, kj.N_STATS_FLOAT), dtype=float)
+            # hash-grid cells: about 8 per sphere, at most 128^3 (cleared on every build)
+            g = int(np.clip(np.ceil(2.0 * m.n_spheres ** (1.0 / 3.0)), 8, 128))
+            self.grid = wp.HashGrid(g, g, g)
+        cap = capacity if capacity is not None else max(64, 8 * m.n_spheres)
+        self._allocate_contacts(int(cap))
+        self._graph = None
+
+    # ------------------------------------------------------------------ buffers
+    def _allocate_contacts(self, capacity: int, keep: Contacts | None = None):
+        c = Contacts.allocate(capacity, self.model.n_spheres, self.model.n_bodies, self.device)
+        if keep is not None:  # carry the warm-start data into the larger buffers
+            n = keep.capacity
+            for name in ("prev_partner", "prev_P_world"):
+                wp.copy(getattr(c, name), getattr(keep, name), count=n)
+            wp.copy(c.prev_sphere_start, keep.prev_sphere_start)
+            wp.copy(c.prev_sphere_count, keep.prev_sphere_count)
+        else:
+            c.prev_partner.fill_(-1)
+        self.contacts = c
+        self._cmds = {}
+        self._backup_warm = Contacts.allocate(capacity, self.model.n_spheres, self.model.n_bodies, self.device)
+        self._graph = None
+
+    def _snapshot(self):
+        self._backup.copy_from(self.state)
+        c, b = self.contacts, self._backup_warm
+        for name in ("prev_sphere_start", "prev_sphere_count", "prev_partner", "prev_P_world"):
+            wp.copy(getattr(b, name), getattr(c, name))
+        wp.copy(self._backup_counter, self.step_counter)
+
+    def _restore(self):
+        self.state.copy_from(self._backup)
+        c, b = self.contacts, self._backup_warm
+        for name in ("prev_sphere_start", "prev_sphere_count", "prev_partner", "prev_P_world"):
+            wp.copy(getattr(c, name), getattr(b, name))
+        wp.copy(self.step_counter, self._backup_counter)
+
+    # ------------------------------------------------------------------ stages
+    def _launch(self, kernel, dim, inputs):
+        """Launch through a cache of pre-packed launches (Warp's record_cmd): packing the
+        arguments dominates the cost of small launches on the CPU."""
+        key = (kernel.key, dim, tuple(x if isinstance(x, (int, float)) else id(x) for x in inputs))
+        cmd = self._cmds.get(key)
+        if cmd is None:
+            cmd = wp.launch(kernel, dim=dim, inputs=inputs, device=self.device, record_cmd=True)
+            self._cmds[key] = cmd
+        cmd.launch()
+
+    def _detect(self):
+        m, c, st = self.model, self.contacts, self.state
+        self._launch(kb.sphere_world_positions, m.n_spheres, [m.sphere_body, m.sphere_offset, st.body_x, st.body_q, self.sphere_x])
+        self.grid.build(self.sphere_x, self.query_radius)
+        walls = [m.wall_kind, m.wall_normal, m.wall_offset, m.wall_lo, m.wall_hi]
+        self._launch(kd.count_contacts, m.n_spheres, [self.grid.id, self.query_radius, self.alert, m.sphere_body, m.sphere_radius,
+                     *walls, m.wall_remove_at, m.n_walls, self.sphere_x, st.time, c.sphere_count])
+        wp.utils.array_scan(c.sphere_count, c.sphere_start, inclusive=False)
+        self._launch(kd.total_contacts, 1, [c.sphere_count, c.sphere_start, c.capacity, c.count, c.needed])
+        self._launch(kd.write_contacts, m.n_spheres, [self.grid.id, self.query_radius, self.alert, c.capacity, m.n_spheres, m.mu,
+                     m.sphere_body, m.sphere_radius, *walls, m.wall_mu, m.wall_remove_at, m.n_walls, self.sphere_x,
+                     c.sphere_start, st.time, c.sphere_a, c.partner, c.body_a, c.body_b, c.normal, c.gap, c.point, c.mu])
+
+    def _free_velocities(self):
+        m, st = self.model, self.state
+        self._launch(kb.free_velocities, m.n_bodies, [m.body_inertia, m.body_inv_inertia, self.gravity, self.dt, st.body_q,
+                     st.body_v, st.body_w, self.v_free, self.w_free, self.inv_I_world])
+
+    def _prepare_contacts(self):
+        m, c, st = self.model, self.contacts, self.state
+        C = c.capacity
+        c.body_count.zero_()
+        c.body_fill.zero_()
+        self._launch(kbc.count_body_contacts, C, [c.count, c.body_a, c.body_b, c.body_count])
+        wp.utils.array_scan(c.body_count, c.body_start, inclusive=False)
+        self._launch(kbc.fill_body_contacts, C, [c.count, c.body_a, c.body_b, c.body_start, c.body_fill, c.body_list])
+        self._launch(kbc.sort_body_contacts, m.n_bodies, [c.body_start, c.body_count, c.body_list])
+        self._launch(kcf.prepare_contacts, C, [m.body_inv_mass, c.count, st.body_x, st.body_v, st.body_w, self.inv_I_world,
+                     c.sphere_a, c.partner, c.body_a, c.body_b, c.normal, c.point, c.prev_sphere_start, c.prev_sphere_count,
+                     c.prev_partner, c.prev_P_world, int(self.solver.warm_start), int(self.solver.mass_split), c.body_count,
+                     c.tangent, c.r_a, c.r_b, c.W, c.Ws, c.un0, c.P])
+
+    def _gather(self):
+        m, c, st = self.model, self.contacts, self.state
+        self._launch(kj.body_gather, m.n_bodies, [self.iter_state, m.body_inv_mass, self.inv_I_world, c.body_start, c.body_count,
+                     c.body_list, c.normal, c.tangent, c.r_a, c.r_b, c.P, self.v_free, self.w_free, st.body_v, st.body_w])
+
+    def _iteration(self):
+        c, st, s = self.contacts, self.state, self.solver
+        self._launch(kj.contact_sweep, c.capacity, [self.dt, self.law, self.restitution, s.relaxation, self.iter_state, c.count,
+                     c.body_a, c.body_b, c.normal, c.tangent, c.gap, c.r_a, c.r_b, c.Ws, c.mu, c.un0, st.body_v, st.body_w,
+                     c.P, c.code, self.iter_max])
+        self._gather()
+        self._launch(kj.check_convergence, 1, [s.tol, int(s.max_iter), self.step_counter, self.HISTORY, self.iter_state,
+                     self.iter_max, self.cond, self.stats_int, self.stats_float])
+
+    def _solve(self):
+        self._launch(kj.begin_iterations, 1, [self.iter_state, self.iter_max, self.cond])
+        self._gather()  # u^0 = u_free + M^-1 H^T P_warm
+        if self.use_graph:
+            wp.capture_while(self.cond, self._iteration)
+        else:
+            # CPU: reading the done flag is a plain memory read, not a device sync
+            for _ in range(int(self.solver.max_iter)):
+                self._iteration()
+                if self.iter_state.numpy()[1]:
+                    break
+
+    def _finish(self):
+        m, c, st = self.model, self.contacts, self.state
+        self._launch(kj.contact_stats, c.capacity, [c.count, c.needed, self.step_counter, self.HISTORY, c.gap, c.code, c.P, c.W, c.mu,
+                     self.stats_int, self.stats_float])
+        self._launch(kb.integrate_positions, m.n_bodies, [self.dt, st.body_v, st.body_w, st.body_x, st.body_q])
+        self._launch(kcf.save_warm_start, max(c.capacity, m.n_spheres), [c.capacity, c.count, c.sphere_start, c.sphere_count,
+                     c.partner, c.normal, c.tangent, c.P, c.prev_sphere_start, c.prev_sphere_count, c.prev_partner, c.prev_P_world])
+        self._launch(kj.body_stats, m.n_bodies, [self.step_counter, self.HISTORY, self.t0, self.dt, st.body_v, st.body_w,
+                     self.stats_int, self.stats_float])
+        self._launch(kb.advance_clock, 1, [self.t0, self.dt, st.time, self.step_counter])
+
+    def _step_once(self):
+        """One Moreau-Jean step: the list of stages. Allocates nothing, reads nothing back
+        on CUDA (so it can be captured as a graph)."""
+        self._launch(kj.clear_step_stats, max(kj.N_STATS_INT, kj.N_STATS_FLOAT), [self.step_counter, self.HISTORY,
+                     self.stats_int, self.stats_float])
+        self._detect()
+        self._free_velocities()
+        self._prepare_contacts()
+        self._solve()
+        self._finish()
+
+    # ------------------------------------------------------------------ public
+    def step(self, n: int = 1, progress=None):
+        """Advance n steps. Contact-capacity overflow is detected after the batch: the
+        buffers grow and the batch is redone from its start, so no contact is dropped.
+        Raises FloatingPointError if a velocity or impulse becomes NaN/inf."""
+        n = int(n)
+        if n < 1:
+            raise ValueError(f"n must be >= 1, got {n}")
+        done = 0
+        while done < n:
+            k = min(self.HISTORY, n - done)
+            self._run_batch(k)
+            done += k
+            if progress is not None:
+                progress(k)
+
+    def _run_batch(self, k: int):
+        while True:
+            self._snapshot()
+            for _ in range(k):
+                if self.use_graph:
+                    if self._graph is None:
+                        with wp.ScopedCapture(device=self.device) as cap:
+                            self._step_once()
+                        self._graph = cap.graph
+                    wp.capture_launch(self._graph)
+                else:
+                    self._step_once()
+            needed = int(self.contacts.needed.numpy()[0])
+            if needed <= self.contacts.capacity:
+                break
+            self._restore()
+            self._allocate_contacts(int(needed * 1.5) + 16, keep=self.contacts)
+            self.contacts.needed.zero_()
+        si = self.stats_int.numpy()
+        sf = self.stats_float.numpy()
+        slots = (self.steps_done + np.arange(k)) % self.HISTORY
+        bad = si[slots, kj.S_NONFINITE]
+        if np.any(bad):
+            first = int(np.argmax(bad > 0))
+            raise FloatingPointError(
+                f"non-finite velocity or impulse at step {self.steps_done + first} (t = {sf[slots[first], kj.F_TIME]:.6g}): "
+                "the solver diverged; reduce dt, raise max_iter or lower relaxation"
+            )
+        self.stats.append(si[slots], sf[slots])
+        self.steps_done += k
+
+    def remove_wall(self, wall: int):
+        """Remove a wall from now on (e.g. open the gate of a column). Takes effect at the
+        next step; works with a captured graph (the removal time is device data)."""
+        if not 0 <= wall < len(self.model.wall_host):
+            raise ValueError(f"wall must be in [0, {len(self.model.wall_host)}), got {wall}")
+        t = self.model.wall_remove_at.numpy()
+        t[wall] = self.time
+        self.model.wall_remove_at.assign(t)
+        self.model.wall_host[wall]["remove_at"] = self.time
+
+    @property
+    def time(self) -> float:
+        return float(self.state.time.numpy()[0])
+
+    def kinetic_energy(self) -> float:
+        """Translational + rotational kinetic energy (float64 on the host)."""
+        s = self.state.numpy()
+        m = self.model.body_mass_host
+        inertia = self.model.body_inertia.numpy().astype(np.float64)
+        from .model import quat_rotate_np
+
+        qi = s["q"] * np.array([-1, -1, -1, 1.0])
+        wb = quat_rotate_np(qi, s["w"])
+        return float(0.5 * np.sum(m * np.sum(s["v"] ** 2, 1)) + 0.5 * np.sum(inertia * wb**2))

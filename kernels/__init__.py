@@ -1,0 +1,1 @@
+"""All Warp kernels and functions of grainwarp, one module per stage."""

@@ -1,0 +1,263 @@
+"""Jacobi nonsmooth contact solver (DESIGN.md section 6).
+
+One iteration k -> k+1:
+1. sweep: every contact a, in parallel, takes the body velocities of iterate k, removes
+   its own contribution (U_free = H_a u^k - W_a P_a^k), solves its local problem exactly
+   for P_hat, and relaxes: P_a^{k+1} = P_a^k + omega (P_hat - P_a^k);
+2. gather: every body rebuilds u^{k+1} = u_free + M^-1 sum_a H_a^T P_a^{k+1} over its
+   sorted contact list (fixed summation order: deterministic);
+3. check: converged when max_a |P_a^{k+1} - P_a^k| <= tol * max_a |P_a^{k+1}| (the maxima
+   are float atomic_max, which is order-free and so deterministic), or at max_iter.
+
+Laws (normal part of q = U_free + gap term):
+- LAW_QUASI_INELASTIC: q_n += max(d, 0) / dt   (a gap may close within the step; an
+  overlap is not pushed apart);
+- LAW_RESTITUTION: for d <= 0, q_n += e min(U^-_n, 0) with U^-_n the normal velocity at
+  the start of the step (U^+_n + e U^-_n >= 0); for d > 0 as the quasi-inelastic law.
+"""
+
+import warp as wp
+
+from .contact_frame import frame_matrix, relative_velocity
+from .local_solver import PATH_MASK, solve_local_3d
+
+LAW_QUASI_INELASTIC = wp.constant(0)
+LAW_RESTITUTION = wp.constant(1)
+
+# per-step statistics layout (rows of the history buffers)
+S_ITER = wp.constant(0)
+S_CONTACTS = wp.constant(1)
+S_PATH0 = wp.constant(2)  # 5 path counters follow
+S_ILL = wp.constant(7)
+S_NONFINITE = wp.constant(8)
+S_NEEDED = wp.constant(9)
+N_STATS_INT = 10
+F_RESIDUAL = wp.constant(0)
+F_MAX_OVERLAP = wp.constant(1)
+F_TIME = wp.constant(2)
+N_STATS_FLOAT = 3
+
+
+@wp.kernel
+def begin_iterations(
+    iter_state: wp.array(dtype=int),
+    iter_max: wp.array(dtype=float),
+    cond: wp.array(dtype=int),
+):
+    iter_state[0] = 0  # iterations done
+    iter_state[1] = 0  # done flag
+    iter_max[0] = 0.0
+    iter_max[1] = 0.0
+    cond[0] = 1
+
+
+@wp.kernel
+def contact_sweep(
+    dt: float,
+    law: int,
+    restitution: float,
+    relaxation: float,
+    iter_state: wp.array(dtype=int),
+    count: wp.array(dtype=int),
+    # Contacts in:
+    c_body_a: wp.array(dtype=int),
+    c_body_b: wp.array(dtype=int),
+    c_normal: wp.array(dtype=wp.vec3),
+    c_tangent: wp.array(dtype=wp.vec3),
+    c_gap: wp.array(dtype=float),
+    c_ra: wp.array(dtype=wp.vec3),
+    c_rb: wp.array(dtype=wp.vec3),
+    c_W: wp.array(dtype=wp.mat33),
+    c_mu: wp.array(dtype=float),
+    c_un0: wp.array(dtype=float),
+    # Iterate in:
+    body_v: wp.array(dtype=wp.vec3),
+    body_w: wp.array(dtype=wp.vec3),
+    # In/out:
+    c_P: wp.array(dtype=wp.vec3),
+    c_code: wp.array(dtype=int),
+    iter_max: wp.array(dtype=float),
+):
+    c = wp.tid()
+    if iter_state[1] != 0 or c >= count[0]:
+        return
+    F = frame_matrix(c_normal[c], c_tangent[c])
+    U = wp.transpose(F) * relative_velocity(c_body_a[c], c_body_b[c], c_ra[c], c_rb[c], body_v, body_w)
+    W = c_W[c]
+    P_old = c_P[c]
+    q = U - W * P_old
+    d = c_gap[c]
+    if law == LAW_RESTITUTION and d <= 0.0:
+        q = q + wp.vec3(restitution * wp.min(c_un0[c], 0.0), 0.0, 0.0)
+    else:
+        q = q + wp.vec3(wp.max(d, 0.0) / dt, 0.0, 0.0)
+    P_hat, code = solve_local_3d(W, q, c_mu[c])
+    P_new = P_old + relaxation * (P_hat - P_old)
+    c_P[c] = P_new
+    c_code[c] = code
+    wp.atomic_max(iter_max, 0, wp.length(P_new - P_old))
+    wp.atomic_max(iter_max, 1, wp.length(P_new))
+
+
+@wp.func
+def gather_body_velocity(
+    b: int,
+    body_start: wp.array(dtype=int),
+    body_count: wp.array(dtype=int),
+    body_list: wp.array(dtype=int),
+    c_normal: wp.array(dtype=wp.vec3),
+    c_tangent: wp.array(dtype=wp.vec3),
+    c_ra: wp.array(dtype=wp.vec3),
+    c_rb: wp.array(dtype=wp.vec3),
+    c_P: wp.array(dtype=wp.vec3),
+):
+    """Sum over the body's contacts of (impulse, angular impulse) in the world frame."""
+    f = wp.vec3(0.0, 0.0, 0.0)
+    tau = wp.vec3(0.0, 0.0, 0.0)
+    s = body_start[b]
+    for k in range(s, s + body_count[b]):
+        e = body_list[k]
+        c = e / 2
+        pw = frame_matrix(c_normal[c], c_tangent[c]) * c_P[c]
+        if e % 2 == 0:
+            f = f - pw
+            tau = tau - wp.cross(c_ra[c], pw)
+        else:
+            f = f + pw
+            tau = tau + wp.cross(c_rb[c], pw)
+    return f, tau
+
+
+@wp.kernel
+def body_gather(
+    iter_state: wp.array(dtype=int),
+    # Model:
+    body_inv_mass: wp.array(dtype=float),
+    inv_I_world: wp.array(dtype=wp.mat33),
+    # Body-contact list:
+    body_start: wp.array(dtype=int),
+    body_count: wp.array(dtype=int),
+    body_list: wp.array(dtype=int),
+    # Contacts in:
+    c_normal: wp.array(dtype=wp.vec3),
+    c_tangent: wp.array(dtype=wp.vec3),
+    c_ra: wp.array(dtype=wp.vec3),
+    c_rb: wp.array(dtype=wp.vec3),
+    c_P: wp.array(dtype=wp.vec3),
+    # Free velocities in:
+    v_free: wp.array(dtype=wp.vec3),
+    w_free: wp.array(dtype=wp.vec3),
+    # Iterate out:
+    body_v: wp.array(dtype=wp.vec3),
+    body_w: wp.array(dtype=wp.vec3),
+):
+    b = wp.tid()
+    if iter_state[1] != 0:
+        return
+    f, tau = gather_body_velocity(b, body_start, body_count, body_list, c_normal, c_tangent, c_ra, c_rb, c_P)
+    body_v[b] = v_free[b] + body_inv_mass[b] * f
+    body_w[b] = w_free[b] + inv_I_world[b] * tau
+
+
+@wp.kernel
+def check_convergence(
+    tol: float,
+    max_iter: int,
+    step_counter: wp.array(dtype=int),
+    hist_len: int,
+    # In/out:
+    iter_state: wp.array(dtype=int),
+    iter_max: wp.array(dtype=float),
+    cond: wp.array(dtype=int),
+    stats_int: wp.array2d(dtype=int),
+    stats_float: wp.array2d(dtype=float),
+):
+    if iter_state[1] != 0:
+        return
+    it = iter_state[0] + 1
+    iter_state[0] = it
+    dp = iter_max[0]
+    pm = iter_max[1]
+    res = float(0.0)
+    if pm > 0.0:
+        res = dp / pm
+    slot = step_counter[0] % hist_len
+    stats_int[slot, S_ITER] = it
+    stats_float[slot, F_RESIDUAL] = res
+    if dp <= tol * pm or it >= max_iter:
+        iter_state[1] = 1
+        cond[0] = 0
+    iter_max[0] = 0.0
+    iter_max[1] = 0.0
+
+
+@wp.kernel
+def clear_step_stats(
+    step_counter: wp.array(dtype=int),
+    hist_len: int,
+    stats_int: wp.array2d(dtype=int),
+    stats_float: wp.array2d(dtype=float),
+):
+    k = wp.tid()
+    slot = step_counter[0] % hist_len
+    if k < stats_int.shape[1]:
+        stats_int[slot, k] = 0
+    if k < stats_float.shape[1]:
+        stats_float[slot, k] = 0.0
+
+
+@wp.kernel
+def contact_stats(
+    count: wp.array(dtype=int),
+    needed: wp.array(dtype=int),
+    step_counter: wp.array(dtype=int),
+    hist_len: int,
+    c_gap: wp.array(dtype=float),
+    c_code: wp.array(dtype=int),
+    c_P: wp.array(dtype=wp.vec3),
+    c_W: wp.array(dtype=wp.mat33),
+    c_mu: wp.array(dtype=float),
+    # Out:
+    stats_int: wp.array2d(dtype=int),
+    stats_float: wp.array2d(dtype=float),
+):
+    c = wp.tid()
+    slot = step_counter[0] % hist_len
+    if c == 0:
+        stats_int[slot, S_CONTACTS] = count[0]
+        stats_int[slot, S_NEEDED] = needed[0]
+    if c >= count[0]:
+        return
+    code = c_code[c]
+    wp.atomic_add(stats_int, slot, S_PATH0 + (code & PATH_MASK), 1)
+    # well-posedness of the true block (the sweep may solve with a mass-split one)
+    W = c_W[c]
+    if c_mu[c] * wp.sqrt(W[0, 1] * W[0, 1] + W[0, 2] * W[0, 2]) >= W[0, 0]:
+        wp.atomic_add(stats_int, slot, S_ILL, 1)
+    p = c_P[c]
+    if not (wp.isfinite(p[0]) and wp.isfinite(p[1]) and wp.isfinite(p[2])):
+        wp.atomic_add(stats_int, slot, S_NONFINITE, 1)
+    if p[0] > 0.0:
+        wp.atomic_max(stats_float, slot, F_MAX_OVERLAP, -c_gap[c])
+
+
+@wp.kernel
+def body_stats(
+    step_counter: wp.array(dtype=int),
+    hist_len: int,
+    t0: float,
+    dt: float,
+    body_v: wp.array(dtype=wp.vec3),
+    body_w: wp.array(dtype=wp.vec3),
+    # Out:
+    stats_int: wp.array2d(dtype=int),
+    stats_float: wp.array2d(dtype=float),
+):
+    b = wp.tid()
+    slot = step_counter[0] % hist_len
+    if b == 0:
+        stats_float[slot, F_TIME] = t0 + float(step_counter[0] + 1) * dt  # time at the end of the step
+    v = body_v[b]
+    w = body_w[b]
+    if not (wp.isfinite(wp.dot(v, v)) and wp.isfinite(wp.dot(w, w))):
+        wp.atomic_add(stats_int, slot, S_NONFINITE, 1)

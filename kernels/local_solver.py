@@ -1,0 +1,238 @@
+"""Exact local solver of one 3D frictional contact (DESIGN.md section 5).
+
+Problem, in the contact frame (n, t, s), everything else frozen:
+
+    u = W P + q,          W: 3x3 Delassus block, q: free local velocity (+ gap term)
+    u_n >= 0, P_n >= 0, u_n P_n = 0                              (Signorini)
+    |P_T| <= mu P_n,  u_T != 0  =>  P_T = -mu P_n u_T / |u_T|    (Coulomb)
+
+Order of the tests:
+1. separation: q_n >= 0, then P = 0;
+2. stick: P = -W^-1 q, accepted when P_n > 0 and |P_T| <= mu P_n;
+3. slide: u_n = 0 eliminates P_n = -(q_n + W_nT . x) / W_nn, leaving x = P_T on the
+   intersection of the cone-boundary conic |x|^2 = mu^2 P_n(x)^2 (an ellipse iff
+   mu |W_nT| < W_nn) and the colinearity hyperbola u_t x_s - u_s x_t = 0, solved by a
+   2x2 Newton-Raphson from the frictionless-slip guess. The root is validated
+   (P_n > 0, u_T opposite to P_T, residuals small);
+4. fallback: a bracketed search over the slip direction phi on the cone boundary,
+   P = P_n (1, mu cos phi, mu sin phi), with g(phi) = u_T(phi) x d(phi) sampled on
+   FALLBACK_SAMPLES points then bisected, keeping roots with u_T . d <= 0;
+5. unresolved: nothing valid found (only seen in ill-posed contacts). Rule: return the
+   frictionless impulse (P_n = -q_n / W_nn, P_T = 0), a solution of the normal law that
+   ignores friction, and report the path so it is counted, never hidden.
+
+Ill-posed (Painleve-like) contacts, mu |W_nT| >= W_nn, get the ILL_POSED bit in the
+returned code whatever path solved them.
+
+The returned code packs  path | ILL_POSED | newton_iterations << 4.
+"""
+
+import warp as wp
+
+PATH_SEPARATE = wp.constant(0)
+PATH_STICK = wp.constant(1)
+PATH_NEWTON = wp.constant(2)
+PATH_FALLBACK = wp.constant(3)
+PATH_UNRESOLVED = wp.constant(4)
+PATH_MASK = wp.constant(7)
+ILL_POSED = wp.constant(8)
+ITER_SHIFT = wp.constant(4)
+
+NEWTON_MAX_ITER = wp.constant(30)
+FALLBACK_SAMPLES = wp.constant(48)
+FALLBACK_BISECT = wp.constant(40)
+# relative tolerances of the validation (float32 work)
+ROOT_TOL = wp.constant(2.0e-5)
+CONE_TOL = wp.constant(1.0e-5)
+
+
+@wp.func
+def _tangent_velocity(W: wp.mat33, q: wp.vec3, pn: float, x: wp.vec2):
+    """u_T = q_T + W_Tn P_n + W_TT x."""
+    ut = q[1] + W[1, 0] * pn + W[1, 1] * x[0] + W[1, 2] * x[1]
+    us = q[2] + W[2, 0] * pn + W[2, 1] * x[0] + W[2, 2] * x[1]
+    return wp.vec2(ut, us)
+
+
+@wp.func
+def _normal_impulse(W: wp.mat33, q: wp.vec3, x: wp.vec2):
+    """P_n from u_n = 0: P_n = -(q_n + W_nt x_t + W_ns x_s) / W_nn."""
+    return -(q[0] + W[0, 1] * x[0] + W[0, 2] * x[1]) / W[0, 0]
+
+
+@wp.func
+def _velocity_scale(W: wp.mat33, q: wp.vec3, P: wp.vec3):
+    """|q| + |W|_F |P|: the size of the terms whose sum is u."""
+    wf = wp.sqrt(wp.ddot(W, W))
+    return wp.length(q) + wf * wp.length(P)
+
+
+@wp.func
+def _slide_valid(W: wp.mat33, q: wp.vec3, mu: float, x: wp.vec2):
+    """A slide root is valid if P_n > 0, |x| = mu P_n and u_T = -lambda x, lambda >= 0."""
+    pn = _normal_impulse(W, q, x)
+    if not (pn > 0.0):
+        return False
+    ut = _tangent_velocity(W, q, pn, x)
+    xn = wp.length(x)
+    cone_err = wp.abs(xn - mu * pn)
+    if cone_err > CONE_TOL * mu * pn + 1.0e-30:
+        return False
+    # velocity scale of the problem: float32 cancellation in u_T is relative to it
+    vs = _velocity_scale(W, q, wp.vec3(pn, x[0], x[1]))
+    # colinear and opposite, both to float32 accuracy of u_T
+    cr = ut[0] * x[1] - ut[1] * x[0]
+    if wp.abs(cr) > ROOT_TOL * vs * xn:
+        return False
+    return wp.dot(ut, x) <= ROOT_TOL * vs * xn
+
+
+@wp.func
+def _newton_slide(W: wp.mat33, q: wp.vec3, mu: float, x0: wp.vec2):
+    """2x2 Newton-Raphson on (ellipse, hyperbola) in x = P_T. Returns (x, iterations, ok)."""
+    a = W[0, 0]
+    b = wp.vec2(W[0, 1], W[0, 2])
+    # du_T/dx = W_TT - W_Tn b^T / a
+    A = wp.mat22(
+        W[1, 1] - W[1, 0] * b[0] / a,
+        W[1, 2] - W[1, 0] * b[1] / a,
+        W[2, 1] - W[2, 0] * b[0] / a,
+        W[2, 2] - W[2, 0] * b[1] / a,
+    )
+    x = x0
+    mu2 = mu * mu
+    it = int(0)
+    while it < NEWTON_MAX_ITER:
+        pn = _normal_impulse(W, q, x)
+        ut = _tangent_velocity(W, q, pn, x)
+        f1 = wp.dot(x, x) - mu2 * pn * pn
+        f2 = ut[0] * x[1] - ut[1] * x[0]
+        # scales for a relative stopping test
+        s1 = mu2 * pn * pn + wp.dot(x, x)
+        s2 = _velocity_scale(W, q, wp.vec3(pn, x[0], x[1])) * wp.length(x)
+        if wp.abs(f1) <= 1.0e-7 * s1 and wp.abs(f2) <= 1.0e-7 * s2 + 1.0e-30:
+            break
+        j11 = 2.0 * x[0] + 2.0 * mu2 * pn * b[0] / a
+        j12 = 2.0 * x[1] + 2.0 * mu2 * pn * b[1] / a
+        j21 = x[1] * A[0, 0] - x[0] * A[1, 0] - ut[1]
+        j22 = x[1] * A[0, 1] + ut[0] - x[0] * A[1, 1]
+        det = j11 * j22 - j12 * j21
+        if wp.abs(det) < 1.0e-30:
+            break
+        dx0 = (j22 * f1 - j12 * f2) / det
+        dx1 = (-j21 * f1 + j11 * f2) / det
+        x = wp.vec2(x[0] - dx0, x[1] - dx1)
+        it += 1
+    # converged or not, only a validated root is accepted
+    ok = _slide_valid(W, q, mu, x)
+    return x, it, ok
+
+
+@wp.func
+def _phi_eval(W: wp.mat33, q: wp.vec3, mu: float, phi: float):
+    """On the cone boundary at slip direction phi: returns (g, u_T . d, P_n, denom)."""
+    d = wp.vec2(wp.cos(phi), wp.sin(phi))
+    denom = W[0, 0] + mu * (W[0, 1] * d[0] + W[0, 2] * d[1])
+    pn = -q[0] / denom
+    x = mu * pn * d
+    ut = _tangent_velocity(W, q, pn, x)
+    g = ut[0] * d[1] - ut[1] * d[0]
+    return g, wp.dot(ut, d), pn, denom
+
+
+@wp.func
+def _fallback_slide(W: wp.mat33, q: wp.vec3, mu: float, phi0: float):
+    """Bracketed search over the slip direction; returns (x, ok). Picks the valid root
+    closest in angle to phi0 (the frictionless-slip direction)."""
+    two_pi = 6.283185307179586
+    best = wp.vec2(0.0, 0.0)
+    best_dist = float(1.0e30)
+    found = bool(False)
+    dphi = two_pi / float(FALLBACK_SAMPLES)
+    ga, ca, pa, da = _phi_eval(W, q, mu, phi0)
+    for k in range(FALLBACK_SAMPLES):
+        lo = phi0 + float(k) * dphi
+        hi = lo + dphi
+        gb, cb, pb, db = _phi_eval(W, q, mu, hi)
+        if da > 0.0 and db > 0.0 and ((ga <= 0.0 and gb >= 0.0) or (ga >= 0.0 and gb <= 0.0)):
+            a0 = lo
+            a1 = hi
+            g0 = ga
+            for _i in range(FALLBACK_BISECT):
+                m = 0.5 * (a0 + a1)
+                gm, cm, pm, dm = _phi_eval(W, q, mu, m)
+                if (g0 <= 0.0 and gm <= 0.0) or (g0 >= 0.0 and gm >= 0.0):
+                    a0 = m
+                    g0 = gm
+                else:
+                    a1 = m
+            phi = 0.5 * (a0 + a1)
+            gr, cr, pr, dr = _phi_eval(W, q, mu, phi)
+            if pr > 0.0 and cr <= 0.0:
+                d = wp.vec2(wp.cos(phi), wp.sin(phi))
+                x = mu * pr * d
+                if _slide_valid(W, q, mu, x):
+                    dist = wp.min(phi - phi0, two_pi - (phi - phi0))
+                    if dist < best_dist:
+                        best_dist = dist
+                        best = x
+                        found = True
+        ga = gb
+        ca = cb
+        pa = pb
+        da = db
+    return best, found
+
+
+@wp.func
+def solve_local_3d(W: wp.mat33, q: wp.vec3, mu: float):
+    """Solve one 3D Signorini-Coulomb contact. Returns (P, code)."""
+    code = int(0)
+    wnT = wp.sqrt(W[0, 1] * W[0, 1] + W[0, 2] * W[0, 2])
+    if mu * wnT >= W[0, 0]:
+        code = ILL_POSED
+    if q[0] >= 0.0:
+        return wp.vec3(0.0, 0.0, 0.0), code | PATH_SEPARATE
+    # stick
+    P = -(wp.inverse(W) * q)
+    pt2 = P[1] * P[1] + P[2] * P[2]
+    if P[0] > 0.0 and pt2 <= mu * mu * P[0] * P[0]:
+        return P, code | PATH_STICK
+    if mu == 0.0:
+        return wp.vec3(-q[0] / W[0, 0], 0.0, 0.0), code | PATH_STICK
+    # initial guess: friction opposite to the frictionless slip velocity
+    pn0 = -q[0] / W[0, 0]
+    ut0 = wp.vec2(q[1] + W[1, 0] * pn0, q[2] + W[2, 0] * pn0)
+    phi0 = float(0.0)
+    if wp.length(ut0) > 0.0:
+        phi0 = wp.atan2(-ut0[1], -ut0[0])
+    else:
+        phi0 = wp.atan2(P[2], P[1])
+    g0, c0, pg, dg = _phi_eval(W, q, mu, phi0)
+    if dg <= 0.0:
+        pg = pn0
+    x0 = mu * pg * wp.vec2(wp.cos(phi0), wp.sin(phi0))
+    x, iters, ok = _newton_slide(W, q, mu, x0)
+    code = code | (iters << ITER_SHIFT)
+    if ok:
+        return wp.vec3(_normal_impulse(W, q, x), x[0], x[1]), code | PATH_NEWTON
+    xf, okf = _fallback_slide(W, q, mu, phi0)
+    if okf:
+        return wp.vec3(_normal_impulse(W, q, xf), xf[0], xf[1]), code | PATH_FALLBACK
+    return wp.vec3(pn0, 0.0, 0.0), code | PATH_UNRESOLVED
+
+
+@wp.kernel
+def solve_local_3d_batch(
+    # In:
+    W: wp.array(dtype=wp.mat33),
+    q: wp.array(dtype=wp.vec3),
+    mu: wp.array(dtype=float),
+    # Out:
+    P: wp.array(dtype=wp.vec3),
+    code: wp.array(dtype=int),
+):
+    i = wp.tid()
+    p, c = solve_local_3d(W[i], q[i], mu[i])
+    P[i] = p
+    code[i] = c
