@@ -151,8 +151,8 @@ class ModelBuilder:
         than overlap_tol times the smaller sphere radius."""
         if self.n_bodies == 0:
             raise ValueError("the scene is empty: add at least one grain before finalize()")
-        if not (np.isfinite(overlap_tol) and overlap_tol >= 0):
-            raise ValueError(f"overlap_tol must be >= 0, got {overlap_tol}")
+        if not overlap_tol >= 0:
+            raise ValueError(f"overlap_tol must be >= 0 (inf skips the check), got {overlap_tol}")
         device = wp.get_device(device)
         tmpl = np.concatenate(self._grain_template)
         x = np.concatenate(self._x)
@@ -165,7 +165,8 @@ class ModelBuilder:
         mass = np.array([self.templates[t].mass for t in tmpl])
         inertia = np.stack([self.templates[t].inertia for t in tmpl])
         sph_x = x[sph_body] + quat_rotate_np(q[sph_body], offsets)
-        _check_overlaps(sph_x, radii, sph_body, self.walls, overlap_tol)
+        if np.isfinite(overlap_tol):
+            _check_overlaps(sph_x, radii, sph_body, self.walls, overlap_tol)
 
         walls = self.walls or [dict(kind=WALL_PLANE, normal=np.array([0, 0, 1.0]), offset=0.0, lo=np.zeros(3),
                                     hi=np.zeros(3), mu=0.0, remove_at=-np.inf, name="none")]

@@ -328,6 +328,27 @@ class Simulation:
         self.stats.append(si[slots], sf[slots])
         self.steps_done += k
 
+    def contact_arrays(self) -> dict:
+        """The contacts of the last step (or of the last `detect()`) as NumPy arrays:
+        sphere_a, partner (sphere index, or n_spheres + wall id), body_a, body_b (-1: wall),
+        normal, tangent, point, gap, W, mu, P (impulse in (n, t, s)), path."""
+        c = self.contacts
+        n = min(int(c.count.numpy()[0]), c.capacity)
+        out = {name: getattr(c, name).numpy()[:n] for name in
+               ("sphere_a", "partner", "body_a", "body_b", "normal", "tangent", "point", "gap", "W", "mu", "P")}
+        out["path"] = c.code.numpy()[:n] & 7
+        return out
+
+    def detect(self) -> dict:
+        """Run contact detection alone on the current state (regrowing the buffers if
+        needed) and return `contact_arrays()`. Leaves the state untouched."""
+        while True:
+            self._detect()
+            needed = int(self.contacts.needed.numpy()[0])
+            if needed <= self.contacts.capacity:
+                return self.contact_arrays()
+            self._allocate_contacts(int(needed * 1.5) + 16, keep=self.contacts)
+
     def remove_wall(self, wall: int):
         """Remove a wall from now on (e.g. open the gate of a column). Takes effect at the
         next step; works with a captured graph (the removal time is device data)."""

@@ -3,7 +3,7 @@
 Moreau-Jean (DESIGN.md section 4):
     u_free = u^i + dt M^-1 f^i,   u^{i+1} = u_free + M^-1 H^T P,
     x^{i+1} = x^i + dt v^{i+1},   q^{i+1} = exp(dt w^{i+1} / 2) q^i.
-The gyroscopic term is integrated in the body frame with the implicit midpoint rule,
+The gyroscopic term is integrated with the implicit midpoint rule,
     I (w' - w) / dt + w_m x I w_m = 0,  w_m = (w + w') / 2,
 which keeps |I w| and w . I w exactly for a torque-free body (solved by Newton).
 """
@@ -14,27 +14,22 @@ GYRO_NEWTON = wp.constant(4)
 
 
 @wp.func
-def world_inv_inertia(q: wp.quat, inv_inertia: wp.vec3):
-    """R diag(1/I) R^T."""
-    R = wp.quat_to_matrix(q)
-    return R * wp.diag(inv_inertia) * wp.transpose(R)
-
-
-@wp.func
 def skew(a: wp.vec3):
     return wp.mat33(0.0, -a[2], a[1], a[2], 0.0, -a[0], -a[1], a[0], 0.0)
 
 
 @wp.func
-def gyroscopic_midpoint(w: wp.vec3, inertia: wp.vec3, dt: float):
-    """Body-frame implicit midpoint step of torque-free Euler equations."""
-    Id = wp.diag(inertia)
+def gyroscopic_midpoint(w: wp.vec3, I: wp.mat33, dt: float):
+    """Implicit midpoint step of the torque-free Euler equations, in the world frame with
+    the world inertia I = R diag(I_body) R^T of the start of the step. Working in the world
+    frame avoids rotating w into the body frame and back every step, whose float32
+    round-off otherwise accumulates into a steady energy drift."""
     wn = w
     for _k in range(GYRO_NEWTON):
         wm = 0.5 * (w + wn)
-        Lm = wp.cw_mul(inertia, wm)
-        F = wp.cw_mul(inertia, wn - w) + dt * wp.cross(wm, Lm)
-        J = Id + 0.5 * dt * (skew(wm) * Id - skew(Lm))
+        Lm = I * wm
+        F = I * (wn - w) + dt * wp.cross(wm, Lm)
+        J = I + 0.5 * dt * (skew(wm) * I - skew(Lm))
         wn = wn - wp.inverse(J) * F
     return wn
 
@@ -72,12 +67,11 @@ def free_velocities(
     inv_I_world: wp.array(dtype=wp.mat33),
 ):
     b = wp.tid()
-    q = body_q[b]
+    R = wp.quat_to_matrix(body_q[b])
     v_free[b] = body_v[b] + dt * gravity
-    wb = wp.quat_rotate_inv(q, body_w[b])
-    wb = gyroscopic_midpoint(wb, body_inertia[b], dt)
-    w_free[b] = wp.quat_rotate(q, wb)
-    inv_I_world[b] = world_inv_inertia(q, body_inv_inertia[b])
+    I_world = R * wp.diag(body_inertia[b]) * wp.transpose(R)
+    w_free[b] = gyroscopic_midpoint(body_w[b], I_world, dt)
+    inv_I_world[b] = R * wp.diag(body_inv_inertia[b]) * wp.transpose(R)
 
 
 @wp.kernel

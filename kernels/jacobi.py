@@ -12,8 +12,9 @@ One iteration k -> k+1:
 Laws (normal part of q = U_free + gap term):
 - LAW_QUASI_INELASTIC: q_n += max(d, 0) / dt   (a gap may close within the step; an
   overlap is not pushed apart);
-- LAW_RESTITUTION: for d <= 0, q_n += e min(U^-_n, 0) with U^-_n the normal velocity at
-  the start of the step (U^+_n + e U^-_n >= 0); for d > 0 as the quasi-inelastic law.
+- LAW_RESTITUTION: for contacts that close within the step (d + dt U^-_n <= 0, with U^-_n
+  the normal velocity at the start of the step), q_n += e min(U^-_n, 0), i.e.
+  U^+_n + e U^-_n >= 0; other contacts follow the quasi-inelastic law.
 """
 
 import warp as wp
@@ -87,7 +88,7 @@ def contact_sweep(
     P_old = c_P[c]
     q = U - W * P_old
     d = c_gap[c]
-    if law == LAW_RESTITUTION and d <= 0.0:
+    if law == LAW_RESTITUTION and d + dt * c_un0[c] <= 0.0:
         q = q + wp.vec3(restitution * wp.min(c_un0[c], 0.0), 0.0, 0.0)
     else:
         q = q + wp.vec3(wp.max(d, 0.0) / dt, 0.0, 0.0)

@@ -17,9 +17,14 @@ Order of the tests:
 4. fallback: a bracketed search over the slip direction phi on the cone boundary,
    P = P_n (1, mu cos phi, mu sin phi), with g(phi) = u_T(phi) x d(phi) sampled on
    FALLBACK_SAMPLES points then bisected, keeping roots with u_T . d <= 0;
-5. unresolved: nothing valid found (only seen in ill-posed contacts). Rule: return the
-   frictionless impulse (P_n = -q_n / W_nn, P_T = 0), a solution of the normal law that
-   ignores friction, and report the path so it is counted, never hidden.
+5. unresolved: nothing valid found (seen in ill-posed contacts). Rule: return, of the
+   frictionless impulse (P_n = -q_n / W_nn, P_T = 0), the stick solution projected on the
+   cone and Newton's last iterate projected on the cone, the one with the smallest
+   natural-map residual, and report the path so it is counted, never hidden.
+
+A stick solution outside the cone by less than STICK_TOL (relative) is float32 round-off
+of a contact on the stick-slip boundary: it is projected radially onto the cone and
+counted as stick.
 
 Ill-posed (Painleve-like) contacts, mu |W_nT| >= W_nn, get the ILL_POSED bit in the
 returned code whatever path solved them.
@@ -44,6 +49,30 @@ FALLBACK_BISECT = wp.constant(40)
 # relative tolerances of the validation (float32 work)
 ROOT_TOL = wp.constant(2.0e-5)
 CONE_TOL = wp.constant(1.0e-5)
+# a stick solution this far outside the cone (relative) is float32 round-off: stick
+STICK_TOL = wp.constant(2.0e-6)
+
+
+@wp.func
+def project_cone(z: wp.vec3, mu: float):
+    """Euclidean projection of z = (z_n, z_t, z_s) onto the cone |P_T| <= mu P_n."""
+    zt = wp.sqrt(z[1] * z[1] + z[2] * z[2])
+    if zt <= mu * z[0]:
+        return z
+    if mu * zt <= -z[0]:
+        return wp.vec3(0.0, 0.0, 0.0)
+    a = (z[0] + mu * zt) / (1.0 + mu * mu)
+    f = mu * a / zt
+    return wp.vec3(a, f * z[1], f * z[2])
+
+
+@wp.func
+def natural_map_residual(W: wp.mat33, q: wp.vec3, mu: float, P: wp.vec3):
+    """|P - proj_K(P - u_hat)| with u = W P + q and u_hat = u + mu |u_T| e_n: zero iff P
+    solves the contact problem (De Saxce's bipotential form)."""
+    u = W * P + q
+    uh = wp.vec3(u[0] + mu * wp.sqrt(u[1] * u[1] + u[2] * u[2]), u[1], u[2])
+    return wp.length(P - project_cone(P - uh, mu))
 
 
 @wp.func
@@ -193,10 +222,13 @@ def solve_local_3d(W: wp.mat33, q: wp.vec3, mu: float):
         code = ILL_POSED
     if q[0] >= 0.0:
         return wp.vec3(0.0, 0.0, 0.0), code | PATH_SEPARATE
-    # stick
+    # stick; a stick solution outside the cone by float32 round-off only is put back on it
     P = -(wp.inverse(W) * q)
-    pt2 = P[1] * P[1] + P[2] * P[2]
-    if P[0] > 0.0 and pt2 <= mu * mu * P[0] * P[0]:
+    ptn = wp.sqrt(P[1] * P[1] + P[2] * P[2])
+    if P[0] > 0.0 and ptn <= mu * P[0] * (1.0 + STICK_TOL):
+        if ptn > mu * P[0]:
+            f = mu * P[0] / ptn
+            P = wp.vec3(P[0], f * P[1], f * P[2])
         return P, code | PATH_STICK
     if mu == 0.0:
         return wp.vec3(-q[0] / W[0, 0], 0.0, 0.0), code | PATH_STICK
@@ -219,7 +251,20 @@ def solve_local_3d(W: wp.mat33, q: wp.vec3, mu: float):
     xf, okf = _fallback_slide(W, q, mu, phi0)
     if okf:
         return wp.vec3(_normal_impulse(W, q, xf), xf[0], xf[1]), code | PATH_FALLBACK
-    return wp.vec3(pn0, 0.0, 0.0), code | PATH_UNRESOLVED
+    # unresolved: the admissible candidate of smallest natural-map residual among the
+    # frictionless impulse, the stick solution projected on the cone and Newton's last iterate
+    best = wp.vec3(pn0, 0.0, 0.0)
+    best_r = natural_map_residual(W, q, mu, best)
+    cand = project_cone(P, mu)
+    r = natural_map_residual(W, q, mu, cand)
+    if r < best_r:
+        best = cand
+        best_r = r
+    cand = project_cone(wp.vec3(_normal_impulse(W, q, x), x[0], x[1]), mu)
+    r = natural_map_residual(W, q, mu, cand)
+    if r < best_r:
+        best = cand
+    return best, code | PATH_UNRESOLVED
 
 
 @wp.kernel
