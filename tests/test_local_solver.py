@@ -1,0 +1,104 @@
+"""The engine's local solver on random two-body problems, against float64 checks."""
+
+import numpy as np
+import pytest
+
+from grainwarp import local
+
+
+def skew(r):
+    z = np.zeros((len(r), 3, 3))
+    z[:, 0, 1], z[:, 0, 2], z[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
+    z[:, 1, 0], z[:, 2, 0], z[:, 2, 1] = r[:, 2], -r[:, 1], r[:, 0]
+    return z
+
+
+def two_body_blocks(rng, n, lever=(0.2, 1.5), spheres=False):
+    """W = F^T (K_a + K_b) F for random masses, inertia tensors, lever arms and frames."""
+    W = np.zeros((n, 3, 3))
+    F0, _ = np.linalg.qr(rng.normal(size=(n, 3, 3)))
+    for _ in range(2):
+        m = rng.uniform(0.5, 2.0, n)
+        Iinv = np.zeros((n, 3, 3))
+        if spheres:
+            Iinv[:] = np.eye(3)
+            Iinv *= (1.0 / rng.uniform(0.05, 1.0, n))[:, None, None]
+        else:
+            Q, _ = np.linalg.qr(rng.normal(size=(n, 3, 3)))
+            Iinv = np.einsum("nij,nj,nkj->nik", Q, 1.0 / rng.uniform(0.05, 1.0, (n, 3)), Q)
+        r = rng.normal(size=(n, 3)) * rng.uniform(*lever, (n, 1))
+        if spheres:  # lever arm along the normal: no coupling
+            r = F0[:, :, 0] * np.linalg.norm(r, axis=1, keepdims=True)
+        S = skew(r)
+        W += np.eye(3)[None] / m[:, None, None] - S @ Iinv @ S
+    F = F0 if spheres else np.linalg.qr(rng.normal(size=(n, 3, 3)))[0]
+    return np.transpose(F, (0, 2, 1)) @ W @ F
+
+
+@pytest.mark.parametrize("kind", ["clumps", "spheres"])
+def test_local_solver_satisfies_signorini_coulomb(rng, kind):
+    n = 20000
+    W = two_body_blocks(rng, n, spheres=(kind == "spheres"))
+    q = rng.normal(size=(n, 3))
+    mu = rng.uniform(0.0, 2.0, n)
+    res = local.solve_3d(W, q, mu)
+    err = local.natural_map_residual(W, q, mu, res.P)
+    ill = local.ill_posed_3d(W, mu)
+    np.testing.assert_array_equal(res.ill_posed, ill)  # the engine flags exactly the ill-posed ones
+    ok = ~ill
+    assert ok.sum() > 0.8 * n
+    assert err[ok].max() < 1e-5, f"worst well-posed residual {err[ok].max():.2e}"
+    counts = res.path_counts()
+    assert counts["newton"] > 0.1 * n and counts["stick"] > 0.05 * n and counts["separate"] > 0.3 * n
+    # never a NaN, even where the problem is ill-posed
+    assert np.all(np.isfinite(res.P))
+    if kind == "spheres":
+        assert not ill.any()  # no coupling, W_nt = W_ns = 0
+        np.testing.assert_allclose(W[:, 0, 1:], 0, atol=1e-12)
+    # the signs: P_n >= 0, inside the cone
+    assert np.all(res.P[:, 0] >= 0)
+    assert np.all(np.hypot(res.P[:, 1], res.P[:, 2]) <= mu * res.P[:, 0] * (1 + 1e-5) + 1e-12)
+
+
+def test_local_solver_near_stick_slip_boundary(rng):
+    """Stick solutions just outside the cone: the hardest float32 case."""
+    n = 20000
+    W = two_body_blocks(rng, n)
+    mu = rng.uniform(0.05, 1.5, n)
+    phi = rng.uniform(0, 2 * np.pi, n)
+    eps = 10 ** rng.uniform(-7, -1, n)
+    pn = rng.uniform(0.1, 1.0, n)
+    P_out = np.stack([pn, mu * pn * (1 + eps) * np.cos(phi), mu * pn * (1 + eps) * np.sin(phi)], 1)
+    q = -np.einsum("nij,nj->ni", W, P_out)
+    res = local.solve_3d(W, q, mu)
+    ok = ~res.ill_posed
+    err = local.natural_map_residual(W, q, mu, res.P)
+    assert err[ok].max() < 1e-5
+    assert res.path_counts()["unresolved"] < 1e-3 * n
+
+
+def test_known_closed_forms():
+    # sphere on a wall, unit mass: W = diag(1, 3.5, 3.5) (solid sphere, r = 1, I = 2/5)
+    W = np.diag([1.0, 3.5, 3.5])
+    # approaching at 1 with tangential speed 0.1: sticks (needs |P_T| = 0.1/3.5 <= mu)
+    r = local.solve_3d(W, [-1.0, 0.1, 0.0], 0.5)
+    np.testing.assert_allclose(r.P[0], [1.0, -0.1 / 3.5, 0.0], rtol=1e-6)
+    assert r.path[0] == 1
+    # fast tangential: slides, P_T = -mu P_n along the slip
+    r = local.solve_3d(W, [-1.0, 10.0, 0.0], 0.5)
+    np.testing.assert_allclose(r.P[0], [1.0, -0.5, 0.0], rtol=1e-6, atol=1e-7)
+    assert r.path[0] in (2, 3)
+    # separating
+    r = local.solve_3d(W, [0.2, 10.0, 0.0], 0.5)
+    np.testing.assert_array_equal(r.P[0], 0.0)
+    assert r.path[0] == 0
+
+
+def test_local_solver_rejects_bad_input():
+    W = np.eye(3)[None]
+    with pytest.raises(ValueError, match="mu"):
+        local.solve_3d(W, np.zeros((1, 3)), -0.1)
+    with pytest.raises(ValueError, match="u_free"):
+        local.solve_3d(W, np.zeros((2, 3)), 0.1)
+    with pytest.raises(ValueError, match="finite"):
+        local.solve_3d(W, np.full((1, 3), np.nan), 0.1)
