@@ -43,6 +43,7 @@ def parse(argv=None):
     p.add_argument("--tol", type=float, default=1e-3, help="Jacobi tolerance (relative impulse change)")
     p.add_argument("--max-iter", type=int, default=100, help="Jacobi sweeps per step at most")
     p.add_argument("--relaxation", type=float, default=1.0, help="Jacobi relaxation in (0, 1]")
+    p.add_argument("--no-mass-split", action="store_true", help="plain Jacobi blocks W instead of mass-split ones")
     p.add_argument("--settle-max", type=float, default=0.8, help="longest settling time, s")
     p.add_argument("--run-max", type=float, default=1.2, help="longest run after the gate opens, s")
     p.add_argument("--rest", type=float, default=1e-4, help="rest: mean kinetic energy per grain below rest * m g d")
@@ -81,7 +82,7 @@ def main(argv=None):
                         L0=a.L0, width=a.width, mu=a.mu, mu_wall=a.mu_wall, seed=a.seed)
     builder, walls = column_collapse(setup)
     model = builder.finalize(a.device)
-    solver = gw.SolverSettings(tol=a.tol, max_iter=a.max_iter, relaxation=a.relaxation)
+    solver = gw.SolverSettings(tol=a.tol, max_iter=a.max_iter, relaxation=a.relaxation, mass_split=not a.no_mass_split)
     sim = gw.Simulation(model, dt=a.dt, gravity=(0, 0, -9.81), solver=solver)
     m_grain = model.templates[0].mass
     rest_energy = a.rest * model.n_bodies * m_grain * 9.81 * a.diameter

@@ -159,6 +159,7 @@ class Simulation:
         cap = capacity if capacity is not None else max(64, 8 * m.n_spheres)
         self._allocate_contacts(int(cap))
         self._graph = None
+        self._eager_done = False
 
     # ------------------------------------------------------------------ buffers
     def _allocate_contacts(self, capacity: int, keep: Contacts | None = None):
@@ -247,13 +248,13 @@ class Simulation:
         self._launch(kj.check_convergence, 1, [s.tol, int(s.max_iter), self.step_counter, self.HISTORY, self.iter_state,
                      self.iter_max, self.cond, self.stats_int, self.stats_float])
 
-    def _solve(self):
+    def _solve(self, capturing: bool = False):
         self._launch(kj.begin_iterations, 1, [self.iter_state, self.iter_max, self.cond])
         self._gather()  # u^0 = u_free + M^-1 H^T P_warm
-        if self.use_graph:
+        if capturing:
             wp.capture_while(self.cond, self._iteration)
         else:
-            # CPU: reading the done flag is a plain memory read, not a device sync
+            # on the CPU reading the done flag is a plain memory read, not a device sync
             for _ in range(int(self.solver.max_iter)):
                 self._iteration()
                 if self.iter_state.numpy()[1]:
@@ -270,15 +271,15 @@ class Simulation:
                      self.stats_int, self.stats_float])
         self._launch(kb.advance_clock, 1, [self.t0, self.dt, st.time, self.step_counter])
 
-    def _step_once(self):
-        """One Moreau-Jean step: the list of stages. Allocates nothing, reads nothing back
-        on CUDA (so it can be captured as a graph)."""
+    def _step_once(self, capturing: bool = False):
+        """One Moreau-Jean step: the list of stages. Allocates nothing; when capturing, reads
+        nothing back (the iteration loop is a device-side `wp.capture_while`)."""
         self._launch(kj.clear_step_stats, max(kj.N_STATS_INT, kj.N_STATS_FLOAT), [self.step_counter, self.HISTORY,
                      self.stats_int, self.stats_float])
         self._detect()
         self._free_velocities()
         self._prepare_contacts()
-        self._solve()
+        self._solve(capturing)
         self._finish()
 
     # ------------------------------------------------------------------ public
@@ -301,14 +302,16 @@ class Simulation:
         while True:
             self._snapshot()
             for _ in range(k):
-                if self.use_graph:
-                    if self._graph is None:
-                        with wp.ScopedCapture(device=self.device) as cap:
-                            self._step_once()
-                        self._graph = cap.graph
+                if self.use_graph and self._graph is None and self._eager_done:
+                    # capture after one eager step, once every buffer has its size
+                    with wp.ScopedCapture(device=self.device) as cap:
+                        self._step_once(capturing=True)
+                    self._graph = cap.graph
+                if self._graph is not None:
                     wp.capture_launch(self._graph)
                 else:
                     self._step_once()
+                    self._eager_done = True
             needed = int(self.contacts.needed.numpy()[0])
             if needed <= self.contacts.capacity:
                 break

@@ -1,0 +1,39 @@
+"""The same API on CUDA (skipped without a CUDA device)."""
+
+import numpy as np
+from conftest import requires_cuda
+
+import grainwarp as gw
+from grainwarp.scenes import ColumnSetup, column_collapse
+
+
+def column_sim(device, use_graph=None, n=80):
+    setup = ColumnSetup(n_grains=n, diameter=0.005, L0=0.05, width=0.032)
+    b, walls = column_collapse(setup)
+    model = b.finalize(device)
+    return gw.Simulation(model, dt=2e-4, solver=gw.SolverSettings(tol=1e-3, max_iter=50), use_graph=use_graph), walls
+
+
+@requires_cuda
+def test_cuda_graph_matches_eager_and_is_deterministic():
+    runs = []
+    for use_graph in (True, True, False):
+        sim, walls = column_sim("cuda:0", use_graph)
+        sim.step(300)
+        sim.remove_wall(walls["gate"])
+        sim.step(100)
+        runs.append((sim.state.numpy(), sim.stats.arrays()))
+    for k in ("x", "q", "v", "w"):
+        np.testing.assert_array_equal(runs[0][0][k], runs[1][0][k])  # bit-identical on one device
+        np.testing.assert_array_equal(runs[0][0][k], runs[2][0][k])  # graph == eager
+    assert runs[0][1]["contacts"].max() > 20
+
+
+@requires_cuda
+def test_cuda_free_fall_matches_cpu():
+    out = {}
+    for dev in ("cpu", "cuda:0"):
+        sim, _ = column_sim(dev)
+        sim.step(100)  # the first layers only start to touch the floor
+        out[dev] = sim.state.numpy()
+    np.testing.assert_allclose(out["cpu"]["x"], out["cuda:0"]["x"], atol=1e-5)
