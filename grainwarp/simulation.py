@@ -207,13 +207,17 @@ class Simulation:
         self._launch(kb.sphere_world_positions, m.n_spheres, [m.sphere_body, m.sphere_offset, st.body_x, st.body_q, self.sphere_x])
         self.grid.build(self.sphere_x, self.query_radius)
         walls = [m.wall_kind, m.wall_normal, m.wall_offset, m.wall_lo, m.wall_hi]
-        self._launch(kd.count_contacts, m.n_spheres, [self.grid.id, self.query_radius, self.alert, m.sphere_body, m.sphere_radius,
-                     *walls, m.wall_remove_at, m.n_walls, self.sphere_x, st.time, c.sphere_count])
+        out = [c.sphere_a, c.partner, c.body_a, c.body_b, c.normal, c.gap, c.point, c.mu]
+
+        def pairs(write):
+            self._launch(kd.sphere_contacts, m.n_spheres, [self.grid.id, self.query_radius, self.alert, write, c.capacity,
+                         m.n_spheres, m.mu, m.sphere_body, m.sphere_radius, *walls, m.wall_mu, m.wall_remove_at, m.n_walls,
+                         self.sphere_x, c.sphere_start, st.time, c.sphere_count, *out])
+
+        pairs(0)
         wp.utils.array_scan(c.sphere_count, c.sphere_start, inclusive=False)
         self._launch(kd.total_contacts, 1, [c.sphere_count, c.sphere_start, c.capacity, c.count, c.needed])
-        self._launch(kd.write_contacts, m.n_spheres, [self.grid.id, self.query_radius, self.alert, c.capacity, m.n_spheres, m.mu,
-                     m.sphere_body, m.sphere_radius, *walls, m.wall_mu, m.wall_remove_at, m.n_walls, self.sphere_x,
-                     c.sphere_start, st.time, c.sphere_a, c.partner, c.body_a, c.body_b, c.normal, c.gap, c.point, c.mu])
+        pairs(1)
 
     def _free_velocities(self):
         m, st = self.model, self.state

@@ -1,8 +1,9 @@
 """Contact detection: hash-grid sphere pairs and sphere-wall pairs.
 
-Deterministic list build in three passes: each sphere i counts its contacts (spheres j > i
-of another grain with gap below the alert distance, then active walls), an exclusive scan
-gives each sphere its first slot, and the write pass fills the slots in the same order.
+Deterministic list build in three passes of one kernel: each sphere i counts its contacts
+(spheres j > i of another grain with gap below the alert distance, then active walls), an
+exclusive scan gives each sphere its first slot, and the write pass fills the slots in the
+same order.
 Entries past the capacity are not written; `needed` records how many were asked for so
 the host can regrow and redo the step (no contact is ever dropped silently).
 """
@@ -51,48 +52,6 @@ def wall_active(remove_at: float, time: float):
 
 
 @wp.kernel
-def count_contacts(
-    grid: wp.uint64,
-    query_radius: float,
-    alert: float,
-    # Model:
-    sphere_body: wp.array(dtype=int),
-    sphere_radius: wp.array(dtype=float),
-    wall_kind: wp.array(dtype=int),
-    wall_normal: wp.array(dtype=wp.vec3),
-    wall_offset: wp.array(dtype=float),
-    wall_lo: wp.array(dtype=wp.vec3),
-    wall_hi: wp.array(dtype=wp.vec3),
-    wall_remove_at: wp.array(dtype=float),
-    n_walls: int,
-    # Data in:
-    sphere_x: wp.array(dtype=wp.vec3),
-    time: wp.array(dtype=float),
-    # Data out:
-    sphere_count: wp.array(dtype=int),
-):
-    i = wp.tid()
-    xi = sphere_x[i]
-    ri = sphere_radius[i]
-    bi = sphere_body[i]
-    n = int(0)
-    query = wp.hash_grid_query(grid, xi, query_radius)
-    j = int(0)
-    while wp.hash_grid_query_next(query, j):
-        if j > i and sphere_body[j] != bi:
-            d = wp.length(sphere_x[j] - xi) - ri - sphere_radius[j]
-            if d < alert:
-                n += 1
-    t = time[0]
-    for w in range(n_walls):
-        if wall_active(wall_remove_at[w], t):
-            d, nw = wall_gap(wall_kind[w], wall_normal[w], wall_offset[w], wall_lo[w], wall_hi[w], xi, ri)
-            if d < alert:
-                n += 1
-    sphere_count[i] = n
-
-
-@wp.kernel
 def total_contacts(
     sphere_count: wp.array(dtype=int),
     sphere_start: wp.array(dtype=int),
@@ -108,10 +67,11 @@ def total_contacts(
 
 
 @wp.kernel
-def write_contacts(
+def sphere_contacts(
     grid: wp.uint64,
     query_radius: float,
     alert: float,
+    write: int,
     capacity: int,
     n_spheres: int,
     mu_grain: float,
@@ -130,7 +90,9 @@ def write_contacts(
     sphere_x: wp.array(dtype=wp.vec3),
     sphere_start: wp.array(dtype=int),
     time: wp.array(dtype=float),
-    # Contacts out:
+    # Out (count pass, write = 0):
+    sphere_count: wp.array(dtype=int),
+    # Contacts out (write pass, write = 1):
     c_sphere_a: wp.array(dtype=int),
     c_partner: wp.array(dtype=int),
     c_body_a: wp.array(dtype=int),
@@ -140,11 +102,15 @@ def write_contacts(
     c_point: wp.array(dtype=wp.vec3),
     c_mu: wp.array(dtype=float),
 ):
+    """Count pass (write = 0): sphere_count[i] = number of contacts sphere i owns.
+    Write pass (write = 1): the same contacts, in the same order, from sphere_start[i]."""
     i = wp.tid()
     xi = sphere_x[i]
     ri = sphere_radius[i]
     bi = sphere_body[i]
-    slot = sphere_start[i]
+    slot = int(0)
+    if write != 0:
+        slot = sphere_start[i]
     query = wp.hash_grid_query(grid, xi, query_radius)
     j = int(0)
     while wp.hash_grid_query_next(query, j):
@@ -153,7 +119,7 @@ def write_contacts(
             dist = wp.length(dx)
             d = dist - ri - sphere_radius[j]
             if d < alert:
-                if slot < capacity:
+                if write != 0 and slot < capacity:
                     n = wp.vec3(0.0, 0.0, 1.0)
                     if dist > 0.0:
                         n = dx / dist
@@ -171,7 +137,7 @@ def write_contacts(
         if wall_active(wall_remove_at[w], t):
             d, n = wall_gap(wall_kind[w], wall_normal[w], wall_offset[w], wall_lo[w], wall_hi[w], xi, ri)
             if d < alert:
-                if slot < capacity:
+                if write != 0 and slot < capacity:
                     c_sphere_a[slot] = i
                     c_partner[slot] = n_spheres + w
                     c_body_a[slot] = bi
@@ -181,3 +147,5 @@ def write_contacts(
                     c_point[slot] = xi + (ri + 0.5 * d) * n
                     c_mu[slot] = wall_mu[w]
                 slot += 1
+    if write == 0:
+        sphere_count[i] = slot

@@ -213,3 +213,14 @@ def test_box_obstacle_supports_grain():
     sim.step(1000)
     z = sim.state.numpy()["x"][0, 2]
     assert abs(z - 0.015) < 1e-6
+
+
+def test_warm_start_reuses_impulses_of_persisting_contacts():
+    iters = {}
+    for warm in (True, False):
+        model = single_on_plane(flat_clump(), z=0.0)
+        sim = gw.Simulation(model, dt=1e-4, solver=gw.SolverSettings(tol=1e-6, max_iter=500, warm_start=warm))
+        sim.step(50)
+        iters[warm] = sim.stats.iterations[10:]
+    assert np.all(iters[True] <= 2)  # the resting impulses carry over: converged at once
+    assert iters[False].min() > 5 * iters[True].max()

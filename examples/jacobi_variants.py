@@ -1,0 +1,61 @@
+"""Plain relaxed Jacobi against mass-split Jacobi on the main job's column (settling).
+
+    python examples/jacobi_variants.py [--grains 300] [--steps 2000]
+
+Prints, per variant, sweeps per step, steps that hit the sweep cap and the largest final
+residual over the rain (first half) and the settled column (last 500 steps), and the
+wall time.
+"""
+
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+
+import grainwarp as gw  # noqa: E402
+from grainwarp.scenes import ColumnSetup, column_collapse  # noqa: E402
+
+
+def run(n, steps, mass_split, relaxation, tol, max_iter, device):
+    setup = ColumnSetup(n_grains=n, diameter=0.005, L0=0.05, width=0.032)
+    b, _ = column_collapse(setup)
+    sim = gw.Simulation(b.finalize(device), dt=2e-4,
+                        solver=gw.SolverSettings(tol=tol, max_iter=max_iter, relaxation=relaxation, mass_split=mass_split))
+    t = time.perf_counter()
+    sim.step(steps)
+    wall = time.perf_counter() - t
+    s = sim.stats.arrays()
+    out = {}
+    for name, sl in (("rain", slice(0, steps // 2)), ("settled", slice(-500, None))):
+        it = s["iterations"][sl]
+        out[name] = (it.mean(), int((it >= max_iter).sum()), float(s["residual"][sl].max()), float(s["contacts"][sl].mean()))
+    return out, wall
+
+
+def main():
+    p = argparse.ArgumentParser()
+    p.add_argument("--grains", type=int, default=300)
+    p.add_argument("--steps", type=int, default=2000)
+    p.add_argument("--tol", type=float, default=1e-3)
+    p.add_argument("--max-iter", type=int, default=100)
+    p.add_argument("--device", default="cpu")
+    a = p.parse_args()
+    print(f"{a.grains} rods, {a.steps} steps of dt = 2e-4 s, tol {a.tol:g}, cap {a.max_iter} sweeps, {a.device}")
+    print("variant                | phase   | sweeps/step | capped steps | max residual | contacts | wall s")
+    for label, ms, om in (("mass-split, omega 1.0", True, 1.0), ("plain, omega 0.5", False, 0.5), ("plain, omega 0.3", False, 0.3)):
+        try:
+            res, wall = run(a.grains, a.steps, ms, om, a.tol, a.max_iter, a.device)
+        except FloatingPointError as e:
+            print(f"{label:22s} | diverged: {e}")
+            continue
+        for phase, (it, capped, r, nc) in res.items():
+            print(f"{label:22s} | {phase:7s} | {it:11.1f} | {capped:12d} | {r:12.2e} | {nc:8.0f} | {wall:6.1f}")
+
+
+if __name__ == "__main__":
+    np.set_printoptions(precision=3)
+    main()
