@@ -1,6 +1,8 @@
 """The same API on CUDA (skipped without a CUDA device)."""
 
 import numpy as np
+import pytest
+import warp as wp
 from conftest import requires_cuda
 
 import grainwarp as gw
@@ -30,6 +32,7 @@ def test_cuda_graph_matches_eager_and_is_deterministic():
 
 
 @requires_cuda
+@pytest.mark.skipif(not wp.is_cpu_available(), reason="Warp has no CPU compiler here")
 def test_cuda_free_fall_matches_cpu():
     out = {}
     for dev in ("cpu", "cuda:0"):
