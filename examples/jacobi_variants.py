@@ -3,8 +3,9 @@
     python examples/jacobi_variants.py [--grains 300] [--steps 2000]
 
 Prints, per variant, sweeps per step, steps that hit the sweep cap and the largest final
-residual over the rain (first half) and the settled column (last 500 steps), and the
-wall time.
+residual over the rain (first half), the settled column (last 500 steps, warm-started)
+and 50 more steps of the settled column solved cold (warm start off), and the wall time
+of the first 2000 steps.
 """
 
 import argparse
@@ -28,9 +29,12 @@ def run(n, steps, mass_split, relaxation, tol, max_iter, device):
     t = time.perf_counter()
     sim.step(steps)
     wall = time.perf_counter() - t
+    # the settled column solved from zero impulses: the solver's own convergence
+    sim.solver.warm_start = False
+    sim.step(50)
     s = sim.stats.arrays()
     out = {}
-    for name, sl in (("rain", slice(0, steps // 2)), ("settled", slice(-500, None))):
+    for name, sl in (("rain", slice(0, steps // 2)), ("settled", slice(steps - 500, steps)), ("cold", slice(steps, None))):
         it = s["iterations"][sl]
         out[name] = (it.mean(), int((it >= max_iter).sum()), float(s["residual"][sl].max()), float(s["contacts"][sl].mean()))
     return out, wall
