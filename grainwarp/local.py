@@ -89,6 +89,47 @@ def solve_3d(W, u_free, mu, device="cpu") -> LocalResult:
     return LocalResult(P=P, path=path, ill_posed=ill, newton_iterations=iters)
 
 
+def _check_batch_2d(W, u_free, mu):
+    W = np.asarray(W, dtype=np.float64)
+    u_free = np.asarray(u_free, dtype=np.float64)
+    if W.ndim == 2:
+        W = W[None]
+    if u_free.ndim == 1:
+        u_free = u_free[None]
+    if W.shape[1:] != (2, 2):
+        raise ValueError(f"W must have shape (N, 2, 2), got {W.shape}")
+    n = W.shape[0]
+    if u_free.shape != (n, 2):
+        raise ValueError(f"u_free must have shape ({n}, 2) to match W, got {u_free.shape}")
+    mu = np.broadcast_to(np.asarray(mu, dtype=np.float64), (n,)).copy()
+    if np.any(~np.isfinite(mu)) or np.any(mu < 0):
+        raise ValueError("mu must be finite and >= 0")
+    if not (np.all(np.isfinite(W)) and np.all(np.isfinite(u_free))):
+        raise ValueError("W and u_free must be finite (no NaN or inf)")
+    if np.any(W[:, 0, 0] <= 0):
+        raise ValueError("W[:, 0, 0] (W_nn) must be > 0")
+    return W, u_free, mu
+
+
+def solve_2d(W, u_free, mu, device="cpu") -> LocalResult:
+    """Solve N independent 2D frictional contacts (frame (n, t)) with the engine's
+    closed-form local solver. W: (N, 2, 2), u_free: (N, 2), mu: scalar or (N,).
+    The closed-form slide is reported on the "newton" path."""
+    W, u_free, mu = _check_batch_2d(W, u_free, mu)
+    n = W.shape[0]
+    with wp.ScopedDevice(device):
+        w_d = wp.array(W.astype(np.float32), dtype=wp.mat22)
+        q_d = wp.array(u_free.astype(np.float32), dtype=wp.vec2)
+        mu_d = wp.array(mu.astype(np.float32), dtype=float)
+        p_d = wp.zeros(n, dtype=wp.vec2)
+        c_d = wp.zeros(n, dtype=int)
+        wp.launch(_ls.solve_local_2d_batch, n, inputs=[w_d, q_d, mu_d], outputs=[p_d, c_d])
+        P = p_d.numpy().astype(np.float64)
+        code = c_d.numpy()
+    path, ill, iters = decode(code)
+    return LocalResult(P=P, path=path, ill_posed=ill, newton_iterations=iters)
+
+
 def project_cone(z: np.ndarray, mu: np.ndarray) -> np.ndarray:
     """Euclidean projection of z = (z_n, z_T) rows onto {|P_T| <= mu P_n}."""
     z = np.asarray(z, dtype=np.float64)
@@ -111,8 +152,17 @@ def natural_map_residual(W, u_free, mu, P) -> np.ndarray:
     """Per-problem natural-map residual |P - proj_K(P - u_hat)| / max(|q|, |P|, |u|), float64,
     with u = W P + q and u_hat = u + mu |u_T| e_n (De Saxce's modified velocity). Zero iff
     (P, u) satisfies Signorini and Coulomb exactly."""
-    W, q, mu = _check_batch(W, u_free, mu)
-    P = np.asarray(P, dtype=np.float64).reshape(q.shape)
+    W = np.asarray(W, dtype=np.float64)
+    if W.shape[-2:] == (2, 2):  # 2D: embed in 3D with a decoupled third direction
+        W2, q2, mu = _check_batch_2d(W, u_free, mu)
+        W = np.zeros((len(W2), 3, 3))
+        W[:, :2, :2] = W2
+        W[:, 2, 2] = 1.0
+        q = np.concatenate([q2, np.zeros((len(q2), 1))], 1)
+        P = np.concatenate([np.asarray(P, dtype=np.float64).reshape(q2.shape), np.zeros((len(q2), 1))], 1)
+    else:
+        W, q, mu = _check_batch(W, u_free, mu)
+        P = np.asarray(P, dtype=np.float64).reshape(q.shape)
     u = np.einsum("nij,nj->ni", W, P) + q
     uh = u.copy()
     uh[:, 0] += mu * np.linalg.norm(u[:, 1:], axis=1)
@@ -121,6 +171,12 @@ def natural_map_residual(W, u_free, mu, P) -> np.ndarray:
         [np.linalg.norm(q, axis=1), np.linalg.norm(P, axis=1), np.linalg.norm(u, axis=1), np.full(len(q), 1e-300)]
     )
     return r / scale
+
+
+def ill_posed_2d(W, mu) -> np.ndarray:
+    """mu |W_nt| >= W_nn: the 2D Painleve condition -1 < -mu W_nt / W_nn < 1 fails."""
+    W = np.asarray(W, dtype=np.float64).reshape(-1, 2, 2)
+    return np.broadcast_to(mu, W.shape[:1]) * np.abs(W[:, 0, 1]) >= W[:, 0, 0]
 
 
 def ill_posed_3d(W, mu) -> np.ndarray:

@@ -40,10 +40,12 @@ PATH_NEWTON = wp.constant(2)
 PATH_FALLBACK = wp.constant(3)
 PATH_UNRESOLVED = wp.constant(4)
 PATH_MASK = wp.constant(7)
+PATH_SLIDE_2D = wp.constant(2)  # the 2D closed-form slide is counted on the Newton path
 ILL_POSED = wp.constant(8)
 ITER_SHIFT = wp.constant(4)
 
 NEWTON_MAX_ITER = wp.constant(30)
+NEWTON_TOL = wp.constant(5.0e-7)  # relative residual of both conics (float32: eps 6e-8)
 FALLBACK_SAMPLES = wp.constant(48)
 FALLBACK_BISECT = wp.constant(40)
 # relative tolerances of the validation (float32 work)
@@ -139,7 +141,7 @@ def _newton_slide(W: wp.mat33, q: wp.vec3, mu: float, x0: wp.vec2):
         # scales for a relative stopping test
         s1 = mu2 * pn * pn + wp.dot(x, x)
         s2 = _velocity_scale(W, q, wp.vec3(pn, x[0], x[1])) * wp.length(x)
-        if wp.abs(f1) <= 1.0e-7 * s1 and wp.abs(f2) <= 1.0e-7 * s2 + 1.0e-30:
+        if wp.abs(f1) <= NEWTON_TOL * s1 and wp.abs(f2) <= NEWTON_TOL * s2 + 1.0e-30:
             break
         j11 = 2.0 * x[0] + 2.0 * mu2 * pn * b[0] / a
         j12 = 2.0 * x[1] + 2.0 * mu2 * pn * b[1] / a
@@ -279,5 +281,74 @@ def solve_local_3d_batch(
 ):
     i = wp.tid()
     p, c = solve_local_3d(W[i], q[i], mu[i])
+    P[i] = p
+    code[i] = c
+
+
+@wp.func
+def natural_map_residual_2d(W: wp.mat22, q: wp.vec2, mu: float, P: wp.vec2):
+    """2D natural-map residual |P - proj_K(P - u_hat)|, u_hat = u + mu |u_t| e_n."""
+    u = W * P + q
+    z = P - wp.vec2(u[0] + mu * wp.abs(u[1]), u[1])
+    pr = project_cone(wp.vec3(z[0], z[1], 0.0), mu)
+    return wp.length(P - wp.vec2(pr[0], pr[1]))
+
+
+@wp.func
+def solve_local_2d(W: wp.mat22, q: wp.vec2, mu: float):
+    """Closed-form 2D Signorini-Coulomb contact (lecture seed; DESIGN.md section 5).
+
+    u = W P + q in (n, t). Separation if q_n >= 0; else the stick solution
+    P = -W^-1 q if it lies in the cone; else sliding on the violated side:
+    P_t = -mu P_n, P_n = -q_n / (W_nn - mu W_nt)   (slip u_t > 0), or
+    P_t = +mu P_n, P_n = -q_n / (W_nn + mu W_nt)   (slip u_t < 0).
+    Well posed iff mu |W_nt| < W_nn (Painleve: -1 < -mu W_nt / W_nn < 1); otherwise the
+    ILL_POSED bit is set and, if neither side gives a valid slide, the admissible
+    candidate of smallest natural-map residual is returned as UNRESOLVED.
+    Returns (P, code) with the same codes as the 3D solver (Newton iterations 0)."""
+    code = int(0)
+    if mu * wp.abs(W[0, 1]) >= W[0, 0]:
+        code = ILL_POSED
+    if q[0] >= 0.0:
+        return wp.vec2(0.0, 0.0), code | PATH_SEPARATE
+    P = -(wp.inverse(W) * q)
+    if P[0] > 0.0 and wp.abs(P[1]) <= mu * P[0] * (1.0 + STICK_TOL):
+        return wp.vec2(P[0], wp.clamp(P[1], -mu * P[0], mu * P[0])), code | PATH_STICK
+    # the side the stick solution violates first, then the other one
+    s = float(-1.0)
+    if P[1] > 0.0:
+        s = 1.0
+    for _k in range(2):
+        den = W[0, 0] + s * mu * W[0, 1]
+        if den > 0.0:
+            pn = -q[0] / den
+            ut = W[1, 0] * pn + W[1, 1] * s * mu * pn + q[1]
+            # friction s mu P_n must oppose the slip: s ut <= 0 (to round-off)
+            vs = wp.length(q) + (wp.abs(W[1, 0]) + wp.abs(W[1, 1])) * pn * (1.0 + mu)
+            if pn > 0.0 and s * ut <= ROOT_TOL * vs:
+                return wp.vec2(pn, s * mu * pn), code | PATH_SLIDE_2D
+        s = -s
+    # unresolved (ill-posed only): smallest residual of frictionless / clamped stick
+    best = wp.vec2(-q[0] / W[0, 0], 0.0)
+    best_r = natural_map_residual_2d(W, q, mu, best)
+    pc = wp.max(P[0], 0.0)
+    cand = wp.vec2(pc, wp.clamp(P[1], -mu * pc, mu * pc))
+    if natural_map_residual_2d(W, q, mu, cand) < best_r:
+        best = cand
+    return best, code | PATH_UNRESOLVED
+
+
+@wp.kernel
+def solve_local_2d_batch(
+    # In:
+    W: wp.array(dtype=wp.mat22),
+    q: wp.array(dtype=wp.vec2),
+    mu: wp.array(dtype=float),
+    # Out:
+    P: wp.array(dtype=wp.vec2),
+    code: wp.array(dtype=int),
+):
+    i = wp.tid()
+    p, c = solve_local_2d(W[i], q[i], mu[i])
     P[i] = p
     code[i] = c
