@@ -1,0 +1,105 @@
+"""Host side of the assembled-problem solvers (`grainwarp.fclib.solve`)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import scipy.sparse as sp
+import warp as wp
+
+from .kernels import assembled as ka
+
+METHODS = ("jacobi", "jacobi_scaled", "gauss_seidel")
+
+
+def block_csr(W: sp.csr_matrix, d: int):
+    """Split W into d x d blocks: (row_ptr, col, blocks, diag). Every diagonal block is
+    kept even when it is zero, so each contact has its W_aa."""
+    B = sp.bsr_matrix(W + sp.identity(W.shape[0], format="csr") * 0.0, blocksize=(d, d))
+    B.sort_indices()
+    n = W.shape[0] // d
+    row_ptr = B.indptr.astype(np.int32)
+    col = B.indices.astype(np.int32)
+    blocks = B.data
+    diag = np.full(n, -1, dtype=np.int32)
+    for a in range(n):
+        s, e = row_ptr[a], row_ptr[a + 1]
+        k = np.nonzero(col[s:e] == a)[0]
+        if len(k):
+            diag[a] = s + k[0]
+    if np.any(diag < 0):
+        raise ValueError("W has a zero diagonal block: a contact without its own Delassus block")
+    return row_ptr, col, blocks, diag
+
+
+def solve(problem, method, tol, max_iter, relaxation, check_every, device, r0):
+    from .fclib import SolveResult, error
+
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if not (0 < relaxation <= 2):
+        raise ValueError(f"relaxation must be in (0, 2], got {relaxation}")
+    if max_iter < 1 or check_every < 1:
+        raise ValueError("max_iter and check_every must be >= 1")
+    d, n = problem.dim, problem.n_contacts
+    row_ptr, col, blocks, diag = block_csr(problem.W, d)
+    if np.any(blocks[diag][:, 0, 0] <= 0):
+        raise ValueError("W_nn must be > 0 for every contact")
+    vec, mat = (wp.vec3, wp.mat33) if d == 3 else (wp.vec2, wp.mat22)
+    scale = np.ones(n) if method != "jacobi_scaled" else np.diff(row_ptr).astype(np.float64)
+    with wp.ScopedDevice(device):
+        a_row = wp.array(row_ptr, dtype=int)
+        a_col = wp.array(col, dtype=int)
+        a_blk = wp.array(blocks.astype(np.float32), dtype=mat)
+        a_diag = wp.array(diag, dtype=int)
+        a_q = wp.array(problem.q.reshape(n, d).astype(np.float32), dtype=vec)
+        a_mu = wp.array(problem.mu.astype(np.float32), dtype=float)
+        a_scale = wp.array(scale.astype(np.float32), dtype=float)
+        r_init = np.zeros((n, d)) if r0 is None else np.asarray(r0, dtype=np.float64).reshape(n, d)
+        r = wp.array(r_init.astype(np.float32), dtype=vec)
+        r2 = wp.zeros_like(r)
+        code = wp.zeros(n, dtype=int)
+        if method == "gauss_seidel":
+            kern = ka.gauss_seidel_sweep_3d if d == 3 else ka.gauss_seidel_sweep_2d
+
+            def sweep():
+                wp.launch(kern, 1, inputs=[n, a_row, a_col, a_blk, a_diag, a_q, a_mu, float(relaxation), r, code])
+        else:
+            kern = ka.jacobi_sweep_3d if d == 3 else ka.jacobi_sweep_2d
+            bufs = [r, r2]
+
+            def sweep():
+                wp.launch(kern, n, inputs=[a_row, a_col, a_blk, a_diag, a_q, a_mu, a_scale, float(relaxation),
+                                           bufs[0], bufs[1], code])
+                bufs.reverse()
+
+        def current():
+            return (bufs[0] if method != "gauss_seidel" else r).numpy().astype(np.float64).ravel()
+
+        sweep()  # compile and warm up outside the timing
+        wp.synchronize_device()
+        r.assign(r_init.astype(np.float32))
+        r2.zero_()
+        if method != "gauss_seidel":
+            bufs[:] = [r, r2]
+        history = [(0, error(problem, r_init.ravel()), 0.0)]
+        spent = 0.0
+        it = 0
+        err = history[0][1]
+        while it < max_iter and err > tol:
+            k = min(check_every, max_iter - it)
+            t = time.perf_counter()
+            for _ in range(k):
+                sweep()
+            wp.synchronize_device()
+            spent += time.perf_counter() - t
+            it += k
+            x = current()
+            err = error(problem, x) if np.all(np.isfinite(x)) else float("inf")
+            history.append((it, err, spent))
+            if not np.isfinite(err):
+                break
+        x = current()
+    return SolveResult(r=x, u=problem.W @ x + problem.q, error=err, iterations=it, seconds=spent,
+                       method=method, history=history)

@@ -1,0 +1,127 @@
+"""Sweeps of the global solvers on assembled problems u = W r + q (fclib), W stored as
+block CSR: the blocks W_ab of contact row a are blocks[row_ptr[a] : row_ptr[a + 1]] with
+columns col[...]; diag[a] is the index of W_aa.
+
+Jacobi: every contact, in parallel, against the reactions of the previous sweep r_in:
+    q_a = sum_b W_ab r_in_b + q_a - D_a r_in_a,   P = local(D_a, q_a),
+    r_out_a = r_in_a + omega (P - r_in_a),        D_a = s_a W_aa
+(s_a = 1: plain; s_a = number of blocks in the row: the scaled variant).
+Gauss-Seidel: one thread visits the contacts in order, each against the latest r (the
+sequential reference; no parallelism).
+"""
+
+import warp as wp
+
+from .local_solver import solve_local_2d, solve_local_3d
+
+
+@wp.func
+def row_velocity_3d(a: int, row_ptr: wp.array(dtype=int), col: wp.array(dtype=int),
+                    blocks: wp.array(dtype=wp.mat33), q: wp.array(dtype=wp.vec3), r: wp.array(dtype=wp.vec3)):
+    u = q[a]
+    for k in range(row_ptr[a], row_ptr[a + 1]):
+        u = u + blocks[k] * r[col[k]]
+    return u
+
+
+@wp.func
+def row_velocity_2d(a: int, row_ptr: wp.array(dtype=int), col: wp.array(dtype=int),
+                    blocks: wp.array(dtype=wp.mat22), q: wp.array(dtype=wp.vec2), r: wp.array(dtype=wp.vec2)):
+    u = q[a]
+    for k in range(row_ptr[a], row_ptr[a + 1]):
+        u = u + blocks[k] * r[col[k]]
+    return u
+
+
+@wp.kernel
+def jacobi_sweep_3d(
+    # Problem:
+    row_ptr: wp.array(dtype=int),
+    col: wp.array(dtype=int),
+    blocks: wp.array(dtype=wp.mat33),
+    diag: wp.array(dtype=int),
+    q: wp.array(dtype=wp.vec3),
+    mu: wp.array(dtype=float),
+    scale: wp.array(dtype=float),
+    relaxation: float,
+    # In:
+    r_in: wp.array(dtype=wp.vec3),
+    # Out:
+    r_out: wp.array(dtype=wp.vec3),
+    code: wp.array(dtype=int),
+):
+    a = wp.tid()
+    D = scale[a] * blocks[diag[a]]
+    ra = r_in[a]
+    qa = row_velocity_3d(a, row_ptr, col, blocks, q, r_in) - D * ra
+    P, c = solve_local_3d(D, qa, mu[a])
+    r_out[a] = ra + relaxation * (P - ra)
+    code[a] = c
+
+
+@wp.kernel
+def jacobi_sweep_2d(
+    row_ptr: wp.array(dtype=int),
+    col: wp.array(dtype=int),
+    blocks: wp.array(dtype=wp.mat22),
+    diag: wp.array(dtype=int),
+    q: wp.array(dtype=wp.vec2),
+    mu: wp.array(dtype=float),
+    scale: wp.array(dtype=float),
+    relaxation: float,
+    r_in: wp.array(dtype=wp.vec2),
+    r_out: wp.array(dtype=wp.vec2),
+    code: wp.array(dtype=int),
+):
+    a = wp.tid()
+    D = scale[a] * blocks[diag[a]]
+    ra = r_in[a]
+    qa = row_velocity_2d(a, row_ptr, col, blocks, q, r_in) - D * ra
+    P, c = solve_local_2d(D, qa, mu[a])
+    r_out[a] = ra + relaxation * (P - ra)
+    code[a] = c
+
+
+@wp.kernel
+def gauss_seidel_sweep_3d(
+    n: int,
+    row_ptr: wp.array(dtype=int),
+    col: wp.array(dtype=int),
+    blocks: wp.array(dtype=wp.mat33),
+    diag: wp.array(dtype=int),
+    q: wp.array(dtype=wp.vec3),
+    mu: wp.array(dtype=float),
+    relaxation: float,
+    # In/out:
+    r: wp.array(dtype=wp.vec3),
+    code: wp.array(dtype=int),
+):
+    for a in range(n):
+        D = blocks[diag[a]]
+        ra = r[a]
+        qa = row_velocity_3d(a, row_ptr, col, blocks, q, r) - D * ra
+        P, c = solve_local_3d(D, qa, mu[a])
+        r[a] = ra + relaxation * (P - ra)
+        code[a] = c
+
+
+@wp.kernel
+def gauss_seidel_sweep_2d(
+    n: int,
+    row_ptr: wp.array(dtype=int),
+    col: wp.array(dtype=int),
+    blocks: wp.array(dtype=wp.mat22),
+    diag: wp.array(dtype=int),
+    q: wp.array(dtype=wp.vec2),
+    mu: wp.array(dtype=float),
+    relaxation: float,
+    r: wp.array(dtype=wp.vec2),
+    code: wp.array(dtype=int),
+):
+    for a in range(n):
+        D = blocks[diag[a]]
+        ra = r[a]
+        qa = row_velocity_2d(a, row_ptr, col, blocks, q, r) - D * ra
+        P, c = solve_local_2d(D, qa, mu[a])
+        r[a] = ra + relaxation * (P - ra)
+        code[a] = c
