@@ -48,6 +48,7 @@ def parse(argv=None):
     p.add_argument("--run-max", type=float, default=1.2, help="longest run after the gate opens, s")
     p.add_argument("--rest", type=float, default=1e-4, help="rest: mean kinetic energy per grain below rest * m g d")
     p.add_argument("--frame-every", type=float, default=0.02, help="simulated seconds between frames")
+    p.add_argument("--settle-only", action="store_true", help="stop once the column has settled (no collapse)")
     p.add_argument("--device", default="cpu", help="warp device, e.g. cpu or cuda:0")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="results/column_collapse.h5", help="HDF5 output file")
@@ -116,10 +117,12 @@ def main(argv=None):
         settle_steps = sim.steps_done
         settled_stats = sim.stats.summary(last=chunk)
 
-        sim.remove_wall(walls["gate"])
-        if bar is not None:
-            bar.set_description("collapse")
-        t_run = run_until_rest(sim, a.run_max, rest_energy, chunk, frame, min_time=0.1)
+        t_run = 0.0
+        if not a.settle_only:
+            sim.remove_wall(walls["gate"])
+            if bar is not None:
+                bar.set_description("collapse")
+            t_run = run_until_rest(sim, a.run_max, rest_energy, chunk, frame, min_time=0.1)
         wall = time.perf_counter() - wall0
         if bar is not None:
             bar.close()
