@@ -270,15 +270,16 @@ class SolveResult:
 
 
 def solve(problem: Problem, method: str = "gauss_seidel", tol: float = 1e-6, max_iter: int = 1000,
-          relaxation: float = 1.0, check_every: int = 1, device="cpu", r0=None) -> SolveResult:
+          relaxation: float = 1.0, check_every: int = 1, device="cpu", r0=None, diag_blocks=None) -> SolveResult:
     """Solve with the engine's local solvers on Warp kernels.
 
     method: "jacobi" (all contacts in parallel against the previous iterate, relaxed,
     the engine's sweep), "jacobi_scaled" (the same with each contact's block scaled by the
     number of blocks in its row: the algebraic analogue of mass splitting) or
     "gauss_seidel" (contacts in order, each against the latest reactions; the reference).
+    diag_blocks: (n, d, d) blocks for "jacobi" to solve each contact with instead of W_aa.
     Stops when error(problem, r) <= tol, checked every `check_every` sweeps."""
     from . import fclib_solvers
 
-    return fclib_solvers.solve(problem, method, tol, max_iter, relaxation, check_every, device, r0)
+    return fclib_solvers.solve(problem, method, tol, max_iter, relaxation, check_every, device, r0, diag_blocks)
 

@@ -33,7 +33,7 @@ def block_csr(W: sp.csr_matrix, d: int):
     return row_ptr, col, blocks, diag
 
 
-def solve(problem, method, tol, max_iter, relaxation, check_every, device, r0):
+def solve(problem, method, tol, max_iter, relaxation, check_every, device, r0, diag_blocks=None):
     from .fclib import SolveResult, error
 
     if method not in METHODS:
@@ -48,6 +48,12 @@ def solve(problem, method, tol, max_iter, relaxation, check_every, device, r0):
         raise ValueError("W_nn must be > 0 for every contact")
     vec, mat = (wp.vec3, wp.mat33) if d == 3 else (wp.vec2, wp.mat22)
     scale = np.ones(n) if method != "jacobi_scaled" else np.diff(row_ptr).astype(np.float64)
+    if diag_blocks is not None:  # Jacobi with given diagonal blocks D_a (e.g. the engine's mass-split W_s)
+        if method != "jacobi":
+            raise ValueError("diag_blocks is for method='jacobi'")
+        D = np.asarray(diag_blocks, dtype=np.float64).reshape(n, d, d)
+    else:
+        D = scale[:, None, None] * blocks[diag]
     with wp.ScopedDevice(device):
         a_row = wp.array(row_ptr, dtype=int)
         a_col = wp.array(col, dtype=int)
@@ -55,7 +61,7 @@ def solve(problem, method, tol, max_iter, relaxation, check_every, device, r0):
         a_diag = wp.array(diag, dtype=int)
         a_q = wp.array(problem.q.reshape(n, d).astype(np.float32), dtype=vec)
         a_mu = wp.array(problem.mu.astype(np.float32), dtype=float)
-        a_scale = wp.array(scale.astype(np.float32), dtype=float)
+        a_D = wp.array(D.astype(np.float32), dtype=mat)
         r_init = np.zeros((n, d)) if r0 is None else np.asarray(r0, dtype=np.float64).reshape(n, d)
         r = wp.array(r_init.astype(np.float32), dtype=vec)
         r2 = wp.zeros_like(r)
@@ -70,7 +76,7 @@ def solve(problem, method, tol, max_iter, relaxation, check_every, device, r0):
             bufs = [r, r2]
 
             def sweep():
-                wp.launch(kern, n, inputs=[a_row, a_col, a_blk, a_diag, a_q, a_mu, a_scale, float(relaxation),
+                wp.launch(kern, n, inputs=[a_row, a_col, a_blk, a_D, a_q, a_mu, float(relaxation),
                                            bufs[0], bufs[1], code])
                 bufs.reverse()
 

@@ -4,8 +4,9 @@ columns col[...]; diag[a] is the index of W_aa.
 
 Jacobi: every contact, in parallel, against the reactions of the previous sweep r_in:
     q_a = sum_b W_ab r_in_b + q_a - D_a r_in_a,   P = local(D_a, q_a),
-    r_out_a = r_in_a + omega (P - r_in_a),        D_a = s_a W_aa
-(s_a = 1: plain; s_a = number of blocks in the row: the scaled variant).
+    r_out_a = r_in_a + omega (P - r_in_a),
+with D_a = W_aa (plain), s_a W_aa with s_a the number of blocks in the row (scaled) or
+any given block (the engine's mass-split W_s).
 Gauss-Seidel: one thread visits the contacts in order, each against the latest r (the
 sequential reference; no parallelism).
 """
@@ -39,10 +40,9 @@ def jacobi_sweep_3d(
     row_ptr: wp.array(dtype=int),
     col: wp.array(dtype=int),
     blocks: wp.array(dtype=wp.mat33),
-    diag: wp.array(dtype=int),
+    D_blocks: wp.array(dtype=wp.mat33),
     q: wp.array(dtype=wp.vec3),
     mu: wp.array(dtype=float),
-    scale: wp.array(dtype=float),
     relaxation: float,
     # In:
     r_in: wp.array(dtype=wp.vec3),
@@ -51,7 +51,7 @@ def jacobi_sweep_3d(
     code: wp.array(dtype=int),
 ):
     a = wp.tid()
-    D = scale[a] * blocks[diag[a]]
+    D = D_blocks[a]
     ra = r_in[a]
     qa = row_velocity_3d(a, row_ptr, col, blocks, q, r_in) - D * ra
     P, c = solve_local_3d(D, qa, mu[a])
@@ -64,17 +64,16 @@ def jacobi_sweep_2d(
     row_ptr: wp.array(dtype=int),
     col: wp.array(dtype=int),
     blocks: wp.array(dtype=wp.mat22),
-    diag: wp.array(dtype=int),
+    D_blocks: wp.array(dtype=wp.mat22),
     q: wp.array(dtype=wp.vec2),
     mu: wp.array(dtype=float),
-    scale: wp.array(dtype=float),
     relaxation: float,
     r_in: wp.array(dtype=wp.vec2),
     r_out: wp.array(dtype=wp.vec2),
     code: wp.array(dtype=int),
 ):
     a = wp.tid()
-    D = scale[a] * blocks[diag[a]]
+    D = D_blocks[a]
     ra = r_in[a]
     qa = row_velocity_2d(a, row_ptr, col, blocks, q, r_in) - D * ra
     P, c = solve_local_2d(D, qa, mu[a])
