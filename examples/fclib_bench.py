@@ -51,8 +51,10 @@ def main():
             res = fclib.solve(prob, method=method, tol=tol, max_iter=a.max_iter, relaxation=om, check_every=check,
                               device=a.device)
             reached = res.error <= tol
+            to4 = next(((it, sec) for it, e, sec in res.history if e <= 1e-4), (None, None))
             rows.append(dict(problem=name, dim=prob.dim, contacts=prob.n_contacts, form=prob.form, method=label,
-                             tol=tol, iterations=res.iterations, error=res.error, seconds=res.seconds, reached=reached))
+                             tol=tol, iterations=res.iterations, error=res.error, seconds=res.seconds, reached=reached,
+                             sweeps_to_1e4=to4[0], seconds_to_1e4=to4[1]))
             curves[(name, label)] = res.history
             print(f"{name:42s} {prob.dim:1d} {prob.n_contacts:8d} {label:18s} {res.iterations:6d} {res.error:9.2e} "
                   f"{res.seconds:8.3f}{'' if reached else '  (tol not reached)'}")
@@ -68,11 +70,14 @@ def write_table(rows, path, max_iter, device):
     with open(path, "w") as fh:
         fh.write(f"Command: `python examples/fclib_bench.py --max-iter {max_iter}` on {device}. Tolerance 1e-6 for "
                  "Gauss-Seidel and 1e-4 for the Jacobi variants; an error in *italics* did not reach it.\n\n")
-        fh.write("| problem | d | contacts | method | sweeps | error | seconds |\n|---|---|---|---|---|---|---|\n")
+        fh.write("| problem | d | contacts | method | sweeps | error | seconds | sweeps to 1e-4 | seconds to 1e-4 |\n"
+                 "|---|---|---|---|---|---|---|---|---|\n")
         for r in rows:
             e = f"{r['error']:.2e}" if r["reached"] else f"*{r['error']:.2e}*"
+            s4 = "-" if r["sweeps_to_1e4"] is None else str(r["sweeps_to_1e4"])
+            t4 = "-" if r["seconds_to_1e4"] is None else f"{r['seconds_to_1e4']:.4f}"
             fh.write(f"| {r['problem']} | {r['dim']} | {r['contacts']} | {r['method']} | {r['iterations']} | {e} | "
-                     f"{r['seconds']:.3f} |\n")
+                     f"{r['seconds']:.3f} | {s4} | {t4} |\n")
 
 
 def plot(curves, files, path):

@@ -188,13 +188,20 @@ def _fallback_slide(W: wp.mat33, q: wp.vec3, mu: float, phi0: float):
         if da > 0.0 and db > 0.0 and ((ga <= 0.0 and gb >= 0.0) or (ga >= 0.0 and gb <= 0.0)):
             a0 = lo
             a1 = hi
-            g0 = ga
+            # the side of the root the left end is on (ga == 0: the root is lo itself)
+            s0 = float(1.0)
+            if ga < 0.0:
+                s0 = -1.0
+            if ga == 0.0:
+                a1 = lo
             for _i in range(FALLBACK_BISECT):
                 m = 0.5 * (a0 + a1)
                 gm, cm, pm, dm = _phi_eval(W, q, mu, m)
-                if (g0 <= 0.0 and gm <= 0.0) or (g0 >= 0.0 and gm >= 0.0):
+                if gm == 0.0:
                     a0 = m
-                    g0 = gm
+                    a1 = m
+                elif gm * s0 > 0.0:
+                    a0 = m
                 else:
                     a1 = m
             phi = 0.5 * (a0 + a1)

@@ -25,8 +25,11 @@ def test_3d_fast_path_matches_enumeration(kind):
     assert np.all(res.ill_posed[count == 0])
     ok = (count == 1) & ~res.ill_posed
     assert ok.mean() > 0.5
-    # float32 work: the impulse error grows with the conditioning of W (rods, grazing)
-    assert np.nanmax(rel[ok]) < 1e-4, f"worst error {np.nanmax(rel[ok]):.2e}"
+    # float32 work: the impulse error is bounded by the conditioning of W times float32's
+    # epsilon (tiny_Wtt reaches cond(W) ~ 1e4)
+    bound = np.maximum(2e-5, 20 * np.finfo(np.float32).eps * np.linalg.cond(W))
+    worst = np.nanmax(np.where(ok, rel / bound, np.nan))
+    assert worst < 1.0, f"worst error {np.nanmax(rel[ok]):.2e}, {worst:.2f} of its bound"
     assert np.all(np.isfinite(res.P))
     wellposed = ~res.ill_posed
     assert np.mean(res.path[wellposed] == 4) < 1e-3  # unresolved only where uniqueness is lost

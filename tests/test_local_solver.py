@@ -102,3 +102,20 @@ def test_local_solver_rejects_bad_input():
         local.solve_3d(W, np.zeros((2, 3)), 0.1)
     with pytest.raises(ValueError, match="finite"):
         local.solve_3d(W, np.full((1, 3), np.nan), 0.1)
+
+
+def test_fallback_bisection_hits_an_exact_zero():
+    """Regression: a well-posed slender-body contact whose Newton fails and whose bracketed
+    search evaluates g(phi) = 0 exactly at a midpoint (found by the 1e5 full check)."""
+    from grainwarp import reference
+
+    W = np.array([[927.0813936223715, 219.7709254353939, 623.2209899710562],
+                  [219.77092543539376, 9386.40223268298, -1919.336920168337],
+                  [623.220989971056, -1919.3369201683372, 941.4927663015527]])
+    q = np.array([-0.5401459424519247, -1.3359273762038155, -0.42982790685495587])
+    mu = 0.7556360752322897
+    res = local.solve_3d(W, q, mu)
+    ref = reference.enumerate_3d(W, q, mu)[0]
+    assert len(ref) == 1 and not res.ill_posed[0]
+    np.testing.assert_allclose(res.P[0], ref[0], rtol=1e-4)
+    assert res.path[0] in (2, 3)
