@@ -6,8 +6,11 @@ the same assembled problem (the step that would start from the settled state).
 
 The column is rained and settled with the engine (mass-split Jacobi, tol 1e-3), then the
 problem u = W r + q of the next step is assembled (grainwarp.assemble) and each method is
-run to the natural-map error --tol. Prints sweeps, error reached and time per method;
-writes OUT.json and OUT.png (error against sweeps and time).
+run from zero reactions until the natural-map error reaches --tol or --max-iter sweeps.
+Prints, per method, the sweeps (and seconds) to reach errors 1e-4, 1e-5 and 1e-6, and the
+final error; writes OUT.json and OUT.png (error against sweeps and time). |q| includes
+the gap terms max(d, 0)/dt of open contacts inside the alert distance, which makes the
+error at r = 0 small (about 1e-3): read the levels against that start.
 """
 
 import argparse
@@ -23,6 +26,8 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 import grainwarp as gw  # noqa: E402
 from grainwarp import assemble, fclib  # noqa: E402
 from grainwarp.scenes import ColumnSetup, column_collapse  # noqa: E402
+
+LEVELS = (1e-4, 1e-5, 1e-6)  # natural-map errors at which sweeps and seconds are reported
 
 
 def settled_column(a):
@@ -50,12 +55,13 @@ def main():
     p.add_argument("--width", type=float, default=0.032)
     p.add_argument("--dt", type=float, default=2e-4)
     p.add_argument("--settle-max", type=float, default=1.0)
-    p.add_argument("--tol", type=float, default=1e-4)
+    p.add_argument("--tol", type=float, default=1e-6, help="natural-map error at which a method stops")
     p.add_argument("--max-iter", type=int, default=3000)
     p.add_argument("--gs-max-iter", type=int, default=3000)
     p.add_argument("--device", default="cpu")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="results/column_solvers")
+    p.add_argument("--skip", default="", help="comma-separated method labels to leave out")
     a = p.parse_args()
     sim, t_settle = settled_column(a)
     prob = assemble.assemble(sim, name=f"column{a.grains}")
@@ -72,16 +78,25 @@ def main():
         ("Jacobi row-scaled w=1", dict(method="jacobi_scaled")),
     ]
     rows, curves = [], {}
-    print(f"{'method':26s} {'sweeps':>7s} {'error':>9s} {'seconds':>8s}")
+    print(f"{'method':26s} " + " ".join(f"{'to ' + format(v, 'g'):>18s}" for v in LEVELS) + f" {'sweeps':>7s} {'error':>9s}")
+    skip = {x.strip() for x in a.skip.split(",") if x.strip()}
     for label, kw in methods:
+        if label in skip:
+            continue
         kw = dict(kw)
         mi = kw.pop("max_iter", a.max_iter)
         res = fclib.solve(prob, tol=a.tol, max_iter=mi, check_every=10, device=a.device, **kw)
-        rows.append(dict(method=label, sweeps=res.iterations, error=res.error, seconds=res.seconds,
-                         reached=bool(res.error <= a.tol)))
+        row = dict(method=label, sweeps=res.iterations, error=res.error, seconds=res.seconds,
+                   reached=bool(res.error <= a.tol))
+        cells = []
+        for level in LEVELS:
+            hit = next(((it, sec) for it, e, sec in res.history if e <= level), None)
+            row[f"sweeps_to_{level:g}"] = None if hit is None else hit[0]
+            row[f"seconds_to_{level:g}"] = None if hit is None else hit[1]
+            cells.append("-" if hit is None else f"{hit[0]} ({hit[1]:.2f} s)")
+        rows.append(row)
         curves[label] = res.history
-        print(f"{label:26s} {res.iterations:7d} {res.error:9.2e} {res.seconds:8.3f}"
-              f"{'' if res.error <= a.tol else '  (tol not reached)'}")
+        print(f"{label:26s} " + " ".join(f"{c:>18s}" for c in cells) + f" {res.iterations:7d} {res.error:9.2e}")
     os.makedirs(os.path.dirname(os.path.abspath(a.out)) or ".", exist_ok=True)
     with open(a.out + ".json", "w") as fh:
         json.dump(dict(args=vars(a), contacts=prob.n_contacts, device=str(sim.device), rows=rows,
