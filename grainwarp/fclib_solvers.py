@@ -67,12 +67,12 @@ def solve(problem, method, tol, max_iter, relaxation, check_every, device, r0, d
         r2 = wp.zeros_like(r)
         code = wp.zeros(n, dtype=int)
         if method == "gauss_seidel":
-            kern = ka.gauss_seidel_sweep_3d if d == 3 else ka.gauss_seidel_sweep_2d
+            kern = ka.gauss_seidel_sweep
 
             def sweep():
                 wp.launch(kern, 1, inputs=[n, a_row, a_col, a_blk, a_diag, a_q, a_mu, float(relaxation), r, code])
         else:
-            kern = ka.jacobi_sweep_3d if d == 3 else ka.jacobi_sweep_2d
+            kern = ka.jacobi_sweep
             bufs = [r, r2]
 
             def sweep():

@@ -46,18 +46,19 @@ def decode(code: np.ndarray):
     return code & 7, (code & 8) != 0, code >> 4
 
 
-def _check_batch(W, u_free, mu):
+def _check_batch(W, u_free, mu, d: int = 3):
+    """Validate and broadcast a batch of d-dimensional problems (float64 copies)."""
     W = np.asarray(W, dtype=np.float64)
     u_free = np.asarray(u_free, dtype=np.float64)
     if W.ndim == 2:
         W = W[None]
     if u_free.ndim == 1:
         u_free = u_free[None]
-    if W.shape[1:] != (3, 3):
-        raise ValueError(f"W must have shape (N, 3, 3), got {W.shape}")
+    if W.shape[1:] != (d, d):
+        raise ValueError(f"W must have shape (N, {d}, {d}), got {W.shape}")
     n = W.shape[0]
-    if u_free.shape != (n, 3):
-        raise ValueError(f"u_free must have shape ({n}, 3) to match W, got {u_free.shape}")
+    if u_free.shape != (n, d):
+        raise ValueError(f"u_free must have shape ({n}, {d}) to match W, got {u_free.shape}")
     mu = np.broadcast_to(np.asarray(mu, dtype=np.float64), (n,)).copy()
     if np.any(~np.isfinite(mu)) or np.any(mu < 0):
         raise ValueError("mu must be finite and >= 0")
@@ -66,6 +67,24 @@ def _check_batch(W, u_free, mu):
     if np.any(W[:, 0, 0] <= 0):
         raise ValueError("W[:, 0, 0] (W_nn) must be > 0")
     return W, u_free, mu
+
+
+def _solve(W, u_free, mu, d, device) -> LocalResult:
+    W, u_free, mu = _check_batch(W, u_free, mu, d)
+    n = W.shape[0]
+    vec, mat, kernel = ((wp.vec3, wp.mat33, _ls.solve_local_3d_batch) if d == 3
+                        else (wp.vec2, wp.mat22, _ls.solve_local_2d_batch))
+    with wp.ScopedDevice(device):
+        w_d = wp.array(W.astype(np.float32), dtype=mat)
+        q_d = wp.array(u_free.astype(np.float32), dtype=vec)
+        mu_d = wp.array(mu.astype(np.float32), dtype=float)
+        p_d = wp.zeros(n, dtype=vec)
+        c_d = wp.zeros(n, dtype=int)
+        wp.launch(kernel, n, inputs=[w_d, q_d, mu_d], outputs=[p_d, c_d])
+        P = p_d.numpy().astype(np.float64)
+        code = c_d.numpy()
+    path, ill, iters = decode(code)
+    return LocalResult(P=P, path=path, ill_posed=ill, newton_iterations=iters)
 
 
 def solve_3d(W, u_free, mu, device="cpu") -> LocalResult:
@@ -74,60 +93,14 @@ def solve_3d(W, u_free, mu, device="cpu") -> LocalResult:
     W: (N, 3, 3) Delassus blocks, u_free: (N, 3) free local velocities, mu: scalar or (N,).
     Computation is float32 on `device`, as in the engine.
     """
-    W, u_free, mu = _check_batch(W, u_free, mu)
-    n = W.shape[0]
-    with wp.ScopedDevice(device):
-        w_d = wp.array(W.astype(np.float32), dtype=wp.mat33)
-        q_d = wp.array(u_free.astype(np.float32), dtype=wp.vec3)
-        mu_d = wp.array(mu.astype(np.float32), dtype=float)
-        p_d = wp.zeros(n, dtype=wp.vec3)
-        c_d = wp.zeros(n, dtype=int)
-        wp.launch(_ls.solve_local_3d_batch, n, inputs=[w_d, q_d, mu_d], outputs=[p_d, c_d])
-        P = p_d.numpy().astype(np.float64)
-        code = c_d.numpy()
-    path, ill, iters = decode(code)
-    return LocalResult(P=P, path=path, ill_posed=ill, newton_iterations=iters)
-
-
-def _check_batch_2d(W, u_free, mu):
-    W = np.asarray(W, dtype=np.float64)
-    u_free = np.asarray(u_free, dtype=np.float64)
-    if W.ndim == 2:
-        W = W[None]
-    if u_free.ndim == 1:
-        u_free = u_free[None]
-    if W.shape[1:] != (2, 2):
-        raise ValueError(f"W must have shape (N, 2, 2), got {W.shape}")
-    n = W.shape[0]
-    if u_free.shape != (n, 2):
-        raise ValueError(f"u_free must have shape ({n}, 2) to match W, got {u_free.shape}")
-    mu = np.broadcast_to(np.asarray(mu, dtype=np.float64), (n,)).copy()
-    if np.any(~np.isfinite(mu)) or np.any(mu < 0):
-        raise ValueError("mu must be finite and >= 0")
-    if not (np.all(np.isfinite(W)) and np.all(np.isfinite(u_free))):
-        raise ValueError("W and u_free must be finite (no NaN or inf)")
-    if np.any(W[:, 0, 0] <= 0):
-        raise ValueError("W[:, 0, 0] (W_nn) must be > 0")
-    return W, u_free, mu
+    return _solve(W, u_free, mu, 3, device)
 
 
 def solve_2d(W, u_free, mu, device="cpu") -> LocalResult:
     """Solve N independent 2D frictional contacts (frame (n, t)) with the engine's
     closed-form local solver. W: (N, 2, 2), u_free: (N, 2), mu: scalar or (N,).
     The closed-form slide is reported on the "newton" path."""
-    W, u_free, mu = _check_batch_2d(W, u_free, mu)
-    n = W.shape[0]
-    with wp.ScopedDevice(device):
-        w_d = wp.array(W.astype(np.float32), dtype=wp.mat22)
-        q_d = wp.array(u_free.astype(np.float32), dtype=wp.vec2)
-        mu_d = wp.array(mu.astype(np.float32), dtype=float)
-        p_d = wp.zeros(n, dtype=wp.vec2)
-        c_d = wp.zeros(n, dtype=int)
-        wp.launch(_ls.solve_local_2d_batch, n, inputs=[w_d, q_d, mu_d], outputs=[p_d, c_d])
-        P = p_d.numpy().astype(np.float64)
-        code = c_d.numpy()
-    path, ill, iters = decode(code)
-    return LocalResult(P=P, path=path, ill_posed=ill, newton_iterations=iters)
+    return _solve(W, u_free, mu, 2, device)
 
 
 def project_cone(z: np.ndarray, mu: np.ndarray) -> np.ndarray:
@@ -154,7 +127,7 @@ def natural_map_residual(W, u_free, mu, P) -> np.ndarray:
     (P, u) satisfies Signorini and Coulomb exactly."""
     W = np.asarray(W, dtype=np.float64)
     if W.shape[-2:] == (2, 2):  # 2D: embed in 3D with a decoupled third direction
-        W2, q2, mu = _check_batch_2d(W, u_free, mu)
+        W2, q2, mu = _check_batch(W, u_free, mu, 2)
         W = np.zeros((len(W2), 3, 3))
         W[:, :2, :2] = W2
         W[:, 2, 2] = 1.0

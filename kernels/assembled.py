@@ -11,23 +11,27 @@ Gauss-Seidel: one thread visits the contacts in order, each against the latest r
 sequential reference; no parallelism).
 """
 
+from typing import Any
+
 import warp as wp
 
 from .local_solver import solve_local_2d, solve_local_3d
 
 
 @wp.func
-def row_velocity_3d(a: int, row_ptr: wp.array(dtype=int), col: wp.array(dtype=int),
-                    blocks: wp.array(dtype=wp.mat33), q: wp.array(dtype=wp.vec3), r: wp.array(dtype=wp.vec3)):
-    u = q[a]
-    for k in range(row_ptr[a], row_ptr[a + 1]):
-        u = u + blocks[k] * r[col[k]]
-    return u
+def solve_local(W: wp.mat33, q: wp.vec3, mu: float):
+    return solve_local_3d(W, q, mu)
 
 
 @wp.func
-def row_velocity_2d(a: int, row_ptr: wp.array(dtype=int), col: wp.array(dtype=int),
-                    blocks: wp.array(dtype=wp.mat22), q: wp.array(dtype=wp.vec2), r: wp.array(dtype=wp.vec2)):
+def solve_local(W: wp.mat22, q: wp.vec2, mu: float):  # noqa: F811  (Warp overload by argument types)
+    return solve_local_2d(W, q, mu)
+
+
+@wp.func
+def row_velocity(a: int, row_ptr: wp.array(dtype=int), col: wp.array(dtype=int),
+                 blocks: wp.array(dtype=Any), q: wp.array(dtype=Any), r: wp.array(dtype=Any)):
+    """(W r + q)_a over the blocks of row a."""
     u = q[a]
     for k in range(row_ptr[a], row_ptr[a + 1]):
         u = u + blocks[k] * r[col[k]]
@@ -35,92 +39,48 @@ def row_velocity_2d(a: int, row_ptr: wp.array(dtype=int), col: wp.array(dtype=in
 
 
 @wp.kernel
-def jacobi_sweep_3d(
+def jacobi_sweep(
     # Problem:
     row_ptr: wp.array(dtype=int),
     col: wp.array(dtype=int),
-    blocks: wp.array(dtype=wp.mat33),
-    D_blocks: wp.array(dtype=wp.mat33),
-    q: wp.array(dtype=wp.vec3),
+    blocks: wp.array(dtype=Any),
+    D_blocks: wp.array(dtype=Any),
+    q: wp.array(dtype=Any),
     mu: wp.array(dtype=float),
     relaxation: float,
     # In:
-    r_in: wp.array(dtype=wp.vec3),
+    r_in: wp.array(dtype=Any),
     # Out:
-    r_out: wp.array(dtype=wp.vec3),
+    r_out: wp.array(dtype=Any),
     code: wp.array(dtype=int),
 ):
     a = wp.tid()
     D = D_blocks[a]
     ra = r_in[a]
-    qa = row_velocity_3d(a, row_ptr, col, blocks, q, r_in) - D * ra
-    P, c = solve_local_3d(D, qa, mu[a])
+    qa = row_velocity(a, row_ptr, col, blocks, q, r_in) - D * ra
+    P, c = solve_local(D, qa, mu[a])
     r_out[a] = ra + relaxation * (P - ra)
     code[a] = c
 
 
 @wp.kernel
-def jacobi_sweep_2d(
-    row_ptr: wp.array(dtype=int),
-    col: wp.array(dtype=int),
-    blocks: wp.array(dtype=wp.mat22),
-    D_blocks: wp.array(dtype=wp.mat22),
-    q: wp.array(dtype=wp.vec2),
-    mu: wp.array(dtype=float),
-    relaxation: float,
-    r_in: wp.array(dtype=wp.vec2),
-    r_out: wp.array(dtype=wp.vec2),
-    code: wp.array(dtype=int),
-):
-    a = wp.tid()
-    D = D_blocks[a]
-    ra = r_in[a]
-    qa = row_velocity_2d(a, row_ptr, col, blocks, q, r_in) - D * ra
-    P, c = solve_local_2d(D, qa, mu[a])
-    r_out[a] = ra + relaxation * (P - ra)
-    code[a] = c
-
-
-@wp.kernel
-def gauss_seidel_sweep_3d(
+def gauss_seidel_sweep(
     n: int,
     row_ptr: wp.array(dtype=int),
     col: wp.array(dtype=int),
-    blocks: wp.array(dtype=wp.mat33),
+    blocks: wp.array(dtype=Any),
     diag: wp.array(dtype=int),
-    q: wp.array(dtype=wp.vec3),
+    q: wp.array(dtype=Any),
     mu: wp.array(dtype=float),
     relaxation: float,
     # In/out:
-    r: wp.array(dtype=wp.vec3),
+    r: wp.array(dtype=Any),
     code: wp.array(dtype=int),
 ):
     for a in range(n):
         D = blocks[diag[a]]
         ra = r[a]
-        qa = row_velocity_3d(a, row_ptr, col, blocks, q, r) - D * ra
-        P, c = solve_local_3d(D, qa, mu[a])
-        r[a] = ra + relaxation * (P - ra)
-        code[a] = c
-
-
-@wp.kernel
-def gauss_seidel_sweep_2d(
-    n: int,
-    row_ptr: wp.array(dtype=int),
-    col: wp.array(dtype=int),
-    blocks: wp.array(dtype=wp.mat22),
-    diag: wp.array(dtype=int),
-    q: wp.array(dtype=wp.vec2),
-    mu: wp.array(dtype=float),
-    relaxation: float,
-    r: wp.array(dtype=wp.vec2),
-    code: wp.array(dtype=int),
-):
-    for a in range(n):
-        D = blocks[diag[a]]
-        ra = r[a]
-        qa = row_velocity_2d(a, row_ptr, col, blocks, q, r) - D * ra
-        P, c = solve_local_2d(D, qa, mu[a])
+        qa = row_velocity(a, row_ptr, col, blocks, q, r) - D * ra
+        P, c = solve_local(D, qa, mu[a])
         r[a] = ra + relaxation * (P - ra)
         code[a] = c
