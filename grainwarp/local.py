@@ -72,15 +72,14 @@ def _check_batch(W, u_free, mu, d: int = 3):
 def _solve(W, u_free, mu, d, device) -> LocalResult:
     W, u_free, mu = _check_batch(W, u_free, mu, d)
     n = W.shape[0]
-    vec, mat, kernel = ((wp.vec3, wp.mat33, _ls.solve_local_3d_batch) if d == 3
-                        else (wp.vec2, wp.mat22, _ls.solve_local_2d_batch))
+    vec, mat = (wp.vec3, wp.mat33) if d == 3 else (wp.vec2, wp.mat22)
     with wp.ScopedDevice(device):
         w_d = wp.array(W.astype(np.float32), dtype=mat)
         q_d = wp.array(u_free.astype(np.float32), dtype=vec)
         mu_d = wp.array(mu.astype(np.float32), dtype=float)
         p_d = wp.zeros(n, dtype=vec)
         c_d = wp.zeros(n, dtype=int)
-        wp.launch(kernel, n, inputs=[w_d, q_d, mu_d], outputs=[p_d, c_d])
+        wp.launch(_ls.solve_local_batch, n, inputs=[w_d, q_d, mu_d], outputs=[p_d, c_d])
         P = p_d.numpy().astype(np.float64)
         code = c_d.numpy()
     path, ill, iters = decode(code)

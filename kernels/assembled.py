@@ -15,17 +15,7 @@ from typing import Any
 
 import warp as wp
 
-from .local_solver import solve_local_2d, solve_local_3d
-
-
-@wp.func
-def solve_local(W: wp.mat33, q: wp.vec3, mu: float):
-    return solve_local_3d(W, q, mu)
-
-
-@wp.func
-def solve_local(W: wp.mat22, q: wp.vec2, mu: float):  # noqa: F811  (Warp overload by argument types)
-    return solve_local_2d(W, q, mu)
+from .local_solver import solve_local
 
 
 @wp.func

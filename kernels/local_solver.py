@@ -1,4 +1,4 @@
-"""Exact local solver of one 3D frictional contact (DESIGN.md section 5).
+"""Exact local solvers of one frictional contact, 3D and 2D (DESIGN.md section 5).
 
 Problem, in the contact frame (n, t, s), everything else frozen:
 
@@ -31,6 +31,8 @@ returned code whatever path solved them.
 
 The returned code packs  path | ILL_POSED | newton_iterations << 4.
 """
+
+from typing import Any
 
 import warp as wp
 
@@ -276,22 +278,6 @@ def solve_local_3d(W: wp.mat33, q: wp.vec3, mu: float):
     return best, code | PATH_UNRESOLVED
 
 
-@wp.kernel
-def solve_local_3d_batch(
-    # In:
-    W: wp.array(dtype=wp.mat33),
-    q: wp.array(dtype=wp.vec3),
-    mu: wp.array(dtype=float),
-    # Out:
-    P: wp.array(dtype=wp.vec3),
-    code: wp.array(dtype=int),
-):
-    i = wp.tid()
-    p, c = solve_local_3d(W[i], q[i], mu[i])
-    P[i] = p
-    code[i] = c
-
-
 @wp.func
 def natural_map_residual_2d(W: wp.mat22, q: wp.vec2, mu: float, P: wp.vec2):
     """2D natural-map residual |P - proj_K(P - u_hat)|, u_hat = u + mu |u_t| e_n."""
@@ -345,17 +331,28 @@ def solve_local_2d(W: wp.mat22, q: wp.vec2, mu: float):
     return best, code | PATH_UNRESOLVED
 
 
+@wp.func
+def solve_local(W: wp.mat33, q: wp.vec3, mu: float):
+    """The local solver of the problem's dimension (Warp overload by argument types)."""
+    return solve_local_3d(W, q, mu)
+
+
+@wp.func
+def solve_local(W: wp.mat22, q: wp.vec2, mu: float):  # noqa: F811
+    return solve_local_2d(W, q, mu)
+
+
 @wp.kernel
-def solve_local_2d_batch(
+def solve_local_batch(
     # In:
-    W: wp.array(dtype=wp.mat22),
-    q: wp.array(dtype=wp.vec2),
+    W: wp.array(dtype=Any),
+    q: wp.array(dtype=Any),
     mu: wp.array(dtype=float),
     # Out:
-    P: wp.array(dtype=wp.vec2),
+    P: wp.array(dtype=Any),
     code: wp.array(dtype=int),
 ):
     i = wp.tid()
-    p, c = solve_local_2d(W[i], q[i], mu[i])
+    p, c = solve_local(W[i], q[i], mu[i])
     P[i] = p
     code[i] = c
