@@ -52,15 +52,22 @@ class StepStats:
     def __init__(self):
         self._chunks_i = []
         self._chunks_f = []
+        self._cache = None
 
     def append(self, si: np.ndarray, sf: np.ndarray):
         self._chunks_i.append(si[:, : kj.S_NONFINITE].copy())
         self._chunks_f.append(sf.copy())
+        self._cache = None
 
     def __len__(self):
         return int(sum(len(c) for c in self._chunks_i))
 
     def arrays(self) -> dict:
+        if self._cache is None:
+            self._cache = self._concatenate()
+        return self._cache
+
+    def _concatenate(self) -> dict:
         si = np.concatenate(self._chunks_i) if self._chunks_i else np.zeros((0, kj.S_NONFINITE), np.int32)
         sf = np.concatenate(self._chunks_f) if self._chunks_f else np.zeros((0, kj.N_STATS_FLOAT), np.float32)
         out = {name: si[:, k] for k, name in enumerate(self.INT_FIELDS)}
