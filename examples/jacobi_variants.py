@@ -1,6 +1,8 @@
 """Plain relaxed Jacobi against mass-split Jacobi on the main job's column (settling).
 
     python examples/jacobi_variants.py [--grains 300] [--steps 2000]
+    python examples/jacobi_variants.py --aspect 1 --grains 1000 --L0 0.05 --width 0.05 \
+        --dt 1e-4 --tol 1e-4 --max-iter 1000 --steps 3000 --plain 0.2,1.0   # 1000 spheres
 
 Prints, per variant, sweeps per step, steps that hit the sweep cap and the largest final
 residual over the rain (first half), the settled column (last 500 steps, warm-started)
@@ -21,10 +23,10 @@ import grainwarp as gw  # noqa: E402
 from grainwarp.scenes import ColumnSetup, column_collapse  # noqa: E402
 
 
-def run(n, steps, mass_split, relaxation, tol, max_iter, device):
-    setup = ColumnSetup(n_grains=n, diameter=0.005, L0=0.05, width=0.032)
+def run(n, steps, mass_split, relaxation, tol, max_iter, device, aspect=3.0, L0=0.05, width=0.032, dt=2e-4):
+    setup = ColumnSetup(n_grains=n, aspect_ratio=aspect, diameter=0.005, L0=L0, width=width)
     b, _ = column_collapse(setup)
-    sim = gw.Simulation(b.finalize(device), dt=2e-4,
+    sim = gw.Simulation(b.finalize(device), dt=dt,
                         solver=gw.SolverSettings(tol=tol, max_iter=max_iter, relaxation=relaxation, mass_split=mass_split))
     t = time.perf_counter()
     sim.step(steps)
@@ -47,12 +49,20 @@ def main():
     p.add_argument("--tol", type=float, default=1e-3)
     p.add_argument("--max-iter", type=int, default=100)
     p.add_argument("--device", default="cpu")
+    p.add_argument("--aspect", type=float, default=3.0, help="grain aspect ratio (1: spheres)")
+    p.add_argument("--L0", type=float, default=0.05)
+    p.add_argument("--width", type=float, default=0.032)
+    p.add_argument("--dt", type=float, default=2e-4)
+    p.add_argument("--plain", default="0.5,0.3", help="relaxations of the plain sweep to compare")
     a = p.parse_args()
-    print(f"{a.grains} rods, {a.steps} steps of dt = 2e-4 s, tol {a.tol:g}, cap {a.max_iter} sweeps, {a.device}")
+    print(f"{a.grains} grains of aspect {a.aspect:g}, {a.steps} steps of dt = {a.dt:g} s, tol {a.tol:g}, "
+          f"cap {a.max_iter} sweeps, {a.device}")
     print("variant                | phase   | sweeps/step | capped steps | max residual | contacts | wall s")
-    for label, ms, om in (("mass-split, omega 1.0", True, 1.0), ("plain, omega 0.5", False, 0.5), ("plain, omega 0.3", False, 0.3)):
+    variants = [("mass-split, omega 1.0", True, 1.0)] + [(f"plain, omega {float(w):g}", False, float(w))
+                                                          for w in a.plain.split(",") if w.strip()]
+    for label, ms, om in variants:
         try:
-            res, wall = run(a.grains, a.steps, ms, om, a.tol, a.max_iter, a.device)
+            res, wall = run(a.grains, a.steps, ms, om, a.tol, a.max_iter, a.device, a.aspect, a.L0, a.width, a.dt)
         except FloatingPointError as e:
             print(f"{label:22s} | diverged: {e}")
             continue

@@ -23,9 +23,11 @@ def main():
     rng = np.random.default_rng(a.seed)
     print(f"{a.n} problems per family; error = |P - P_ref| / |P_ref| where the solution is unique and well posed")
     print("family        | sep   stick newton fallb unres | ill-posed | non-unique | worst error | newton its p50/p99/max")
+    hist = np.zeros(31, dtype=np.int64)
     for kind in reference.KINDS:
         W, q, mu = reference.random_problems(rng, a.n, kind)
         res = local.solve_3d(W, q, mu)
+        hist += np.bincount(res.newton_iterations[res.path >= 2], minlength=31)[:31]
         rel, count = reference.compare_fast_path(W, q, mu, res)
         ok = (count == 1) & ~res.ill_posed
         share = [100.0 * np.mean(res.path == k) for k in range(5)]
@@ -34,6 +36,8 @@ def main():
         print(f"{kind:13s} | " + " ".join(f"{s:5.1f}" for s in share)
               + f" | {res.ill_posed.mean() * 100:8.1f}% | {np.mean(count != 1) * 100:9.2f}% | "
               f"{np.nanmax(rel[ok]) if ok.any() else 0:11.2e} | {pct[0]}/{pct[1]}/{pct[2]}")
+    print("Newton iterations of the slides (all families; 30 = the cap, then the fallback or a validated last iterate):")
+    print("  " + ", ".join(f"{k}: {int(v)}" for k, v in enumerate(hist) if v))
 
 
 if __name__ == "__main__":
