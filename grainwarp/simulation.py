@@ -154,6 +154,7 @@ class Simulation:
             self.w_free = wp.zeros(m.n_bodies, dtype=wp.vec3)
             self.inv_I_world = wp.zeros(m.n_bodies, dtype=wp.mat33)
             self.step_counter = wp.zeros(1, dtype=int)
+            self.wall_remove_at = wp.clone(m.wall_remove_at)  # per-simulation: remove_wall() edits it
             self._backup_counter = wp.zeros(1, dtype=int)
             self.iter_state = wp.zeros(2, dtype=int)
             self.iter_max = wp.zeros(2, dtype=float)
@@ -218,7 +219,7 @@ class Simulation:
 
         def pairs(write):
             self._launch(kd.sphere_contacts, m.n_spheres, [self.grid.id, self.query_radius, self.alert, write, c.capacity,
-                         m.n_spheres, m.mu, m.sphere_body, m.sphere_radius, *walls, m.wall_mu, m.wall_remove_at, m.n_walls,
+                         m.n_spheres, m.mu, m.sphere_body, m.sphere_radius, *walls, m.wall_mu, self.wall_remove_at, m.n_walls,
                          self.sphere_x, c.sphere_start, st.time, c.sphere_count, *out])
 
         pairs(0)
@@ -365,13 +366,13 @@ class Simulation:
 
     def remove_wall(self, wall: int):
         """Remove a wall from now on (e.g. open the gate of a column). Takes effect at the
-        next step; works with a captured graph (the removal time is device data)."""
+        next step; works with a captured graph (the removal time is device data). Only this
+        Simulation sees it: the Model's planned removal times are left as they were."""
         if not 0 <= wall < len(self.model.wall_host):
             raise ValueError(f"wall must be in [0, {len(self.model.wall_host)}), got {wall}")
-        t = self.model.wall_remove_at.numpy()
-        t[wall] = self.time
-        self.model.wall_remove_at.assign(t)
-        self.model.wall_host[wall]["remove_at"] = self.time
+        t = self.wall_remove_at.numpy()
+        t[wall] = min(t[wall], self.time)
+        self.wall_remove_at.assign(t)
 
     @property
     def time(self) -> float:

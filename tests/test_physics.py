@@ -202,6 +202,10 @@ def test_gate_removal_releases_grains():
     sim.step(300)
     x = sim.state.numpy()["x"][0, 0]
     assert x > 0.5 * 2.0 * (0.03) ** 2 * 0.9  # free slide x = a t^2 / 2 after the gate
+    # another simulation of the same model still has its gate
+    other = gw.Simulation(sim.model, dt=1e-4, gravity=(2.0, 0, -G))
+    other.step(600)
+    assert other.state.numpy()["x"][0, 0] < 1e-4
 
 
 def test_box_obstacle_supports_grain():
