@@ -13,7 +13,7 @@ from .kernels import contact_frame as kcf
 from .kernels import detection as kd
 from .kernels import jacobi as kj
 from .local import PATH_NAMES
-from .model import Contacts, Model, State
+from .model import Contacts, Model, State, quat_rotate_np
 
 LAWS = {"quasi_inelastic": 0, "restitution": 1}
 
@@ -383,8 +383,6 @@ class Simulation:
         s = self.state.numpy()
         m = self.model.body_mass_host
         inertia = self.model.body_inertia.numpy().astype(np.float64)
-        from .model import quat_rotate_np
-
         qi = s["q"] * np.array([-1, -1, -1, 1.0])
         wb = quat_rotate_np(qi, s["w"])
         return float(0.5 * np.sum(m * np.sum(s["v"] ** 2, 1)) + 0.5 * np.sum(inertia * wb**2))
