@@ -8,6 +8,8 @@ principal frame.
 Mass properties:
 - separate or touching spheres (a *cluster*): sums over spheres with the parallel-axis
   term (exact when no two spheres overlap);
+- overlapping spheres in general: the union, by exact-along-rays integration with an
+  angular quadrature (`grainwarp.union`, with an error estimate);
 - collinear overlapping spheres (`rod`): the union is a solid of revolution whose radius
   profile rho(x) = max_i sqrt(r_i^2 - (x - x_i)^2) is integrated with Gauss-Legendre
   quadrature on each piece between breakpoints: volume = int pi rho^2, I_axis =
@@ -18,7 +20,6 @@ Mass properties:
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -109,7 +110,8 @@ def revolution_mass_properties(x, radii, n_gauss: int = 16):
 class Shape:
     """A grain shape: spheres (centres (k, 3) in the shape frame, radii (k,), length units)
     and mass properties per unit density. Leave volume/centroid/inertia as None to get the
-    cluster sums; give all three to use properties computed elsewhere (exact union etc.)."""
+    cluster sums (separate spheres) or the union's properties (overlapping spheres); give
+    all three to use properties computed elsewhere."""
 
     centers: np.ndarray
     radii: np.ndarray
@@ -126,13 +128,14 @@ class Shape:
             raise ValueError("give all of volume, centroid and inertia, or none of them")
         if not any(given):
             if max_overlap(self.centers, self.radii) > 1e-9 * self.radii.min():
-                warnings.warn(
-                    f"shape {self.name!r}: spheres overlap, and cluster sums count the overlap twice; "
-                    "pass volume/centroid/inertia of the union (or use rod() for collinear spheres)",
-                    stacklevel=3,
-                )
-            self.volume, self.centroid, self.inertia = cluster_mass_properties(self.centers, self.radii)
-            self.mass_method = "cluster-sum"
+                # overlapping spheres: the union, overlap counted once
+                from .union import union_mass_properties
+
+                self.volume, self.centroid, self.inertia, err = union_mass_properties(self.centers, self.radii)
+                self.mass_method = f"union-rays (rel. error estimate {err:.1e})"
+            else:
+                self.volume, self.centroid, self.inertia = cluster_mass_properties(self.centers, self.radii)
+                self.mass_method = "cluster-sum"
         else:
             self.mass_method = "given"
         self.volume = float(self.volume)

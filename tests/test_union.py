@@ -1,0 +1,59 @@
+"""Mass properties and solid fraction of unions of overlapping spheres."""
+
+import numpy as np
+
+import grainwarp as gw
+from grainwarp.union import solid_fraction, union_mass_properties
+
+
+def test_two_sphere_lens():
+    r, d = 1.0, 1.0
+    v, c, J, err = union_mass_properties([[0, 0, 0], [d, 0, 0]], [r, r])
+    lens = np.pi * (4 * r + d) * (2 * r - d) ** 2 / 12
+    assert abs(v - (2 * 4 / 3 * np.pi * r**3 - lens)) < 1e-5 * v
+    np.testing.assert_allclose(c, [0.5, 0, 0], atol=1e-6)
+    assert err < 1e-3
+    # the same union as a solid of revolution (rod)
+    rod = gw.shapes.rod(1.5, 2.0, n_spheres=2)
+    np.testing.assert_allclose(np.diag(J), np.diag(rod.inertia), rtol=1e-4)
+
+
+def test_random_clump_against_monte_carlo(rng):
+    cc = rng.normal(scale=0.6, size=(6, 3))
+    rr = rng.uniform(0.4, 0.9, 6)
+    v, c, J, err = union_mass_properties(cc, rr)
+    n = 1_000_000
+    lo, hi = (cc - rr[:, None]).min(0), (cc + rr[:, None]).max(0)
+    p = rng.uniform(lo, hi, (n, 3))
+    inside = np.zeros(n, bool)
+    for ci, ri in zip(cc, rr):
+        inside |= ((p - ci) ** 2).sum(1) <= ri**2
+    box = np.prod(hi - lo)
+    f = inside.mean()
+    sigma = box * np.sqrt(f * (1 - f) / n)
+    assert abs(v - f * box) < 4 * sigma
+    q = p[inside]
+    assert np.linalg.norm(c - q.mean(0)) < 4 * q.std(0).max() / np.sqrt(len(q))
+    # a union is smaller than the sum of its spheres
+    assert v < np.sum(4 / 3 * np.pi * rr**3)
+
+
+def test_shape_uses_the_union_for_overlapping_spheres():
+    s = gw.shapes.Shape(np.array([[0, 0, 0], [1.0, 0, 0]]), np.array([1.0, 1.0]))
+    assert s.mass_method.startswith("union")
+    lens = np.pi * 5 / 12
+    assert abs(s.volume - (8 / 3 * np.pi - lens)) < 1e-4
+    sep = gw.shapes.Shape(np.array([[0, 0, 0], [3.0, 0, 0]]), np.array([1.0, 1.0]))
+    assert sep.mass_method == "cluster-sum"
+
+
+def test_solid_fraction_counts_overlap_once():
+    # two overlapping spheres inside a box of 8^3 cells
+    c = np.array([[0.0, 0, 0], [1.0, 0, 0]])
+    r = np.array([1.0, 1.0])
+    frac = solid_fraction(c, r, lo=(-1.5, -1.5, -1.5), hi=(2.5, 1.5, 1.5), shape=(16, 12, 12), sub=6)
+    cell = (4.0 / 16) * (3.0 / 12) * (3.0 / 12)
+    v_union = 8 / 3 * np.pi - np.pi * 5 / 12
+    assert abs(frac.sum() * cell - v_union) < 0.01 * v_union
+    assert frac.max() <= 1.0 and frac.min() >= 0.0
+    assert np.isclose(frac[6, 6, 6], 1.0)  # a cell deep inside
