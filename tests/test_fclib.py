@@ -84,3 +84,15 @@ def test_bad_problem_files(tmp_path):
         fclib.load(str(bad))
     with pytest.raises(ValueError, match="method"):
         fclib.solve(fclib.Problem(3, sp.identity(3, format="csr"), np.zeros(3), np.array([0.1])), method="sor")
+
+
+@have_data
+def test_cli_prints_a_row_per_problem_and_method(capsys):
+    from grainwarp.cli import main
+
+    status = main(["fclib", os.path.join(DATA, "Rover4396.dat"), "--max-iter", "100"])
+    out = capsys.readouterr().out
+    assert status == 0
+    rows = [line for line in out.splitlines() if line.startswith("Rover4396.dat")]
+    assert len(rows) == 3 and all("e-0" in r for r in rows)
+    assert main(["fclib", os.path.join(DATA, "INDEX.md")]) == 1  # not a problem file: reported, not a crash
