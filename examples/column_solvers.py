@@ -70,6 +70,7 @@ def main():
           f"{sim.device}; {prob.n_contacts} contacts, W nnz {prob.W.nnz}")
     methods = [
         ("Gauss-Seidel", dict(method="gauss_seidel", max_iter=a.gs_max_iter)),
+        ("Gauss-Seidel coloured", dict(method="colored_gauss_seidel", max_iter=a.gs_max_iter)),
         ("Jacobi mass-split w=1", dict(method="jacobi", diag_blocks=Ds)),
         ("Jacobi mass-split w=1.6", dict(method="jacobi", diag_blocks=Ds, relaxation=1.6)),
         ("Jacobi plain w=1", dict(method="jacobi", relaxation=1.0)),

@@ -25,6 +25,7 @@ DEFAULT_DIR = os.path.join(HERE, "..", "..", "shared", "data", "fclib")
 # (label, method, relaxation, tolerance)
 METHODS = [
     ("Gauss-Seidel", "gauss_seidel", 1.0, 1e-6),
+    ("Gauss-Seidel coloured", "colored_gauss_seidel", 1.0, 1e-6),
     ("Jacobi w=1", "jacobi", 1.0, 1e-4),
     ("Jacobi w=0.5", "jacobi", 0.5, 1e-4),
     ("Jacobi scaled w=1", "jacobi_scaled", 1.0, 1e-4),

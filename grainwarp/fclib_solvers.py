@@ -10,7 +10,7 @@ import warp as wp
 
 from .kernels import assembled as ka
 
-METHODS = ("jacobi", "jacobi_scaled", "gauss_seidel")
+METHODS = ("jacobi", "jacobi_scaled", "gauss_seidel", "colored_gauss_seidel")
 
 
 def block_csr(W: sp.csr_matrix, d: int):
@@ -31,6 +31,21 @@ def block_csr(W: sp.csr_matrix, d: int):
     if np.any(diag < 0):
         raise ValueError("W has a zero diagonal block: a contact without its own Delassus block")
     return row_ptr, col, blocks, diag
+
+
+def greedy_colors(row_ptr, col) -> np.ndarray:
+    """Colour contacts so that no two of one colour share a block of W (greedy, in
+    contact order: deterministic)."""
+    n = len(row_ptr) - 1
+    color = np.full(n, -1, dtype=np.int64)
+    for a in range(n):
+        nb = col[row_ptr[a]:row_ptr[a + 1]]
+        used = set(color[nb][color[nb] >= 0].tolist())
+        k = 0
+        while k in used:
+            k += 1
+        color[a] = k
+    return color
 
 
 def solve(problem, method, tol, max_iter, relaxation, check_every, device, r0, diag_blocks=None):
@@ -71,6 +86,14 @@ def solve(problem, method, tol, max_iter, relaxation, check_every, device, r0, d
 
             def sweep():
                 wp.launch(kern, 1, inputs=[n, a_row, a_col, a_blk, a_diag, a_q, a_mu, float(relaxation), r, code])
+        elif method == "colored_gauss_seidel":
+            color = greedy_colors(row_ptr, col)
+            groups = [wp.array(np.nonzero(color == k)[0].astype(np.int32), dtype=int) for k in range(color.max() + 1)]
+
+            def sweep():
+                for g in groups:
+                    wp.launch(ka.colored_gauss_seidel_sweep, g.shape[0], inputs=[g, a_row, a_col, a_blk, a_diag, a_q,
+                                                                                  a_mu, float(relaxation), r, code])
         else:
             kern = ka.jacobi_sweep
             bufs = [r, r2]
@@ -81,13 +104,13 @@ def solve(problem, method, tol, max_iter, relaxation, check_every, device, r0, d
                 bufs.reverse()
 
         def current():
-            return (bufs[0] if method != "gauss_seidel" else r).numpy().astype(np.float64).ravel()
+            return (bufs[0] if method in ("jacobi", "jacobi_scaled") else r).numpy().astype(np.float64).ravel()
 
         sweep()  # compile and warm up outside the timing
         wp.synchronize_device()
         r.assign(r_init.astype(np.float32))
         r2.zero_()
-        if method != "gauss_seidel":
+        if method in ("jacobi", "jacobi_scaled"):
             bufs[:] = [r, r2]
         history = [(0, error(problem, r_init.ravel()), 0.0)]
         spent = 0.0

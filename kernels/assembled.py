@@ -74,3 +74,29 @@ def gauss_seidel_sweep(
         P, c = solve_local(D, qa, mu[a])
         r[a] = ra + relaxation * (P - ra)
         code[a] = c
+
+
+@wp.kernel
+def colored_gauss_seidel_sweep(
+    # Contacts of one colour (no two share a block of W):
+    members: wp.array(dtype=int),
+    row_ptr: wp.array(dtype=int),
+    col: wp.array(dtype=int),
+    blocks: wp.array(dtype=Any),
+    diag: wp.array(dtype=int),
+    q: wp.array(dtype=Any),
+    mu: wp.array(dtype=float),
+    relaxation: float,
+    # In/out:
+    r: wp.array(dtype=Any),
+    code: wp.array(dtype=int),
+):
+    """Gauss-Seidel over one colour in parallel: contacts of a colour are not coupled, so
+    each reads the latest reactions of every other colour and updates its own in place."""
+    a = members[wp.tid()]
+    D = blocks[diag[a]]
+    ra = r[a]
+    qa = row_velocity(a, row_ptr, col, blocks, q, r) - D * ra
+    P, c = solve_local(D, qa, mu[a])
+    r[a] = ra + relaxation * (P - ra)
+    code[a] = c

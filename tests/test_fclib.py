@@ -94,5 +94,20 @@ def test_cli_prints_a_row_per_problem_and_method(capsys):
     out = capsys.readouterr().out
     assert status == 0
     rows = [line for line in out.splitlines() if line.startswith("Rover4396.dat")]
-    assert len(rows) == 3 and all("e-0" in r for r in rows)
+    assert len(rows) == 4 and all("e-0" in r for r in rows)
     assert main(["fclib", os.path.join(DATA, "INDEX.md")]) == 1  # not a problem file: reported, not a crash
+
+
+@have_data
+def test_colored_gauss_seidel_matches_sequential():
+    from grainwarp.fclib_solvers import block_csr, greedy_colors
+
+    p = fclib.load(os.path.join(DATA, "Capsules-i101-404.dat"))
+    row_ptr, col, _, _ = block_csr(p.W, p.dim)
+    color = greedy_colors(row_ptr, col)
+    for a in range(p.n_contacts):  # no two contacts of a colour share a block
+        nb = col[row_ptr[a]:row_ptr[a + 1]]
+        assert np.sum(color[nb] == color[a]) == 1
+    seq = fclib.solve(p, method="gauss_seidel", tol=1e-6, max_iter=2000, check_every=10)
+    par = fclib.solve(p, method="colored_gauss_seidel", tol=1e-6, max_iter=2000, check_every=10)
+    assert par.error <= 1e-6 and par.iterations <= 2 * seq.iterations
