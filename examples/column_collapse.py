@@ -65,6 +65,52 @@ def orientation(model, st):
     return analysis.fit_orientation(analysis.orientation_angles(model.body_axes(st["q"])))
 
 
+def plot_summary(path, model, st0, st, a, H0, ext, orient0, orient):
+    """Side view of the settled column and of the deposit, and P(theta) with its fit."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    r = model.sphere_radius.numpy()
+    fig, ax = plt.subplots(1, 3, figsize=(14, 3.6), gridspec_kw={"width_ratios": [1, 2.2, 1]})
+    for k, (state, title) in enumerate(((st0, "settled column"), (st, "deposit"))):
+        sx = sphere_world(model, state)
+        xmax = max(1.05, (sx[:, 0] + r).max() / a.L0 * 1.05)
+        zmax = (sx[:, 2] + r).max() / a.L0 * 1.1
+        ax[k].set_xlim(0, xmax)
+        ax[k].set_ylim(0, zmax)
+        ax[k].set_aspect("equal")
+        # marker area in points^2 from the sphere radius in data units
+        fig.canvas.draw()
+        bbox = ax[k].get_window_extent()
+        pts_per_unit = min(bbox.width / xmax, bbox.height / zmax) * 72.0 / fig.dpi
+        ax[k].scatter(sx[:, 0] / a.L0, sx[:, 2] / a.L0, s=(2 * r / a.L0 * pts_per_unit) ** 2, c=sx[:, 1],
+                      cmap="viridis", lw=0, alpha=0.8)
+        ax[k].set_xlabel("x / L0")
+        ax[k].set_ylabel("z / L0")
+        ax[k].set_title(title, fontsize=9)
+        ax[k].axvline(1.0, color="0.5", ls=":", lw=0.8)
+    ax[1].axvline(ext["front"] / a.L0, color="r", lw=0.8, label=f"front: runout {(ext['front'] - a.L0) / a.L0:.2f}")
+    ax[1].axhline(ext["height"] / a.L0, color="b", lw=0.8, label=f"H_inf / L0 = {ext['height'] / a.L0:.2f}")
+    ax[1].legend(fontsize=7, loc="upper right")
+    th = np.linspace(0, np.pi, 200)
+    for state, fit, color, label in ((st0, orient0, "0.5", "settled"), (st, orient, "C0", "final")):
+        theta = analysis.orientation_angles(model.body_axes(state["q"]))
+        ax[2].hist(np.degrees(theta), bins=18, range=(0, 180), density=True, histtype="step", color=color)
+        # P(theta) on [0, pi): 1/pi (1 + a cos 2(theta - theta*)), per degree
+        p = (1 + fit["a"] * np.cos(2 * (th - fit["theta_star"]))) / np.pi * np.pi / 180
+        ax[2].plot(np.degrees(th), p, color=color, label=f"{label}: a = {fit['a']:.2f}, "
+                   f"theta* = {np.degrees(fit['theta_star']):.0f} deg")
+    ax[2].set_xlabel("theta (deg, x-z plane)")
+    ax[2].set_ylabel("P(theta) per degree")
+    ax[2].legend(fontsize=7)
+    fig.suptitle(f"{model.n_bodies} rods of aspect {a.aspect:g}, H0/L0 = {H0 / a.L0:.2f}", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
 def run_until_rest(sim, t_max, rest_energy, chunk, on_chunk, min_time=0.0):
     """Step in chunks until the kinetic energy falls below rest_energy (after min_time)
     or t_max simulated seconds have passed. Returns the time spent."""
@@ -173,7 +219,9 @@ def main(argv=None):
           f"{results['contact_iterations_per_second']:.3g} contact-iterations/s; at rest: {results['at_rest']}")
     print("local-solver paths:", {k[5:]: v for k, v in sim.stats.summary().items() if k.startswith("path_")},
           "ill-posed:", sim.stats.summary()["ill_posed_total"])
-    print(f"wrote {a.out}")
+    png = os.path.splitext(a.out)[0] + ".png"
+    plot_summary(png, model, st0, st, a, H0, ext, orient0, orient)
+    print(f"wrote {a.out} and {png}")
     print(json.dumps({k: results[k] for k in ("runout", "H_inf_over_L0", "orientation_a_final", "steps_per_second")}))
     return results
 

@@ -104,11 +104,12 @@ class State:
     time: wp.array  # (1,) float, T
 
     def numpy(self) -> dict:
+        """A host snapshot (copies: on the CPU device `.numpy()` would alias the live state)."""
         return {
-            "x": self.body_x.numpy(),
-            "q": self.body_q.numpy(),
-            "v": self.body_v.numpy(),
-            "w": self.body_w.numpy(),
+            "x": self.body_x.numpy().copy(),
+            "q": self.body_q.numpy().copy(),
+            "v": self.body_v.numpy().copy(),
+            "w": self.body_w.numpy().copy(),
             "time": float(self.time.numpy()[0]),
         }
 

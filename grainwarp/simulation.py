@@ -349,7 +349,8 @@ class Simulation:
         normal, tangent, point, gap, W, mu, P (impulse in (n, t, s)), path."""
         c = self.contacts
         n = min(int(c.count.numpy()[0]), c.capacity)
-        out = {name: getattr(c, name).numpy()[:n] for name in
+        # copies: on the CPU device .numpy() aliases the live buffers
+        out = {name: getattr(c, name).numpy()[:n].copy() for name in
                ("sphere_a", "partner", "body_a", "body_b", "normal", "tangent", "point", "gap", "W", "mu", "P")}
         out["path"] = c.code.numpy()[:n] & 7
         return out

@@ -222,3 +222,13 @@ def test_column_collapse_example_runs(tmp_path):
         assert len(f["stats/iterations"]) == 500
         assert f.attrs["grains"] == 40 and "runout" in f["results"].attrs
         assert f["final/q"].shape == (40, 4)
+    assert os.path.getsize(str(tmp_path / "col.png")) > 10000
+
+
+def test_host_snapshots_do_not_alias_the_live_state():
+    b, t = one_sphere_builder()
+    b.add_grain(t, (0, 0, 0.5))
+    sim = gw.Simulation(b.finalize("cpu"), dt=1e-3)
+    before = sim.state.numpy()
+    sim.step(10)
+    assert before["x"][0, 2] == 0.5 and sim.state.numpy()["x"][0, 2] < 0.5
