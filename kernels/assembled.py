@@ -28,6 +28,18 @@ def row_velocity(a: int, row_ptr: wp.array(dtype=int), col: wp.array(dtype=int),
     return u
 
 
+@wp.func
+def contact_update(a: int, D: Any, row_ptr: wp.array(dtype=int), col: wp.array(dtype=int),
+                   blocks: wp.array(dtype=Any), q: wp.array(dtype=Any), mu: float, relaxation: float,
+                   r: wp.array(dtype=Any)):
+    """One contact against reactions r: its own contribution D r_a removed, the local
+    problem solved with block D, the answer relaxed. Returns (new r_a, solver code)."""
+    ra = r[a]
+    qa = row_velocity(a, row_ptr, col, blocks, q, r) - D * ra
+    P, c = solve_local(D, qa, mu)
+    return ra + relaxation * (P - ra), c
+
+
 @wp.kernel
 def jacobi_sweep(
     # Problem:
@@ -45,11 +57,8 @@ def jacobi_sweep(
     code: wp.array(dtype=int),
 ):
     a = wp.tid()
-    D = D_blocks[a]
-    ra = r_in[a]
-    qa = row_velocity(a, row_ptr, col, blocks, q, r_in) - D * ra
-    P, c = solve_local(D, qa, mu[a])
-    r_out[a] = ra + relaxation * (P - ra)
+    ra, c = contact_update(a, D_blocks[a], row_ptr, col, blocks, q, mu[a], relaxation, r_in)
+    r_out[a] = ra
     code[a] = c
 
 
@@ -68,11 +77,8 @@ def gauss_seidel_sweep(
     code: wp.array(dtype=int),
 ):
     for a in range(n):
-        D = blocks[diag[a]]
-        ra = r[a]
-        qa = row_velocity(a, row_ptr, col, blocks, q, r) - D * ra
-        P, c = solve_local(D, qa, mu[a])
-        r[a] = ra + relaxation * (P - ra)
+        ra, c = contact_update(a, blocks[diag[a]], row_ptr, col, blocks, q, mu[a], relaxation, r)
+        r[a] = ra
         code[a] = c
 
 
@@ -94,9 +100,6 @@ def colored_gauss_seidel_sweep(
     """Gauss-Seidel over one colour in parallel: contacts of a colour are not coupled, so
     each reads the latest reactions of every other colour and updates its own in place."""
     a = members[wp.tid()]
-    D = blocks[diag[a]]
-    ra = r[a]
-    qa = row_velocity(a, row_ptr, col, blocks, q, r) - D * ra
-    P, c = solve_local(D, qa, mu[a])
-    r[a] = ra + relaxation * (P - ra)
+    ra, c = contact_update(a, blocks[diag[a]], row_ptr, col, blocks, q, mu[a], relaxation, r)
+    r[a] = ra
     code[a] = c
