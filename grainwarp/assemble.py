@@ -14,13 +14,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .fclib import Problem
-
-
-def _skew(r):
-    z = np.zeros((len(r), 3, 3))
-    z[:, 0, 1], z[:, 0, 2], z[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
-    z[:, 1, 0], z[:, 2, 0], z[:, 2, 1] = r[:, 2], -r[:, 1], r[:, 0]
-    return z
+from .model import skew_np
 
 
 def prepare(sim):
@@ -53,7 +47,7 @@ def assemble(sim, name: str = "engine") -> Problem:
         keep = body >= 0
         cc = np.nonzero(keep)[0]
         lin = sign * FT[keep]  # 3x3 on v
-        ang = -sign * FT[keep] @ _skew(r[keep])  # 3x3 on w: -F^T [r]x w for +v term
+        ang = -sign * FT[keep] @ skew_np(r[keep])  # 3x3 on w: -F^T [r]x w for +v term
         for blk, off in ((lin, 0), (ang, 3)):
             i = (3 * cc)[:, None, None] + np.arange(3)[None, :, None]
             j = (6 * body[keep] + off)[:, None, None] + np.arange(3)[None, None, :]

@@ -201,6 +201,15 @@ class Contacts:
             )
 
 
+def skew_np(r: np.ndarray) -> np.ndarray:
+    """Rows of r (n, 3) to cross-product matrices [r]x (n, 3, 3): [r]x v = r x v."""
+    r = np.asarray(r, dtype=np.float64)
+    z = np.zeros((len(r), 3, 3))
+    z[:, 0, 1], z[:, 0, 2], z[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
+    z[:, 1, 0], z[:, 2, 0], z[:, 2, 1] = r[:, 2], -r[:, 1], r[:, 0]
+    return z
+
+
 def quat_rotate_np(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Rotate rows of v by unit quaternions q (xyzw), float64."""
     q = np.asarray(q, dtype=np.float64)

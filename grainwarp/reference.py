@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .model import skew_np
+
 
 def _dedupe(sols, tol=1e-7):
     out = []
@@ -124,13 +126,6 @@ def enumerate_2d(W, q, mu, cone_tol: float = 1e-9):
     return out
 
 
-def _skew(r):
-    z = np.zeros((len(r), 3, 3))
-    z[:, 0, 1], z[:, 0, 2], z[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
-    z[:, 1, 0], z[:, 2, 0], z[:, 2, 1] = r[:, 2], -r[:, 1], r[:, 0]
-    return z
-
-
 KINDS = ("spheres", "clumps", "rods", "grazing", "small_mu", "tiny_Wtt", "near_painleve")
 
 
@@ -161,7 +156,7 @@ def random_problems(rng: np.random.Generator, n: int, kind: str = "clumps"):
                 lever = (1.0, 4.0)
             Iinv = np.einsum("nij,nj,nkj->nik", Q, 1.0 / moments, Q)
             r = rng.normal(size=(n, 3)) * rng.uniform(*lever, (n, 1))
-        S = _skew(r)
+        S = skew_np(r)
         K += np.eye(3)[None] / m[:, None, None] - S @ Iinv @ S
     W = np.transpose(F, (0, 2, 1)) @ K @ F
     q = rng.normal(size=(n, 3))

@@ -135,6 +135,7 @@ def _newton_slide(W: wp.mat33, q: wp.vec3, mu: float, x0: wp.vec2):
     x = x0
     mu2 = mu * mu
     it = int(0)
+    polish = bool(False)
     while it < NEWTON_MAX_ITER:
         pn = _normal_impulse(W, q, x)
         ut = _tangent_velocity(W, q, pn, x)
@@ -143,8 +144,13 @@ def _newton_slide(W: wp.mat33, q: wp.vec3, mu: float, x0: wp.vec2):
         # scales for a relative stopping test
         s1 = mu2 * pn * pn + wp.dot(x, x)
         s2 = _velocity_scale(W, q, wp.vec3(pn, x[0], x[1])) * wp.length(x)
-        if wp.abs(f1) <= NEWTON_TOL * s1 and wp.abs(f2) <= NEWTON_TOL * s2 + 1.0e-30:
+        if polish:
             break
+        if wp.abs(f1) <= NEWTON_TOL * s1 and wp.abs(f2) <= NEWTON_TOL * s2 + 1.0e-30:
+            # the scaled residual can pass while the impulse is still ~1e-5 off where
+            # |u_T| is small against |q|: one more (quadratically convergent) step
+            # brings it to float32 accuracy; not counted as an iteration
+            polish = True
         j11 = 2.0 * x[0] + 2.0 * mu2 * pn * b[0] / a
         j12 = 2.0 * x[1] + 2.0 * mu2 * pn * b[1] / a
         j21 = x[1] * A[0, 0] - x[0] * A[1, 0] - ut[1]
@@ -155,7 +161,8 @@ def _newton_slide(W: wp.mat33, q: wp.vec3, mu: float, x0: wp.vec2):
         dx0 = (j22 * f1 - j12 * f2) / det
         dx1 = (-j21 * f1 + j11 * f2) / det
         x = wp.vec2(x[0] - dx0, x[1] - dx1)
-        it += 1
+        if not polish:
+            it += 1
     # converged or not, only a validated root is accepted
     ok = _slide_valid(W, q, mu, x)
     return x, it, ok

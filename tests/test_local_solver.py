@@ -4,43 +4,13 @@ import numpy as np
 import pytest
 
 from grainwarp import local
-
-
-def skew(r):
-    z = np.zeros((len(r), 3, 3))
-    z[:, 0, 1], z[:, 0, 2], z[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
-    z[:, 1, 0], z[:, 2, 0], z[:, 2, 1] = r[:, 2], -r[:, 1], r[:, 0]
-    return z
-
-
-def two_body_blocks(rng, n, lever=(0.2, 1.5), spheres=False):
-    """W = F^T (K_a + K_b) F for random masses, inertia tensors, lever arms and frames."""
-    W = np.zeros((n, 3, 3))
-    F0, _ = np.linalg.qr(rng.normal(size=(n, 3, 3)))
-    for _ in range(2):
-        m = rng.uniform(0.5, 2.0, n)
-        Iinv = np.zeros((n, 3, 3))
-        if spheres:
-            Iinv[:] = np.eye(3)
-            Iinv *= (1.0 / rng.uniform(0.05, 1.0, n))[:, None, None]
-        else:
-            Q, _ = np.linalg.qr(rng.normal(size=(n, 3, 3)))
-            Iinv = np.einsum("nij,nj,nkj->nik", Q, 1.0 / rng.uniform(0.05, 1.0, (n, 3)), Q)
-        r = rng.normal(size=(n, 3)) * rng.uniform(*lever, (n, 1))
-        if spheres:  # lever arm along the normal: no coupling
-            r = F0[:, :, 0] * np.linalg.norm(r, axis=1, keepdims=True)
-        S = skew(r)
-        W += np.eye(3)[None] / m[:, None, None] - S @ Iinv @ S
-    F = F0 if spheres else np.linalg.qr(rng.normal(size=(n, 3, 3)))[0]
-    return np.transpose(F, (0, 2, 1)) @ W @ F
+from grainwarp.reference import random_problems
 
 
 @pytest.mark.parametrize("kind", ["clumps", "spheres"])
 def test_local_solver_satisfies_signorini_coulomb(rng, kind):
     n = 20000
-    W = two_body_blocks(rng, n, spheres=(kind == "spheres"))
-    q = rng.normal(size=(n, 3))
-    mu = rng.uniform(0.0, 2.0, n)
+    W, q, mu = random_problems(rng, n, kind)  # friction in [0, 2]
     res = local.solve_3d(W, q, mu)
     err = local.natural_map_residual(W, q, mu, res.P)
     ill = local.ill_posed_3d(W, mu)
@@ -63,7 +33,7 @@ def test_local_solver_satisfies_signorini_coulomb(rng, kind):
 def test_local_solver_near_stick_slip_boundary(rng):
     """Stick solutions just outside the cone: the hardest float32 case."""
     n = 20000
-    W = two_body_blocks(rng, n)
+    W, _, _ = random_problems(rng, n, "clumps")
     mu = rng.uniform(0.05, 1.5, n)
     phi = rng.uniform(0, 2 * np.pi, n)
     eps = 10 ** rng.uniform(-7, -1, n)
