@@ -6,7 +6,8 @@ height H0, the gate is removed and the grains run out until rest. Writes an HDF5
 (L_inf - L0) / L0, the final height H_inf / L0 and the fit of the orientation
 distribution P(theta) = (1/2pi)(1 + a cos 2(theta - theta*)) in the x-z plane.
 
-    python examples/column_collapse.py                       # small CPU run (about 2 min)
+    python examples/column_collapse.py                       # small CPU run (about 1 min)
+    python examples/column_collapse.py --dim 2               # the planar column (2D rods of disks)
     python examples/column_collapse.py --device cuda:0 --grains 20000
 """
 
@@ -25,17 +26,17 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 import grainwarp as gw  # noqa: E402
 from grainwarp import analysis  # noqa: E402
 from grainwarp.io import RunWriter  # noqa: E402
-from grainwarp.model import quat_rotate_np  # noqa: E402
 from grainwarp.scenes import ColumnSetup, column_collapse  # noqa: E402
 
 
 def parse(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--dim", type=int, default=3, choices=(2, 3), help="3: rods of spheres in a channel; 2: planar rods of disks")
     p.add_argument("--grains", type=int, default=300, help="number of rods (default 300)")
     p.add_argument("--aspect", type=float, default=3.0, help="rod aspect ratio length/diameter (1: spheres)")
-    p.add_argument("--spheres", type=int, default=3, help="spheres per rod")
+    p.add_argument("--spheres", type=int, default=3, help="spheres (2D: disks) per rod")
     p.add_argument("--diameter", type=float, default=0.005, help="rod diameter, m")
-    p.add_argument("--L0", type=float, default=0.05, help="column length behind the gate, m")
+    p.add_argument("--L0", type=float, default=None, help="column length behind the gate, m (default 0.05; 2D: 0.12)")
     p.add_argument("--width", type=float, default=0.032, help="channel width, m")
     p.add_argument("--mu", type=float, default=0.4, help="grain-grain friction")
     p.add_argument("--mu-wall", type=float, default=0.4, help="grain-wall friction")
@@ -53,12 +54,14 @@ def parse(argv=None):
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="results/column_collapse.h5", help="HDF5 output file")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    return p.parse_args(argv)
+    a = p.parse_args(argv)
+    if a.L0 is None:
+        a.L0 = 0.05 if a.dim == 3 else 0.12
+    return a
 
 
 def sphere_world(model, st):
-    sb = model.sphere_body.numpy()
-    return st["x"][sb] + quat_rotate_np(st["q"][sb], model.sphere_offset.numpy())
+    return model.sphere_world(st["x"], st["q"])
 
 
 def orientation(model, st):
@@ -76,8 +79,9 @@ def plot_summary(path, model, st0, st, a, H0, ext, orient0, orient):
     fig, ax = plt.subplots(1, 3, figsize=(14, 3.6), gridspec_kw={"width_ratios": [1, 2.2, 1]})
     for k, (state, title) in enumerate(((st0, "settled column"), (st, "deposit"))):
         sx = sphere_world(model, state)
+        up = sx[:, -1]
         xmax = max(1.05, (sx[:, 0] + r).max() / a.L0 * 1.05)
-        zmax = (sx[:, 2] + r).max() / a.L0 * 1.1
+        zmax = (up + r).max() / a.L0 * 1.1
         ax[k].set_xlim(0, xmax)
         ax[k].set_ylim(0, zmax)
         ax[k].set_aspect("equal")
@@ -85,10 +89,12 @@ def plot_summary(path, model, st0, st, a, H0, ext, orient0, orient):
         fig.canvas.draw()
         bbox = ax[k].get_window_extent()
         pts_per_unit = min(bbox.width / xmax, bbox.height / zmax) * 72.0 / fig.dpi
-        ax[k].scatter(sx[:, 0] / a.L0, sx[:, 2] / a.L0, s=(2 * r / a.L0 * pts_per_unit) ** 2, c=sx[:, 1],
+        # colour: depth y in 3D; in 2D the grain's starting x, a tracer of the mixing
+        colour = sx[:, 1] if model.dim == 3 else model.x0[model.sphere_body.numpy(), 0]
+        ax[k].scatter(sx[:, 0] / a.L0, up / a.L0, s=(2 * r / a.L0 * pts_per_unit) ** 2, c=colour,
                       cmap="viridis", lw=0, alpha=0.8)
         ax[k].set_xlabel("x / L0")
-        ax[k].set_ylabel("z / L0")
+        ax[k].set_ylabel(("z" if model.dim == 3 else "y") + " / L0")
         ax[k].set_title(title, fontsize=9)
         ax[k].axvline(1.0, color="0.5", ls=":", lw=0.8)
     ax[1].axvline(ext["front"] / a.L0, color="r", lw=0.8, label=f"front: runout {(ext['front'] - a.L0) / a.L0:.2f}")
@@ -102,10 +108,11 @@ def plot_summary(path, model, st0, st, a, H0, ext, orient0, orient):
         p = (1 + fit["a"] * np.cos(2 * (th - fit["theta_star"]))) / np.pi * np.pi / 180
         ax[2].plot(np.degrees(th), p, color=color, label=f"{label}: a = {fit['a']:.2f}, "
                    f"theta* = {np.degrees(fit['theta_star']):.0f} deg")
-    ax[2].set_xlabel("theta (deg, x-z plane)")
+    ax[2].set_xlabel("theta (deg, " + ("x-z" if model.dim == 3 else "x-y") + " plane)")
     ax[2].set_ylabel("P(theta) per degree")
     ax[2].legend(fontsize=7)
-    fig.suptitle(f"{model.n_bodies} rods of aspect {a.aspect:g}, H0/L0 = {H0 / a.L0:.2f}", fontsize=10)
+    fig.suptitle(f"{model.n_bodies} {'' if model.dim == 3 else '2D '}rods of aspect {a.aspect:g}, H0/L0 = {H0 / a.L0:.2f}",
+                 fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
@@ -126,11 +133,11 @@ def run_until_rest(sim, t_max, rest_energy, chunk, on_chunk, min_time=0.0):
 def main(argv=None):
     a = parse(argv)
     setup = ColumnSetup(n_grains=a.grains, aspect_ratio=a.aspect, diameter=a.diameter, n_spheres=a.spheres,
-                        L0=a.L0, width=a.width, mu=a.mu, mu_wall=a.mu_wall, seed=a.seed)
+                        L0=a.L0, width=a.width, mu=a.mu, mu_wall=a.mu_wall, seed=a.seed, dim=a.dim)
     builder, walls = column_collapse(setup)
     model = builder.finalize(a.device)
     solver = gw.SolverSettings(tol=a.tol, max_iter=a.max_iter, relaxation=a.relaxation, mass_split=not a.no_mass_split)
-    sim = gw.Simulation(model, dt=a.dt, gravity=(0, 0, -9.81), solver=solver)
+    sim = gw.Simulation(model, dt=a.dt, gravity=(0, 0, -9.81) if a.dim == 3 else (0, -9.81), solver=solver)
     m_grain = model.templates[0].mass
     rest_energy = a.rest * model.n_bodies * m_grain * 9.81 * a.diameter
     chunk = max(1, int(round(a.frame_every / a.dt)))
@@ -207,11 +214,13 @@ def main(argv=None):
             results[f"stats_{k}"] = v
         out.final(st, stats, results)
 
-    print(f"column: {model.n_bodies} rods (aspect {a.aspect:g}, {a.spheres} spheres), L0 = {a.L0:g} m, "
+    part = "spheres" if a.dim == 3 else "disks"
+    print(f"{a.dim}D column: {model.n_bodies} rods (aspect {a.aspect:g}, {a.spheres} {part}), L0 = {a.L0:g} m, "
           f"H0 = {H0:.4g} m (H0/L0 = {H0 / a.L0:.3f}) on {model.device}")
     print(f"runout (L_inf - L0)/L0 = {results['runout']:.3f}   H_inf/L0 = {results['H_inf_over_L0']:.3f}   "
           f"(farthest grain at (x - L0)/L0 = {(ext['front_max'] - a.L0) / a.L0:.3f}, {ext['detached']} spheres detached)")
-    print(f"orientation P(theta) fit (x-z plane): settled a = {orient0['a']:.3f}, theta* = {np.degrees(orient0['theta_star']):.1f} deg;"
+    plane = "x-z" if a.dim == 3 else "x-y"
+    print(f"orientation P(theta) fit ({plane} plane): settled a = {orient0['a']:.3f}, theta* = {np.degrees(orient0['theta_star']):.1f} deg;"
           f" final a = {orient['a']:.3f}, theta* = {np.degrees(orient['theta_star']):.1f} deg (n = {orient['n']}, "
           f"stderr of a ~ {orient['a_stderr']:.2f})")
     print(f"settled column: {settled_stats['iterations_mean']:.1f} Jacobi iterations/step, residual <= {settled_stats['residual_max']:.2e}")

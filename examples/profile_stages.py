@@ -2,6 +2,7 @@
 each launch on the host measures it).
 
     python examples/profile_stages.py [--settle 2500] [--steps 300]
+    python examples/profile_stages.py --dim 2 --L0 0.12 --settle 4000
 """
 
 import argparse
@@ -21,8 +22,11 @@ def main():
     p.add_argument("--grains", type=int, default=300)
     p.add_argument("--settle", type=int, default=2500, help="steps before the timed window")
     p.add_argument("--steps", type=int, default=300, help="timed steps")
+    p.add_argument("--dim", type=int, default=3, choices=(2, 3))
+    p.add_argument("--L0", type=float, default=0.05)
+    p.add_argument("--width", type=float, default=0.032)
     a = p.parse_args()
-    b, _ = column_collapse(ColumnSetup(n_grains=a.grains, diameter=0.005, L0=0.05, width=0.032))
+    b, _ = column_collapse(ColumnSetup(n_grains=a.grains, diameter=0.005, L0=a.L0, width=a.width, dim=a.dim))
     sim = gw.Simulation(b.finalize("cpu"), dt=2e-4, solver=gw.SolverSettings(tol=1e-3, max_iter=100))
     sim.step(a.settle)
     spent, calls = collections.Counter(), collections.Counter()

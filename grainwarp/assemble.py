@@ -3,7 +3,9 @@
 With F_c = [n t s] and lever arms r_a, r_b, contact c's relative velocity is
     U_c = F_c^T (v_b - [r_b]x w_b - v_a + [r_a]x w_a) = H_c u,
 so W = H M^-1 H^T (M^-1: 1/m and the world inverse inertia of each body) and
-q = H u_free + e_n max(d, 0) / dt (the quasi-inelastic law). The Jacobi sweep of the
+q = H u_free + e_n bias (the law's normal term, e.g. max(d, 0) / dt for the quasi-inelastic
+law). In 2D, F_c = [n t], u = (v, w) per body with w a scalar and the rotation column of H
+is F_c^T perp(r) (3 DOF per body, 2 rows per contact). The Jacobi sweep of the
 engine is, iterate for iterate, the block Jacobi of this problem with diagonal blocks
 W_s (mass-split) or W_cc (plain): `diag_blocks()` returns the ones it uses.
 """
@@ -27,9 +29,9 @@ def prepare(sim):
 
 def assemble(sim, name: str = "engine") -> Problem:
     """The local-form problem of the step that would start from the current state."""
-    if sim.law != 0:
-        raise ValueError("assemble() covers the quasi-inelastic law only")
     prepare(sim)
+    if sim.model.dim == 2:
+        return _assemble_2d(sim, name)
     c = sim.contact_arrays()
     nc = len(c["body_a"])
     nb = sim.model.n_bodies
@@ -66,14 +68,48 @@ def assemble(sim, name: str = "engine") -> Problem:
     Minv = sp.block_diag(list(blocks), format="csr")
     u_free = np.concatenate([sim.v_free.numpy(), sim.w_free.numpy()], axis=1).astype(np.float64).ravel()
     q = H @ u_free
-    q[0::3] += np.maximum(c["gap"].astype(np.float64), 0.0) / sim.dt
+    q[0::3] += sim.contacts.bias.numpy()[:nc].astype(np.float64)
     W = (H @ Minv @ H.T).tocsr()
     return Problem(3, W, q, c["mu"].astype(np.float64), name=name, form="engine",
                    info={"H": H, "Minv": Minv, "u_free": u_free})
 
 
+def _assemble_2d(sim, name):
+    c = sim.contact_arrays()
+    nc = len(c["body_a"])
+    nb = sim.model.n_bodies
+    if nc == 0:
+        raise ValueError("no contacts in the current state")
+    n = c["normal"].astype(np.float64)
+    t = np.stack([-n[:, 1], n[:, 0]], 1)
+    ra = sim.contacts.r_a.numpy()[:nc].astype(np.float64)
+    rb = sim.contacts.r_b.numpy()[:nc].astype(np.float64)
+    rows, cols, vals = [], [], []
+    for body, sign, r in ((c["body_a"], -1.0, ra), (c["body_b"], 1.0, rb)):
+        cc = np.nonzero(body >= 0)[0]
+        pr = np.stack([-r[cc, 1], r[cc, 0]], 1)  # perp(r): point velocity v + w perp(r)
+        for k, axis in enumerate((n[cc], t[cc])):
+            for j in range(2):
+                rows.append(2 * cc + k)
+                cols.append(3 * body[cc] + j)
+                vals.append(sign * axis[:, j])
+            rows.append(2 * cc + k)
+            cols.append(3 * body[cc] + 2)
+            vals.append(sign * np.sum(axis * pr, 1))
+    H = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(2 * nc, 3 * nb))
+    inv_m = sim.model.body_inv_mass.numpy().astype(np.float64)
+    inv_I = sim.inv_I_world.numpy().astype(np.float64)
+    Minv = sp.diags(np.stack([inv_m, inv_m, inv_I], 1).ravel(), format="csr")
+    u_free = np.concatenate([sim.v_free.numpy(), sim.w_free.numpy()[:, None]], axis=1).astype(np.float64).ravel()
+    q = H @ u_free
+    q[0::2] += sim.contacts.bias.numpy()[:nc].astype(np.float64)
+    W = (H @ Minv @ H.T).tocsr()
+    return Problem(2, W, q, c["mu"].astype(np.float64), name=name, form="engine",
+                   info={"H": H, "Minv": Minv, "u_free": u_free})
+
+
 def diag_blocks(sim, mass_split: bool = True) -> np.ndarray:
-    """The (nc, 3, 3) blocks the engine's sweep solves with: W_s or W_cc."""
+    """The (nc, d, d) blocks the engine's sweep solves with: W_s or W_cc."""
     nc = int(sim.contacts.count.numpy()[0])
     arr = sim.contacts.Ws if mass_split else sim.contacts.W
     return arr.numpy()[:nc].astype(np.float64)

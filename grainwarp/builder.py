@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from .model import WALL_BOX, WALL_PLANE, Model, Template, matrix_to_quat_np, quat_mul_np, quat_rotate_np
+from .model import WALL_BOX, WALL_PLANE, Model, Template, matrix_to_quat_np, quat_mul_np, quat_rotate_np, rotate_2d_np
 from .shapes import Shape
+from .shapes2d import Shape2D
 
 
 def _finite(name, a):
@@ -28,13 +29,17 @@ class ModelBuilder:
 
     ModelBuilder(dim=3, mu=0.5): mu is the grain-grain Coulomb coefficient (>= 0).
     Grains are placed by the position of their shape-frame origin (`pos`) and the
-    orientation of their shape frame (`quat`, xyzw); the model stores centres of mass and
-    principal-frame orientations.
+    orientation of their shape frame (`quat`, xyzw; in 2D `angle`, rad); the model stores
+    centres of mass and principal-frame orientations.
+
+    dim = 2: planar grains (`grainwarp.shapes2d`), 3 DOF each; vectors (positions,
+    velocities, wall normals, box corners) have 2 components, angular velocities are
+    scalars, densities are per unit area.
     """
 
     def __init__(self, dim: int = 3, mu: float = 0.5):
-        if dim != 3:
-            raise ValueError(f"dim must be 3 (the 2D mode is not built yet), got {dim}")
+        if dim not in (2, 3):
+            raise ValueError(f"dim must be 2 or 3, got {dim}")
         self.dim = dim
         self.mu = _mu("mu", mu)
         self.templates: list[Template] = []
@@ -47,12 +52,16 @@ class ModelBuilder:
 
     # ------------------------------------------------------------------ templates
     def add_shape(self, shape: Shape, density: float) -> int:
-        """Register a shape with a density (M/L^3, > 0). Returns the template id."""
-        if not isinstance(shape, Shape):
-            raise TypeError("shape must be a grainwarp.shapes.Shape")
+        """Register a shape with a density (M/L^3, > 0; in 2D M/L^2). Returns the template id."""
+        want = Shape if self.dim == 3 else Shape2D
+        if not isinstance(shape, want):
+            raise TypeError(f"shape must be a grainwarp.{'shapes.Shape' if self.dim == 3 else 'shapes2d.Shape2D'} "
+                            f"for a {self.dim}D builder, got {type(shape).__name__}")
         density = float(density)
         if not np.isfinite(density) or density <= 0:
             raise ValueError(f"density must be > 0, got {density}")
+        if self.dim == 2:
+            return self._add_shape_2d(shape, density)
         moments, R = shape.principal_frame()
         offsets = (shape.centers - shape.centroid) @ R  # rows: R^T (c - com)
         axis = shape.axis if shape.axis is not None else R[:, int(np.argmin(moments))]
@@ -73,24 +82,65 @@ class ModelBuilder:
         )
         return len(self.templates) - 1
 
+    def _add_shape_2d(self, shape: Shape2D, density: float) -> int:
+        phi = shape.principal_angle()
+        offsets = rotate_2d_np(np.full(len(shape.radii), -phi), shape.centers - shape.centroid)
+        axis = shape.axis if shape.axis is not None else np.array([np.cos(phi), np.sin(phi)])
+        axis = rotate_2d_np(np.array([-phi]), axis[None])[0]
+        self.templates.append(
+            Template(
+                name=shape.name,
+                density=density,
+                mass=density * shape.area,
+                inertia=np.array([density * shape.polar_moment]),
+                offsets=offsets,
+                radii=shape.radii.copy(),
+                q_principal=np.array([phi]),
+                centroid=shape.centroid.copy(),
+                axis=axis / np.linalg.norm(axis),
+                mass_method=shape.mass_method,
+            )
+        )
+        return len(self.templates) - 1
+
     # ------------------------------------------------------------------ grains
-    def add_grain(self, template: int, pos, quat=(0.0, 0.0, 0.0, 1.0), vel=(0.0, 0.0, 0.0), omega=(0.0, 0.0, 0.0)) -> int:
-        """Add one grain; returns its body index."""
+    def add_grain(self, template: int, pos, quat=None, vel=None, omega=None, angle=None) -> int:
+        """Add one grain; returns its body index. 3D: pos (3,), quat (4,) xyzw, vel (3,),
+        omega (3,). 2D: pos (2,), angle (rad), vel (2,), omega (scalar)."""
+        def row(a):
+            return None if a is None else np.reshape(np.asarray(a, dtype=np.float64), (1, -1))
+
         start = self.n_bodies
-        self.add_grains(template, np.reshape(pos, (1, 3)), np.reshape(quat, (1, 4)),
-                        np.reshape(vel, (1, 3)), np.reshape(omega, (1, 3)))
+        self.add_grains(template, row(pos), row(quat), row(vel), row(omega), None if angle is None else row(angle)[0])
         return start
 
-    def add_grains(self, template: int, pos, quat=None, vel=None, omega=None) -> np.ndarray:
-        """Add n grains of one template from arrays: pos (n, 3), quat (n, 4) xyzw,
-        vel (n, 3), omega (n, 3) world frame. Returns their body indices."""
+    def add_grains(self, template: int, pos, quat=None, vel=None, omega=None, angle=None) -> np.ndarray:
+        """Add n grains of one template from arrays. 3D: pos (n, 3), quat (n, 4) xyzw,
+        vel (n, 3), omega (n, 3) world frame. 2D: pos (n, 2), angle (n,) rad, vel (n, 2),
+        omega (n,). Returns their body indices."""
         if not (isinstance(template, (int, np.integer)) and 0 <= template < len(self.templates)):
             raise ValueError(f"template must be an id from add_shape in [0, {len(self.templates)}), got {template}")
-        pos = _finite("pos", pos).reshape(-1, 3)
+        if self.dim == 2:
+            if quat is not None:
+                raise ValueError("a 2D grain takes angle (rad), not quat")
+            return self._add_grains_2d(template, pos, angle, vel, omega)
+        if angle is not None:
+            raise ValueError("a 3D grain takes quat (xyzw), not angle")
+        pos = _finite("pos", pos)
+        if pos.ndim > 2 or pos.shape[-1] != 3:
+            raise ValueError(f"pos must have shape (n, 3) in 3D, got {pos.shape}")
+        pos = pos.reshape(-1, 3)
         n = len(pos)
-        quat = _finite("quat", np.tile([0, 0, 0, 1.0], (n, 1)) if quat is None else quat).reshape(-1, 4)
-        vel = _finite("vel", np.zeros((n, 3)) if vel is None else vel).reshape(-1, 3)
-        omega = _finite("omega", np.zeros((n, 3)) if omega is None else omega).reshape(-1, 3)
+        quat = _finite("quat", np.tile([0, 0, 0, 1.0], (n, 1)) if quat is None else quat)
+        if quat.shape[-1] != 4:
+            raise ValueError(f"quat must have shape (n, 4) (xyzw), got {quat.shape}")
+        quat = quat.reshape(-1, 4)
+        vel = _finite("vel", np.zeros((n, 3)) if vel is None else vel)
+        omega = _finite("omega", np.zeros((n, 3)) if omega is None else omega)
+        for name, a in (("vel", vel), ("omega", omega)):
+            if a.shape[-1] != 3:
+                raise ValueError(f"{name} must have shape (n, 3) in 3D, got {a.shape}")
+        vel, omega = vel.reshape(-1, 3), omega.reshape(-1, 3)
         for name, a in (("quat", quat), ("vel", vel), ("omega", omega)):
             if len(a) != n:
                 raise ValueError(f"{name} has {len(a)} rows but pos has {n}")
@@ -109,33 +159,72 @@ class ModelBuilder:
         self._w.append(omega)
         return np.arange(first, first + n)
 
+    def _add_grains_2d(self, template, pos, angle, vel, omega):
+        pos = _finite("pos", pos)
+        if pos.ndim > 2 or pos.shape[-1] != 2:
+            raise ValueError(f"pos must have shape (n, 2) in 2D, got {pos.shape}")
+        pos = pos.reshape(-1, 2)
+        n = len(pos)
+        angle = _finite("angle", np.zeros(n) if angle is None else angle).reshape(-1)
+        vel = _finite("vel", np.zeros((n, 2)) if vel is None else vel)
+        if vel.shape[-1] != 2:
+            raise ValueError(f"vel must have shape (n, 2) in 2D, got {vel.shape}")
+        vel = vel.reshape(-1, 2)
+        omega = _finite("omega", np.zeros(n) if omega is None else omega).reshape(-1)
+        for name, a in (("angle", angle), ("vel", vel), ("omega", omega)):
+            if len(a) != n:
+                raise ValueError(f"{name} has {len(a)} rows but pos has {n}")
+        t = self.templates[template]
+        first = self.n_bodies
+        self._grain_template.append(np.full(n, template, dtype=np.int32))
+        self._x.append(pos + rotate_2d_np(angle, np.broadcast_to(t.centroid, pos.shape)))
+        self._q.append(angle + t.q_principal[0])
+        self._v.append(vel)
+        self._w.append(omega)
+        return np.arange(first, first + n)
+
     @property
     def n_bodies(self) -> int:
         return int(sum(len(a) for a in self._x))
 
     # ------------------------------------------------------------------ walls
-    def add_plane(self, normal, point=(0.0, 0.0, 0.0), mu: float = 0.5, remove_at: float = np.inf, name: str = "") -> int:
-        """An infinite plane through `point` with `normal` pointing to the side grains live
-        on. `remove_at`: time at which the wall disappears (a gate). Returns the wall id."""
-        n = _finite("normal", normal).reshape(3)
+    def add_plane(self, normal, point=None, mu: float = 0.5, remove_at: float = np.inf, name: str = "") -> int:
+        """An infinite plane (2D: a line) through `point` with `normal` pointing to the side
+        grains live on. `remove_at`: time at which the wall disappears (a gate). Returns
+        the wall id."""
+        d = self.dim
+        n = self._vector("normal", normal)
         ln = np.linalg.norm(n)
         if ln < 1e-12:
             raise ValueError("normal must have non-zero length")
         n = n / ln
-        p = _finite("point", point).reshape(3)
-        self.walls.append(dict(kind=WALL_PLANE, normal=n, offset=float(n @ p), lo=np.zeros(3), hi=np.zeros(3),
+        p = self._vector("point", np.zeros(d) if point is None else point)
+        self.walls.append(dict(kind=WALL_PLANE, normal=n, offset=float(n @ p), lo=np.zeros(d), hi=np.zeros(d),
                                mu=_mu("mu", mu), remove_at=self._remove_at(remove_at), name=name or f"plane{len(self.walls)}"))
         return len(self.walls) - 1
 
     def add_box(self, lo, hi, mu: float = 0.5, remove_at: float = np.inf, name: str = "") -> int:
-        """A solid axis-aligned box [lo, hi] that grains stay out of. Returns the wall id."""
-        lo = _finite("lo", lo).reshape(3)
-        hi = _finite("hi", hi).reshape(3)
+        """A solid axis-aligned box [lo, hi] (2D: a rectangle) that grains stay out of.
+        Returns the wall id."""
+        lo = self._vector("lo", lo)
+        hi = self._vector("hi", hi)
         if np.any(hi <= lo):
             raise ValueError(f"box needs hi > lo on every axis, got lo={lo}, hi={hi}")
-        self.walls.append(dict(kind=WALL_BOX, normal=np.zeros(3), offset=0.0, lo=lo, hi=hi, mu=_mu("mu", mu),
+        self.walls.append(dict(kind=WALL_BOX, normal=np.zeros(self.dim), offset=0.0, lo=lo, hi=hi, mu=_mu("mu", mu),
                                remove_at=self._remove_at(remove_at), name=name or f"box{len(self.walls)}"))
         return len(self.walls) - 1
+
+    def add_line(self, normal, point=None, mu: float = 0.5, remove_at: float = np.inf, name: str = "") -> int:
+        """2D name of `add_plane`: the line through `point` with `normal` (2,)."""
+        if self.dim != 2:
+            raise ValueError("add_line is for 2D builders; use add_plane in 3D")
+        return self.add_plane(normal, point, mu=mu, remove_at=remove_at, name=name)
+
+    def _vector(self, name, a):
+        a = _finite(name, a)
+        if a.shape != (self.dim,):
+            raise ValueError(f"{name} must have {self.dim} components in a {self.dim}D scene, got shape {a.shape}")
+        return a
 
     @staticmethod
     def _remove_at(t):
@@ -164,13 +253,19 @@ class ModelBuilder:
         radii = np.concatenate([self.templates[t].radii for t in tmpl])
         mass = np.array([self.templates[t].mass for t in tmpl])
         inertia = np.stack([self.templates[t].inertia for t in tmpl])
-        sph_x = x[sph_body] + quat_rotate_np(q[sph_body], offsets)
+        d = self.dim
+        if d == 2:
+            sph_x = x[sph_body] + rotate_2d_np(q[sph_body], offsets)
+            inertia = inertia[:, 0]
+        else:
+            sph_x = x[sph_body] + quat_rotate_np(q[sph_body], offsets)
         if np.isfinite(overlap_tol):
             _check_overlaps(sph_x, radii, sph_body, self.walls, overlap_tol)
 
-        walls = self.walls or [dict(kind=WALL_PLANE, normal=np.array([0, 0, 1.0]), offset=0.0, lo=np.zeros(3),
-                                    hi=np.zeros(3), mu=0.0, remove_at=-np.inf, name="none")]
+        walls = self.walls or [dict(kind=WALL_PLANE, normal=np.eye(d)[-1], offset=0.0, lo=np.zeros(d),
+                                    hi=np.zeros(d), mu=0.0, remove_at=-np.inf, name="none")]
         # a placeholder wall (already removed) keeps arrays non-empty when there are no walls
+        vec, ivec = (wp.vec3, wp.vec3) if d == 3 else (wp.vec2, float)
         with wp.ScopedDevice(device):
             f32 = np.float32
             model = Model(
@@ -184,20 +279,20 @@ class ModelBuilder:
                 r_max=float(radii.max()),
                 r_min=float(radii.min()),
                 body_inv_mass=wp.array((1.0 / mass).astype(f32), dtype=float),
-                body_inertia=wp.array(inertia.astype(f32), dtype=wp.vec3),
-                body_inv_inertia=wp.array((1.0 / inertia).astype(f32), dtype=wp.vec3),
+                body_inertia=wp.array(inertia.astype(f32), dtype=ivec),
+                body_inv_inertia=wp.array((1.0 / inertia).astype(f32), dtype=ivec),
                 body_sphere_start=wp.array(starts, dtype=int),
                 body_sphere_count=wp.array(counts, dtype=int),
                 body_template=tmpl,
                 body_mass_host=mass,
                 sphere_body=wp.array(sph_body, dtype=int),
-                sphere_offset=wp.array(offsets.astype(f32), dtype=wp.vec3),
+                sphere_offset=wp.array(offsets.astype(f32), dtype=vec),
                 sphere_radius=wp.array(radii.astype(f32), dtype=float),
                 wall_kind=wp.array(np.array([w["kind"] for w in walls], dtype=np.int32), dtype=int),
-                wall_normal=wp.array(np.array([w["normal"] for w in walls], dtype=f32), dtype=wp.vec3),
+                wall_normal=wp.array(np.array([w["normal"] for w in walls], dtype=f32), dtype=vec),
                 wall_offset=wp.array(np.array([w["offset"] for w in walls], dtype=f32), dtype=float),
-                wall_lo=wp.array(np.array([w["lo"] for w in walls], dtype=f32), dtype=wp.vec3),
-                wall_hi=wp.array(np.array([w["hi"] for w in walls], dtype=f32), dtype=wp.vec3),
+                wall_lo=wp.array(np.array([w["lo"] for w in walls], dtype=f32), dtype=vec),
+                wall_hi=wp.array(np.array([w["hi"] for w in walls], dtype=f32), dtype=vec),
                 wall_mu=wp.array(np.array([w["mu"] for w in walls], dtype=f32), dtype=float),
                 wall_remove_at=wp.array(np.array([w["remove_at"] for w in walls], dtype=f32), dtype=float),
                 wall_host=[dict(w) for w in self.walls],

@@ -170,7 +170,7 @@ def _load_dat(path: str, text: str) -> Problem:
     w = tok.floats(m)
     mu = tok.floats(nc)
     W, q = condense(M, H, f, w)
-    return Problem(d, W, q, mu, name=path, form="global", info={"ndof": n})
+    return Problem(d, W, q, mu, name=path, form="global", info={"ndof": n, "M": M, "H": H, "f": f, "w": w})
 
 
 # ------------------------------------------------------------------ FCLIB HDF5
@@ -201,7 +201,7 @@ def _load_h5(path: str) -> Problem:
             M, H = _h5_matrix(g["M"]), _h5_matrix(g["H"])
             fv, wv, mu = g["vectors/f"][:], g["vectors/w"][:], g["vectors/mu"][:]
             W, q = condense(M, H, fv, wv)
-            return Problem(d, W, q, mu, name=path, form="global", info={"ndof": M.shape[0]})
+            return Problem(d, W, q, mu, name=path, form="global", info={"ndof": M.shape[0], "M": M, "H": H, "f": fv, "w": wv})
     raise ValueError(f"{path}: no /fclib_local or /fclib_global group")
 
 

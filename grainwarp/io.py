@@ -5,13 +5,15 @@ Layout (all arrays float32 unless said, one file per run):
     /                        attrs: every run parameter (scalars and strings)
     /model/template          (n_bodies,) int32     template of each body
     /model/sphere_body       (n_spheres,) int32
-    /model/sphere_offset     (n_spheres, 3)        body (principal) frame
+    /model                   attrs: dim (2 or 3), templates
+    /model/sphere_offset     (n_spheres, dim)      body (principal) frame
     /model/sphere_radius     (n_spheres,)
     /model/body_mass         (n_bodies,) float64
     /frames/time             (n_frames,)
-    /frames/x, /frames/q     (n_frames, n_bodies, 3|4)   centre of mass, quaternion xyzw
-    /frames/sphere_x         (n_frames, n_spheres, 3)    sphere centres (for ParaView)
-    /final/x, q, v, w        (n_bodies, ...)
+    /frames/x                (n_frames, n_bodies, dim)   centre of mass
+    /frames/q                (n_frames, n_bodies, 4)     quaternion xyzw (2D: (n_frames, n_bodies) angle, rad)
+    /frames/sphere_x         (n_frames, n_spheres, 3)    sphere centres for ParaView (2D: z = 0)
+    /final/x, q, v, w        (n_bodies, ...)             (2D: w is (n_bodies,))
     /stats/<field>           (n_steps,)   per-step solver statistics
     /results                 attrs: runout, final height, orientation fit, ...
 
@@ -26,7 +28,6 @@ import os
 import h5py
 import numpy as np
 
-from .model import quat_rotate_np
 
 
 def _attr(v):
@@ -61,11 +62,13 @@ class RunWriter:
         g["sphere_radius"] = m.sphere_radius.numpy()
         g["body_mass"] = m.body_mass_host
         g.attrs["templates"] = ",".join(t.name for t in m.templates)
+        g.attrs["dim"] = int(m.dim)
         fr = self.f.create_group("frames")
-        nb, ns = m.n_bodies, m.n_spheres
+        nb, ns, d = m.n_bodies, m.n_spheres, m.dim
+        q_shape = (nb, 4) if d == 3 else (nb,)
         fr.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8")
-        fr.create_dataset("x", shape=(0, nb, 3), maxshape=(None, nb, 3), dtype="f4", chunks=(1, nb, 3))
-        fr.create_dataset("q", shape=(0, nb, 4), maxshape=(None, nb, 4), dtype="f4", chunks=(1, nb, 4))
+        fr.create_dataset("x", shape=(0, nb, d), maxshape=(None, nb, d), dtype="f4", chunks=(1, nb, d))
+        fr.create_dataset("q", shape=(0,) + q_shape, maxshape=(None,) + q_shape, dtype="f4", chunks=(1,) + q_shape)
         fr.create_dataset("sphere_x", shape=(0, ns, 3), maxshape=(None, ns, 3), dtype="f4", chunks=(1, ns, 3))
         return self
 
@@ -77,9 +80,10 @@ class RunWriter:
         fr["time"][k] = state["time"]
         fr["x"][k] = state["x"]
         fr["q"][k] = state["q"]
-        m = self.model
-        sb = m.sphere_body.numpy()
-        fr["sphere_x"][k] = state["x"][sb] + quat_rotate_np(state["q"][sb], m.sphere_offset.numpy())
+        sx = self.model.sphere_world(state["x"], state["q"])
+        if sx.shape[1] == 2:
+            sx = np.concatenate([sx, np.zeros((len(sx), 1))], 1)
+        fr["sphere_x"][k] = sx
 
     def final(self, state: dict, stats: dict, results: dict):
         g = self.f.create_group("final")

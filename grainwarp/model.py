@@ -3,6 +3,13 @@
 Units are SI-consistent but free: lengths L, masses M, times T. Every array lives on
 `Model.device`. Bodies are stored in their principal frame: a body-frame point p is at
 x + R(q) p in the world; the body-frame inertia is diagonal.
+
+Dimension: the same containers serve both modes, with the element types of the mode.
+In 3D a body has 6 DOF (x, v, w: vec3; q: quat xyzw; inertia: vec3 of principal
+moments). In 2D (`dim = 2`) a body has 3 DOF: x, v are vec2, the orientation q is the
+angle theta (float, rad, counter-clockwise), w is a float and the inertia is the polar
+moment (float); disks sit at vec2 offsets, contact frames are (n, t = perp(n)) with 2x2
+blocks and vec2 impulses. Masses in 2D are per unit depth (density is M/L^2).
 """
 
 from __future__ import annotations
@@ -48,8 +55,8 @@ class Model:
 
     # Bodies (n_bodies,)
     body_inv_mass: wp.array  # float, 1/M
-    body_inertia: wp.array  # vec3, principal moments, M L^2
-    body_inv_inertia: wp.array  # vec3, 1 / principal moments
+    body_inertia: wp.array  # vec3 principal moments (2D: float polar moment), M L^2
+    body_inv_inertia: wp.array  # the inverses, same type
     body_sphere_start: wp.array  # int, first sphere of the body
     body_sphere_count: wp.array  # int
     body_template: np.ndarray  # host (n_bodies,) int
@@ -57,50 +64,62 @@ class Model:
 
     # Spheres (n_spheres,), grouped by body
     sphere_body: wp.array  # int
-    sphere_offset: wp.array  # vec3, body (principal) frame, L
+    sphere_offset: wp.array  # vec3 (2D: vec2), body (principal) frame, L
     sphere_radius: wp.array  # float, L
 
     # Walls (n_walls,)
     wall_kind: wp.array  # int: WALL_PLANE or WALL_BOX
-    wall_normal: wp.array  # vec3: plane normal pointing into the free side
+    wall_normal: wp.array  # vec3 (2D: vec2): plane (line) normal pointing into the free side
     wall_offset: wp.array  # float: plane is {x : n . x = offset}
-    wall_lo: wp.array  # vec3: box lower corner
-    wall_hi: wp.array  # vec3: box upper corner
+    wall_lo: wp.array  # vec3 (2D: vec2): box lower corner
+    wall_hi: wp.array  # vec3 (2D: vec2): box upper corner
     wall_mu: wp.array  # float: grain-wall Coulomb coefficient
     wall_remove_at: wp.array  # float: the wall is gone for t >= remove_at (inf: never)
     wall_host: list  # host dicts describing the walls
 
     # Initial state (host, float64)
-    x0: np.ndarray  # (n_bodies, 3) centre of mass, L
-    q0: np.ndarray  # (n_bodies, 4) xyzw
-    v0: np.ndarray  # (n_bodies, 3) L/T
-    w0: np.ndarray  # (n_bodies, 3) world angular velocity, 1/T
+    x0: np.ndarray  # (n_bodies, 3) centre of mass, L   (2D: (n_bodies, 2))
+    q0: np.ndarray  # (n_bodies, 4) xyzw                (2D: (n_bodies,) angle, rad)
+    v0: np.ndarray  # (n_bodies, 3) L/T                  (2D: (n_bodies, 2))
+    w0: np.ndarray  # (n_bodies, 3) world angular velocity, 1/T   (2D: (n_bodies,))
 
     def state(self) -> "State":
         """A fresh State holding the initial conditions."""
+        vec, rot, ang = (wp.vec3, wp.quat, wp.vec3) if self.dim == 3 else (wp.vec2, float, float)
         with wp.ScopedDevice(self.device):
             return State(
-                body_x=wp.array(self.x0, dtype=wp.vec3),
-                body_q=wp.array(self.q0, dtype=wp.quat),
-                body_v=wp.array(self.v0, dtype=wp.vec3),
-                body_w=wp.array(self.w0, dtype=wp.vec3),
+                body_x=wp.array(self.x0, dtype=vec),
+                body_q=wp.array(self.q0, dtype=rot),
+                body_v=wp.array(self.v0, dtype=vec),
+                body_w=wp.array(self.w0, dtype=ang),
                 time=wp.zeros(1, dtype=float),
             )
 
     def body_axes(self, q: np.ndarray) -> np.ndarray:
-        """World long axis of each body (n_bodies, 3) from quaternions q (n_bodies, 4)."""
+        """World long axis of each body (n_bodies, dim) from orientations q (quaternions
+        (n_bodies, 4), or angles (n_bodies,) in 2D)."""
         ax = np.stack([self.templates[t].axis for t in self.body_template])
+        if self.dim == 2:
+            return rotate_2d_np(q, ax)
         return quat_rotate_np(q, ax)
+
+    def sphere_world(self, x: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """World centres of all spheres (disks), float64 on the host."""
+        sb = self.sphere_body.numpy()
+        off = self.sphere_offset.numpy().astype(np.float64)
+        if self.dim == 2:
+            return x[sb] + rotate_2d_np(q[sb], off)
+        return x[sb] + quat_rotate_np(q[sb], off)
 
 
 @dataclass
 class State:
     """Per-step state of the bodies (n_bodies,) and the clock."""
 
-    body_x: wp.array  # vec3, centre of mass, L
-    body_q: wp.array  # quat (xyzw), principal frame -> world
-    body_v: wp.array  # vec3, L/T
-    body_w: wp.array  # vec3, world-frame angular velocity, 1/T
+    body_x: wp.array  # vec3 (2D: vec2), centre of mass, L
+    body_q: wp.array  # quat (xyzw), principal frame -> world (2D: float angle, rad)
+    body_v: wp.array  # vec3 (2D: vec2), L/T
+    body_w: wp.array  # vec3, world-frame angular velocity, 1/T (2D: float)
     time: wp.array  # (1,) float, T
 
     def numpy(self) -> dict:
@@ -125,7 +144,8 @@ class Contacts:
     Contact c pairs sphere `sphere_a[c]` (side a, body body_a) with `partner[c]`: another
     sphere (partner < n_spheres, side b, body body_b) or wall w (partner = n_spheres + w,
     body_b = -1). The frame (n, t, s) has n from a to b; the impulse P acts on b as
-    +[n t s] P and on a as its opposite.
+    +[n t s] P and on a as its opposite. In 2D the frame is (n, t = perp(n)): vectors are
+    vec2, blocks mat22 (see the module docstring).
     """
 
     capacity: int
@@ -148,7 +168,7 @@ class Contacts:
     W: wp.array  # (C,) mat33, Delassus block in (n, t, s), 1/M
     Ws: wp.array  # (C,) mat33, the block the sweep solves with (mass-split or W), 1/M
     mu: wp.array  # (C,) float
-    un0: wp.array  # (C,) float, normal relative velocity at the start of the step, L/T
+    bias: wp.array  # (C,) float, normal velocity term of the law (q_n = U_n + bias), L/T
     P: wp.array  # (C,) vec3, impulse in (n, t, s), M L/T
     code: wp.array  # (C,) int, local-solver code of the last sweep
 
@@ -165,8 +185,9 @@ class Contacts:
     body_list: wp.array  # (2C,) int, entries 2 c (side a) or 2 c + 1 (side b)
 
     @staticmethod
-    def allocate(capacity: int, n_spheres: int, n_bodies: int, device) -> "Contacts":
+    def allocate(capacity: int, n_spheres: int, n_bodies: int, device, dim: int = 3) -> "Contacts":
         C = int(capacity)
+        vec, mat = (wp.vec3, wp.mat33) if dim == 3 else (wp.vec2, wp.mat22)
         with wp.ScopedDevice(device):
             return Contacts(
                 capacity=C,
@@ -178,22 +199,22 @@ class Contacts:
                 partner=wp.zeros(C, dtype=int),
                 body_a=wp.zeros(C, dtype=int),
                 body_b=wp.zeros(C, dtype=int),
-                normal=wp.zeros(C, dtype=wp.vec3),
-                tangent=wp.zeros(C, dtype=wp.vec3),
+                normal=wp.zeros(C, dtype=vec),
+                tangent=wp.zeros(C, dtype=vec),
                 gap=wp.zeros(C, dtype=float),
-                point=wp.zeros(C, dtype=wp.vec3),
-                r_a=wp.zeros(C, dtype=wp.vec3),
-                r_b=wp.zeros(C, dtype=wp.vec3),
-                W=wp.zeros(C, dtype=wp.mat33),
-                Ws=wp.zeros(C, dtype=wp.mat33),
+                point=wp.zeros(C, dtype=vec),
+                r_a=wp.zeros(C, dtype=vec),
+                r_b=wp.zeros(C, dtype=vec),
+                W=wp.zeros(C, dtype=mat),
+                Ws=wp.zeros(C, dtype=mat),
                 mu=wp.zeros(C, dtype=float),
-                un0=wp.zeros(C, dtype=float),
-                P=wp.zeros(C, dtype=wp.vec3),
+                bias=wp.zeros(C, dtype=float),
+                P=wp.zeros(C, dtype=vec),
                 code=wp.zeros(C, dtype=int),
                 prev_sphere_start=wp.zeros(n_spheres, dtype=int),
                 prev_sphere_count=wp.zeros(n_spheres, dtype=int),
                 prev_partner=wp.zeros(C, dtype=int),
-                prev_P_world=wp.zeros(C, dtype=wp.vec3),
+                prev_P_world=wp.zeros(C, dtype=vec),
                 body_count=wp.zeros(n_bodies, dtype=int),
                 body_start=wp.zeros(n_bodies, dtype=int),
                 body_fill=wp.zeros(n_bodies, dtype=int),
@@ -208,6 +229,14 @@ def skew_np(r: np.ndarray) -> np.ndarray:
     z[:, 0, 1], z[:, 0, 2], z[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
     z[:, 1, 0], z[:, 2, 0], z[:, 2, 1] = r[:, 2], -r[:, 1], r[:, 0]
     return z
+
+
+def rotate_2d_np(theta: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rotate rows of v (n, 2) by angles theta (n,) (counter-clockwise), float64."""
+    theta = np.asarray(theta, dtype=np.float64)
+    v = np.asarray(v, dtype=np.float64)
+    c, s = np.cos(theta), np.sin(theta)
+    return np.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]], -1)
 
 
 def quat_rotate_np(q: np.ndarray, v: np.ndarray) -> np.ndarray:

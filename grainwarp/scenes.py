@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import shapes
+from . import shapes, shapes2d
 from .builder import ModelBuilder
 from .model import quat_mul_np
 
@@ -16,7 +16,10 @@ class ColumnSetup:
     """Geometry of a column collapse in a channel (x: flow, y: across, z: up).
 
     The column fills 0 <= x <= L0 between side walls y = 0 and y = width, behind a gate at
-    x = L0, on a floor z = 0. Lengths are in metres."""
+    x = L0, on a floor z = 0. Lengths are in metres.
+
+    dim = 2: the planar column (x: flow, y: up) of 2D rods (disks in a row) behind a gate
+    line x = L0 on a floor line y = 0; width is not used, density is per unit area."""
 
     n_grains: int = 300
     aspect_ratio: float = 3.0
@@ -28,6 +31,7 @@ class ColumnSetup:
     mu: float = 0.4
     mu_wall: float = 0.4
     seed: int = 0
+    dim: int = 3
 
 
 def rain_positions(setup: ColumnSetup, rng: np.random.Generator):
@@ -55,6 +59,19 @@ def rain_positions(setup: ColumnSetup, rng: np.random.Generator):
     return pos, quat
 
 
+def rain_positions_2d(setup: ColumnSetup, rng: np.random.Generator):
+    """Planar grains on a square lattice of pitch 1.02 grain lengths above the floor, at
+    uniformly random angles in [0, pi) (a random-angle lattice, so that the deposit's order
+    comes from the flow, not from the start). Returns (pos (n, 2), angle (n,))."""
+    pitch = 1.02 * setup.aspect_ratio * setup.diameter
+    nx = max(1, int((setup.L0 - 0.02 * setup.diameter) // pitch))
+    k = np.arange(setup.n_grains)
+    ix, iy = k % nx, k // nx
+    x0 = 0.5 * (setup.L0 - nx * pitch) + 0.5 * pitch
+    pos = np.stack([x0 + ix * pitch, 0.5 * pitch + iy * pitch], 1)
+    return pos, rng.uniform(0, np.pi, setup.n_grains)
+
+
 def column_collapse(setup: ColumnSetup):
     """Builder for the column: returns (builder, walls) with walls a dict of wall ids
     (floor, back, side0, side1, gate)."""
@@ -62,9 +79,13 @@ def column_collapse(setup: ColumnSetup):
         raise ValueError(f"n_grains must be >= 1, got {setup.n_grains}")
     if setup.L0 < setup.aspect_ratio * setup.diameter * 1.02:
         raise ValueError(f"L0 must hold at least one grain length ({setup.aspect_ratio * setup.diameter * 1.02:g} m), got {setup.L0}")
+    if setup.dim not in (2, 3):
+        raise ValueError(f"dim must be 2 or 3, got {setup.dim}")
+    rng = np.random.default_rng(setup.seed)
+    if setup.dim == 2:
+        return _column_collapse_2d(setup, rng)
     if setup.width < setup.aspect_ratio * setup.diameter * 1.02:
         raise ValueError(f"width must hold at least one grain length, got {setup.width}")
-    rng = np.random.default_rng(setup.seed)
     b = ModelBuilder(dim=3, mu=setup.mu)
     if setup.aspect_ratio == 1.0:
         shape = shapes.sphere(setup.diameter / 2)
@@ -79,5 +100,22 @@ def column_collapse(setup: ColumnSetup):
         "side0": b.add_plane((0, 1, 0), (0, 0, 0), mu=setup.mu_wall, name="side0"),
         "side1": b.add_plane((0, -1, 0), (0, setup.width, 0), mu=setup.mu_wall, name="side1"),
         "gate": b.add_plane((-1, 0, 0), (setup.L0, 0, 0), mu=setup.mu_wall, name="gate"),
+    }
+    return b, walls
+
+
+def _column_collapse_2d(setup: ColumnSetup, rng):
+    b = ModelBuilder(dim=2, mu=setup.mu)
+    if setup.aspect_ratio == 1.0:
+        shape = shapes2d.disk(setup.diameter / 2)
+    else:
+        shape = shapes2d.rod_2d(setup.aspect_ratio, setup.diameter, n_disks=setup.n_spheres)
+    t = b.add_shape(shape, setup.density)
+    pos, angle = rain_positions_2d(setup, rng)
+    b.add_grains(t, pos, angle=angle)
+    walls = {
+        "floor": b.add_line((0, 1), (0, 0), mu=setup.mu_wall, name="floor"),
+        "back": b.add_line((1, 0), (0, 0), mu=setup.mu_wall, name="back"),
+        "gate": b.add_line((-1, 0), (setup.L0, 0), mu=setup.mu_wall, name="gate"),
     }
     return b, walls

@@ -18,6 +18,33 @@ from .model import Contacts, Model, State, quat_rotate_np
 LAWS = {"quasi_inelastic": 0, "restitution": 1}
 
 
+@dataclass(frozen=True)
+class StageKernels:
+    """The kernels of one dimension. 2D and 3D kernels take the same arguments in the same
+    order (element types differ), so every stage below serves both modes."""
+
+    positions: object
+    free: object
+    contacts: object
+    prepare: object
+    sweep: object
+    gather: object
+    contact_stats: object
+    integrate: object
+    save_warm: object
+    body_stats: object
+
+
+KERNELS = {
+    3: StageKernels(kb.sphere_world_positions, kb.free_velocities, kd.sphere_contacts, kcf.prepare_contacts,
+                    kj.contact_sweep, kj.body_gather, kj.contact_stats, kb.integrate_positions, kcf.save_warm_start,
+                    kj.body_stats),
+    2: StageKernels(kb.sphere_world_positions_2d, kb.free_velocities_2d, kd.sphere_contacts_2d, kcf.prepare_contacts_2d,
+                    kj.contact_sweep_2d, kj.body_gather_2d, kj.contact_stats_2d, kb.integrate_positions_2d,
+                    kcf.save_warm_start_2d, kj.body_stats_2d),
+}
+
+
 @dataclass
 class SolverSettings:
     """Jacobi solver settings.
@@ -99,9 +126,10 @@ class StepStats:
 class Simulation:
     """Moreau-Jean NSCD of a Model.
 
-    Simulation(model, dt, gravity=(0, 0, -9.81), law='quasi_inelastic', restitution=0.0,
+    Simulation(model, dt, gravity=None, law='quasi_inelastic', restitution=0.0,
                alert=None, solver=SolverSettings(), capacity=None, use_graph=None)
 
+    gravity: (dim,) acceleration, default (0, 0, -9.81) in 3D and (0, -9.81) in 2D.
     alert: gap below which a pair becomes a contact (default 0.1 r_min). capacity: initial
     contact capacity (grows automatically). use_graph: capture each step as a CUDA graph
     (default: on for CUDA devices).
@@ -109,13 +137,18 @@ class Simulation:
 
     HISTORY = 256  # device-side per-step statistics slots between host reads
 
-    def __init__(self, model: Model, dt: float, gravity=(0.0, 0.0, -9.81), law: str = "quasi_inelastic",
+    def __init__(self, model: Model, dt: float, gravity=None, law: str = "quasi_inelastic",
                  restitution: float = 0.0, alert: float | None = None, solver: SolverSettings | None = None,
                  capacity: int | None = None, use_graph: bool | None = None):
         dt = float(dt)
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be > 0, got {dt}")
-        g = np.asarray(gravity, dtype=np.float64).reshape(3)
+        dim = model.dim
+        if gravity is None:
+            gravity = (0.0, 0.0, -9.81) if dim == 3 else (0.0, -9.81)
+        g = np.asarray(gravity, dtype=np.float64)
+        if g.shape != (dim,):
+            raise ValueError(f"gravity must have {dim} components for a {dim}D model, got shape {g.shape}")
         if not np.all(np.isfinite(g)):
             raise ValueError("gravity must be finite")
         if law not in LAWS:
@@ -136,7 +169,8 @@ class Simulation:
         self.model = model
         self.device = model.device
         self.dt = dt
-        self.gravity = wp.vec3(*g.astype(np.float32))
+        self.k = KERNELS[dim]
+        self.gravity = (wp.vec3 if dim == 3 else wp.vec2)(*g.astype(np.float32))
         self.law = LAWS[law]
         self.restitution = float(restitution)
         self.use_graph = self.device.is_cuda if use_graph is None else bool(use_graph and self.device.is_cuda)
@@ -149,10 +183,11 @@ class Simulation:
         with wp.ScopedDevice(self.device):
             self.state = m.state()
             self._backup = m.state()
-            self.sphere_x = wp.zeros(m.n_spheres, dtype=wp.vec3)
-            self.v_free = wp.zeros(m.n_bodies, dtype=wp.vec3)
-            self.w_free = wp.zeros(m.n_bodies, dtype=wp.vec3)
-            self.inv_I_world = wp.zeros(m.n_bodies, dtype=wp.mat33)
+            vec, ang, inv_I = (wp.vec3, wp.vec3, wp.mat33) if dim == 3 else (wp.vec2, float, float)
+            self.sphere_x = wp.zeros(m.n_spheres, dtype=wp.vec3)  # 2D: at z = grid_z, for the hash grid
+            self.v_free = wp.zeros(m.n_bodies, dtype=vec)
+            self.w_free = wp.zeros(m.n_bodies, dtype=ang)
+            self.inv_I_world = wp.zeros(m.n_bodies, dtype=inv_I)
             self.step_counter = wp.zeros(1, dtype=int)
             self.wall_remove_at = wp.clone(m.wall_remove_at)  # per-simulation: remove_wall() edits it
             self._backup_counter = wp.zeros(1, dtype=int)
@@ -161,9 +196,23 @@ class Simulation:
             self.cond = wp.zeros(1, dtype=int)
             self.stats_int = wp.zeros((self.HISTORY, kj.N_STATS_INT), dtype=int)
             self.stats_float = wp.zeros((self.HISTORY, kj.N_STATS_FLOAT), dtype=float)
-            # hash-grid cells: about 8 per sphere, at most 128^3 (cleared on every build)
-            g = int(np.clip(np.ceil(2.0 * m.n_spheres ** (1.0 / 3.0)), 8, 128))
-            self.grid = wp.HashGrid(g, g, g)
+            # Hash-grid cells are h = 2.002 R wide (R: the query radius), not R: a query's
+            # range [x - R, x + R] then spans at most 2 cells per axis, 2 x 2 x 2 cells in 3D
+            # instead of 3 x 3 x 3. Cell visits, not candidate pairs, dominate a query, so
+            # the larger cells make 3D detection 30 % faster on a settled column (CPU). 3D:
+            # about 8 cells per sphere, at most 128^3 (cleared on every build).
+            # 2D: one layer deep, the disks at z = h / 2: a query's z range [h/2 - R, h/2 + R]
+            # stays inside layer 0, so it visits at most 2 x 2 cells (with R-wide cells the
+            # empty z layers above and below cost a third of the 2D detection time).
+            if dim == 3:
+                g = int(np.clip(np.ceil(2.0 * m.n_spheres ** (1.0 / 3.0)), 8, 128))
+                self.grid = wp.HashGrid(g, g, g)
+                self.cell_width = 2.002 * self.query_radius
+            else:
+                g = int(np.clip(np.ceil(np.sqrt(m.n_spheres)), 8, 2048))
+                self.grid = wp.HashGrid(g, g, 1)
+                self.cell_width = 2.002 * self.query_radius
+                self.grid_z = 0.5 * self.cell_width
         cap = capacity if capacity is not None else max(64, 8 * m.n_spheres)
         self._allocate_contacts(int(cap))
         self._graph = None
@@ -171,7 +220,8 @@ class Simulation:
 
     # ------------------------------------------------------------------ buffers
     def _allocate_contacts(self, capacity: int, keep: Contacts | None = None):
-        c = Contacts.allocate(capacity, self.model.n_spheres, self.model.n_bodies, self.device)
+        m = self.model
+        c = Contacts.allocate(capacity, m.n_spheres, m.n_bodies, self.device, m.dim)
         if keep is not None:  # carry the warm-start data into the larger buffers
             n = keep.capacity
             for name in ("prev_partner", "prev_P_world"):
@@ -182,7 +232,7 @@ class Simulation:
             c.prev_partner.fill_(-1)
         self.contacts = c
         self._cmds = {}
-        self._backup_warm = Contacts.allocate(capacity, self.model.n_spheres, self.model.n_bodies, self.device)
+        self._backup_warm = Contacts.allocate(capacity, m.n_spheres, m.n_bodies, self.device, m.dim)
         self._graph = None
 
     def _snapshot(self):
@@ -212,13 +262,14 @@ class Simulation:
 
     def _detect(self):
         m, c, st = self.model, self.contacts, self.state
-        self._launch(kb.sphere_world_positions, m.n_spheres, [m.sphere_body, m.sphere_offset, st.body_x, st.body_q, self.sphere_x])
-        self.grid.build(self.sphere_x, self.query_radius)
+        pos = [m.sphere_body, m.sphere_offset, st.body_x, st.body_q, self.sphere_x]
+        self._launch(self.k.positions, m.n_spheres, pos if m.dim == 3 else [self.grid_z] + pos)
+        self.grid.build(self.sphere_x, self.cell_width)
         walls = [m.wall_kind, m.wall_normal, m.wall_offset, m.wall_lo, m.wall_hi]
         out = [c.sphere_a, c.partner, c.body_a, c.body_b, c.normal, c.gap, c.point, c.mu]
 
         def pairs(write):
-            self._launch(kd.sphere_contacts, m.n_spheres, [self.grid.id, self.query_radius, self.alert, write, c.capacity,
+            self._launch(self.k.contacts, m.n_spheres, [self.grid.id, self.query_radius, self.alert, write, c.capacity,
                          m.n_spheres, m.mu, m.sphere_body, m.sphere_radius, *walls, m.wall_mu, self.wall_remove_at, m.n_walls,
                          self.sphere_x, c.sphere_start, st.time, c.sphere_count, *out])
 
@@ -229,7 +280,7 @@ class Simulation:
 
     def _free_velocities(self):
         m, st = self.model, self.state
-        self._launch(kb.free_velocities, m.n_bodies, [m.body_inertia, m.body_inv_inertia, self.gravity, self.dt, st.body_q,
+        self._launch(self.k.free, m.n_bodies, [m.body_inertia, m.body_inv_inertia, self.gravity, self.dt, st.body_q,
                      st.body_v, st.body_w, self.v_free, self.w_free, self.inv_I_world])
 
     def _prepare_contacts(self):
@@ -241,21 +292,20 @@ class Simulation:
         wp.utils.array_scan(c.body_count, c.body_start, inclusive=False)
         self._launch(kbc.fill_body_contacts, C, [c.count, c.body_a, c.body_b, c.body_start, c.body_fill, c.body_list])
         self._launch(kbc.sort_body_contacts, m.n_bodies, [c.body_start, c.body_count, c.body_list])
-        self._launch(kcf.prepare_contacts, C, [m.body_inv_mass, c.count, st.body_x, st.body_v, st.body_w, self.inv_I_world,
-                     c.sphere_a, c.partner, c.body_a, c.body_b, c.normal, c.point, c.prev_sphere_start, c.prev_sphere_count,
-                     c.prev_partner, c.prev_P_world, int(self.solver.warm_start), int(self.solver.mass_split), c.body_count,
-                     c.tangent, c.r_a, c.r_b, c.W, c.Ws, c.un0, c.P])
+        self._launch(self.k.prepare, C, [self.dt, self.law, self.restitution, m.body_inv_mass, c.count, st.body_x, st.body_v,
+                     st.body_w, self.inv_I_world, c.sphere_a, c.partner, c.body_a, c.body_b, c.normal, c.gap, c.point,
+                     c.prev_sphere_start, c.prev_sphere_count, c.prev_partner, c.prev_P_world, int(self.solver.warm_start),
+                     int(self.solver.mass_split), c.body_count, c.tangent, c.r_a, c.r_b, c.W, c.Ws, c.bias, c.P])
 
     def _gather(self):
         m, c, st = self.model, self.contacts, self.state
-        self._launch(kj.body_gather, m.n_bodies, [self.iter_state, m.body_inv_mass, self.inv_I_world, c.body_start, c.body_count,
+        self._launch(self.k.gather, m.n_bodies, [self.iter_state, m.body_inv_mass, self.inv_I_world, c.body_start, c.body_count,
                      c.body_list, c.normal, c.tangent, c.r_a, c.r_b, c.P, self.v_free, self.w_free, st.body_v, st.body_w])
 
     def _iteration(self):
         c, st, s = self.contacts, self.state, self.solver
-        self._launch(kj.contact_sweep, c.capacity, [self.dt, self.law, self.restitution, s.relaxation, self.iter_state, c.count,
-                     c.body_a, c.body_b, c.normal, c.tangent, c.gap, c.r_a, c.r_b, c.Ws, c.mu, c.un0, st.body_v, st.body_w,
-                     c.P, c.code, self.iter_max])
+        self._launch(self.k.sweep, c.capacity, [s.relaxation, self.iter_state, c.count, c.body_a, c.body_b, c.normal,
+                     c.tangent, c.r_a, c.r_b, c.Ws, c.mu, c.bias, st.body_v, st.body_w, c.P, c.code, self.iter_max])
         self._gather()
         self._launch(kj.check_convergence, 1, [s.tol, int(s.max_iter), self.step_counter, self.HISTORY, self.iter_state,
                      self.iter_max, self.cond, self.stats_int, self.stats_float])
@@ -274,12 +324,12 @@ class Simulation:
 
     def _finish(self):
         m, c, st = self.model, self.contacts, self.state
-        self._launch(kj.contact_stats, c.capacity, [c.count, c.needed, self.step_counter, self.HISTORY, c.gap, c.code, c.P, c.W, c.mu,
+        self._launch(self.k.contact_stats, c.capacity, [c.count, c.needed, self.step_counter, self.HISTORY, c.gap, c.code, c.P, c.W, c.mu,
                      self.stats_int, self.stats_float])
-        self._launch(kb.integrate_positions, m.n_bodies, [self.dt, st.body_v, st.body_w, st.body_x, st.body_q])
-        self._launch(kcf.save_warm_start, max(c.capacity, m.n_spheres), [c.capacity, c.count, c.sphere_start, c.sphere_count,
+        self._launch(self.k.integrate, m.n_bodies, [self.dt, st.body_v, st.body_w, st.body_x, st.body_q])
+        self._launch(self.k.save_warm, max(c.capacity, m.n_spheres), [c.capacity, c.count, c.sphere_start, c.sphere_count,
                      c.partner, c.normal, c.tangent, c.P, c.prev_sphere_start, c.prev_sphere_count, c.prev_partner, c.prev_P_world])
-        self._launch(kj.body_stats, m.n_bodies, [self.step_counter, self.HISTORY, self.t0, self.dt, st.body_v, st.body_w,
+        self._launch(self.k.body_stats, m.n_bodies, [self.step_counter, self.HISTORY, self.t0, self.dt, st.body_v, st.body_w,
                      self.stats_int, self.stats_float])
         self._launch(kb.advance_clock, 1, [self.t0, self.dt, st.time, self.step_counter])
 
@@ -384,6 +434,8 @@ class Simulation:
         s = self.state.numpy()
         m = self.model.body_mass_host
         inertia = self.model.body_inertia.numpy().astype(np.float64)
+        if self.model.dim == 2:
+            return float(0.5 * np.sum(m * np.sum(s["v"] ** 2, 1)) + 0.5 * np.sum(inertia * s["w"] ** 2))
         qi = s["q"] * np.array([-1, -1, -1, 1.0])
         wb = quat_rotate_np(qi, s["w"])
         return float(0.5 * np.sum(m * np.sum(s["v"] ** 2, 1)) + 0.5 * np.sum(inertia * wb**2))

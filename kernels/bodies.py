@@ -101,3 +101,76 @@ def advance_clock(t0: float, dt: float, time: wp.array(dtype=float), step_counte
     k = step_counter[0] + 1
     step_counter[0] = k
     time[0] = t0 + float(k) * dt
+
+
+# ---------------------------------------------------------------------- 2D (3 DOF)
+# A planar body has position x (vec2), angle theta (float, rad), velocity v (vec2) and
+# angular velocity w (float). Its polar moment I is a scalar, so there is no gyroscopic
+# term and the Moreau-Jean step is exact for free flight:
+#     v_free = v + dt g,   w_free = w,   x' = x + dt v',   theta' = theta + dt w'.
+
+
+@wp.func
+def rotate_2d(theta: float, p: wp.vec2):
+    c = wp.cos(theta)
+    s = wp.sin(theta)
+    return wp.vec2(c * p[0] - s * p[1], s * p[0] + c * p[1])
+
+
+@wp.kernel
+def sphere_world_positions_2d(
+    grid_z: float,
+    # Model:
+    sphere_body: wp.array(dtype=int),
+    sphere_offset: wp.array(dtype=wp.vec2),
+    # State in:
+    body_x: wp.array(dtype=wp.vec2),
+    body_q: wp.array(dtype=float),
+    # Out: disk centres embedded at z = grid_z for the hash grid
+    sphere_x: wp.array(dtype=wp.vec3),
+):
+    i = wp.tid()
+    b = sphere_body[i]
+    p = body_x[b] + rotate_2d(body_q[b], sphere_offset[i])
+    sphere_x[i] = wp.vec3(p[0], p[1], grid_z)
+
+
+@wp.kernel
+def free_velocities_2d(
+    # Model:
+    body_inertia: wp.array(dtype=float),
+    body_inv_inertia: wp.array(dtype=float),
+    gravity: wp.vec2,
+    dt: float,
+    # State in:
+    body_q: wp.array(dtype=float),
+    body_v: wp.array(dtype=wp.vec2),
+    body_w: wp.array(dtype=float),
+    # Out:
+    v_free: wp.array(dtype=wp.vec2),
+    w_free: wp.array(dtype=float),
+    inv_I_world: wp.array(dtype=float),
+):
+    b = wp.tid()
+    v_free[b] = body_v[b] + dt * gravity
+    w_free[b] = body_w[b]
+    inv_I_world[b] = body_inv_inertia[b]  # a polar moment does not turn with the body
+
+
+@wp.kernel
+def integrate_positions_2d(
+    dt: float,
+    # Velocities in:
+    body_v: wp.array(dtype=wp.vec2),
+    body_w: wp.array(dtype=float),
+    # State in/out:
+    body_x: wp.array(dtype=wp.vec2),
+    body_q: wp.array(dtype=float),
+):
+    b = wp.tid()
+    body_x[b] = body_x[b] + dt * body_v[b]
+    theta = body_q[b] + dt * body_w[b]
+    # keep the angle in [-pi, pi) so float32 keeps its resolution over many turns
+    if theta >= wp.pi or theta < -wp.pi:
+        theta = theta - 2.0 * wp.pi * wp.floor((theta + wp.pi) / (2.0 * wp.pi))
+    body_q[b] = theta

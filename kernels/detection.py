@@ -149,3 +149,120 @@ def sphere_contacts(
                 slot += 1
     if write == 0:
         sphere_count[i] = slot
+
+
+# ---------------------------------------------------------------------- 2D
+# Disks live in the plane; the hash grid holds their centres at z = grid_z in a grid one
+# layer deep, with cells a little over twice the query radius wide, so that a query visits
+# at most 2 x 2 cells (see Simulation).
+
+
+@wp.func
+def wall_gap_2d(kind: int, normal: wp.vec2, offset: float, lo: wp.vec2, hi: wp.vec2, x: wp.vec2, r: float):
+    """Gap and unit normal (from the disk towards the wall) between disk (x, r) and a
+    line (kind WALL_PLANE) or a solid axis-aligned rectangle (WALL_BOX)."""
+    if kind == WALL_PLANE:
+        return wp.dot(normal, x) - offset - r, -normal
+    c = wp.vec2(wp.clamp(x[0], lo[0], hi[0]), wp.clamp(x[1], lo[1], hi[1]))
+    diff = x - c
+    dist = wp.length(diff)
+    if dist > 0.0:
+        return dist - r, -diff / dist
+    best = x[0] - lo[0]
+    n = wp.vec2(1.0, 0.0)
+    if hi[0] - x[0] < best:
+        best = hi[0] - x[0]
+        n = wp.vec2(-1.0, 0.0)
+    if x[1] - lo[1] < best:
+        best = x[1] - lo[1]
+        n = wp.vec2(0.0, 1.0)
+    if hi[1] - x[1] < best:
+        best = hi[1] - x[1]
+        n = wp.vec2(0.0, -1.0)
+    return -best - r, n
+
+
+@wp.kernel
+def sphere_contacts_2d(
+    grid: wp.uint64,
+    query_radius: float,
+    alert: float,
+    write: int,
+    capacity: int,
+    n_spheres: int,
+    mu_grain: float,
+    # Model:
+    sphere_body: wp.array(dtype=int),
+    sphere_radius: wp.array(dtype=float),
+    wall_kind: wp.array(dtype=int),
+    wall_normal: wp.array(dtype=wp.vec2),
+    wall_offset: wp.array(dtype=float),
+    wall_lo: wp.array(dtype=wp.vec2),
+    wall_hi: wp.array(dtype=wp.vec2),
+    wall_mu: wp.array(dtype=float),
+    wall_remove_at: wp.array(dtype=float),
+    n_walls: int,
+    # Data in:
+    sphere_x: wp.array(dtype=wp.vec3),
+    sphere_start: wp.array(dtype=int),
+    time: wp.array(dtype=float),
+    # Out (count pass, write = 0):
+    sphere_count: wp.array(dtype=int),
+    # Contacts out (write pass, write = 1):
+    c_sphere_a: wp.array(dtype=int),
+    c_partner: wp.array(dtype=int),
+    c_body_a: wp.array(dtype=int),
+    c_body_b: wp.array(dtype=int),
+    c_normal: wp.array(dtype=wp.vec2),
+    c_gap: wp.array(dtype=float),
+    c_point: wp.array(dtype=wp.vec2),
+    c_mu: wp.array(dtype=float),
+):
+    """The 2D twin of `sphere_contacts`: same passes, same order, disks in the plane."""
+    i = wp.tid()
+    x3 = sphere_x[i]
+    xi = wp.vec2(x3[0], x3[1])
+    ri = sphere_radius[i]
+    bi = sphere_body[i]
+    slot = int(0)
+    if write != 0:
+        slot = sphere_start[i]
+    query = wp.hash_grid_query(grid, x3, query_radius)
+    j = int(0)
+    while wp.hash_grid_query_next(query, j):
+        if j > i and sphere_body[j] != bi:
+            xj = sphere_x[j]
+            dx = wp.vec2(xj[0], xj[1]) - xi
+            dist = wp.length(dx)
+            d = dist - ri - sphere_radius[j]
+            if d < alert:
+                if write != 0 and slot < capacity:
+                    n = wp.vec2(0.0, 1.0)
+                    if dist > 0.0:
+                        n = dx / dist
+                    c_sphere_a[slot] = i
+                    c_partner[slot] = j
+                    c_body_a[slot] = bi
+                    c_body_b[slot] = sphere_body[j]
+                    c_normal[slot] = n
+                    c_gap[slot] = d
+                    c_point[slot] = xi + (ri + 0.5 * d) * n
+                    c_mu[slot] = mu_grain
+                slot += 1
+    t = time[0]
+    for w in range(n_walls):
+        if wall_active(wall_remove_at[w], t):
+            d, n = wall_gap_2d(wall_kind[w], wall_normal[w], wall_offset[w], wall_lo[w], wall_hi[w], xi, ri)
+            if d < alert:
+                if write != 0 and slot < capacity:
+                    c_sphere_a[slot] = i
+                    c_partner[slot] = n_spheres + w
+                    c_body_a[slot] = bi
+                    c_body_b[slot] = -1
+                    c_normal[slot] = n
+                    c_gap[slot] = d
+                    c_point[slot] = xi + (ri + 0.5 * d) * n
+                    c_mu[slot] = wall_mu[w]
+                slot += 1
+    if write == 0:
+        sphere_count[i] = slot

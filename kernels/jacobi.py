@@ -9,21 +9,18 @@ One iteration k -> k+1:
 3. check: converged when max_a |P_a^{k+1} - P_a^k| <= tol * max_a |P_a^{k+1}| (the maxima
    are float atomic_max, which is order-free and so deterministic), or at max_iter.
 
-Laws (normal part of q = U_free + gap term):
-- LAW_QUASI_INELASTIC: q_n += max(d, 0) / dt   (a gap may close within the step; an
-  overlap is not pushed apart);
-- LAW_RESTITUTION: for contacts that close within the step (d + dt U^-_n <= 0, with U^-_n
-  the normal velocity at the start of the step), q_n += e min(U^-_n, 0), i.e.
-  U^+_n + e U^-_n >= 0; other contacts follow the quasi-inelastic law.
+The law enters as the normal bias of each contact, fixed for the step by
+`contact_frame.prepare_contacts` (q_n = U_free,n + bias; see contact_frame.normal_bias).
+
+2D twins (`*_2d`) run the same iteration with 2x2 blocks, vec2 impulses and scalar
+angular velocities; the iteration control and statistics kernels are shared.
 """
 
 import warp as wp
 
-from .contact_frame import frame_matrix, relative_velocity
-from .local_solver import PATH_MASK, solve_local_3d
-
-LAW_QUASI_INELASTIC = wp.constant(0)
-LAW_RESTITUTION = wp.constant(1)
+from .contact_frame import LAW_QUASI_INELASTIC, LAW_RESTITUTION  # noqa: F401 (re-exported)
+from .contact_frame import cross_2d, frame_matrix, frame_matrix_2d, relative_velocity, relative_velocity_2d
+from .local_solver import PATH_MASK, solve_local_2d, solve_local_3d
 
 # per-step statistics layout (rows of the history buffers)
 S_ITER = wp.constant(0)
@@ -54,9 +51,6 @@ def begin_iterations(
 
 @wp.kernel
 def contact_sweep(
-    dt: float,
-    law: int,
-    restitution: float,
     relaxation: float,
     iter_state: wp.array(dtype=int),
     count: wp.array(dtype=int),
@@ -65,12 +59,11 @@ def contact_sweep(
     c_body_b: wp.array(dtype=int),
     c_normal: wp.array(dtype=wp.vec3),
     c_tangent: wp.array(dtype=wp.vec3),
-    c_gap: wp.array(dtype=float),
     c_ra: wp.array(dtype=wp.vec3),
     c_rb: wp.array(dtype=wp.vec3),
     c_W: wp.array(dtype=wp.mat33),
     c_mu: wp.array(dtype=float),
-    c_un0: wp.array(dtype=float),
+    c_bias: wp.array(dtype=float),
     # Iterate in:
     body_v: wp.array(dtype=wp.vec3),
     body_w: wp.array(dtype=wp.vec3),
@@ -86,12 +79,7 @@ def contact_sweep(
     U = wp.transpose(F) * relative_velocity(c_body_a[c], c_body_b[c], c_ra[c], c_rb[c], body_v, body_w)
     W = c_W[c]
     P_old = c_P[c]
-    q = U - W * P_old
-    d = c_gap[c]
-    if law == LAW_RESTITUTION and d + dt * c_un0[c] <= 0.0:
-        q = q + wp.vec3(restitution * wp.min(c_un0[c], 0.0), 0.0, 0.0)
-    else:
-        q = q + wp.vec3(wp.max(d, 0.0) / dt, 0.0, 0.0)
+    q = U - W * P_old + wp.vec3(c_bias[c], 0.0, 0.0)
     P_hat, code = solve_local_3d(W, q, c_mu[c])
     P_new = P_old + relaxation * (P_hat - P_old)
     c_P[c] = P_new
@@ -261,4 +249,141 @@ def body_stats(
     v = body_v[b]
     w = body_w[b]
     if not (wp.isfinite(wp.dot(v, v)) and wp.isfinite(wp.dot(w, w))):
+        wp.atomic_add(stats_int, slot, S_NONFINITE, 1)
+
+
+# ---------------------------------------------------------------------- 2D
+@wp.kernel
+def contact_sweep_2d(
+    relaxation: float,
+    iter_state: wp.array(dtype=int),
+    count: wp.array(dtype=int),
+    # Contacts in:
+    c_body_a: wp.array(dtype=int),
+    c_body_b: wp.array(dtype=int),
+    c_normal: wp.array(dtype=wp.vec2),
+    c_tangent: wp.array(dtype=wp.vec2),
+    c_ra: wp.array(dtype=wp.vec2),
+    c_rb: wp.array(dtype=wp.vec2),
+    c_W: wp.array(dtype=wp.mat22),
+    c_mu: wp.array(dtype=float),
+    c_bias: wp.array(dtype=float),
+    # Iterate in:
+    body_v: wp.array(dtype=wp.vec2),
+    body_w: wp.array(dtype=float),
+    # In/out:
+    c_P: wp.array(dtype=wp.vec2),
+    c_code: wp.array(dtype=int),
+    iter_max: wp.array(dtype=float),
+):
+    c = wp.tid()
+    if iter_state[1] != 0 or c >= count[0]:
+        return
+    F = frame_matrix_2d(c_normal[c])
+    U = wp.transpose(F) * relative_velocity_2d(c_body_a[c], c_body_b[c], c_ra[c], c_rb[c], body_v, body_w)
+    W = c_W[c]
+    P_old = c_P[c]
+    q = U - W * P_old + wp.vec2(c_bias[c], 0.0)
+    P_hat, code = solve_local_2d(W, q, c_mu[c])
+    P_new = P_old + relaxation * (P_hat - P_old)
+    c_P[c] = P_new
+    c_code[c] = code
+    wp.atomic_max(iter_max, 0, wp.length(P_new - P_old))
+    wp.atomic_max(iter_max, 1, wp.length(P_new))
+
+
+@wp.kernel
+def body_gather_2d(
+    iter_state: wp.array(dtype=int),
+    # Model:
+    body_inv_mass: wp.array(dtype=float),
+    inv_I_world: wp.array(dtype=float),
+    # Body-contact list:
+    body_start: wp.array(dtype=int),
+    body_count: wp.array(dtype=int),
+    body_list: wp.array(dtype=int),
+    # Contacts in:
+    c_normal: wp.array(dtype=wp.vec2),
+    c_tangent: wp.array(dtype=wp.vec2),
+    c_ra: wp.array(dtype=wp.vec2),
+    c_rb: wp.array(dtype=wp.vec2),
+    c_P: wp.array(dtype=wp.vec2),
+    # Free velocities in:
+    v_free: wp.array(dtype=wp.vec2),
+    w_free: wp.array(dtype=float),
+    # Iterate out:
+    body_v: wp.array(dtype=wp.vec2),
+    body_w: wp.array(dtype=float),
+):
+    b = wp.tid()
+    if iter_state[1] != 0:
+        return
+    f = wp.vec2(0.0, 0.0)
+    tau = float(0.0)
+    s = body_start[b]
+    for k in range(s, s + body_count[b]):
+        e = body_list[k]
+        c = e / 2
+        pw = frame_matrix_2d(c_normal[c]) * c_P[c]
+        if e % 2 == 0:
+            f = f - pw
+            tau = tau - cross_2d(c_ra[c], pw)
+        else:
+            f = f + pw
+            tau = tau + cross_2d(c_rb[c], pw)
+    body_v[b] = v_free[b] + body_inv_mass[b] * f
+    body_w[b] = w_free[b] + inv_I_world[b] * tau
+
+
+@wp.kernel
+def contact_stats_2d(
+    count: wp.array(dtype=int),
+    needed: wp.array(dtype=int),
+    step_counter: wp.array(dtype=int),
+    hist_len: int,
+    c_gap: wp.array(dtype=float),
+    c_code: wp.array(dtype=int),
+    c_P: wp.array(dtype=wp.vec2),
+    c_W: wp.array(dtype=wp.mat22),
+    c_mu: wp.array(dtype=float),
+    # Out:
+    stats_int: wp.array2d(dtype=int),
+    stats_float: wp.array2d(dtype=float),
+):
+    c = wp.tid()
+    slot = step_counter[0] % hist_len
+    if c == 0:
+        stats_int[slot, S_CONTACTS] = count[0]
+        stats_int[slot, S_NEEDED] = needed[0]
+    if c >= count[0]:
+        return
+    wp.atomic_add(stats_int, slot, S_PATH0 + (c_code[c] & PATH_MASK), 1)
+    W = c_W[c]
+    if c_mu[c] * wp.abs(W[0, 1]) >= W[0, 0]:  # Painleve: the 2D problem is ill posed
+        wp.atomic_add(stats_int, slot, S_ILL, 1)
+    p = c_P[c]
+    if not (wp.isfinite(p[0]) and wp.isfinite(p[1])):
+        wp.atomic_add(stats_int, slot, S_NONFINITE, 1)
+    if p[0] > 0.0:
+        wp.atomic_max(stats_float, slot, F_MAX_OVERLAP, -c_gap[c])
+
+
+@wp.kernel
+def body_stats_2d(
+    step_counter: wp.array(dtype=int),
+    hist_len: int,
+    t0: float,
+    dt: float,
+    body_v: wp.array(dtype=wp.vec2),
+    body_w: wp.array(dtype=float),
+    # Out:
+    stats_int: wp.array2d(dtype=int),
+    stats_float: wp.array2d(dtype=float),
+):
+    b = wp.tid()
+    slot = step_counter[0] % hist_len
+    if b == 0:
+        stats_float[slot, F_TIME] = t0 + float(step_counter[0] + 1) * dt
+    v = body_v[b]
+    if not (wp.isfinite(wp.dot(v, v)) and wp.isfinite(body_w[b])):
         wp.atomic_add(stats_int, slot, S_NONFINITE, 1)

@@ -9,18 +9,19 @@ import grainwarp as gw
 from grainwarp.scenes import ColumnSetup, column_collapse
 
 
-def column_sim(device, use_graph=None, n=80):
-    setup = ColumnSetup(n_grains=n, diameter=0.005, L0=0.05, width=0.032)
+def column_sim(device, use_graph=None, n=80, dim=3):
+    setup = ColumnSetup(n_grains=n, diameter=0.005, L0=0.05, width=0.032, dim=dim)
     b, walls = column_collapse(setup)
     model = b.finalize(device)
     return gw.Simulation(model, dt=2e-4, solver=gw.SolverSettings(tol=1e-3, max_iter=50), use_graph=use_graph), walls
 
 
 @requires_cuda
-def test_cuda_graph_matches_eager_and_is_deterministic():
+@pytest.mark.parametrize("dim", [3, 2])
+def test_cuda_graph_matches_eager_and_is_deterministic(dim):
     runs = []
     for use_graph in (True, True, False):
-        sim, walls = column_sim("cuda:0", use_graph)
+        sim, walls = column_sim("cuda:0", use_graph, dim=dim)
         sim.step(300)
         sim.remove_wall(walls["gate"])
         sim.step(100)
