@@ -25,17 +25,18 @@ from dataclasses import dataclass, field
 import numpy as np
 
 
-def _as_spheres(centers, radii):
+def _as_spheres(centers, radii, dim: int = 3, part: str = "sphere"):
+    """Validated float64 copies of sphere (2D: disk) centres (k, dim) and radii (k,)."""
     c = np.asarray(centers, dtype=np.float64)
     r = np.asarray(radii, dtype=np.float64)
     if c.ndim == 1:
         c = c.reshape(1, -1)
     if r.ndim == 0:
         r = np.full(len(c), float(r))
-    if c.ndim != 2 or c.shape[1] != 3:
-        raise ValueError(f"centers must have shape (k, 3), got {c.shape}")
+    if c.ndim != 2 or c.shape[1] != dim:
+        raise ValueError(f"centers must have shape (k, {dim}) for a {dim}D shape, got {c.shape}")
     if len(c) == 0:
-        raise ValueError("a shape needs at least one sphere (centers is empty)")
+        raise ValueError(f"a shape needs at least one {part} (centers is empty)")
     if r.shape != (len(c),):
         raise ValueError(f"radii must have shape ({len(c)},) to match centers, got {r.shape}")
     if not (np.all(np.isfinite(c)) and np.all(np.isfinite(r))):

@@ -26,27 +26,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .shapes import _as_spheres
+
 GAUSS_NODES = 48
 
 
 def _as_disks(centers, radii):
-    c = np.asarray(centers, dtype=np.float64)
-    r = np.asarray(radii, dtype=np.float64)
-    if c.ndim == 1:
-        c = c.reshape(1, -1)
-    if r.ndim == 0:
-        r = np.full(len(c), float(r))
-    if c.ndim != 2 or c.shape[1] != 2:
-        raise ValueError(f"centers must have shape (k, 2) for a planar shape, got {c.shape}")
-    if len(c) == 0:
-        raise ValueError("a shape needs at least one disk (centers is empty)")
-    if r.shape != (len(c),):
-        raise ValueError(f"radii must have shape ({len(c)},) to match centers, got {r.shape}")
-    if not (np.all(np.isfinite(c)) and np.all(np.isfinite(r))):
-        raise ValueError("centers and radii must be finite")
-    if np.any(r <= 0):
-        raise ValueError(f"radii must be > 0, got min {r.min()}")
-    return c, r
+    return _as_spheres(centers, radii, dim=2, part="disk")
 
 
 def _uncovered_arcs(c, r, i):
