@@ -172,30 +172,39 @@ def sphere(radius: float) -> Shape:
     return Shape(np.zeros((1, 3)), np.array([float(radius)]), name="sphere", axis=np.array([1.0, 0, 0]))
 
 
+def rod_positions(aspect_ratio: float, diameter: float, n: int | None = None, overlap: float | None = None,
+                  part: str = "spheres") -> np.ndarray:
+    """Centres along x of the equal spheres (disks) of a rod, tip to tip length
+    aspect_ratio * diameter: n of them, or as many as an overlap in [0, 1) of a diameter
+    between neighbours asks for (0.5 when neither is given). Shared by `rod` and
+    `shapes2d.rod_2d`."""
+    if not np.isfinite(diameter) or diameter <= 0:
+        raise ValueError(f"diameter must be > 0, got {diameter}")
+    if not np.isfinite(aspect_ratio) or aspect_ratio < 1:
+        raise ValueError(f"aspect_ratio must be >= 1, got {aspect_ratio}")
+    span = (aspect_ratio - 1.0) * diameter
+    if n is not None and overlap is not None:
+        raise ValueError(f"give n_{part} or overlap, not both")
+    if n is None:
+        ov = 0.5 if overlap is None else float(overlap)
+        if not 0 <= ov < 1:
+            raise ValueError(f"overlap must be in [0, 1), got {overlap}")
+        n = int(np.ceil(span / (diameter * (1 - ov)) - 1e-9)) + 1
+    if int(n) != n or n < 1:
+        raise ValueError(f"n_{part} must be an integer >= 1, got {n}")
+    n = int(n)
+    if n == 1 and span > 0:
+        raise ValueError(f"n_{part} must be >= 2 for aspect_ratio > 1")
+    return np.linspace(-span / 2, span / 2, n) if n > 1 else np.zeros(1)
+
+
 def rod(aspect_ratio: float, diameter: float, n_spheres: int | None = None, overlap: float | None = None) -> Shape:
     """A straight rod of equal spheres along the shape-frame x axis, tip to tip length
     aspect_ratio * diameter. Give either n_spheres (>= 2) or overlap in [0, 1) (the fraction
     of a diameter by which neighbours overlap; 0.5 when neither is given). Mass properties
     are those of the union of the spheres (solid of revolution, overlap counted once)."""
-    if not np.isfinite(diameter) or diameter <= 0:
-        raise ValueError(f"diameter must be > 0, got {diameter}")
-    if not np.isfinite(aspect_ratio) or aspect_ratio < 1:
-        raise ValueError(f"aspect_ratio must be >= 1, got {aspect_ratio}")
-    length = aspect_ratio * diameter
-    span = length - diameter
-    if n_spheres is not None and overlap is not None:
-        raise ValueError("give n_spheres or overlap, not both")
-    if n_spheres is None:
-        ov = 0.5 if overlap is None else float(overlap)
-        if not 0 <= ov < 1:
-            raise ValueError(f"overlap must be in [0, 1), got {overlap}")
-        n_spheres = int(np.ceil(span / (diameter * (1 - ov)) - 1e-9)) + 1
-    if int(n_spheres) != n_spheres or n_spheres < 1:
-        raise ValueError(f"n_spheres must be an integer >= 1, got {n_spheres}")
-    n_spheres = int(n_spheres)
-    if n_spheres == 1 and span > 0:
-        raise ValueError("n_spheres must be >= 2 for aspect_ratio > 1")
-    xs = np.linspace(-span / 2, span / 2, n_spheres) if n_spheres > 1 else np.zeros(1)
+    xs = rod_positions(aspect_ratio, diameter, n_spheres, overlap)
+    n_spheres = len(xs)
     r = np.full(n_spheres, diameter / 2)
     centers = np.stack([xs, np.zeros_like(xs), np.zeros_like(xs)], 1)
     vol, com, J = revolution_mass_properties(xs, r)

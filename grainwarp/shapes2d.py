@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .shapes import _as_spheres
+from .shapes import _as_spheres, rod_positions
 
 GAUSS_NODES = 48
 
@@ -193,24 +193,8 @@ def disk_cluster(centers, radii, name: str = "cluster2d") -> Shape2D:
 def rod_2d(aspect_ratio: float, diameter: float, n_disks: int | None = None, overlap: float | None = None) -> Shape2D:
     """A straight planar rod of equal disks along x, tip to tip length aspect_ratio *
     diameter: the 2D twin of `shapes.rod` (same arguments, n_disks for n_spheres)."""
-    if not np.isfinite(diameter) or diameter <= 0:
-        raise ValueError(f"diameter must be > 0, got {diameter}")
-    if not np.isfinite(aspect_ratio) or aspect_ratio < 1:
-        raise ValueError(f"aspect_ratio must be >= 1, got {aspect_ratio}")
-    span = (aspect_ratio - 1.0) * diameter
-    if n_disks is not None and overlap is not None:
-        raise ValueError("give n_disks or overlap, not both")
-    if n_disks is None:
-        ov = 0.5 if overlap is None else float(overlap)
-        if not 0 <= ov < 1:
-            raise ValueError(f"overlap must be in [0, 1), got {overlap}")
-        n_disks = int(np.ceil(span / (diameter * (1 - ov)) - 1e-9)) + 1
-    if int(n_disks) != n_disks or n_disks < 1:
-        raise ValueError(f"n_disks must be an integer >= 1, got {n_disks}")
-    n_disks = int(n_disks)
-    if n_disks == 1 and span > 0:
-        raise ValueError("n_disks must be >= 2 for aspect_ratio > 1")
-    xs = np.linspace(-span / 2, span / 2, n_disks) if n_disks > 1 else np.zeros(1)
+    xs = rod_positions(aspect_ratio, diameter, n_disks, overlap, part="disks")
+    n_disks = len(xs)
     centers = np.stack([xs, np.zeros_like(xs)], 1)
     return Shape2D(centers, np.full(n_disks, diameter / 2), name=f"rod2d{aspect_ratio:g}x{n_disks}",
                    axis=np.array([1.0, 0.0]))
