@@ -199,11 +199,11 @@ class Simulation:
             # Hash-grid cells are h = 2.002 R wide (R: the query radius), not R: a query's
             # range [x - R, x + R] then spans at most 2 cells per axis, 2 x 2 x 2 cells in 3D
             # instead of 3 x 3 x 3. Cell visits, not candidate pairs, dominate a query, so
-            # the larger cells make 3D detection 30 % faster on a settled column (CPU). 3D:
-            # about 8 cells per sphere, at most 128^3 (cleared on every build).
+            # the larger cells make detection 1.45x (3D) and 1.57x (2D) faster on settled
+            # columns (CPU, examples/grid_cells.py). 3D: about 8 cells per sphere, at most
+            # 128^3 (cleared on every build).
             # 2D: one layer deep, the disks at z = h / 2: a query's z range [h/2 - R, h/2 + R]
-            # stays inside layer 0, so it visits at most 2 x 2 cells (with R-wide cells the
-            # empty z layers above and below cost a third of the 2D detection time).
+            # stays inside layer 0, so it visits at most 2 x 2 cells.
             if dim == 3:
                 g = int(np.clip(np.ceil(2.0 * m.n_spheres ** (1.0 / 3.0)), 8, 128))
                 self.grid = wp.HashGrid(g, g, g)
