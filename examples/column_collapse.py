@@ -8,6 +8,7 @@ distribution P(theta) = (1/2pi)(1 + a cos 2(theta - theta*)) in the x-z plane.
 
     python examples/column_collapse.py                       # small CPU run (about 1 min)
     python examples/column_collapse.py --dim 2               # the planar column (2D rods of disks)
+    python examples/column_collapse.py --shape sh --spheres 10   # random spherical-harmonic grains
     python examples/column_collapse.py --device cuda:0 --grains 20000
 """
 
@@ -32,9 +33,14 @@ from grainwarp.scenes import ColumnSetup, column_collapse  # noqa: E402
 def parse(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--dim", type=int, default=3, choices=(2, 3), help="3: rods of spheres in a channel; 2: planar rods of disks")
-    p.add_argument("--grains", type=int, default=300, help="number of rods (default 300)")
+    p.add_argument("--grains", type=int, default=300, help="number of grains (default 300)")
+    p.add_argument("--shape", default="rod", choices=("rod", "spheroid", "sh"),
+                   help="rod: spheres in a row; spheroid: ellipsoid-like clump (2D: ellipse); sh: a set of random "
+                        "spherical-harmonic grains (3D) fitted with --spheres spheres each, equivalent diameter "
+                        "that of the rod")
+    p.add_argument("--sh-set", type=int, default=8, help="distinct grains in the sh set (used in turn)")
     p.add_argument("--aspect", type=float, default=3.0, help="rod aspect ratio length/diameter (1: spheres)")
-    p.add_argument("--spheres", type=int, default=3, help="spheres (2D: disks) per rod")
+    p.add_argument("--spheres", type=int, default=3, help="spheres (2D: disks) per grain")
     p.add_argument("--diameter", type=float, default=0.005, help="rod diameter, m")
     p.add_argument("--L0", type=float, default=None, help="column length behind the gate, m (default 0.05; 2D: 0.12)")
     p.add_argument("--width", type=float, default=0.032, help="channel width, m")
@@ -57,7 +63,32 @@ def parse(argv=None):
     a = p.parse_args(argv)
     if a.L0 is None:
         a.L0 = 0.05 if a.dim == 3 else 0.12
+    if a.shape == "sh" and a.dim == 2:
+        p.error("--shape sh is 3D only (2D grains from outlines: grainwarp.fitting.from_polygon)")
     return a
+
+
+def grain_shapes(a):
+    """None for the rod family (ColumnSetup builds it), else the list of shapes."""
+    from grainwarp import fitting, harmonics, shapes, shapes2d
+
+    if a.shape == "rod":
+        return None
+    if a.shape == "spheroid":
+        return [shapes.spheroid(a.aspect, a.diameter, a.spheres) if a.dim == 3
+                else shapes2d.ellipse_2d(a.aspect, a.diameter, a.spheres)]
+    rod = shapes.rod(a.aspect, a.diameter, n_spheres=3)
+    d_eq = (6 * rod.volume / np.pi) ** (1 / 3)
+    grains = harmonics.random_grains(a.sh_set, size=d_eq, seed=a.seed)
+    return [fitting.from_mesh(m, n_spheres=a.spheres, n_samples=15000, report=False, name=f"sh{k}")
+            for k, m in enumerate(grains.meshes)]
+
+
+def describe(a):
+    if a.shape == "sh":
+        return f"spherical-harmonic grains (set of {a.sh_set})"
+    kind = "rods" if a.shape == "rod" else ("spheroids" if a.dim == 3 else "ellipses")
+    return f"{kind} of aspect {a.aspect:g}"
 
 
 def sphere_world(model, st):
@@ -111,7 +142,7 @@ def plot_summary(path, model, st0, st, a, H0, ext, orient0, orient):
     ax[2].set_xlabel("theta (deg, " + ("x-z" if model.dim == 3 else "x-y") + " plane)")
     ax[2].set_ylabel("P(theta) per degree")
     ax[2].legend(fontsize=7)
-    fig.suptitle(f"{model.n_bodies} {'' if model.dim == 3 else '2D '}rods of aspect {a.aspect:g}, H0/L0 = {H0 / a.L0:.2f}",
+    fig.suptitle(f"{model.n_bodies} {'' if model.dim == 3 else '2D '}{describe(a)}, H0/L0 = {H0 / a.L0:.2f}",
                  fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
@@ -133,16 +164,18 @@ def run_until_rest(sim, t_max, rest_energy, chunk, on_chunk, min_time=0.0):
 def main(argv=None):
     a = parse(argv)
     setup = ColumnSetup(n_grains=a.grains, aspect_ratio=a.aspect, diameter=a.diameter, n_spheres=a.spheres,
-                        L0=a.L0, width=a.width, mu=a.mu, mu_wall=a.mu_wall, seed=a.seed, dim=a.dim)
+                        L0=a.L0, width=a.width, mu=a.mu, mu_wall=a.mu_wall, seed=a.seed, dim=a.dim,
+                        shape=grain_shapes(a))
     builder, walls = column_collapse(setup)
     model = builder.finalize(a.device)
     solver = gw.SolverSettings(tol=a.tol, max_iter=a.max_iter, relaxation=a.relaxation, mass_split=not a.no_mass_split)
     sim = gw.Simulation(model, dt=a.dt, gravity=(0, 0, -9.81) if a.dim == 3 else (0, -9.81), solver=solver)
-    m_grain = model.templates[0].mass
+    m_grain = float(np.mean([model.templates[t].mass for t in model.body_template]))
     rest_energy = a.rest * model.n_bodies * m_grain * 9.81 * a.diameter
     chunk = max(1, int(round(a.frame_every / a.dt)))
     params = dict(vars(a))
-    params.update(n_spheres_total=model.n_spheres, grain_mass=m_grain, mass_method=model.templates[0].mass_method)
+    params.update(n_spheres_total=model.n_spheres, grain_mass=m_grain, mass_method=model.templates[0].mass_method,
+                  n_templates=len(model.templates))
 
     try:
         from tqdm import tqdm
@@ -209,13 +242,16 @@ def main(argv=None):
             "settled_iterations_mean": settled_stats["iterations_mean"],
             "settled_residual_max": settled_stats["residual_max"],
             "at_rest": bool(sim.kinetic_energy() < rest_energy),
+            "n_grains": model.n_bodies,
+            "n_spheres_total": model.n_spheres,
+            "simulated_seconds": t_settle + t_run,
         }
         for k, v in sim.stats.summary().items():
             results[f"stats_{k}"] = v
         out.final(st, stats, results)
 
     part = "spheres" if a.dim == 3 else "disks"
-    print(f"{a.dim}D column: {model.n_bodies} rods (aspect {a.aspect:g}, {a.spheres} {part}), L0 = {a.L0:g} m, "
+    print(f"{a.dim}D column: {model.n_bodies} {describe(a)} ({a.spheres} {part} each), L0 = {a.L0:g} m, "
           f"H0 = {H0:.4g} m (H0/L0 = {H0 / a.L0:.3f}) on {model.device}")
     print(f"runout (L_inf - L0)/L0 = {results['runout']:.3f}   H_inf/L0 = {results['H_inf_over_L0']:.3f}   "
           f"(farthest grain at (x - L0)/L0 = {(ext['front_max'] - a.L0) / a.L0:.3f}, {ext['detached']} spheres detached)")

@@ -62,3 +62,16 @@ def deposit_extent(sphere_x: np.ndarray, sphere_r: np.ndarray, max_gap: float | 
     front = float(reach[cut[0]]) if len(cut) else float(reach[-1])
     return {"front": front, "front_max": float(hi.max()), "height": float((x[:, -1] + r).max()),
             "detached": int(len(x) - (cut[0] + 1 if len(cut) else len(x)))}
+
+
+def solid_fraction_field(model, state, lo, hi, cells, sub: int = 4) -> np.ndarray:
+    """Solid fraction of the packing in each cell of a regular grid over [lo, hi] with
+    `cells` cells per axis (dim entries each), overlaps between a grain's spheres (and
+    between grains) counted once: `grainwarp.union.solid_fraction` on the world spheres
+    of `state` (a State or the dict of State.numpy()). In 2D it is the area fraction of
+    the disks. Porosity, for fluid coupling, is 1 minus it."""
+    from .union import solid_fraction
+
+    st = state if isinstance(state, dict) else state.numpy()
+    sx = model.sphere_world(st["x"], st["q"])
+    return solid_fraction(sx, model.sphere_radius.numpy().copy(), lo, hi, cells, sub)

@@ -19,7 +19,12 @@ class ColumnSetup:
     x = L0, on a floor z = 0. Lengths are in metres.
 
     dim = 2: the planar column (x: flow, y: up) of 2D rods (disks in a row) behind a gate
-    line x = L0 on a floor line y = 0; width is not used, density is per unit area."""
+    line x = L0 on a floor line y = 0; width is not used, density is per unit area.
+
+    shape: any Shape (3D) or Shape2D (2D), or a list of them (a set of statistically
+    identical grains, used in turn), instead of the rod family (aspect_ratio, diameter,
+    n_spheres are then not used); such grains rain from a lattice of pitch 1.02 of the
+    largest bounding diameter at uniformly random orientations."""
 
     n_grains: int = 300
     aspect_ratio: float = 3.0
@@ -32,6 +37,68 @@ class ColumnSetup:
     mu_wall: float = 0.4
     seed: int = 0
     dim: int = 3
+    shape: object = None
+
+    def grain_shapes(self):
+        """The grains' Shapes (3D) or Shape2Ds (2D), as a list."""
+        if self.shape is not None:
+            want = shapes.Shape if self.dim == 3 else shapes2d.Shape2D
+            out = list(self.shape) if isinstance(self.shape, (list, tuple)) else [self.shape]
+            for s in out:
+                if not isinstance(s, want):
+                    raise TypeError(f"shape must be a {want.__name__} (or a list of them) for dim={self.dim}, "
+                                    f"got {type(s).__name__}")
+            if not out:
+                raise ValueError("shape is an empty list")
+            return out
+        if self.dim == 2:
+            if self.aspect_ratio == 1.0:
+                return [shapes2d.disk(self.diameter / 2)]
+            return [shapes2d.rod_2d(self.aspect_ratio, self.diameter, n_disks=self.n_spheres)]
+        if self.aspect_ratio == 1.0:
+            return [shapes.sphere(self.diameter / 2)]
+        return [shapes.rod(self.aspect_ratio, self.diameter, n_spheres=self.n_spheres)]
+
+    def grain_length(self):
+        """Lattice length of one grain: rod length, or the largest bounding diameter."""
+        if self.shape is not None:
+            return 2.0 * max(s.bounding_radius for s in self.grain_shapes())
+        return self.aspect_ratio * self.diameter
+
+
+def _add_cyclic(b, setup, pos, **orient):
+    """Grain k gets template k mod T (T shapes), in one add_grains call per template."""
+    ts = [b.add_shape(s, setup.density) for s in setup.grain_shapes()]
+    k = np.arange(len(pos))
+    for i, t in enumerate(ts):
+        sel = k % len(ts) == i
+        if sel.any():
+            b.add_grains(t, pos[sel], **{key: val[sel] for key, val in orient.items()})
+
+
+def random_rotations(n: int, rng: np.random.Generator):
+    """n uniformly random unit quaternions (x, y, z, w)."""
+    q = rng.normal(size=(n, 4))
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def rain_positions_shape(setup: ColumnSetup, rng: np.random.Generator):
+    """Grains of any shape (and spheres) on a lattice of horizontal pitch 1.1 and vertical
+    pitch 1.02 bounding diameters D, each grain moved by a random horizontal offset of at
+    most 0.045 D (so no two can touch whatever their orientation, and no two stand exactly
+    on top of each other: a perfect stack of spheres would stand after the gate opens),
+    at uniformly random orientations."""
+    D = setup.grain_length()
+    pitch, dz = 1.1 * D, 1.02 * D
+    nx = max(1, int((setup.L0 - 0.01 * D) // pitch))
+    ny = max(1, int((setup.width - 0.01 * D) // pitch))
+    k = np.arange(setup.n_grains)
+    ix, iy, iz = k % nx, (k // nx) % ny, k // (nx * ny)
+    x0 = 0.5 * (setup.L0 - nx * pitch) + 0.5 * pitch
+    y0 = 0.5 * (setup.width - ny * pitch) + 0.5 * pitch
+    jitter = rng.uniform(-0.045 * D, 0.045 * D, (setup.n_grains, 2))
+    pos = np.stack([x0 + ix * pitch + jitter[:, 0], y0 + iy * pitch + jitter[:, 1], 0.5 * dz + iz * dz], 1)
+    return pos, random_rotations(setup.n_grains, rng)
 
 
 def rain_positions(setup: ColumnSetup, rng: np.random.Generator):
@@ -62,14 +129,24 @@ def rain_positions(setup: ColumnSetup, rng: np.random.Generator):
 def rain_positions_2d(setup: ColumnSetup, rng: np.random.Generator):
     """Planar grains on a square lattice of pitch 1.02 grain lengths above the floor, at
     uniformly random angles in [0, pi) (a random-angle lattice, so that the deposit's order
-    comes from the flow, not from the start). Returns (pos (n, 2), angle (n,))."""
-    pitch = 1.02 * setup.aspect_ratio * setup.diameter
-    nx = max(1, int((setup.L0 - 0.02 * setup.diameter) // pitch))
+    comes from the flow, not from the start). Disks and general shapes get the lattice of
+    `rain_positions_shape` instead (horizontal pitch 1.1 D, random offsets of at most
+    0.045 D, angles in [0, 2 pi)). Returns (pos (n, 2), angle (n,))."""
     k = np.arange(setup.n_grains)
+    if setup.shape is None and setup.aspect_ratio > 1:
+        pitch = 1.02 * setup.grain_length()
+        nx = max(1, int((setup.L0 - 0.02 * setup.diameter) // pitch))
+        ix, iy = k % nx, k // nx
+        x0 = 0.5 * (setup.L0 - nx * pitch) + 0.5 * pitch
+        pos = np.stack([x0 + ix * pitch, 0.5 * pitch + iy * pitch], 1)
+        return pos, rng.uniform(0, np.pi, setup.n_grains)
+    D = setup.grain_length()
+    pitch, dy = 1.1 * D, 1.02 * D
+    nx = max(1, int((setup.L0 - 0.01 * D) // pitch))
     ix, iy = k % nx, k // nx
     x0 = 0.5 * (setup.L0 - nx * pitch) + 0.5 * pitch
-    pos = np.stack([x0 + ix * pitch, 0.5 * pitch + iy * pitch], 1)
-    return pos, rng.uniform(0, np.pi, setup.n_grains)
+    pos = np.stack([x0 + ix * pitch + rng.uniform(-0.045 * D, 0.045 * D, setup.n_grains), 0.5 * dy + iy * dy], 1)
+    return pos, rng.uniform(0, 2 * np.pi, setup.n_grains)
 
 
 def column_collapse(setup: ColumnSetup):
@@ -77,23 +154,20 @@ def column_collapse(setup: ColumnSetup):
     (floor, back, side0, side1, gate)."""
     if setup.n_grains < 1:
         raise ValueError(f"n_grains must be >= 1, got {setup.n_grains}")
-    if setup.L0 < setup.aspect_ratio * setup.diameter * 1.02:
-        raise ValueError(f"L0 must hold at least one grain length ({setup.aspect_ratio * setup.diameter * 1.02:g} m), got {setup.L0}")
+    room = setup.grain_length() * (1.02 if setup.shape is None and setup.aspect_ratio > 1 else 1.1)
+    if setup.L0 < room:
+        raise ValueError(f"L0 must hold at least one grain on the rain lattice ({room:g} m), got {setup.L0}")
     if setup.dim not in (2, 3):
         raise ValueError(f"dim must be 2 or 3, got {setup.dim}")
     rng = np.random.default_rng(setup.seed)
     if setup.dim == 2:
         return _column_collapse_2d(setup, rng)
-    if setup.width < setup.aspect_ratio * setup.diameter * 1.02:
+    if setup.width < room:
         raise ValueError(f"width must hold at least one grain length, got {setup.width}")
     b = ModelBuilder(dim=3, mu=setup.mu)
-    if setup.aspect_ratio == 1.0:
-        shape = shapes.sphere(setup.diameter / 2)
-    else:
-        shape = shapes.rod(setup.aspect_ratio, setup.diameter, n_spheres=setup.n_spheres)
-    t = b.add_shape(shape, setup.density)
-    pos, quat = rain_positions(setup, rng)
-    b.add_grains(t, pos, quat)
+    rods = setup.shape is None and setup.aspect_ratio > 1
+    pos, quat = rain_positions(setup, rng) if rods else rain_positions_shape(setup, rng)
+    _add_cyclic(b, setup, pos, quat=quat)
     walls = {
         "floor": b.add_plane((0, 0, 1), (0, 0, 0), mu=setup.mu_wall, name="floor"),
         "back": b.add_plane((1, 0, 0), (0, 0, 0), mu=setup.mu_wall, name="back"),
@@ -106,13 +180,8 @@ def column_collapse(setup: ColumnSetup):
 
 def _column_collapse_2d(setup: ColumnSetup, rng):
     b = ModelBuilder(dim=2, mu=setup.mu)
-    if setup.aspect_ratio == 1.0:
-        shape = shapes2d.disk(setup.diameter / 2)
-    else:
-        shape = shapes2d.rod_2d(setup.aspect_ratio, setup.diameter, n_disks=setup.n_spheres)
-    t = b.add_shape(shape, setup.density)
     pos, angle = rain_positions_2d(setup, rng)
-    b.add_grains(t, pos, angle=angle)
+    _add_cyclic(b, setup, pos, angle=angle)
     walls = {
         "floor": b.add_line((0, 1), (0, 0), mu=setup.mu_wall, name="floor"),
         "back": b.add_line((1, 0), (0, 0), mu=setup.mu_wall, name="back"),

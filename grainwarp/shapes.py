@@ -81,15 +81,14 @@ def revolution_mass_properties(x, radii, n_gauss: int = 16):
     """
     x = np.asarray(x, dtype=np.float64)
     r = np.asarray(radii, dtype=np.float64)
-    pts = set(np.concatenate([x - r, x + r]).tolist())
-    # crossing points of profile pairs: r_i^2 - (s - x_i)^2 = r_j^2 - (s - x_j)^2
-    for i in range(len(x)):
-        for j in range(i + 1, len(x)):
-            if x[i] != x[j]:
-                s = (r[i] ** 2 - r[j] ** 2 - x[i] ** 2 + x[j] ** 2) / (2 * (x[j] - x[i]))
-                pts.add(float(s))
+    # breakpoints: sphere ends and crossing points of profile pairs,
+    # r_i^2 - (s - x_i)^2 = r_j^2 - (s - x_j)^2
+    i, j = np.triu_indices(len(x), 1)
+    i, j = i[x[i] != x[j]], j[x[i] != x[j]]
+    cross = (r[i] ** 2 - r[j] ** 2 - x[i] ** 2 + x[j] ** 2) / (2 * (x[j] - x[i]))
+    pts = np.unique(np.concatenate([x - r, x + r, cross]))
     lo, hi = float((x - r).min()), float((x + r).max())
-    bps = np.array(sorted(p for p in pts if lo <= p <= hi))
+    bps = pts[(pts >= lo) & (pts <= hi)]
     gx, gw = np.polynomial.legendre.leggauss(n_gauss)
     vol = m1 = i_ax = i_perp = 0.0
     for a, b in zip(bps[:-1], bps[1:]):
@@ -209,4 +208,57 @@ def rod(aspect_ratio: float, diameter: float, n_spheres: int | None = None, over
     centers = np.stack([xs, np.zeros_like(xs), np.zeros_like(xs)], 1)
     vol, com, J = revolution_mass_properties(xs, r)
     return Shape(centers, r, volume=vol, centroid=com, inertia=J, name=f"rod{aspect_ratio:g}x{n_spheres}",
+                 axis=np.array([1.0, 0, 0]))
+
+
+def spheroid_positions(aspect_ratio: float, diameter: float, n: int):
+    """Centres along x and radii of n balls inscribed in the prolate spheroid of semi-axes
+    a = aspect_ratio * diameter / 2 (x) and b = diameter / 2, each touching it: centres
+    evenly spaced on [-x_m, x_m], a ball at x0 with the inscribed radius
+    b sqrt(1 - x0^2 / (a^2 - b^2)) (valid for |x0| <= (a^2 - b^2) / a, where the end ball
+    has the tip's radius of curvature b^2 / a and touches the tip). x_m is the one that
+    gives the union the largest volume (scan of 64 values, then 40 golden-section steps),
+    so the clump is the best inscribed one of its kind. Shared by `spheroid` and
+    `shapes2d.ellipse_2d` (which uses the same balls as disks)."""
+    if not np.isfinite(diameter) or diameter <= 0:
+        raise ValueError(f"diameter must be > 0, got {diameter}")
+    if not np.isfinite(aspect_ratio) or aspect_ratio < 1:
+        raise ValueError(f"aspect_ratio must be >= 1, got {aspect_ratio}")
+    if int(n) != n or n < 1:
+        raise ValueError(f"n_spheres must be an integer >= 1, got {n}")
+    a, b = aspect_ratio * diameter / 2, diameter / 2
+    if n == 1 or a == b:
+        return np.zeros(1), np.array([b])
+    c2 = a * a - b * b
+
+    def balls(xm):
+        x0 = np.linspace(-xm, xm, int(n))
+        return x0, b * np.sqrt(np.clip(1 - x0**2 / c2, 0, None))
+
+    def volume(xm):
+        return revolution_mass_properties(*balls(xm), n_gauss=4)[0]
+
+    grid = np.linspace(0, c2 / a, 65)[1:]
+    k = int(np.argmax([volume(xm) for xm in grid]))
+    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
+    g = (np.sqrt(5) - 1) / 2
+    for _ in range(40):
+        m1, m2 = hi - g * (hi - lo), lo + g * (hi - lo)
+        if volume(m1) >= volume(m2):
+            hi = m2
+        else:
+            lo = m1
+    return balls(0.5 * (lo + hi))
+
+
+def spheroid(aspect_ratio: float, diameter: float, n_spheres: int) -> Shape:
+    """An ellipsoid-like clump: n_spheres balls along x inscribed in the prolate spheroid
+    of length aspect_ratio * diameter and width diameter (`spheroid_positions`), with the
+    union's mass properties (solid of revolution). The ends are rounder than the rod's, the
+    middle thicker; shape error against the spheroid falls as spheres are added (see
+    docs/shapes.md)."""
+    xs, r = spheroid_positions(aspect_ratio, diameter, n_spheres)
+    centers = np.stack([xs, np.zeros_like(xs), np.zeros_like(xs)], 1)
+    vol, com, J = revolution_mass_properties(xs, r)
+    return Shape(centers, r, volume=vol, centroid=com, inertia=J, name=f"spheroid{aspect_ratio:g}x{len(xs)}",
                  axis=np.array([1.0, 0, 0]))

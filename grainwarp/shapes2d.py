@@ -198,3 +198,13 @@ def rod_2d(aspect_ratio: float, diameter: float, n_disks: int | None = None, ove
     centers = np.stack([xs, np.zeros_like(xs)], 1)
     return Shape2D(centers, np.full(n_disks, diameter / 2), name=f"rod2d{aspect_ratio:g}x{n_disks}",
                    axis=np.array([1.0, 0.0]))
+
+
+def ellipse_2d(aspect_ratio: float, diameter: float, n_disks: int) -> Shape2D:
+    """The 2D twin of `shapes.spheroid`: n_disks disks along x inscribed in the ellipse of
+    length aspect_ratio * diameter and width diameter, each touching it."""
+    from .shapes import spheroid_positions
+
+    xs, r = spheroid_positions(aspect_ratio, diameter, n_disks)
+    return Shape2D(np.stack([xs, np.zeros_like(xs)], 1), r, name=f"ellipse2d{aspect_ratio:g}x{len(xs)}",
+                   axis=np.array([1.0, 0.0]))

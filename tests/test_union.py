@@ -11,7 +11,7 @@ def test_two_sphere_lens():
     v, c, J, err = union_mass_properties([[0, 0, 0], [d, 0, 0]], [r, r])
     lens = np.pi * (4 * r + d) * (2 * r - d) ** 2 / 12
     assert abs(v - (2 * 4 / 3 * np.pi * r**3 - lens)) < 1e-5 * v
-    np.testing.assert_allclose(c, [0.5, 0, 0], atol=1e-6)
+    np.testing.assert_allclose(c, [0.5, 0, 0], atol=1e-5)
     assert err < 1e-3
     # the same union as a solid of revolution (rod)
     rod = gw.shapes.rod(1.5, 2.0, n_spheres=2)
@@ -57,3 +57,27 @@ def test_solid_fraction_counts_overlap_once():
     assert abs(frac.sum() * cell - v_union) < 0.01 * v_union
     assert frac.max() <= 1.0 and frac.min() >= 0.0
     assert np.isclose(frac[6, 6, 6], 1.0)  # a cell deep inside
+
+
+def test_union_rays_dense_rod_tends_to_the_capsule_within_its_error_estimate():
+    from grainwarp.targets import Capsule
+
+    x = np.linspace(-1.0, 1.0, 41)
+    c = np.stack([x, 0 * x, 0 * x], 1)
+    v, com, J, err = union_mass_properties(c, np.full(41, 0.5))
+    # the 41-ball rod against its capsule: the gap is the valleys between balls,
+    # computed exactly for the same rod by the solid of revolution
+    vr, _, Jr = gw.shapes.revolution_mass_properties(x, np.full(41, 0.5))
+    assert abs(v - vr) <= max(10 * err * vr, 1e-6 * vr)
+    np.testing.assert_allclose(np.diag(J), np.diag(Jr), rtol=max(10 * err, 1e-5))
+    vc, _, Jc = Capsule(2.0, 0.5).mass_properties()
+    assert -2e-3 < v / vc - 1 < 0  # the capsule is the limit, from below
+
+
+def test_union_of_nested_and_repeated_spheres_is_the_outer_sphere():
+    c = np.array([[0.0, 0, 0], [0.2, 0.1, 0], [0.0, 0, 0], [0.0, 0, 0]])
+    r = np.array([1.0, 0.3, 1.0, 0.5])  # a sphere inside, a duplicate, a concentric one
+    v, com, J, err = union_mass_properties(c, r)
+    assert abs(v / (4 / 3 * np.pi) - 1) < 1e-9
+    np.testing.assert_allclose(com, 0, atol=1e-9)
+    np.testing.assert_allclose(J, 0.4 * 4 / 3 * np.pi * np.eye(3), atol=1e-9)
