@@ -246,21 +246,26 @@ class ModelBuilder:
         tmpl = np.concatenate(self._grain_template)
         x = np.concatenate(self._x)
         q = np.concatenate(self._q)
-        counts = np.array([len(self.templates[t].radii) for t in tmpl], dtype=np.int32)
+        # per-template tables indexed by arrays: no per-grain Python (a million grains in ~1 s)
+        T = self.templates
+        t_count = np.array([len(t.radii) for t in T], dtype=np.int32)
+        t_first = np.concatenate([[0], np.cumsum(t_count)[:-1]])
+        t_off = np.concatenate([t.offsets for t in T])
+        t_rad = np.concatenate([t.radii for t in T])
+        counts = t_count[tmpl]
         starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int32)
         sph_body = np.repeat(np.arange(len(tmpl), dtype=np.int32), counts)
-        offsets = np.concatenate([self.templates[t].offsets for t in tmpl])
-        radii = np.concatenate([self.templates[t].radii for t in tmpl])
-        mass = np.array([self.templates[t].mass for t in tmpl])
-        inertia = np.stack([self.templates[t].inertia for t in tmpl])
+        local = np.arange(len(sph_body)) - np.repeat(starts, counts)
+        src = np.repeat(t_first[tmpl], counts) + local
+        offsets, radii = t_off[src], t_rad[src]
+        mass = np.array([t.mass for t in T])[tmpl]
+        inertia = np.stack([t.inertia for t in T])[tmpl]
         d = self.dim
         if d == 2:
-            sph_x = x[sph_body] + rotate_2d_np(q[sph_body], offsets)
             inertia = inertia[:, 0]
-        else:
-            sph_x = x[sph_body] + quat_rotate_np(q[sph_body], offsets)
         if np.isfinite(overlap_tol):
-            _check_overlaps(sph_x, radii, sph_body, self.walls, overlap_tol)
+            rot = rotate_2d_np if d == 2 else quat_rotate_np
+            _check_overlaps(x[sph_body] + rot(q[sph_body], offsets), radii, sph_body, self.walls, overlap_tol)
 
         walls = self.walls or [dict(kind=WALL_PLANE, normal=np.eye(d)[-1], offset=0.0, lo=np.zeros(d),
                                     hi=np.zeros(d), mu=0.0, remove_at=-np.inf, name="none")]

@@ -1,4 +1,5 @@
-"""Command line: `grainwarp fclib FILE... [--method M] [--tol T] [--max-iter N]`."""
+"""Command line: `grainwarp fclib FILE... [--method M] [--tol T] [--max-iter N]` and
+`grainwarp bench [--device D] [--sizes 1e3,1e4] [--out results/bench.json]`."""
 
 from __future__ import annotations
 
@@ -41,9 +42,27 @@ def main(argv=None):
     f.add_argument("--relaxation", type=float, default=1.0)
     f.add_argument("--check-every", type=int, default=10)
     f.add_argument("--device", default="cpu")
+    bn = sub.add_parser("bench", help="per-stage and whole-step benchmarks of packed rod columns (grainwarp.bench)")
+    bn.add_argument("--device", default="cpu")
+    bn.add_argument("--sizes", default="1e3,1e4", help="comma-separated grain counts")
+    bn.add_argument("--sweeps", type=int, default=50, help="Jacobi sweeps per step (fixed)")
+    bn.add_argument("--steps", type=int, default=20, help="timed whole steps per phase")
+    bn.add_argument("--reps", type=int, default=10, help="repeats per stage timing (median)")
+    bn.add_argument("--shuffle-at", default="", help="sizes also run with grains numbered in random order")
+    bn.add_argument("--repro", type=int, default=0, help="grains of the gather-vs-atomic rerun comparison (0: skip)")
+    bn.add_argument("--out", default="results/bench.json")
     a = ap.parse_args(argv)
     if a.command == "fclib":
         return _fclib(a)
+    if a.command == "bench":
+        from . import bench
+
+        os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
+        sizes = [int(float(x)) for x in a.sizes.split(",") if x]
+        shuffle_at = [int(float(x)) for x in a.shuffle_at.split(",") if x]
+        bench.main(a.device, sizes, a.sweeps, a.steps, a.reps, a.out, shuffle_at, repro_n=a.repro)
+        print(f"wrote {a.out}")
+        return 0
     return 2
 
 

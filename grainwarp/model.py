@@ -183,6 +183,10 @@ class Contacts:
     body_start: wp.array  # (n_bodies,) int
     body_fill: wp.array  # (n_bodies,) int, scratch fill counters
     body_list: wp.array  # (2C,) int, entries 2 c (side a) or 2 c + 1 (side b)
+    slot_a: wp.array  # (C,) int, position of contact c's side a in body_list
+    slot_b: wp.array  # (C,) int, position of side b (walls: unused)
+    entry_f: wp.array  # (2C,) vec3, each list entry's signed world impulse, M L/T
+    entry_tau: wp.array  # (2C,) vec3, its angular impulse r x P about the body's centre (2D: float)
 
     @staticmethod
     def allocate(capacity: int, n_spheres: int, n_bodies: int, device, dim: int = 3) -> "Contacts":
@@ -219,6 +223,10 @@ class Contacts:
                 body_start=wp.zeros(n_bodies, dtype=int),
                 body_fill=wp.zeros(n_bodies, dtype=int),
                 body_list=wp.zeros(2 * C, dtype=int),
+                slot_a=wp.zeros(C, dtype=int),
+                slot_b=wp.zeros(C, dtype=int),
+                entry_f=wp.zeros(2 * C, dtype=vec),
+                entry_tau=wp.zeros(2 * C, dtype=wp.vec3 if dim == 3 else float),
             )
 
 

@@ -188,3 +188,46 @@ def _column_collapse_2d(setup: ColumnSetup, rng):
         "gate": b.add_line((-1, 0), (setup.L0, 0), mu=setup.mu_wall, name="gate"),
     }
     return b, walls
+
+
+def packed_column(n_grains: int, aspect_ratio: float = 3.0, diameter: float = 0.005, n_spheres: int = 5,
+                  width_rods: int = 40, length_rods: int = 50, gap: float = 0.02, density: float = 2500.0,
+                  mu: float = 0.4, mu_wall: float = 0.4, seed: int = 0, shuffle: bool = False):
+    """A column of rods already packed, for large runs: rods along x on a lattice of
+    length_rods x width_rods rods per layer (pitches (1 + gap) rod lengths along x and
+    (1 + gap) diameters across and up), each row along x shifted by a random fraction of a
+    rod length so that no two layers line up end to end, in a channel behind a gate. Every
+    array is built at once (no per-grain Python), so a million rods take seconds; the
+    lattice cannot overlap, so finalize(overlap_tol=inf) may skip its check. The gaps
+    (gap * diameter) are below the default alert distance (0.1 r), so every neighbour is
+    a contact from the first step. shuffle=True numbers the grains in random order (as a
+    long mixed flow leaves them) instead of lattice order. Returns (builder, walls,
+    geometry dict)."""
+    if n_grains < 1 or width_rods < 1 or length_rods < 1:
+        raise ValueError("n_grains, width_rods and length_rods must be >= 1")
+    if not 0 < gap < 0.05:
+        raise ValueError(f"gap must be in (0, 0.05) (a fraction of the diameter), got {gap}")
+    rod = shapes.rod(aspect_ratio, diameter, n_spheres=n_spheres)
+    length = aspect_ratio * diameter
+    px, py, pz = (1 + gap) * length, (1 + gap) * diameter, (1 + gap) * diameter
+    rng = np.random.default_rng(seed)
+    k = np.arange(n_grains)
+    ix, iy, iz = k % length_rods, (k // length_rods) % width_rods, k // (length_rods * width_rods)
+    rows = (iz.max() + 1) * width_rods
+    shift = rng.uniform(0.0, 0.5 * px, rows)[iz * width_rods + iy]
+    pos = np.stack([0.5 * px + ix * px + shift, 0.5 * py + iy * py, 0.5 * pz + iz * pz], 1)
+    if shuffle:
+        pos = pos[rng.permutation(n_grains)]
+    L0 = (length_rods + 0.5) * px + gap * diameter
+    width = width_rods * py + gap * diameter
+    b = ModelBuilder(dim=3, mu=mu)
+    t = b.add_shape(rod, density)
+    b.add_grains(t, pos, np.tile([0.0, 0.0, 0.0, 1.0], (n_grains, 1)))
+    walls = {
+        "floor": b.add_plane((0, 0, 1), (0, 0, 0), mu=mu_wall, name="floor"),
+        "back": b.add_plane((1, 0, 0), (0, 0, 0), mu=mu_wall, name="back"),
+        "side0": b.add_plane((0, 1, 0), (0, 0, 0), mu=mu_wall, name="side0"),
+        "side1": b.add_plane((0, -1, 0), (0, width, 0), mu=mu_wall, name="side1"),
+        "gate": b.add_plane((-1, 0, 0), (L0, 0, 0), mu=mu_wall, name="gate"),
+    }
+    return b, walls, dict(L0=L0, width=width, height=(iz.max() + 1) * pz, layers=int(iz.max() + 1))

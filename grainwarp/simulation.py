@@ -12,10 +12,12 @@ from .kernels import body_contacts as kbc
 from .kernels import contact_frame as kcf
 from .kernels import detection as kd
 from .kernels import jacobi as kj
+from .kernels import scatter as ksc
 from .local import PATH_NAMES
 from .model import Contacts, Model, State, quat_rotate_np
 
 LAWS = {"quasi_inelastic": 0, "restitution": 1}
+WARM_FIELDS = ("prev_sphere_start", "prev_sphere_count", "prev_partner", "prev_P_world")
 
 
 @dataclass(frozen=True)
@@ -33,15 +35,16 @@ class StageKernels:
     integrate: object
     save_warm: object
     body_stats: object
+    entries: object
 
 
 KERNELS = {
     3: StageKernels(kb.sphere_world_positions, kb.free_velocities, kd.sphere_contacts, kcf.prepare_contacts,
                     kj.contact_sweep, kj.body_gather, kj.contact_stats, kb.integrate_positions, kcf.save_warm_start,
-                    kj.body_stats),
+                    kj.body_stats, kj.contact_entries),
     2: StageKernels(kb.sphere_world_positions_2d, kb.free_velocities_2d, kd.sphere_contacts_2d, kcf.prepare_contacts_2d,
                     kj.contact_sweep_2d, kj.body_gather_2d, kj.contact_stats_2d, kb.integrate_positions_2d,
-                    kcf.save_warm_start_2d, kj.body_stats_2d),
+                    kcf.save_warm_start_2d, kj.body_stats_2d, kj.contact_entries_2d),
 }
 
 
@@ -49,13 +52,18 @@ KERNELS = {
 class SolverSettings:
     """Jacobi solver settings.
 
-    tol: convergence when max |P^{k+1} - P^k| <= tol * max |P^{k+1}| (over contacts).
+    tol: convergence when max |P^{k+1} - P^k| <= tol * max |P^{k+1}| (over contacts);
+      tol = 0 runs exactly max_iter sweeps every step (a fixed cost per step).
     max_iter: cap on sweeps per step (a step that reaches it is counted as unconverged).
     relaxation: omega in (0, 1], P^{k+1} = P^k + omega (P_hat - P^k).
     mass_split: solve each contact with the mass-split block W_s (bodies' mobility scaled
       by their contact counts) instead of W; the plain sweep (False) diverges in piles
       where bodies carry many contacts unless omega is small.
     warm_start: start from the previous step's impulses of persisting contacts.
+    accumulate: "gather" (default) rebuilds each body's velocity from its own contact list
+      in a fixed order: bit-identical runs on every device. "atomic" (3D) scatters each
+      contact's impulse change into the bodies with float atomics instead: the order of
+      the additions, and so the last bits, vary run to run on a GPU.
     """
 
     tol: float = 1e-4
@@ -63,6 +71,7 @@ class SolverSettings:
     relaxation: float = 1.0
     mass_split: bool = True
     warm_start: bool = True
+    accumulate: str = "gather"
 
 
 class StepStats:
@@ -159,10 +168,14 @@ class Simulation:
         s = self.solver
         if not (0.0 < s.relaxation <= 1.0):
             raise ValueError(f"relaxation must be in (0, 1], got {s.relaxation}")
-        if not (s.tol > 0):
-            raise ValueError(f"tol must be > 0, got {s.tol}")
+        if not (s.tol >= 0):
+            raise ValueError(f"tol must be >= 0 (0: a fixed max_iter sweeps per step), got {s.tol}")
         if not (int(s.max_iter) >= 1):
             raise ValueError(f"max_iter must be >= 1, got {s.max_iter}")
+        if s.accumulate not in ("gather", "atomic"):
+            raise ValueError(f"accumulate must be 'gather' or 'atomic', got {s.accumulate!r}")
+        if s.accumulate == "atomic" and model.dim != 3:
+            raise ValueError("accumulate='atomic' is implemented for 3D models only")
         self.alert = 0.1 * model.r_min if alert is None else float(alert)
         if not (np.isfinite(self.alert) and self.alert >= 0):
             raise ValueError(f"alert must be >= 0, got {alert}")
@@ -177,6 +190,7 @@ class Simulation:
         self.stats = StepStats()
         self.steps_done = 0
         self.query_radius = 2.0 * model.r_max + self.alert
+        self.cell_order = 1  # detection threads in hash-grid cell order (0: sphere order, for benchmarks)
 
         m = model
         self.t0 = 0.0
@@ -188,6 +202,9 @@ class Simulation:
             self.v_free = wp.zeros(m.n_bodies, dtype=vec)
             self.w_free = wp.zeros(m.n_bodies, dtype=ang)
             self.inv_I_world = wp.zeros(m.n_bodies, dtype=inv_I)
+            if self.solver.accumulate == "atomic":
+                self.body_dv = wp.zeros(m.n_bodies, dtype=vec)
+                self.body_dw = wp.zeros(m.n_bodies, dtype=ang)
             self.step_counter = wp.zeros(1, dtype=int)
             self.wall_remove_at = wp.clone(m.wall_remove_at)  # per-simulation: remove_wall() edits it
             self._backup_counter = wp.zeros(1, dtype=int)
@@ -201,11 +218,11 @@ class Simulation:
             # instead of 3 x 3 x 3. Cell visits, not candidate pairs, dominate a query, so
             # the larger cells make detection 1.45x (3D) and 1.57x (2D) faster on settled
             # columns (CPU, examples/grid_cells.py). 3D: about 8 cells per sphere, at most
-            # 128^3 (cleared on every build).
+            # 256^3 (a hashed grid: more cells than that only shortens the bucket chains).
             # 2D: one layer deep, the disks at z = h / 2: a query's z range [h/2 - R, h/2 + R]
             # stays inside layer 0, so it visits at most 2 x 2 cells.
             if dim == 3:
-                g = int(np.clip(np.ceil(2.0 * m.n_spheres ** (1.0 / 3.0)), 8, 128))
+                g = int(np.clip(np.ceil(2.0 * m.n_spheres ** (1.0 / 3.0)), 8, 256))
                 self.grid = wp.HashGrid(g, g, g)
                 self.cell_width = 2.002 * self.query_radius
             else:
@@ -232,21 +249,23 @@ class Simulation:
             c.prev_partner.fill_(-1)
         self.contacts = c
         self._cmds = {}
-        self._backup_warm = Contacts.allocate(capacity, m.n_spheres, m.n_bodies, self.device, m.dim)
+        # the batch snapshot keeps only the warm-start data (not a second full Contacts)
+        with wp.ScopedDevice(self.device):
+            self._backup_warm = {name: wp.empty_like(getattr(c, name)) for name in WARM_FIELDS}
         self._graph = None
 
     def _snapshot(self):
         self._backup.copy_from(self.state)
         c, b = self.contacts, self._backup_warm
-        for name in ("prev_sphere_start", "prev_sphere_count", "prev_partner", "prev_P_world"):
-            wp.copy(getattr(b, name), getattr(c, name))
+        for name in WARM_FIELDS:
+            wp.copy(b[name], getattr(c, name))
         wp.copy(self._backup_counter, self.step_counter)
 
     def _restore(self):
         self.state.copy_from(self._backup)
         c, b = self.contacts, self._backup_warm
-        for name in ("prev_sphere_start", "prev_sphere_count", "prev_partner", "prev_P_world"):
-            wp.copy(getattr(c, name), getattr(b, name))
+        for name in WARM_FIELDS:
+            wp.copy(getattr(c, name), b[name])
         wp.copy(self.step_counter, self._backup_counter)
 
     # ------------------------------------------------------------------ stages
@@ -261,17 +280,27 @@ class Simulation:
         cmd.launch()
 
     def _detect(self):
-        m, c, st = self.model, self.contacts, self.state
+        self._positions()
+        self._build_grid()
+        self._find_contacts()
+
+    def _positions(self):
+        m, st = self.model, self.state
         pos = [m.sphere_body, m.sphere_offset, st.body_x, st.body_q, self.sphere_x]
         self._launch(self.k.positions, m.n_spheres, pos if m.dim == 3 else [self.grid_z] + pos)
+
+    def _build_grid(self):
         self.grid.build(self.sphere_x, self.cell_width)
+
+    def _find_contacts(self):
+        m, c, st = self.model, self.contacts, self.state
         walls = [m.wall_kind, m.wall_normal, m.wall_offset, m.wall_lo, m.wall_hi]
         out = [c.sphere_a, c.partner, c.body_a, c.body_b, c.normal, c.gap, c.point, c.mu]
 
         def pairs(write):
-            self._launch(self.k.contacts, m.n_spheres, [self.grid.id, self.query_radius, self.alert, write, c.capacity,
-                         m.n_spheres, m.mu, m.sphere_body, m.sphere_radius, *walls, m.wall_mu, self.wall_remove_at, m.n_walls,
-                         self.sphere_x, c.sphere_start, st.time, c.sphere_count, *out])
+            self._launch(self.k.contacts, m.n_spheres, [self.grid.id, self.cell_order, self.query_radius, self.alert, write,
+                         c.capacity, m.n_spheres, m.mu, m.sphere_body, m.sphere_radius, *walls, m.wall_mu,
+                         self.wall_remove_at, m.n_walls, self.sphere_x, c.sphere_start, st.time, c.sphere_count, *out])
 
         pairs(0)
         wp.utils.array_scan(c.sphere_count, c.sphere_start, inclusive=False)
@@ -292,21 +321,35 @@ class Simulation:
         wp.utils.array_scan(c.body_count, c.body_start, inclusive=False)
         self._launch(kbc.fill_body_contacts, C, [c.count, c.body_a, c.body_b, c.body_start, c.body_fill, c.body_list])
         self._launch(kbc.sort_body_contacts, m.n_bodies, [c.body_start, c.body_count, c.body_list])
+        self._launch(kbc.entry_slots, m.n_bodies, [c.body_start, c.body_count, c.body_list, c.slot_a, c.slot_b])
         self._launch(self.k.prepare, C, [self.dt, self.law, self.restitution, m.body_inv_mass, c.count, st.body_x, st.body_v,
                      st.body_w, self.inv_I_world, c.sphere_a, c.partner, c.body_a, c.body_b, c.normal, c.gap, c.point,
                      c.prev_sphere_start, c.prev_sphere_count, c.prev_partner, c.prev_P_world, int(self.solver.warm_start),
                      int(self.solver.mass_split), c.body_count, c.tangent, c.r_a, c.r_b, c.W, c.Ws, c.bias, c.P])
+        self._launch(self.k.entries, C, [c.count, c.body_b, c.normal, c.tangent, c.r_a, c.r_b, c.P, c.slot_a, c.slot_b,
+                     c.entry_f, c.entry_tau])
 
     def _gather(self):
         m, c, st = self.model, self.contacts, self.state
         self._launch(self.k.gather, m.n_bodies, [self.iter_state, m.body_inv_mass, self.inv_I_world, c.body_start, c.body_count,
-                     c.body_list, c.normal, c.tangent, c.r_a, c.r_b, c.P, self.v_free, self.w_free, st.body_v, st.body_w])
+                     c.entry_f, c.entry_tau, self.v_free, self.w_free, st.body_v, st.body_w])
 
-    def _iteration(self):
+    def _sweep(self):
         c, st, s = self.contacts, self.state, self.solver
         self._launch(self.k.sweep, c.capacity, [s.relaxation, self.iter_state, c.count, c.body_a, c.body_b, c.normal,
-                     c.tangent, c.r_a, c.r_b, c.Ws, c.mu, c.bias, st.body_v, st.body_w, c.P, c.code, self.iter_max])
-        self._gather()
+                     c.tangent, c.r_a, c.r_b, c.Ws, c.mu, c.bias, st.body_v, st.body_w, c.P, c.code, self.iter_max,
+                     c.slot_a, c.slot_b, c.entry_f, c.entry_tau])
+
+    def _iteration(self):
+        c, st, s, m = self.contacts, self.state, self.solver, self.model
+        if s.accumulate == "atomic":
+            self._launch(ksc.contact_sweep_scatter, c.capacity, [s.relaxation, self.iter_state, c.count, m.body_inv_mass,
+                         self.inv_I_world, c.body_a, c.body_b, c.normal, c.tangent, c.r_a, c.r_b, c.Ws, c.mu, c.bias,
+                         st.body_v, st.body_w, c.P, c.code, self.iter_max, self.body_dv, self.body_dw])
+            self._launch(ksc.apply_increments, m.n_bodies, [self.iter_state, self.body_dv, self.body_dw, st.body_v, st.body_w])
+        else:
+            self._sweep()
+            self._gather()
         self._launch(kj.check_convergence, 1, [s.tol, int(s.max_iter), self.step_counter, self.HISTORY, self.iter_state,
                      self.iter_max, self.cond, self.stats_int, self.stats_float])
 
@@ -326,12 +369,16 @@ class Simulation:
         m, c, st = self.model, self.contacts, self.state
         self._launch(self.k.contact_stats, c.capacity, [c.count, c.needed, self.step_counter, self.HISTORY, c.gap, c.code, c.P, c.W, c.mu,
                      self.stats_int, self.stats_float])
-        self._launch(self.k.integrate, m.n_bodies, [self.dt, st.body_v, st.body_w, st.body_x, st.body_q])
+        self._integrate()
         self._launch(self.k.save_warm, max(c.capacity, m.n_spheres), [c.capacity, c.count, c.sphere_start, c.sphere_count,
                      c.partner, c.normal, c.tangent, c.P, c.prev_sphere_start, c.prev_sphere_count, c.prev_partner, c.prev_P_world])
         self._launch(self.k.body_stats, m.n_bodies, [self.step_counter, self.HISTORY, self.t0, self.dt, st.body_v, st.body_w,
                      self.stats_int, self.stats_float])
         self._launch(kb.advance_clock, 1, [self.t0, self.dt, st.time, self.step_counter])
+
+    def _integrate(self):
+        st = self.state
+        self._launch(self.k.integrate, self.model.n_bodies, [self.dt, st.body_v, st.body_w, st.body_x, st.body_q])
 
     def _step_once(self, capturing: bool = False):
         """One Moreau-Jean step: the list of stages. Allocates nothing; when capturing, reads

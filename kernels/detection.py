@@ -69,6 +69,7 @@ def total_contacts(
 @wp.kernel
 def sphere_contacts(
     grid: wp.uint64,
+    cell_order: int,
     query_radius: float,
     alert: float,
     write: int,
@@ -104,7 +105,11 @@ def sphere_contacts(
 ):
     """Count pass (write = 0): sphere_count[i] = number of contacts sphere i owns.
     Write pass (write = 1): the same contacts, in the same order, from sphere_start[i]."""
+    # threads in hash-grid cell order (cell_order = 1): neighbouring threads query
+    # neighbouring cells and read neighbouring spheres
     i = wp.tid()
+    if cell_order != 0:
+        i = wp.hash_grid_point_id(grid, i)
     xi = sphere_x[i]
     ri = sphere_radius[i]
     bi = sphere_body[i]
@@ -185,6 +190,7 @@ def wall_gap_2d(kind: int, normal: wp.vec2, offset: float, lo: wp.vec2, hi: wp.v
 @wp.kernel
 def sphere_contacts_2d(
     grid: wp.uint64,
+    cell_order: int,
     query_radius: float,
     alert: float,
     write: int,
@@ -220,6 +226,8 @@ def sphere_contacts_2d(
 ):
     """The 2D twin of `sphere_contacts`: same passes, same order, disks in the plane."""
     i = wp.tid()
+    if cell_order != 0:
+        i = wp.hash_grid_point_id(grid, i)  # cell order, as in 3D
     x3 = sphere_x[i]
     xi = wp.vec2(x3[0], x3[1])
     ri = sphere_radius[i]

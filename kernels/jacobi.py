@@ -49,6 +49,53 @@ def begin_iterations(
     cond[0] = 1
 
 
+@wp.func
+def record_max(iter_max: wp.array(dtype=float), dp: float, p: float):
+    """Running maxima of |P^{k+1} - P^k| and |P^{k+1}| over the sweep. A plain read first:
+    the atomic is issued only by the few threads that beat the current maximum, instead
+    of by every contact on one address (which serialises a GPU sweep). The read may be
+    stale, never too high, so the result is the same maximum."""
+    if dp > iter_max[0]:
+        wp.atomic_max(iter_max, 0, dp)
+    if p > iter_max[1]:
+        wp.atomic_max(iter_max, 1, p)
+
+
+@wp.func
+def solve_contact(
+    c: int,
+    relaxation: float,
+    ba: int,
+    bb: int,
+    c_normal: wp.array(dtype=wp.vec3),
+    c_tangent: wp.array(dtype=wp.vec3),
+    c_ra: wp.array(dtype=wp.vec3),
+    c_rb: wp.array(dtype=wp.vec3),
+    c_W: wp.array(dtype=wp.mat33),
+    c_mu: wp.array(dtype=float),
+    c_bias: wp.array(dtype=float),
+    body_v: wp.array(dtype=wp.vec3),
+    body_w: wp.array(dtype=wp.vec3),
+    c_P: wp.array(dtype=wp.vec3),
+    c_code: wp.array(dtype=int),
+    iter_max: wp.array(dtype=float),
+):
+    """One contact of a Jacobi sweep: local velocity from the iterate, exact local solve,
+    relaxed update of P (stored with its path code and the residual maxima). Returns the
+    frame and the old and new impulses for the accumulation that follows."""
+    F = frame_matrix(c_normal[c], c_tangent[c])
+    U = wp.transpose(F) * relative_velocity(ba, bb, c_ra[c], c_rb[c], body_v, body_w)
+    W = c_W[c]
+    P_old = c_P[c]
+    q = U - W * P_old + wp.vec3(c_bias[c], 0.0, 0.0)
+    P_hat, code = solve_local_3d(W, q, c_mu[c])
+    P_new = P_old + relaxation * (P_hat - P_old)
+    c_P[c] = P_new
+    c_code[c] = code
+    record_max(iter_max, wp.length(P_new - P_old), wp.length(P_new))
+    return F, P_old, P_new
+
+
 @wp.kernel
 def contact_sweep(
     relaxation: float,
@@ -71,50 +118,65 @@ def contact_sweep(
     c_P: wp.array(dtype=wp.vec3),
     c_code: wp.array(dtype=int),
     iter_max: wp.array(dtype=float),
+    # Body-list entries out:
+    c_slot_a: wp.array(dtype=int),
+    c_slot_b: wp.array(dtype=int),
+    entry_f: wp.array(dtype=wp.vec3),
+    entry_tau: wp.array(dtype=wp.vec3),
 ):
     c = wp.tid()
     if iter_state[1] != 0 or c >= count[0]:
         return
-    F = frame_matrix(c_normal[c], c_tangent[c])
-    U = wp.transpose(F) * relative_velocity(c_body_a[c], c_body_b[c], c_ra[c], c_rb[c], body_v, body_w)
-    W = c_W[c]
-    P_old = c_P[c]
-    q = U - W * P_old + wp.vec3(c_bias[c], 0.0, 0.0)
-    P_hat, code = solve_local_3d(W, q, c_mu[c])
-    P_new = P_old + relaxation * (P_hat - P_old)
-    c_P[c] = P_new
-    c_code[c] = code
-    wp.atomic_max(iter_max, 0, wp.length(P_new - P_old))
-    wp.atomic_max(iter_max, 1, wp.length(P_new))
+    bb = c_body_b[c]
+    F, P_old, P_new = solve_contact(c, relaxation, c_body_a[c], bb, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu, c_bias,
+                                    body_v, body_w, c_P, c_code, iter_max)
+    store_entries(c, bb, F * P_new, c_ra[c], c_rb[c], c_slot_a, c_slot_b, entry_f, entry_tau)
 
 
 @wp.func
-def gather_body_velocity(
-    b: int,
-    body_start: wp.array(dtype=int),
-    body_count: wp.array(dtype=int),
-    body_list: wp.array(dtype=int),
+def store_entries(
+    c: int,
+    bb: int,
+    pw: wp.vec3,
+    ra: wp.vec3,
+    rb: wp.vec3,
+    c_slot_a: wp.array(dtype=int),
+    c_slot_b: wp.array(dtype=int),
+    entry_f: wp.array(dtype=wp.vec3),
+    entry_tau: wp.array(dtype=wp.vec3),
+):
+    """Write contact c's world impulse pw, with its sign and lever arm, into the
+    body-list entries of its two sides: side a takes (-pw, -ra x pw), side b (pw, rb x pw)."""
+    k = c_slot_a[c]
+    entry_f[k] = -pw
+    entry_tau[k] = -wp.cross(ra, pw)
+    if bb >= 0:
+        k = c_slot_b[c]
+        entry_f[k] = pw
+        entry_tau[k] = wp.cross(rb, pw)
+
+
+@wp.kernel
+def contact_entries(
+    count: wp.array(dtype=int),
+    c_body_b: wp.array(dtype=int),
     c_normal: wp.array(dtype=wp.vec3),
     c_tangent: wp.array(dtype=wp.vec3),
     c_ra: wp.array(dtype=wp.vec3),
     c_rb: wp.array(dtype=wp.vec3),
     c_P: wp.array(dtype=wp.vec3),
+    c_slot_a: wp.array(dtype=int),
+    c_slot_b: wp.array(dtype=int),
+    # Out:
+    entry_f: wp.array(dtype=wp.vec3),
+    entry_tau: wp.array(dtype=wp.vec3),
 ):
-    """Sum over the body's contacts of (impulse, angular impulse) in the world frame."""
-    f = wp.vec3(0.0, 0.0, 0.0)
-    tau = wp.vec3(0.0, 0.0, 0.0)
-    s = body_start[b]
-    for k in range(s, s + body_count[b]):
-        e = body_list[k]
-        c = e / 2
-        pw = frame_matrix(c_normal[c], c_tangent[c]) * c_P[c]
-        if e % 2 == 0:
-            f = f - pw
-            tau = tau - wp.cross(c_ra[c], pw)
-        else:
-            f = f + pw
-            tau = tau + wp.cross(c_rb[c], pw)
-    return f, tau
+    """The entries of the warm-start impulses (before the first gather of a step)."""
+    c = wp.tid()
+    if c >= count[0]:
+        return
+    pw = frame_matrix(c_normal[c], c_tangent[c]) * c_P[c]
+    store_entries(c, c_body_b[c], pw, c_ra[c], c_rb[c], c_slot_a, c_slot_b, entry_f, entry_tau)
 
 
 @wp.kernel
@@ -126,13 +188,8 @@ def body_gather(
     # Body-contact list:
     body_start: wp.array(dtype=int),
     body_count: wp.array(dtype=int),
-    body_list: wp.array(dtype=int),
-    # Contacts in:
-    c_normal: wp.array(dtype=wp.vec3),
-    c_tangent: wp.array(dtype=wp.vec3),
-    c_ra: wp.array(dtype=wp.vec3),
-    c_rb: wp.array(dtype=wp.vec3),
-    c_P: wp.array(dtype=wp.vec3),
+    entry_f: wp.array(dtype=wp.vec3),
+    entry_tau: wp.array(dtype=wp.vec3),
     # Free velocities in:
     v_free: wp.array(dtype=wp.vec3),
     w_free: wp.array(dtype=wp.vec3),
@@ -140,10 +197,18 @@ def body_gather(
     body_v: wp.array(dtype=wp.vec3),
     body_w: wp.array(dtype=wp.vec3),
 ):
+    """v = v_free + M^-1 H^T P, summed over the body's own contiguous entries in their
+    fixed (sorted) order: deterministic, and each body reads one run of memory instead
+    of gathering normal, tangent, lever arm and impulse from scattered contacts."""
     b = wp.tid()
     if iter_state[1] != 0:
         return
-    f, tau = gather_body_velocity(b, body_start, body_count, body_list, c_normal, c_tangent, c_ra, c_rb, c_P)
+    f = wp.vec3(0.0, 0.0, 0.0)
+    tau = wp.vec3(0.0, 0.0, 0.0)
+    s = body_start[b]
+    for k in range(s, s + body_count[b]):
+        f = f + entry_f[k]
+        tau = tau + entry_tau[k]
     body_v[b] = v_free[b] + body_inv_mass[b] * f
     body_w[b] = w_free[b] + inv_I_world[b] * tau
 
@@ -173,7 +238,7 @@ def check_convergence(
     slot = step_counter[0] % hist_len
     stats_int[slot, S_ITER] = it
     stats_float[slot, F_RESIDUAL] = res
-    if dp <= tol * pm or it >= max_iter:
+    if (tol > 0.0 and dp <= tol * pm) or it >= max_iter:  # tol = 0: always max_iter sweeps
         iter_state[1] = 1
         cond[0] = 0
     iter_max[0] = 0.0
@@ -275,12 +340,20 @@ def contact_sweep_2d(
     c_P: wp.array(dtype=wp.vec2),
     c_code: wp.array(dtype=int),
     iter_max: wp.array(dtype=float),
+    # Body-list entries out:
+    c_slot_a: wp.array(dtype=int),
+    c_slot_b: wp.array(dtype=int),
+    entry_f: wp.array(dtype=wp.vec2),
+    entry_tau: wp.array(dtype=float),
 ):
     c = wp.tid()
     if iter_state[1] != 0 or c >= count[0]:
         return
+    bb = c_body_b[c]
+    ra = c_ra[c]
+    rb = c_rb[c]
     F = frame_matrix_2d(c_normal[c])
-    U = wp.transpose(F) * relative_velocity_2d(c_body_a[c], c_body_b[c], c_ra[c], c_rb[c], body_v, body_w)
+    U = wp.transpose(F) * relative_velocity_2d(c_body_a[c], bb, ra, rb, body_v, body_w)
     W = c_W[c]
     P_old = c_P[c]
     q = U - W * P_old + wp.vec2(c_bias[c], 0.0)
@@ -288,8 +361,51 @@ def contact_sweep_2d(
     P_new = P_old + relaxation * (P_hat - P_old)
     c_P[c] = P_new
     c_code[c] = code
-    wp.atomic_max(iter_max, 0, wp.length(P_new - P_old))
-    wp.atomic_max(iter_max, 1, wp.length(P_new))
+    record_max(iter_max, wp.length(P_new - P_old), wp.length(P_new))
+    store_entries_2d(c, bb, F * P_new, ra, rb, c_slot_a, c_slot_b, entry_f, entry_tau)
+
+
+@wp.func
+def store_entries_2d(
+    c: int,
+    bb: int,
+    pw: wp.vec2,
+    ra: wp.vec2,
+    rb: wp.vec2,
+    c_slot_a: wp.array(dtype=int),
+    c_slot_b: wp.array(dtype=int),
+    entry_f: wp.array(dtype=wp.vec2),
+    entry_tau: wp.array(dtype=float),
+):
+    k = c_slot_a[c]
+    entry_f[k] = -pw
+    entry_tau[k] = -cross_2d(ra, pw)
+    if bb >= 0:
+        k = c_slot_b[c]
+        entry_f[k] = pw
+        entry_tau[k] = cross_2d(rb, pw)
+
+
+@wp.kernel
+def contact_entries_2d(
+    count: wp.array(dtype=int),
+    c_body_b: wp.array(dtype=int),
+    c_normal: wp.array(dtype=wp.vec2),
+    c_tangent: wp.array(dtype=wp.vec2),
+    c_ra: wp.array(dtype=wp.vec2),
+    c_rb: wp.array(dtype=wp.vec2),
+    c_P: wp.array(dtype=wp.vec2),
+    c_slot_a: wp.array(dtype=int),
+    c_slot_b: wp.array(dtype=int),
+    # Out:
+    entry_f: wp.array(dtype=wp.vec2),
+    entry_tau: wp.array(dtype=float),
+):
+    c = wp.tid()
+    if c >= count[0]:
+        return
+    pw = frame_matrix_2d(c_normal[c]) * c_P[c]
+    store_entries_2d(c, c_body_b[c], pw, c_ra[c], c_rb[c], c_slot_a, c_slot_b, entry_f, entry_tau)
 
 
 @wp.kernel
@@ -301,13 +417,8 @@ def body_gather_2d(
     # Body-contact list:
     body_start: wp.array(dtype=int),
     body_count: wp.array(dtype=int),
-    body_list: wp.array(dtype=int),
-    # Contacts in:
-    c_normal: wp.array(dtype=wp.vec2),
-    c_tangent: wp.array(dtype=wp.vec2),
-    c_ra: wp.array(dtype=wp.vec2),
-    c_rb: wp.array(dtype=wp.vec2),
-    c_P: wp.array(dtype=wp.vec2),
+    entry_f: wp.array(dtype=wp.vec2),
+    entry_tau: wp.array(dtype=float),
     # Free velocities in:
     v_free: wp.array(dtype=wp.vec2),
     w_free: wp.array(dtype=float),
@@ -322,15 +433,8 @@ def body_gather_2d(
     tau = float(0.0)
     s = body_start[b]
     for k in range(s, s + body_count[b]):
-        e = body_list[k]
-        c = e / 2
-        pw = frame_matrix_2d(c_normal[c]) * c_P[c]
-        if e % 2 == 0:
-            f = f - pw
-            tau = tau - cross_2d(c_ra[c], pw)
-        else:
-            f = f + pw
-            tau = tau + cross_2d(c_rb[c], pw)
+        f = f + entry_f[k]
+        tau = tau + entry_tau[k]
     body_v[b] = v_free[b] + body_inv_mass[b] * f
     body_w[b] = w_free[b] + inv_I_world[b] * tau
 

@@ -1,0 +1,113 @@
+"""A million rods collapsing on one GPU.
+
+    python examples/million.py --device cuda:0 [--grains 1000000] [--steps 500]
+
+A packed column of rods of aspect 3 with 5 spheres each (`scenes.packed_column`: 50 x 40
+rods per layer, 500 layers, 0.77 m x 0.20 m x 2.55 m) is released at t = 0 (gate open)
+and run for --steps steps of 2e-4 s with a fixed number of Jacobi sweeps per step (50 by
+default; --tol > 0 lets the solver stop earlier). Reports the build time, device memory,
+the time per step over each chunk, and the front position, and writes a JSON file and a
+side view (PNG) of a subsample.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+
+import warp as wp  # noqa: E402
+
+import grainwarp as gw  # noqa: E402
+from grainwarp.scenes import packed_column  # noqa: E402
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--grains", type=int, default=1_000_000)
+    p.add_argument("--steps", type=int, default=500)
+    p.add_argument("--chunk", type=int, default=100)
+    p.add_argument("--sweeps", type=int, default=50)
+    p.add_argument("--tol", type=float, default=0.0, help="0: always the full --sweeps")
+    p.add_argument("--device", default="cuda:0")
+    p.add_argument("--out", default="results/million")
+    a = p.parse_args(argv)
+    os.makedirs(a.out, exist_ok=True)
+    dev = wp.get_device(a.device)
+    free0 = dev.free_memory if dev.is_cuda else 0
+    t0 = time.perf_counter()
+    b, walls, geo = packed_column(a.grains)
+    t_scene = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    model = b.finalize(dev, overlap_tol=float("inf"))
+    wp.synchronize_device(dev)
+    t_final = time.perf_counter() - t0
+    sim = gw.Simulation(model, dt=2e-4, solver=gw.SolverSettings(tol=a.tol, max_iter=a.sweeps),
+                        capacity=3 * model.n_spheres)
+    sim.remove_wall(walls["gate"])
+    t0 = time.perf_counter()
+    sim.step(1)
+    wp.synchronize_device(dev)
+    t_first = time.perf_counter() - t0
+    chunks = []
+    done = 1
+    r = model.sphere_radius.numpy()
+    while done < a.steps:
+        k = min(a.chunk, a.steps - done)
+        t0 = time.perf_counter()
+        sim.step(k)
+        wp.synchronize_device(dev)
+        wall = time.perf_counter() - t0
+        done += k
+        st = sim.state.numpy()
+        s = sim.stats.summary(last=k)
+        chunks.append(dict(steps=done, time=sim.time, wall=wall, seconds_per_step=wall / k,
+                           contacts=s["contacts_mean"], sweeps=s["iterations_mean"], residual=s["residual_max"],
+                           front=float(st["x"][:, 0].max()), unresolved=s["path_unresolved"]))
+        c = chunks[-1]
+        print(f"step {done:5d}  t = {c['time']:.4f} s  {c['seconds_per_step'] * 1e3:7.1f} ms/step "
+              f"({1 / c['seconds_per_step']:.2f} steps/s)  {c['contacts']:.3g} contacts  {c['sweeps']:.0f} sweeps  "
+              f"front {(c['front'] - geo['L0']) / geo['L0']:+.3f} L0", flush=True)
+    mem = (free0 - dev.free_memory) if dev.is_cuda else None
+    from grainwarp.bench import allocated_bytes
+
+    alloc = allocated_bytes(sim)
+    steady = chunks[1:] or chunks
+    res = dict(device=dev.name, grains=a.grains, spheres=model.n_spheres, geometry={k: float(v) for k, v in geo.items()},
+               scene_seconds=t_scene, finalize_seconds=t_final, first_step_seconds=t_first, device_memory_bytes=mem,
+               allocated_bytes=alloc, contact_capacity=sim.contacts.capacity,
+               sweeps_per_step=a.sweeps, tol=a.tol, steps=done,
+               seconds_per_step=float(np.median([c["seconds_per_step"] for c in steady])), chunks=chunks)
+    res["steps_per_second"] = 1.0 / res["seconds_per_step"]
+    print(f"{a.grains} rods, {model.n_spheres} spheres on {dev.name}: scene {t_scene:.1f} s + finalize {t_final:.1f} s, "
+          f"first step {t_first:.1f} s, arrays {alloc / 2**30:.2f} GiB (device memory used {mem / 2**30 if mem else float('nan'):.2f} GiB), "
+          f"{res['steps_per_second']:.2f} steps/s at {a.sweeps} sweeps/step")
+    with open(os.path.join(a.out, "million.json"), "w") as f:
+        json.dump(res, f, indent=1)
+    # side view of a subsample of spheres
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    st = sim.state.numpy()
+    sx = model.sphere_world(st["x"], st["q"])
+    pick = np.random.default_rng(0).choice(len(sx), size=min(len(sx), 200_000), replace=False)
+    fig, ax = plt.subplots(figsize=(10, 5))
+    ax.scatter(sx[pick, 0] / geo["L0"], sx[pick, 2] / geo["L0"], s=0.05, c=sx[pick, 1], cmap="viridis", lw=0)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x / L0")
+    ax.set_ylabel("z / L0")
+    ax.set_title(f"{a.grains} rods at t = {sim.time:.3f} s ({done} steps)", fontsize=9)
+    fig.savefig(os.path.join(a.out, "million.png"), dpi=110)
+    print(f"wrote {a.out}/million.json and million.png")
+
+
+if __name__ == "__main__":
+    main()

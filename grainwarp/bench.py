@@ -1,0 +1,279 @@
+"""Benchmarks: per-stage microbenchmarks against the measured copy bandwidth, whole steps,
+and the scaling of a packed rod column (`grainwarp bench`, JSON out).
+
+Every stage is timed alone, repeated between device synchronisations (median of the
+repeats), on the state of a packed column of rods (`scenes.packed_column`: rods of 5
+spheres, every neighbour a contact from the first step). Each stage's figure is set
+against the bytes it must move at least (`STAGE_BYTES`: every array element the stage
+reads or writes, counted once; per-body data counted once even where the kernel reads it
+once per contact; hash-grid sort passes and cache reuse not counted) and against the
+card's copy bandwidth measured in the same run (a large device-to-device `wp.copy`,
+bytes read plus bytes written). Whole steps are run with a fixed 50 Jacobi sweeps
+(tol = 0) for the settled column (gate closed) and for the first steps of its
+collapse (gate open), and report steps/s, contact-iterations/s and simulated seconds per
+wall second. The first step's time (kernel compilation and graph capture) is reported
+apart.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+import warp as wp
+
+from .scenes import packed_column
+from .simulation import Simulation, SolverSettings
+
+F, I, V3, Q, M33 = 4, 4, 12, 16, 36  # bytes of float32, int32, vec3, quat, mat33
+
+# Least bytes per stage for (spheres S, bodies N, contacts C), 3D. Each term names arrays.
+STAGE_BYTES = {
+    # sphere_body, sphere_offset in; sphere_x out; body_x, body_q once per body
+    "positions": lambda S, N, C: S * (I + V3 + V3) + N * (V3 + Q),
+    # sphere_x in; sorted point ids and cell keys out (the sort's passes are not counted)
+    "grid_build": lambda S, N, C: S * (V3 + 2 * I),
+    # two passes over sphere_x, radius, body (count pass writes sphere_count); the scan;
+    # the write pass writes sphere_a, partner, body_a, body_b, normal, gap, point, mu per contact
+    "detection": lambda S, N, C: 2 * S * (V3 + F + I) + S * 3 * I + C * (4 * I + V3 + F + V3 + F),
+    # inertia, inverse inertia, q, v, w in; v_free, w_free, world inverse inertia out
+    "free_velocities": lambda S, N, C: N * (V3 + V3 + Q + 2 * V3 + 2 * V3 + M33),
+    # body lists (count, fill, sort: body_a, body_b read, 2 list entries written and sorted;
+    # entry slots written) and the warm-start entries (2 per contact) written;
+    # prepare: body_a, body_b, normal, gap, point, warm-start lookup (sphere_a, partner,
+    # prev start/count, prev partner, prev impulse) in; tangent, r_a, r_b, W, Ws, bias, P out;
+    # x, v, w, inverse mass, world inverse inertia once per body
+    "assembly": lambda S, N, C: (C * (2 * I + 2 * I + 2 * I + 2 * I + 2 * 2 * V3) + N * 3 * I
+                                 + C * (2 * I + V3 + F + V3 + 2 * I + 2 * I + I + V3)
+                                 + C * (V3 + 2 * V3 + 2 * M33 + F + V3) + N * (3 * V3 + F + M33)),
+    # body_a, body_b, normal, tangent, r_a, r_b, Ws, mu, bias, P, slot_a, slot_b in; P, code
+    # and the two sides' list entries (impulse, angular impulse) out; v, w once per body
+    "sweep": lambda S, N, C: (C * (2 * I + 4 * V3 + M33 + 2 * F + V3 + 2 * I) + C * (V3 + I + 2 * 2 * V3)
+                              + N * 2 * V3),
+    # each body's run of entries (impulse, angular impulse; 2 per contact); per body start,
+    # count, v_free, w_free, inverse mass, world inverse inertia in, v, w out
+    "gather": lambda S, N, C: C * 2 * 2 * V3 + N * (2 * I + 2 * V3 + F + M33 + 2 * V3),
+    # v, w, x, q in; x, q out
+    "integrate": lambda S, N, C: N * (2 * V3 + 2 * (V3 + Q)),
+}
+
+
+def copy_bandwidth(device, mib: int = 1024, reps: int = 10) -> float:
+    """Device-to-device copy bandwidth in bytes/s (read + write), median of reps."""
+    n = mib * (1 << 20) // 4
+    with wp.ScopedDevice(device):
+        a = wp.zeros(n, dtype=float)
+        b = wp.zeros(n, dtype=float)
+    t = _median_time(lambda: wp.copy(b, a), device, reps)
+    return 2.0 * n * 4 / t
+
+
+def _median_time(fn, device, reps: int, warmup: int = 2) -> float:
+    for _ in range(warmup):
+        fn()
+    wp.synchronize_device(device)
+    ts = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        fn()
+        wp.synchronize_device(device)
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts))
+
+
+def _counts(sim):
+    return sim.model.n_spheres, sim.model.n_bodies, int(sim.contacts.count.numpy()[0])
+
+
+def stage_times(sim: Simulation, reps: int = 10, bandwidth: float | None = None) -> dict:
+    """Median time of each stage alone on the simulation's current state."""
+    dev = sim.device
+    snap = sim.state.numpy()
+
+    def sweep_only():
+        sim._sweep()
+
+    def iteration_atomic():
+        from .kernels import scatter as ksc
+
+        c, st, s, m = sim.contacts, sim.state, sim.solver, sim.model
+        sim._launch(ksc.contact_sweep_scatter, c.capacity, [s.relaxation, sim.iter_state, c.count, m.body_inv_mass,
+                    sim.inv_I_world, c.body_a, c.body_b, c.normal, c.tangent, c.r_a, c.r_b, c.Ws, c.mu, c.bias,
+                    st.body_v, st.body_w, c.P, c.code, sim.iter_max, sim._dv, sim._dw])
+        sim._launch(ksc.apply_increments, m.n_bodies, [sim.iter_state, sim._dv, sim._dw, st.body_v, st.body_w])
+
+    with wp.ScopedDevice(dev):
+        sim._dv = wp.zeros(sim.model.n_bodies, dtype=wp.vec3)
+        sim._dw = wp.zeros(sim.model.n_bodies, dtype=wp.vec3)
+    from .kernels import jacobi as kj
+
+    stages = {
+        "positions": sim._positions,
+        "grid_build": sim._build_grid,
+        "detection": sim._find_contacts,
+        "free_velocities": sim._free_velocities,
+        "assembly": sim._prepare_contacts,
+        "sweep": sweep_only,
+        "gather": sim._gather,
+        "integrate": sim._integrate,
+    }
+    S, N, C = _counts(sim)
+    out = {}
+    for name, fn in stages.items():
+        if name in ("sweep", "gather"):
+            sim._launch(kj.begin_iterations, 1, [sim.iter_state, sim.iter_max, sim.cond])
+        t = _median_time(fn, dev, reps)
+        nbytes = STAGE_BYTES[name](S, N, C)
+        items = {"positions": S, "grid_build": S, "detection": S, "free_velocities": N, "assembly": C, "sweep": C,
+                 "gather": N, "integrate": N}[name]
+        out[name] = dict(seconds=t, items=int(items), items_per_second=items / t, bytes=int(nbytes),
+                         bytes_per_second=nbytes / t,
+                         fraction_of_copy=(nbytes / t / bandwidth) if bandwidth else None)
+    # one whole iteration both ways: sweep + gather against scatter sweep + apply
+    sim._launch(kj.begin_iterations, 1, [sim.iter_state, sim.iter_max, sim.cond])
+    out["iteration_gather"] = dict(seconds=_median_time(lambda: (sim._sweep(), sim._gather()), dev, reps))
+    out["iteration_atomic"] = dict(seconds=_median_time(iteration_atomic, dev, reps))
+    # detection in sphere order instead of cell order
+    sim.cell_order = 0
+    sim._cmds.clear()
+    out["detection_sphere_order"] = dict(seconds=_median_time(sim._find_contacts, dev, reps))
+    sim.cell_order = 1
+    sim._cmds.clear()
+    _restore_state(sim, snap)
+    return out
+
+
+def _restore_state(sim, snap):
+    st = sim.state
+    st.body_x.assign(snap["x"])
+    st.body_q.assign(snap["q"])
+    st.body_v.assign(snap["v"])
+    st.body_w.assign(snap["w"])
+
+
+def allocated_bytes(sim: Simulation) -> int:
+    """Bytes of every Warp array the model, state, contacts and simulation hold (the hash
+    grid's own buffers excluded): what the run needs, independent of the memory pool."""
+    seen, total = set(), 0
+    for obj in (sim.model, sim.state, sim._backup, sim.contacts, sim):
+        items = obj.items() if isinstance(obj, dict) else vars(obj).items()
+        for _, a in items:
+            arrs = a.values() if isinstance(a, dict) else [a]
+            for x in arrs:
+                if isinstance(x, wp.array) and id(x) not in seen:
+                    seen.add(id(x))
+                    total += x.capacity
+    for x in sim._backup_warm.values():
+        total += x.capacity
+    return int(total)
+
+
+def step_rate(sim: Simulation, steps: int) -> dict:
+    """Whole steps (CUDA graph on a GPU): steps/s, contact-iterations/s, simulated s per wall s."""
+    n0 = len(sim.stats)
+    wp.synchronize_device(sim.device)
+    t0 = time.perf_counter()
+    sim.step(steps)
+    wp.synchronize_device(sim.device)
+    wall = time.perf_counter() - t0
+    a = sim.stats.arrays()
+    ci = float(np.sum(a["contacts"][n0:].astype(np.float64) * a["iterations"][n0:]))
+    return dict(steps=steps, wall_seconds=wall, steps_per_second=steps / wall, contact_iterations_per_second=ci / wall,
+                simulated_per_wall=steps * sim.dt / wall, contacts_mean=float(a["contacts"][n0:].mean()),
+                iterations_mean=float(a["iterations"][n0:].mean()))
+
+
+def run_size(n_grains: int, device, sweeps: int = 50, steps: int = 20, reps: int = 10, bandwidth=None,
+             shuffle: bool = False, seed: int = 0) -> dict:
+    """Build a packed column of n_grains rods on `device`, warm it up, time its stages and
+    its whole steps settled (gate closed) and collapsing (gate open)."""
+    dev = wp.get_device(device)
+    free0 = dev.free_memory if dev.is_cuda else None
+    t0 = time.perf_counter()
+    b, walls, geo = packed_column(n_grains, seed=seed, shuffle=shuffle)
+    model = b.finalize(dev, overlap_tol=float("inf"))
+    build = time.perf_counter() - t0
+    sim = Simulation(model, dt=2e-4, solver=SolverSettings(tol=0.0, max_iter=sweeps), capacity=3 * model.n_spheres)
+    t0 = time.perf_counter()
+    sim.step(1)
+    wp.synchronize_device(dev)
+    first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sim.step(2)
+    wp.synchronize_device(dev)
+    capture = time.perf_counter() - t0
+    settled = step_rate(sim, steps)
+    stages = stage_times(sim, reps, bandwidth)
+    sim.remove_wall(walls["gate"])
+    collapsing = step_rate(sim, steps)
+    mem = (free0 - dev.free_memory) if dev.is_cuda else None
+    S, N, C = _counts(sim)
+    return dict(n_grains=n_grains, n_spheres=S, contacts=C, capacity=sim.contacts.capacity, shuffled=shuffle,
+                allocated_bytes=allocated_bytes(sim),
+                geometry={k: float(v) for k, v in geo.items()}, build_seconds=build, first_step_seconds=first,
+                graph_capture_seconds=capture, device_memory_bytes=mem, settled=settled, collapsing=collapsing,
+                stages=stages, sweeps_per_step=sweeps)
+
+
+def reproducibility(device, n_grains: int = 10000, steps: int = 50) -> dict:
+    """Run the same packed-column collapse twice per accumulation mode on one device and
+    compare the final states bit for bit; also time both modes' whole steps."""
+    out = {}
+    for acc in ("gather", "atomic"):
+        finals, rates = [], []
+        for _ in range(2):
+            b, walls, _ = packed_column(n_grains)
+            sim = Simulation(b.finalize(device, overlap_tol=float("inf")), dt=2e-4,
+                             solver=SolverSettings(tol=1e-3, max_iter=100, accumulate=acc))
+            sim.remove_wall(walls["gate"])
+            sim.step(5)
+            rates.append(step_rate(sim, steps))
+            finals.append(sim.state.numpy())
+        same = all(np.array_equal(finals[0][k], finals[1][k]) for k in ("x", "q", "v", "w"))
+        diff = float(np.abs(finals[0]["x"] - finals[1]["x"]).max())
+        out[acc] = dict(bit_identical=bool(same), max_position_difference=diff,
+                        steps_per_second=float(np.median([r["steps_per_second"] for r in rates])),
+                        iterations_mean=rates[0]["iterations_mean"])
+    return out
+
+
+def main(device="cpu", sizes=(1000, 10000), sweeps=50, steps=20, reps=10, out=None, shuffle_at=(), seed=0,
+         repro_n=0):
+    dev = wp.get_device(device)
+    bw = copy_bandwidth(dev)
+    res = dict(device=str(dev), name=dev.name if hasattr(dev, "name") else str(dev), copy_bandwidth=bw,
+               warp=wp.config.version, date=time.strftime("%Y-%m-%d"), sizes=[])
+    print(f"{res['name']}: copy bandwidth {bw / 1e9:.0f} GB/s (read + write)", flush=True)
+    for n in sizes:
+        for shuffle in ((False, True) if n in shuffle_at else (False,)):
+            r = run_size(int(n), dev, sweeps, steps, reps, bw, shuffle, seed)
+            res["sizes"].append(r)
+            _print(r, bw)
+            if out:
+                with open(out, "w") as f:
+                    json.dump(res, f, indent=1)
+    if repro_n:
+        res["reproducibility"] = reproducibility(dev, repro_n)
+        for k, v in res["reproducibility"].items():
+            print(f"{k:6s}: bit-identical reruns {v['bit_identical']}, max |dx| {v['max_position_difference']:.3g}, "
+                  f"{v['steps_per_second']:.1f} steps/s ({v['iterations_mean']:.1f} sweeps/step)")
+        if out:
+            with open(out, "w") as f:
+                json.dump(res, f, indent=1)
+    return res
+
+
+def _print(r, bw):
+    print(f"\n{r['n_grains']} rods{' (shuffled numbering)' if r['shuffled'] else ''}: {r['n_spheres']} spheres, "
+          f"{r['contacts']} contacts; build {r['build_seconds']:.1f} s, first step {r['first_step_seconds']:.1f} s, "
+          f"arrays {r['allocated_bytes'] / 2**30:.2f} GiB (contact capacity {r['capacity']:,})")
+    for k in ("settled", "collapsing"):
+        s = r[k]
+        print(f"  {k:10s}: {s['steps_per_second']:8.2f} steps/s, {s['contact_iterations_per_second']:.3g} "
+              f"contact-iterations/s, {s['simulated_per_wall']:.4f} simulated s per wall s")
+    for name, s in r["stages"].items():
+        extra = ""
+        if s.get("bytes"):
+            extra = f"  {s['bytes'] / 1e6:9.2f} MB  {s['bytes_per_second'] / 1e9:7.1f} GB/s  {100 * s['fraction_of_copy']:5.1f} % of copy"
+        print(f"  {name:24s} {1e6 * s['seconds']:10.1f} us{extra}")
