@@ -238,13 +238,29 @@ def reproducibility(device, n_grains: int = 10000, steps: int = 50) -> dict:
     return out
 
 
+def compile_seconds(device) -> float:
+    """Time to load every grainwarp kernel module on the device: NVRTC/C++ compilation
+    when Warp's kernel cache is cold, a cache load when it is warm (both say so in Warp's
+    'Module ... load ... took' lines)."""
+    import importlib
+
+    t0 = time.perf_counter()
+    for name in ("bodies", "detection", "contact_frame", "body_contacts", "jacobi", "scatter"):
+        wp.load_module(importlib.import_module(f"grainwarp.kernels.{name}"), device=device)
+    wp.synchronize_device(device)
+    return time.perf_counter() - t0
+
+
 def main(device="cpu", sizes=(1000, 10000), sweeps=50, steps=20, reps=10, out=None, shuffle_at=(), seed=0,
          repro_n=0):
     dev = wp.get_device(device)
+    t_compile = compile_seconds(dev)
     bw = copy_bandwidth(dev)
     res = dict(device=str(dev), name=dev.name if hasattr(dev, "name") else str(dev), copy_bandwidth=bw,
+               compile_seconds=t_compile,
                warp=wp.config.version, date=time.strftime("%Y-%m-%d"), sizes=[])
-    print(f"{res['name']}: copy bandwidth {bw / 1e9:.0f} GB/s (read + write)", flush=True)
+    print(f"{res['name']}: copy bandwidth {bw / 1e9:.0f} GB/s (read + write); kernel modules loaded in "
+          f"{t_compile:.2f} s (compiled if the kernel cache was cold)", flush=True)
     for n in sizes:
         for shuffle in ((False, True) if n in shuffle_at else (False,)):
             r = run_size(int(n), dev, sweeps, steps, reps, bw, shuffle, seed)
