@@ -25,6 +25,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 import warp as wp  # noqa: E402
 
 import grainwarp as gw  # noqa: E402
+from grainwarp.bench import allocated_bytes  # noqa: E402
 from grainwarp.scenes import packed_column  # noqa: E402
 
 
@@ -75,8 +76,6 @@ def main(argv=None):
               f"({1 / c['seconds_per_step']:.2f} steps/s)  {c['contacts']:.3g} contacts  {c['sweeps']:.0f} sweeps  "
               f"front {(c['front'] - geo['L0']) / geo['L0']:+.3f} L0", flush=True)
     mem = (free0 - dev.free_memory) if dev.is_cuda else None
-    from grainwarp.bench import allocated_bytes
-
     alloc = allocated_bytes(sim)
     steady = chunks[1:] or chunks
     res = dict(device=dev.name, grains=a.grains, spheres=model.n_spheres, geometry={k: float(v) for k, v in geo.items()},

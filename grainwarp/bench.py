@@ -23,6 +23,7 @@ import time
 import numpy as np
 import warp as wp
 
+from .kernels import jacobi as kj
 from .scenes import packed_column
 from .simulation import Simulation, SolverSettings
 
@@ -91,30 +92,14 @@ def stage_times(sim: Simulation, reps: int = 10, bandwidth: float | None = None)
     dev = sim.device
     snap = sim.state.numpy()
 
-    def sweep_only():
-        sim._sweep()
-
-    def iteration_atomic():
-        from .kernels import scatter as ksc
-
-        c, st, s, m = sim.contacts, sim.state, sim.solver, sim.model
-        sim._launch(ksc.contact_sweep_scatter, c.capacity, [s.relaxation, sim.iter_state, c.count, m.body_inv_mass,
-                    sim.inv_I_world, c.body_a, c.body_b, c.normal, c.tangent, c.r_a, c.r_b, c.Ws, c.mu, c.bias,
-                    st.body_v, st.body_w, c.P, c.code, sim.iter_max, sim._dv, sim._dw])
-        sim._launch(ksc.apply_increments, m.n_bodies, [sim.iter_state, sim._dv, sim._dw, st.body_v, st.body_w])
-
-    with wp.ScopedDevice(dev):
-        sim._dv = wp.zeros(sim.model.n_bodies, dtype=wp.vec3)
-        sim._dw = wp.zeros(sim.model.n_bodies, dtype=wp.vec3)
-    from .kernels import jacobi as kj
-
+    sim._scatter_iteration_buffers()
     stages = {
         "positions": sim._positions,
         "grid_build": sim._build_grid,
         "detection": sim._find_contacts,
         "free_velocities": sim._free_velocities,
         "assembly": sim._prepare_contacts,
-        "sweep": sweep_only,
+        "sweep": sim._sweep,
         "gather": sim._gather,
         "integrate": sim._integrate,
     }
@@ -133,7 +118,7 @@ def stage_times(sim: Simulation, reps: int = 10, bandwidth: float | None = None)
     # one whole iteration both ways: sweep + gather against scatter sweep + apply
     sim._launch(kj.begin_iterations, 1, [sim.iter_state, sim.iter_max, sim.cond])
     out["iteration_gather"] = dict(seconds=_median_time(lambda: (sim._sweep(), sim._gather()), dev, reps))
-    out["iteration_atomic"] = dict(seconds=_median_time(iteration_atomic, dev, reps))
+    out["iteration_atomic"] = dict(seconds=_median_time(sim._scatter_iteration, dev, reps))
     # detection in sphere order instead of cell order
     sim.cell_order = 0
     sim._cmds.clear()

@@ -457,7 +457,7 @@ def fit_curve(solid, counts, n_samples: int = 30000, min_radius: float = 0.0, n_
     counts = sorted(int(k) for k in counts)
     if not counts or counts[0] < 1:
         raise ValueError("counts must be sphere counts >= 1")
-    if isinstance(solid, np.ndarray) or isinstance(solid, (list, tuple)):
+    if isinstance(solid, (np.ndarray, list, tuple)):
         v = check_polygon(solid)
         interior, target = _polygon_interior(v, n_samples), PolygonTarget(v)
         dist_fn = lambda p: polygon_distance(v, p)  # noqa: E731

@@ -202,9 +202,9 @@ class Simulation:
             self.v_free = wp.zeros(m.n_bodies, dtype=vec)
             self.w_free = wp.zeros(m.n_bodies, dtype=ang)
             self.inv_I_world = wp.zeros(m.n_bodies, dtype=inv_I)
+            self.body_dv = self.body_dw = None  # atomic-scatter increments
             if self.solver.accumulate == "atomic":
-                self.body_dv = wp.zeros(m.n_bodies, dtype=vec)
-                self.body_dw = wp.zeros(m.n_bodies, dtype=ang)
+                self._scatter_iteration_buffers()
             self.step_counter = wp.zeros(1, dtype=int)
             self.wall_remove_at = wp.clone(m.wall_remove_at)  # per-simulation: remove_wall() edits it
             self._backup_counter = wp.zeros(1, dtype=int)
@@ -340,13 +340,26 @@ class Simulation:
                      c.tangent, c.r_a, c.r_b, c.Ws, c.mu, c.bias, st.body_v, st.body_w, c.P, c.code, self.iter_max,
                      c.slot_a, c.slot_b, c.entry_f, c.entry_tau])
 
-    def _iteration(self):
+    def _scatter_iteration_buffers(self):
+        """The per-body increments of the atomic scatter (made in __init__ for
+        accumulate="atomic"; a benchmark of a gather run calls it before timing)."""
+        if self.body_dv is None:
+            with wp.ScopedDevice(self.device):
+                self.body_dv = wp.zeros(self.model.n_bodies, dtype=wp.vec3)
+                self.body_dw = wp.zeros(self.model.n_bodies, dtype=wp.vec3)
+
+    def _scatter_iteration(self):
+        """Sweep with atomic scatter of the impulse changes, then apply them (3D)."""
         c, st, s, m = self.contacts, self.state, self.solver, self.model
+        self._launch(ksc.contact_sweep_scatter, c.capacity, [s.relaxation, self.iter_state, c.count, m.body_inv_mass,
+                     self.inv_I_world, c.body_a, c.body_b, c.normal, c.tangent, c.r_a, c.r_b, c.Ws, c.mu, c.bias,
+                     st.body_v, st.body_w, c.P, c.code, self.iter_max, self.body_dv, self.body_dw])
+        self._launch(ksc.apply_increments, m.n_bodies, [self.iter_state, self.body_dv, self.body_dw, st.body_v, st.body_w])
+
+    def _iteration(self):
+        s = self.solver
         if s.accumulate == "atomic":
-            self._launch(ksc.contact_sweep_scatter, c.capacity, [s.relaxation, self.iter_state, c.count, m.body_inv_mass,
-                         self.inv_I_world, c.body_a, c.body_b, c.normal, c.tangent, c.r_a, c.r_b, c.Ws, c.mu, c.bias,
-                         st.body_v, st.body_w, c.P, c.code, self.iter_max, self.body_dv, self.body_dw])
-            self._launch(ksc.apply_increments, m.n_bodies, [self.iter_state, self.body_dv, self.body_dw, st.body_v, st.body_w])
+            self._scatter_iteration()
         else:
             self._sweep()
             self._gather()
