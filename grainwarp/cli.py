@@ -50,11 +50,17 @@ def main(argv=None):
     bn.add_argument("--reps", type=int, default=10, help="repeats per stage timing (median)")
     bn.add_argument("--shuffle-at", default="", help="sizes also run with grains numbered in random order")
     bn.add_argument("--repro", type=int, default=0, help="grains of the gather-vs-atomic rerun comparison (0: skip)")
+    bn.add_argument("--kernel-cache", default=None,
+                    help="Warp kernel cache folder for this run (an empty one measures cold compilation)")
     bn.add_argument("--out", default="results/bench.json")
     a = ap.parse_args(argv)
     if a.command == "fclib":
         return _fclib(a)
     if a.command == "bench":
+        if a.kernel_cache:
+            import warp as wp
+
+            wp.config.kernel_cache_dir = a.kernel_cache  # before Warp initialises
         from . import bench
 
         os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)

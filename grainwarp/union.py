@@ -35,7 +35,7 @@ def _directions(n_theta: int):
     return d, wd
 
 
-def _moments(centers, radii, n_theta):
+def _moments(centers, radii, n_theta, turn=True):
     c = np.asarray(centers, dtype=np.float64)
     r = np.asarray(radii, dtype=np.float64)
     # identical spheres would tie in power: keep one of each
@@ -52,7 +52,7 @@ def _moments(centers, radii, n_theta):
     for i in range(len(r)):
         # each sphere's node set turned by its own fixed rotation, so that the kinks of
         # axis-aligned clumps (rods, lattices) do not line up with the nodes of every sphere
-        d = d_ref @ np.linalg.qr(rot.normal(size=(3, 3)))[0]
+        d = d_ref @ np.linalg.qr(rot.normal(size=(3, 3)))[0] if turn else d_ref
         nb = np.flatnonzero((dist[i] < r[i] + r) & (np.arange(len(r)) != i))
         t0 = np.zeros(len(d))
         t1 = np.full(len(d), r[i])
@@ -78,13 +78,15 @@ def _moments(centers, radii, n_theta):
     return vol, m1, m2
 
 
-def union_mass_properties(centers, radii, n_theta: int = 48):
+def union_mass_properties(centers, radii, n_theta: int = 48, turn: bool = True):
     """(volume, centroid, inertia about the centroid, error estimate) of the union of
     spheres, unit density. The error estimate is the relative change of (volume, inertia)
-    between n_theta and 2 n_theta angular nodes; the finer result is returned."""
+    between n_theta and 2 n_theta angular nodes; the finer result is returned. turn=False
+    uses the same nodes for every sphere (kept to show what the per-sphere turn buys:
+    examples/union_accuracy.py)."""
     out = []
     for n in (n_theta, 2 * n_theta):
-        vol, m1, m2 = _moments(centers, radii, n)
+        vol, m1, m2 = _moments(centers, radii, n, turn)
         com = m1 / vol
         second = m2 - vol * np.outer(com, com)  # int (x - com)(x - com)^T
         inertia = np.trace(second) * np.eye(3) - second
