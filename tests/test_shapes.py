@@ -96,10 +96,19 @@ def test_spheroid_clump_is_inscribed_and_converges():
 
 def test_families_go_into_both_builders():
     b = gw.ModelBuilder()
-    for s in (shapes.rod(3, 0.01, n_spheres=5), shapes.spheroid(3, 0.01, 5)):
-        b.add_shape(s, 2500.0)
+    fam = (shapes.rod(3, 0.01, n_spheres=5), shapes.spheroid(3, 0.01, 5))
+    for s in fam:
+        t = b.add_shape(s, 2500.0)
+        b.add_grains(t, np.array([[0.05 * t, 0, 0.02]]), np.array([[0, 0, 0, 1.0]]))
+    m = b.finalize("cpu")
+    for t, s in enumerate(fam):
+        assert np.isclose(m.templates[t].mass, 2500.0 * s.volume)
+        np.testing.assert_allclose(m.templates[t].axis, [1, 0, 0], atol=1e-12)  # long axis kept along x
     b2 = gw.ModelBuilder(dim=2)
-    b2.add_shape(shapes2d.ellipse_2d(3, 0.01, 5), 2500.0)
+    e2 = shapes2d.ellipse_2d(3, 0.01, 5)
+    t2 = b2.add_shape(e2, 2500.0)
+    b2.add_grain(t2, pos=(0.0, 0.02))
+    assert np.isclose(b2.finalize("cpu").templates[t2].mass, 2500.0 * e2.area)
     with pytest.raises(ValueError, match="n_spheres"):
         shapes.spheroid(3, 0.01, 0)
     with pytest.raises(ValueError, match="aspect_ratio"):

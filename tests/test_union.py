@@ -11,6 +11,8 @@ def test_two_sphere_lens():
     v, c, J, err = union_mass_properties([[0, 0, 0], [d, 0, 0]], [r, r])
     lens = np.pi * (4 * r + d) * (2 * r - d) ** 2 / 12
     assert abs(v - (2 * 4 / 3 * np.pi * r**3 - lens)) < 1e-5 * v
+    # 1e-5, not 1e-6: each sphere's quadrature nodes are turned differently, so the
+    # exact left-right cancellation of the centroid's y, z parts is gone (2.9e-6 here)
     np.testing.assert_allclose(c, [0.5, 0, 0], atol=1e-5)
     assert err < 1e-3
     # the same union as a solid of revolution (rod)
