@@ -15,21 +15,13 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from .fclib import Problem
+from .problems import Problem
 from .model import skew_np
-
-
-def prepare(sim):
-    """Detection, free velocities and contact preparation on the current state (no solve,
-    no time advance)."""
-    sim.detect()
-    sim._free_velocities()
-    sim._prepare_contacts()
 
 
 def assemble(sim, name: str = "engine") -> Problem:
     """The local-form problem of the step that would start from the current state."""
-    prepare(sim)
+    sim.prepare()
     if sim.model.dim == 2:
         return _assemble_2d(sim, name)
     c = sim.contact_arrays()
@@ -61,12 +53,12 @@ def assemble(sim, name: str = "engine") -> Problem:
     add(c["body_b"], +1.0, rb)
     H = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(3 * nc, 6 * nb))
     inv_m = sim.model.body_inv_mass.numpy().astype(np.float64)
-    inv_I = sim.inv_I_world.numpy().astype(np.float64)
+    inv_I = sim.scratch.inv_I_world.numpy().astype(np.float64)
     blocks = np.zeros((nb, 6, 6))
     blocks[:, :3, :3] = inv_m[:, None, None] * np.eye(3)
     blocks[:, 3:, 3:] = inv_I
     Minv = sp.block_diag(list(blocks), format="csr")
-    u_free = np.concatenate([sim.v_free.numpy(), sim.w_free.numpy()], axis=1).astype(np.float64).ravel()
+    u_free = np.concatenate([sim.scratch.v_free.numpy(), sim.scratch.w_free.numpy()], axis=1).astype(np.float64).ravel()
     q = H @ u_free
     q[0::3] += sim.contacts.bias.numpy()[:nc].astype(np.float64)
     W = (H @ Minv @ H.T).tocsr()
@@ -98,9 +90,9 @@ def _assemble_2d(sim, name):
             vals.append(sign * np.sum(axis * pr, 1))
     H = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(2 * nc, 3 * nb))
     inv_m = sim.model.body_inv_mass.numpy().astype(np.float64)
-    inv_I = sim.inv_I_world.numpy().astype(np.float64)
+    inv_I = sim.scratch.inv_I_world.numpy().astype(np.float64)
     Minv = sp.diags(np.stack([inv_m, inv_m, inv_I], 1).ravel(), format="csr")
-    u_free = np.concatenate([sim.v_free.numpy(), sim.w_free.numpy()[:, None]], axis=1).astype(np.float64).ravel()
+    u_free = np.concatenate([sim.scratch.v_free.numpy(), sim.scratch.w_free.numpy()[:, None]], axis=1).astype(np.float64).ravel()
     q = H @ u_free
     q[0::2] += sim.contacts.bias.numpy()[:nc].astype(np.float64)
     W = (H @ Minv @ H.T).tocsr()

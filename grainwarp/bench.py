@@ -19,11 +19,12 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import replace
 
 import numpy as np
 import warp as wp
 
-from .kernels import jacobi as kj
+from . import stages
 from .scenes import packed_column
 from .simulation import Simulation, SolverSettings
 
@@ -87,44 +88,44 @@ def _counts(sim):
     return sim.model.n_spheres, sim.model.n_bodies, int(sim.contacts.count.numpy()[0])
 
 
+STAGES = {  # stage name -> (stage function, what it loops over)
+    "positions": (stages.sphere_positions, "spheres"),
+    "grid_build": (stages.build_grid, "spheres"),
+    "detection": (stages.find_contacts, "spheres"),
+    "free_velocities": (stages.free_velocities, "bodies"),
+    "assembly": (stages.prepare_contacts, "contacts"),
+    "sweep": (stages.sweep, "contacts"),
+    "gather": (stages.gather, "bodies"),
+    "integrate": (stages.integrate, "bodies"),
+}
+
+
 def stage_times(sim: Simulation, reps: int = 10, bandwidth: float | None = None) -> dict:
     """Median time of each stage alone on the simulation's current state."""
     dev = sim.device
     snap = sim.state.numpy()
-
-    sim._scatter_iteration_buffers()
-    stages = {
-        "positions": sim._positions,
-        "grid_build": sim._build_grid,
-        "detection": sim._find_contacts,
-        "free_velocities": sim._free_velocities,
-        "assembly": sim._prepare_contacts,
-        "sweep": sim._sweep,
-        "gather": sim._gather,
-        "integrate": sim._integrate,
-    }
+    args = sim.stage_args
+    sim.scratch.scatter_buffers(sim.model)
     S, N, C = _counts(sim)
+    items_of = {"spheres": S, "bodies": N, "contacts": C}
     out = {}
-    for name, fn in stages.items():
+    for name, (fn, over) in STAGES.items():
         if name in ("sweep", "gather"):
-            sim._launch(kj.begin_iterations, 1, [sim.iter_state, sim.iter_max, sim.cond])
-        t = _median_time(fn, dev, reps)
+            stages.begin_solve(*args)
+        t = _median_time(lambda: fn(*args), dev, reps)
         nbytes = STAGE_BYTES[name](S, N, C)
-        items = {"positions": S, "grid_build": S, "detection": S, "free_velocities": N, "assembly": C, "sweep": C,
-                 "gather": N, "integrate": N}[name]
+        items = items_of[over]
         out[name] = dict(seconds=t, items=int(items), items_per_second=items / t, bytes=int(nbytes),
                          bytes_per_second=nbytes / t,
                          fraction_of_copy=(nbytes / t / bandwidth) if bandwidth else None)
     # one whole iteration both ways: sweep + gather against scatter sweep + apply
-    sim._launch(kj.begin_iterations, 1, [sim.iter_state, sim.iter_max, sim.cond])
-    out["iteration_gather"] = dict(seconds=_median_time(lambda: (sim._sweep(), sim._gather()), dev, reps))
-    out["iteration_atomic"] = dict(seconds=_median_time(sim._scatter_iteration, dev, reps))
+    stages.begin_solve(*args)
+    out["iteration_gather"] = dict(seconds=_median_time(lambda: (stages.sweep(*args), stages.gather(*args)), dev, reps))
+    out["iteration_atomic"] = dict(seconds=_median_time(lambda: stages.scatter_iteration(*args), dev, reps))
     # detection in sphere order instead of cell order
-    sim.cell_order = 0
-    sim._cmds.clear()
-    out["detection_sphere_order"] = dict(seconds=_median_time(sim._find_contacts, dev, reps))
-    sim.cell_order = 1
-    sim._cmds.clear()
+    in_sphere_order = replace(sim.settings, cell_order=0)
+    out["detection_sphere_order"] = dict(seconds=_median_time(
+        lambda: stages.find_contacts(sim.model, sim.state, sim.contacts, sim.scratch, in_sphere_order), dev, reps))
     _restore_state(sim, snap)
     return out
 
@@ -135,23 +136,6 @@ def _restore_state(sim, snap):
     st.body_q.assign(snap["q"])
     st.body_v.assign(snap["v"])
     st.body_w.assign(snap["w"])
-
-
-def allocated_bytes(sim: Simulation) -> int:
-    """Bytes of every Warp array the model, state, contacts and simulation hold (the hash
-    grid's own buffers excluded): what the run needs, independent of the memory pool."""
-    seen, total = set(), 0
-    for obj in (sim.model, sim.state, sim._backup, sim.contacts, sim):
-        items = obj.items() if isinstance(obj, dict) else vars(obj).items()
-        for _, a in items:
-            arrs = a.values() if isinstance(a, dict) else [a]
-            for x in arrs:
-                if isinstance(x, wp.array) and id(x) not in seen:
-                    seen.add(id(x))
-                    total += x.capacity
-    for x in sim._backup_warm.values():
-        total += x.capacity
-    return int(total)
 
 
 def step_rate(sim: Simulation, steps: int) -> dict:
@@ -195,7 +179,7 @@ def run_size(n_grains: int, device, sweeps: int = 50, steps: int = 20, reps: int
     mem = (free0 - dev.free_memory) if dev.is_cuda else None
     S, N, C = _counts(sim)
     return dict(n_grains=n_grains, n_spheres=S, contacts=C, capacity=sim.contacts.capacity, shuffled=shuffle,
-                allocated_bytes=allocated_bytes(sim),
+                allocated_bytes=sim.allocated_bytes(),
                 geometry={k: float(v) for k, v in geo.items()}, build_seconds=build, first_step_seconds=first,
                 graph_capture_seconds=capture, device_memory_bytes=mem, settled=settled, collapsing=collapsing,
                 stages=stages, sweeps_per_step=sweeps)

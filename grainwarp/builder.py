@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from .model import WALL_BOX, WALL_PLANE, Model, Template, matrix_to_quat_np, quat_mul_np, quat_rotate_np, rotate_2d_np
+from .kernels.enums import Wall
+from .model import Model, Template, matrix_to_quat_np, quat_mul_np, quat_rotate_np, rotate_2d_np
 from .shapes import Shape
 from .shapes2d import Shape2D
 
@@ -199,7 +200,7 @@ class ModelBuilder:
             raise ValueError("normal must have non-zero length")
         n = n / ln
         p = self._vector("point", np.zeros(d) if point is None else point)
-        self.walls.append(dict(kind=WALL_PLANE, normal=n, offset=float(n @ p), lo=np.zeros(d), hi=np.zeros(d),
+        self.walls.append(dict(kind=Wall.PLANE, normal=n, offset=float(n @ p), lo=np.zeros(d), hi=np.zeros(d),
                                mu=_mu("mu", mu), remove_at=self._remove_at(remove_at), name=name or f"plane{len(self.walls)}"))
         return len(self.walls) - 1
 
@@ -210,7 +211,7 @@ class ModelBuilder:
         hi = self._vector("hi", hi)
         if np.any(hi <= lo):
             raise ValueError(f"box needs hi > lo on every axis, got lo={lo}, hi={hi}")
-        self.walls.append(dict(kind=WALL_BOX, normal=np.zeros(self.dim), offset=0.0, lo=lo, hi=hi, mu=_mu("mu", mu),
+        self.walls.append(dict(kind=Wall.BOX, normal=np.zeros(self.dim), offset=0.0, lo=lo, hi=hi, mu=_mu("mu", mu),
                                remove_at=self._remove_at(remove_at), name=name or f"box{len(self.walls)}"))
         return len(self.walls) - 1
 
@@ -267,7 +268,7 @@ class ModelBuilder:
             rot = rotate_2d_np if d == 2 else quat_rotate_np
             _check_overlaps(x[sph_body] + rot(q[sph_body], offsets), radii, sph_body, self.walls, overlap_tol)
 
-        walls = self.walls or [dict(kind=WALL_PLANE, normal=np.eye(d)[-1], offset=0.0, lo=np.zeros(d),
+        walls = self.walls or [dict(kind=Wall.PLANE, normal=np.eye(d)[-1], offset=0.0, lo=np.zeros(d),
                                     hi=np.zeros(d), mu=0.0, remove_at=-np.inf, name="none")]
         # a placeholder wall (already removed) keeps arrays non-empty when there are no walls
         vec, ivec = (wp.vec3, wp.vec3) if d == 3 else (wp.vec2, float)
@@ -332,7 +333,7 @@ def _check_overlaps(sph_x, radii, sph_body, walls, tol):
     for w in walls:
         if not w["remove_at"] > 0:
             continue
-        if w["kind"] == WALL_PLANE:
+        if w["kind"] == Wall.PLANE:
             depth = radii - (sph_x @ w["normal"] - w["offset"])
         else:
             inside = np.all((sph_x > w["lo"] - radii[:, None]) & (sph_x < w["hi"] + radii[:, None]), axis=1)

@@ -16,30 +16,14 @@ Formats (see ../shared/data/fclib/INDEX.md for the details this follows):
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
 
+from . import fclib_solvers
+from .problems import Problem, SolveResult, error
 
-@dataclass
-class Problem:
-    """A local-form frictional-contact problem u = W r + q (float64).
-
-    dim: 2 or 3; W: (m, m) scipy CSR with m = dim * n_contacts; q: (m,); mu: (n_contacts,).
-    The frame of contact a is rows dim*a .. dim*a + dim - 1, normal first."""
-
-    dim: int
-    W: sp.csr_matrix
-    q: np.ndarray
-    mu: np.ndarray
-    name: str = ""
-    form: str = "local"  # or "global" (condensed on reading)
-    info: dict = field(default_factory=dict)
-
-    @property
-    def n_contacts(self) -> int:
-        return len(self.mu)
+__all__ = ["Problem", "SolveResult", "error", "load", "solve", "condense"]
 
 
 # ------------------------------------------------------------------ Siconos .dat
@@ -233,42 +217,6 @@ def load(path: str) -> Problem:
     return p
 
 
-# ------------------------------------------------------------------ error measure
-def error(problem: Problem, r) -> float:
-    """sqrt(sum_a |r_a - P_K(r_a - u_hat_a)|^2) / max(|q|, |r|, |u|), u = W r + q,
-    u_hat_a = u_a + mu_a |u_T,a| e_n (the Siconos / FCLIB measure)."""
-    from .local import project_cone
-
-    d = problem.dim
-    r = np.asarray(r, dtype=np.float64).ravel()
-    u = problem.W @ r + problem.q
-    R = r.reshape(-1, d)
-    U = u.reshape(-1, d)
-    Uh = U.copy()
-    Uh[:, 0] += problem.mu * np.linalg.norm(U[:, 1:], axis=1)
-    Z = R - Uh
-    if d == 2:
-        Z = np.concatenate([Z, np.zeros((len(Z), 1))], 1)
-    proj = project_cone(Z, problem.mu)[:, :d]
-    num = np.sqrt(np.sum((R - proj) ** 2))
-    den = max(np.linalg.norm(problem.q), np.linalg.norm(r), np.linalg.norm(u), 1e-300)
-    return float(num / den)
-
-
-@dataclass
-class SolveResult:
-    """r, u: reactions and velocities; error: the measure above; iterations; seconds;
-    history: (iteration, error, seconds) at each check."""
-
-    r: np.ndarray
-    u: np.ndarray
-    error: float
-    iterations: int
-    seconds: float
-    method: str
-    history: list
-
-
 def solve(problem: Problem, method: str = "gauss_seidel", tol: float = 1e-6, max_iter: int = 1000,
           relaxation: float = 1.0, check_every: int = 1, device="cpu", r0=None, diag_blocks=None) -> SolveResult:
     """Solve with the engine's local solvers on Warp kernels.
@@ -281,7 +229,5 @@ def solve(problem: Problem, method: str = "gauss_seidel", tol: float = 1e-6, max
     a block of W; colours in turn, the contacts of a colour in parallel).
     diag_blocks: (n, d, d) blocks for "jacobi" to solve each contact with instead of W_aa.
     Stops when error(problem, r) <= tol, checked every `check_every` sweeps."""
-    from . import fclib_solvers
-
     return fclib_solvers.solve(problem, method, tol, max_iter, relaxation, check_every, device, r0, diag_blocks)
 

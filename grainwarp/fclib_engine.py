@@ -29,7 +29,9 @@ import warp as wp
 from scipy.sparse.linalg import lsqr
 
 from .builder import ModelBuilder
-from .fclib import Problem, error
+from . import stages
+from .kernels.enums import Code, LocalPath
+from .problems import Problem, error
 from .shapes2d import disk
 from .simulation import Simulation, SolverSettings
 
@@ -172,14 +174,14 @@ def solve_global_2d(problem: Problem, solver: SolverSettings | None = None, devi
     c.point.assign(g["point"].astype(f32))
     c.gap.assign(np.zeros(nc, dtype=f32))
     c.mu.assign(problem.mu.astype(f32))
-    sim._free_velocities()
-    sim._prepare_contacts()  # W, W_s, body lists, as in a step
+    stages.free_velocities(*sim.stage_args)
+    stages.prepare_contacts(*sim.stage_args)  # W, W_s, body lists, as in a step
     c.bias.assign(g["bias"].astype(f32))  # the file's w_n in place of the law's bias
-    sim._solve()
+    stages.solve(*sim.stage_args)
     wp.synchronize_device(sim.device)
     P = c.P.numpy()[:nc].astype(np.float64)
     r = np.stack([P[:, 0], g["t_sign"] * P[:, 1]], 1).ravel()
-    codes = c.code.numpy()[:nc] & 7
-    return dict(r=r, error=error(problem, r), iterations=int(sim.iter_state.numpy()[0]),
+    codes = c.code.numpy()[:nc] & Code.PATH_MASK
+    return dict(r=r, error=error(problem, r), iterations=int(sim.scratch.iter_state.numpy()[0]),
                 reconstruction_error=reconstruction_error(problem, g),
-                paths=np.bincount(codes, minlength=5), geometry=g)
+                paths=np.bincount(codes, minlength=len(LocalPath)), geometry=g)

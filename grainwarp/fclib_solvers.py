@@ -9,8 +9,10 @@ import scipy.sparse as sp
 import warp as wp
 
 from .kernels import assembled as ka
+from .kernels.enums import Method
+from .problems import SolveResult, error
 
-METHODS = ("jacobi", "jacobi_scaled", "gauss_seidel", "colored_gauss_seidel")
+METHODS = Method.names()
 
 
 def block_csr(W: sp.csr_matrix, d: int):
@@ -49,8 +51,6 @@ def greedy_colors(row_ptr, col) -> np.ndarray:
 
 
 def solve(problem, method, tol, max_iter, relaxation, check_every, device, r0, diag_blocks=None):
-    from .fclib import SolveResult, error
-
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     if not (0 < relaxation <= 2):

@@ -17,8 +17,7 @@ import numpy as np
 import warp as wp
 
 from .kernels import local_solver as _ls
-
-PATH_NAMES = ("separate", "stick", "newton", "fallback", "unresolved")
+from .kernels.enums import PATH_NAMES, Code
 
 
 @dataclass
@@ -43,7 +42,7 @@ class LocalResult:
 def decode(code: np.ndarray):
     """Split the packed solver code into (path, ill_posed, newton_iterations)."""
     code = np.asarray(code)
-    return code & 7, (code & 8) != 0, code >> 4
+    return code & Code.PATH_MASK, (code & Code.ILL_POSED) != 0, code >> Code.ITER_SHIFT
 
 
 def _check_batch(W, u_free, mu, d: int = 3):

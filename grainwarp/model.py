@@ -19,8 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import warp as wp
 
-WALL_PLANE = 0
-WALL_BOX = 1
+from .kernels.enums import Wall
 
 
 @dataclass
@@ -68,7 +67,7 @@ class Model:
     sphere_radius: wp.array  # float, L
 
     # Walls (n_walls,)
-    wall_kind: wp.array  # int: WALL_PLANE or WALL_BOX
+    wall_kind: wp.array  # int: Wall.PLANE or Wall.BOX
     wall_normal: wp.array  # vec3 (2D: vec2): plane (line) normal pointing into the free side
     wall_offset: wp.array  # float: plane is {x : n . x = offset}
     wall_lo: wp.array  # vec3 (2D: vec2): box lower corner

@@ -111,8 +111,6 @@ class MeshTarget:
     dim = 3
 
     def __init__(self, mesh):
-        from .fitting import check_mesh
-
         self.mesh = check_mesh(mesh)
 
     def mass_properties(self):
@@ -167,8 +165,6 @@ class PolygonTarget:
     dim = 2
 
     def __init__(self, vertices):
-        from .fitting import check_polygon
-
         self.v = check_polygon(vertices)
 
     def mass_properties(self):
@@ -224,3 +220,62 @@ def polygon_distance(v, p, chunk: int = 4096):
 def _unit_vectors(n: int, rng: np.random.Generator):
     u = rng.normal(size=(n, 3))
     return u / np.linalg.norm(u, axis=1, keepdims=True)
+
+
+# ---------------------------------------------------------------------------- input checks
+def check_mesh(mesh):
+    """The mesh if it can be filled with spheres: a non-empty, watertight trimesh.Trimesh
+    with consistent winding and positive volume; a ValueError/TypeError otherwise."""
+    try:
+        import trimesh
+    except ImportError as e:  # pragma: no cover
+        raise ImportError("from_mesh needs trimesh (pip install trimesh)") from e
+    if not isinstance(mesh, trimesh.Trimesh):
+        raise TypeError(f"mesh must be a trimesh.Trimesh, got {type(mesh).__name__}")
+    if len(mesh.faces) == 0:
+        raise ValueError("mesh is empty (no faces)")
+    if not np.all(np.isfinite(mesh.vertices)):
+        raise ValueError("mesh vertices must be finite")
+    if not mesh.is_watertight:
+        raise ValueError("mesh must be watertight (closed, every edge shared by two faces) to be filled with spheres; "
+                         "repair it first, e.g. trimesh.repair.fill_holes(mesh)")
+    if not mesh.is_winding_consistent:
+        raise ValueError("mesh faces must be wound consistently (trimesh.repair.fix_winding(mesh))")
+    if not mesh.volume > 0:
+        raise ValueError(f"mesh volume must be > 0 (faces wound outward), got {mesh.volume:.3g}; try mesh.invert()")
+    return mesh
+
+
+def check_polygon(vertices):
+    """Vertices (k, 2), k >= 3, finite, of a simple polygon with non-zero area."""
+    v = np.asarray(vertices, dtype=np.float64)
+    if v.ndim != 2 or v.shape[1] != 2:
+        raise ValueError(f"polygon vertices must have shape (k, 2), got {v.shape}")
+    if np.allclose(v[0], v[-1]) and len(v) > 3:
+        v = v[:-1]  # closed ring given: drop the repeated vertex
+    if len(v) < 3:
+        raise ValueError(f"a polygon needs at least 3 vertices, got {len(v)}")
+    if not np.all(np.isfinite(v)):
+        raise ValueError("polygon vertices must be finite")
+    # simple: no two non-adjacent edges cross (O(k^2), fine for grain outlines)
+    a, b = v, np.roll(v, -1, axis=0)
+    k = len(v)
+
+    def orient(p, q, r):
+        return np.sign((q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0]))
+
+    for i in range(k):
+        j = np.arange(i + 2, k)
+        if i == 0:
+            j = j[j != k - 1]
+        if len(j) == 0:
+            continue
+        o1 = orient(a[i], b[i], a[j]) * orient(a[i], b[i], b[j])
+        o2 = orient(a[j], b[j], a[i][None]) * orient(a[j], b[j], b[i][None])
+        if np.any((o1 < 0) & (o2 < 0)):
+            raise ValueError(f"polygon must be simple: edge {i} crosses edge {int(j[(o1 < 0) & (o2 < 0)][0])}")
+    x, y = v.T
+    area = 0.5 * abs(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+    if not area > 1e-12 * np.ptp(v, axis=0).max() ** 2:
+        raise ValueError(f"polygon area must be > 0, got {area:.3g}")
+    return v

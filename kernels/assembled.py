@@ -15,7 +15,8 @@ from typing import Any
 
 import warp as wp
 
-from .local_solver import solve_local
+from .dim import instantiate
+from .local_solver import contact_update
 
 
 @wp.func
@@ -29,15 +30,14 @@ def row_velocity(a: int, row_ptr: wp.array(dtype=int), col: wp.array(dtype=int),
 
 
 @wp.func
-def contact_update(a: int, D: Any, row_ptr: wp.array(dtype=int), col: wp.array(dtype=int),
-                   blocks: wp.array(dtype=Any), q: wp.array(dtype=Any), mu: float, relaxation: float,
-                   r: wp.array(dtype=Any)):
-    """One contact against reactions r: its own contribution D r_a removed, the local
-    problem solved with block D, the answer relaxed. Returns (new r_a, solver code)."""
+def row_update(a: int, D: Any, row_ptr: wp.array(dtype=int), col: wp.array(dtype=int),
+               blocks: wp.array(dtype=Any), q: wp.array(dtype=Any), mu: float, relaxation: float,
+               r: wp.array(dtype=Any)):
+    """Contact a against reactions r: its own contribution D r_a removed, then the contact
+    update every sweep makes (`local_solver.contact_update`). Returns (new r_a, code)."""
     ra = r[a]
     qa = row_velocity(a, row_ptr, col, blocks, q, r) - D * ra
-    P, c = solve_local(D, qa, mu)
-    return ra + relaxation * (P - ra), c
+    return contact_update(D, qa, ra, mu, relaxation)
 
 
 @wp.kernel
@@ -57,7 +57,7 @@ def jacobi_sweep(
     code: wp.array(dtype=int),
 ):
     a = wp.tid()
-    ra, c = contact_update(a, D_blocks[a], row_ptr, col, blocks, q, mu[a], relaxation, r_in)
+    ra, c = row_update(a, D_blocks[a], row_ptr, col, blocks, q, mu[a], relaxation, r_in)
     r_out[a] = ra
     code[a] = c
 
@@ -77,7 +77,7 @@ def gauss_seidel_sweep(
     code: wp.array(dtype=int),
 ):
     for a in range(n):
-        ra, c = contact_update(a, blocks[diag[a]], row_ptr, col, blocks, q, mu[a], relaxation, r)
+        ra, c = row_update(a, blocks[diag[a]], row_ptr, col, blocks, q, mu[a], relaxation, r)
         r[a] = ra
         code[a] = c
 
@@ -100,6 +100,10 @@ def colored_gauss_seidel_sweep(
     """Gauss-Seidel over one colour in parallel: contacts of a colour are not coupled, so
     each reads the latest reactions of every other colour and updates its own in place."""
     a = members[wp.tid()]
-    ra, c = contact_update(a, blocks[diag[a]], row_ptr, col, blocks, q, mu[a], relaxation, r)
+    ra, c = row_update(a, blocks[diag[a]], row_ptr, col, blocks, q, mu[a], relaxation, r)
     r[a] = ra
     code[a] = c
+
+
+for _k in (jacobi_sweep, gauss_seidel_sweep, colored_gauss_seidel_sweep):
+    instantiate(_k)

@@ -1,9 +1,10 @@
-"""Jacobi nonsmooth contact solver (DESIGN.md section 6).
+"""Jacobi nonsmooth contact solver of the engine (2D and 3D; docs/method.md).
 
 One iteration k -> k+1:
 1. sweep: every contact a, in parallel, takes the body velocities of iterate k, removes
    its own contribution (U_free = H_a u^k - W_a P_a^k), solves its local problem exactly
-   for P_hat, and relaxes: P_a^{k+1} = P_a^k + omega (P_hat - P_a^k);
+   for P_hat, and relaxes: P_a^{k+1} = P_a^k + omega (P_hat - P_a^k)
+   (`local_solver.contact_update`);
 2. gather: every body rebuilds u^{k+1} = u_free + M^-1 sum_a H_a^T P_a^{k+1} over its
    sorted contact list (fixed summation order: deterministic);
 3. check: converged when max_a |P_a^{k+1} - P_a^k| <= tol * max_a |P_a^{k+1}| (the maxima
@@ -11,29 +12,18 @@ One iteration k -> k+1:
 
 The law enters as the normal bias of each contact, fixed for the step by
 `contact_frame.prepare_contacts` (q_n = U_free,n + bias; see contact_frame.normal_bias).
-
-2D twins (`*_2d`) run the same iteration with 2x2 blocks, vec2 impulses and scalar
-angular velocities; the iteration control and statistics kernels are shared.
+The atomic-scatter alternative to steps 1-2 is in `scatter.py`; the per-step statistics
+layout is `enums.Stat` / `enums.FStat`.
 """
+
+from typing import Any
 
 import warp as wp
 
-from .contact_frame import LAW_QUASI_INELASTIC, LAW_RESTITUTION  # noqa: F401 (re-exported)
-from .contact_frame import cross_2d, frame_matrix, frame_matrix_2d, relative_velocity, relative_velocity_2d
-from .local_solver import PATH_MASK, solve_local_2d, solve_local_3d
-
-# per-step statistics layout (rows of the history buffers)
-S_ITER = wp.constant(0)
-S_CONTACTS = wp.constant(1)
-S_PATH0 = wp.constant(2)  # 5 path counters follow
-S_ILL = wp.constant(7)
-S_NONFINITE = wp.constant(8)
-S_NEEDED = wp.constant(9)
-N_STATS_INT = 10
-F_RESIDUAL = wp.constant(0)
-F_MAX_OVERLAP = wp.constant(1)
-F_TIME = wp.constant(2)
-N_STATS_FLOAT = 3
+from .contact_frame import relative_velocity
+from .dim import along_normal, finite, frame, ill_posed, instantiate, moment
+from .enums import Code, FStat, Stat
+from .local_solver import contact_update
 
 
 @wp.kernel
@@ -67,33 +57,55 @@ def solve_contact(
     relaxation: float,
     ba: int,
     bb: int,
-    c_normal: wp.array(dtype=wp.vec3),
-    c_tangent: wp.array(dtype=wp.vec3),
-    c_ra: wp.array(dtype=wp.vec3),
-    c_rb: wp.array(dtype=wp.vec3),
-    c_W: wp.array(dtype=wp.mat33),
+    c_normal: wp.array(dtype=Any),
+    c_tangent: wp.array(dtype=Any),
+    c_ra: wp.array(dtype=Any),
+    c_rb: wp.array(dtype=Any),
+    c_W: wp.array(dtype=Any),
     c_mu: wp.array(dtype=float),
     c_bias: wp.array(dtype=float),
-    body_v: wp.array(dtype=wp.vec3),
-    body_w: wp.array(dtype=wp.vec3),
-    c_P: wp.array(dtype=wp.vec3),
+    body_v: wp.array(dtype=Any),
+    body_w: wp.array(dtype=Any),
+    c_P: wp.array(dtype=Any),
     c_code: wp.array(dtype=int),
     iter_max: wp.array(dtype=float),
 ):
-    """One contact of a Jacobi sweep: local velocity from the iterate, exact local solve,
-    relaxed update of P (stored with its path code and the residual maxima). Returns the
-    frame and the old and new impulses for the accumulation that follows."""
-    F = frame_matrix(c_normal[c], c_tangent[c])
+    """One contact of an engine sweep: local velocity from the iterate, the contact update,
+    P stored with its code and the residual maxima. Returns the frame and the old and new
+    impulses for the accumulation that follows (gather entries or atomic scatter)."""
+    F = frame(c_normal[c], c_tangent[c])
     U = wp.transpose(F) * relative_velocity(ba, bb, c_ra[c], c_rb[c], body_v, body_w)
     W = c_W[c]
     P_old = c_P[c]
-    q = U - W * P_old + wp.vec3(c_bias[c], 0.0, 0.0)
-    P_hat, code = solve_local_3d(W, q, c_mu[c])
-    P_new = P_old + relaxation * (P_hat - P_old)
+    q = U - W * P_old + along_normal(c_bias[c], P_old)
+    P_new, code = contact_update(W, q, P_old, c_mu[c], relaxation)
     c_P[c] = P_new
     c_code[c] = code
     record_max(iter_max, wp.length(P_new - P_old), wp.length(P_new))
     return F, P_old, P_new
+
+
+@wp.func
+def store_entries(
+    c: int,
+    bb: int,
+    pw: Any,
+    ra: Any,
+    rb: Any,
+    c_slot_a: wp.array(dtype=int),
+    c_slot_b: wp.array(dtype=int),
+    entry_f: wp.array(dtype=Any),
+    entry_tau: wp.array(dtype=Any),
+):
+    """Write contact c's world impulse pw, with its sign and lever arm, into the
+    body-list entries of its two sides: side a takes (-pw, -ra x pw), side b (pw, rb x pw)."""
+    k = c_slot_a[c]
+    entry_f[k] = -pw
+    entry_tau[k] = -moment(ra, pw)
+    if bb >= 0:
+        k = c_slot_b[c]
+        entry_f[k] = pw
+        entry_tau[k] = moment(rb, pw)
 
 
 @wp.kernel
@@ -104,25 +116,25 @@ def contact_sweep(
     # Contacts in:
     c_body_a: wp.array(dtype=int),
     c_body_b: wp.array(dtype=int),
-    c_normal: wp.array(dtype=wp.vec3),
-    c_tangent: wp.array(dtype=wp.vec3),
-    c_ra: wp.array(dtype=wp.vec3),
-    c_rb: wp.array(dtype=wp.vec3),
-    c_W: wp.array(dtype=wp.mat33),
+    c_normal: wp.array(dtype=Any),
+    c_tangent: wp.array(dtype=Any),
+    c_ra: wp.array(dtype=Any),
+    c_rb: wp.array(dtype=Any),
+    c_W: wp.array(dtype=Any),
     c_mu: wp.array(dtype=float),
     c_bias: wp.array(dtype=float),
     # Iterate in:
-    body_v: wp.array(dtype=wp.vec3),
-    body_w: wp.array(dtype=wp.vec3),
+    body_v: wp.array(dtype=Any),
+    body_w: wp.array(dtype=Any),
     # In/out:
-    c_P: wp.array(dtype=wp.vec3),
+    c_P: wp.array(dtype=Any),
     c_code: wp.array(dtype=int),
     iter_max: wp.array(dtype=float),
     # Body-list entries out:
     c_slot_a: wp.array(dtype=int),
     c_slot_b: wp.array(dtype=int),
-    entry_f: wp.array(dtype=wp.vec3),
-    entry_tau: wp.array(dtype=wp.vec3),
+    entry_f: wp.array(dtype=Any),
+    entry_tau: wp.array(dtype=Any),
 ):
     c = wp.tid()
     if iter_state[1] != 0 or c >= count[0]:
@@ -133,49 +145,26 @@ def contact_sweep(
     store_entries(c, bb, F * P_new, c_ra[c], c_rb[c], c_slot_a, c_slot_b, entry_f, entry_tau)
 
 
-@wp.func
-def store_entries(
-    c: int,
-    bb: int,
-    pw: wp.vec3,
-    ra: wp.vec3,
-    rb: wp.vec3,
-    c_slot_a: wp.array(dtype=int),
-    c_slot_b: wp.array(dtype=int),
-    entry_f: wp.array(dtype=wp.vec3),
-    entry_tau: wp.array(dtype=wp.vec3),
-):
-    """Write contact c's world impulse pw, with its sign and lever arm, into the
-    body-list entries of its two sides: side a takes (-pw, -ra x pw), side b (pw, rb x pw)."""
-    k = c_slot_a[c]
-    entry_f[k] = -pw
-    entry_tau[k] = -wp.cross(ra, pw)
-    if bb >= 0:
-        k = c_slot_b[c]
-        entry_f[k] = pw
-        entry_tau[k] = wp.cross(rb, pw)
-
-
 @wp.kernel
 def contact_entries(
     count: wp.array(dtype=int),
     c_body_b: wp.array(dtype=int),
-    c_normal: wp.array(dtype=wp.vec3),
-    c_tangent: wp.array(dtype=wp.vec3),
-    c_ra: wp.array(dtype=wp.vec3),
-    c_rb: wp.array(dtype=wp.vec3),
-    c_P: wp.array(dtype=wp.vec3),
+    c_normal: wp.array(dtype=Any),
+    c_tangent: wp.array(dtype=Any),
+    c_ra: wp.array(dtype=Any),
+    c_rb: wp.array(dtype=Any),
+    c_P: wp.array(dtype=Any),
     c_slot_a: wp.array(dtype=int),
     c_slot_b: wp.array(dtype=int),
     # Out:
-    entry_f: wp.array(dtype=wp.vec3),
-    entry_tau: wp.array(dtype=wp.vec3),
+    entry_f: wp.array(dtype=Any),
+    entry_tau: wp.array(dtype=Any),
 ):
     """The entries of the warm-start impulses (before the first gather of a step)."""
     c = wp.tid()
     if c >= count[0]:
         return
-    pw = frame_matrix(c_normal[c], c_tangent[c]) * c_P[c]
+    pw = frame(c_normal[c], c_tangent[c]) * c_P[c]
     store_entries(c, c_body_b[c], pw, c_ra[c], c_rb[c], c_slot_a, c_slot_b, entry_f, entry_tau)
 
 
@@ -184,18 +173,18 @@ def body_gather(
     iter_state: wp.array(dtype=int),
     # Model:
     body_inv_mass: wp.array(dtype=float),
-    inv_I_world: wp.array(dtype=wp.mat33),
+    inv_I_world: wp.array(dtype=Any),
     # Body-contact list:
     body_start: wp.array(dtype=int),
     body_count: wp.array(dtype=int),
-    entry_f: wp.array(dtype=wp.vec3),
-    entry_tau: wp.array(dtype=wp.vec3),
+    entry_f: wp.array(dtype=Any),
+    entry_tau: wp.array(dtype=Any),
     # Free velocities in:
-    v_free: wp.array(dtype=wp.vec3),
-    w_free: wp.array(dtype=wp.vec3),
+    v_free: wp.array(dtype=Any),
+    w_free: wp.array(dtype=Any),
     # Iterate out:
-    body_v: wp.array(dtype=wp.vec3),
-    body_w: wp.array(dtype=wp.vec3),
+    body_v: wp.array(dtype=Any),
+    body_w: wp.array(dtype=Any),
 ):
     """v = v_free + M^-1 H^T P, summed over the body's own contiguous entries in their
     fixed (sorted) order: deterministic, and each body reads one run of memory instead
@@ -203,14 +192,16 @@ def body_gather(
     b = wp.tid()
     if iter_state[1] != 0:
         return
-    f = wp.vec3(0.0, 0.0, 0.0)
-    tau = wp.vec3(0.0, 0.0, 0.0)
+    vf = v_free[b]
+    wf = w_free[b]
+    f = type(vf)(0.0)
+    tau = type(wf)(0.0)
     s = body_start[b]
     for k in range(s, s + body_count[b]):
         f = f + entry_f[k]
         tau = tau + entry_tau[k]
-    body_v[b] = v_free[b] + body_inv_mass[b] * f
-    body_w[b] = w_free[b] + inv_I_world[b] * tau
+    body_v[b] = vf + body_inv_mass[b] * f
+    body_w[b] = wf + inv_I_world[b] * tau
 
 
 @wp.kernel
@@ -236,8 +227,8 @@ def check_convergence(
     if pm > 0.0:
         res = dp / pm
     slot = step_counter[0] % hist_len
-    stats_int[slot, S_ITER] = it
-    stats_float[slot, F_RESIDUAL] = res
+    stats_int[slot, Stat.ITERATIONS] = it
+    stats_float[slot, FStat.RESIDUAL] = res
     if (tol > 0.0 and dp <= tol * pm) or it >= max_iter:  # tol = 0: always max_iter sweeps
         iter_state[1] = 1
         cond[0] = 0
@@ -268,8 +259,8 @@ def contact_stats(
     hist_len: int,
     c_gap: wp.array(dtype=float),
     c_code: wp.array(dtype=int),
-    c_P: wp.array(dtype=wp.vec3),
-    c_W: wp.array(dtype=wp.mat33),
+    c_P: wp.array(dtype=Any),
+    c_W: wp.array(dtype=Any),
     c_mu: wp.array(dtype=float),
     # Out:
     stats_int: wp.array2d(dtype=int),
@@ -278,21 +269,19 @@ def contact_stats(
     c = wp.tid()
     slot = step_counter[0] % hist_len
     if c == 0:
-        stats_int[slot, S_CONTACTS] = count[0]
-        stats_int[slot, S_NEEDED] = needed[0]
+        stats_int[slot, Stat.CONTACTS] = count[0]
+        stats_int[slot, Stat.NEEDED] = needed[0]
     if c >= count[0]:
         return
-    code = c_code[c]
-    wp.atomic_add(stats_int, slot, S_PATH0 + (code & PATH_MASK), 1)
+    wp.atomic_add(stats_int, slot, Stat.PATH0 + (c_code[c] & Code.PATH_MASK), 1)
     # well-posedness of the true block (the sweep may solve with a mass-split one)
-    W = c_W[c]
-    if c_mu[c] * wp.sqrt(W[0, 1] * W[0, 1] + W[0, 2] * W[0, 2]) >= W[0, 0]:
-        wp.atomic_add(stats_int, slot, S_ILL, 1)
+    if ill_posed(c_W[c], c_mu[c]):
+        wp.atomic_add(stats_int, slot, Stat.ILL_POSED, 1)
     p = c_P[c]
-    if not (wp.isfinite(p[0]) and wp.isfinite(p[1]) and wp.isfinite(p[2])):
-        wp.atomic_add(stats_int, slot, S_NONFINITE, 1)
+    if not finite(p):
+        wp.atomic_add(stats_int, slot, Stat.NONFINITE, 1)
     if p[0] > 0.0:
-        wp.atomic_max(stats_float, slot, F_MAX_OVERLAP, -c_gap[c])
+        wp.atomic_max(stats_float, slot, FStat.MAX_OVERLAP, -c_gap[c])
 
 
 @wp.kernel
@@ -301,8 +290,8 @@ def body_stats(
     hist_len: int,
     t0: float,
     dt: float,
-    body_v: wp.array(dtype=wp.vec3),
-    body_w: wp.array(dtype=wp.vec3),
+    body_v: wp.array(dtype=Any),
+    body_w: wp.array(dtype=Any),
     # Out:
     stats_int: wp.array2d(dtype=int),
     stats_float: wp.array2d(dtype=float),
@@ -310,184 +299,10 @@ def body_stats(
     b = wp.tid()
     slot = step_counter[0] % hist_len
     if b == 0:
-        stats_float[slot, F_TIME] = t0 + float(step_counter[0] + 1) * dt  # time at the end of the step
-    v = body_v[b]
-    w = body_w[b]
-    if not (wp.isfinite(wp.dot(v, v)) and wp.isfinite(wp.dot(w, w))):
-        wp.atomic_add(stats_int, slot, S_NONFINITE, 1)
+        stats_float[slot, FStat.TIME] = t0 + float(step_counter[0] + 1) * dt  # time at the end of the step
+    if not (finite(body_v[b]) and finite(body_w[b])):
+        wp.atomic_add(stats_int, slot, Stat.NONFINITE, 1)
 
 
-# ---------------------------------------------------------------------- 2D
-@wp.kernel
-def contact_sweep_2d(
-    relaxation: float,
-    iter_state: wp.array(dtype=int),
-    count: wp.array(dtype=int),
-    # Contacts in:
-    c_body_a: wp.array(dtype=int),
-    c_body_b: wp.array(dtype=int),
-    c_normal: wp.array(dtype=wp.vec2),
-    c_tangent: wp.array(dtype=wp.vec2),
-    c_ra: wp.array(dtype=wp.vec2),
-    c_rb: wp.array(dtype=wp.vec2),
-    c_W: wp.array(dtype=wp.mat22),
-    c_mu: wp.array(dtype=float),
-    c_bias: wp.array(dtype=float),
-    # Iterate in:
-    body_v: wp.array(dtype=wp.vec2),
-    body_w: wp.array(dtype=float),
-    # In/out:
-    c_P: wp.array(dtype=wp.vec2),
-    c_code: wp.array(dtype=int),
-    iter_max: wp.array(dtype=float),
-    # Body-list entries out:
-    c_slot_a: wp.array(dtype=int),
-    c_slot_b: wp.array(dtype=int),
-    entry_f: wp.array(dtype=wp.vec2),
-    entry_tau: wp.array(dtype=float),
-):
-    c = wp.tid()
-    if iter_state[1] != 0 or c >= count[0]:
-        return
-    bb = c_body_b[c]
-    ra = c_ra[c]
-    rb = c_rb[c]
-    F = frame_matrix_2d(c_normal[c])
-    U = wp.transpose(F) * relative_velocity_2d(c_body_a[c], bb, ra, rb, body_v, body_w)
-    W = c_W[c]
-    P_old = c_P[c]
-    q = U - W * P_old + wp.vec2(c_bias[c], 0.0)
-    P_hat, code = solve_local_2d(W, q, c_mu[c])
-    P_new = P_old + relaxation * (P_hat - P_old)
-    c_P[c] = P_new
-    c_code[c] = code
-    record_max(iter_max, wp.length(P_new - P_old), wp.length(P_new))
-    store_entries_2d(c, bb, F * P_new, ra, rb, c_slot_a, c_slot_b, entry_f, entry_tau)
-
-
-@wp.func
-def store_entries_2d(
-    c: int,
-    bb: int,
-    pw: wp.vec2,
-    ra: wp.vec2,
-    rb: wp.vec2,
-    c_slot_a: wp.array(dtype=int),
-    c_slot_b: wp.array(dtype=int),
-    entry_f: wp.array(dtype=wp.vec2),
-    entry_tau: wp.array(dtype=float),
-):
-    k = c_slot_a[c]
-    entry_f[k] = -pw
-    entry_tau[k] = -cross_2d(ra, pw)
-    if bb >= 0:
-        k = c_slot_b[c]
-        entry_f[k] = pw
-        entry_tau[k] = cross_2d(rb, pw)
-
-
-@wp.kernel
-def contact_entries_2d(
-    count: wp.array(dtype=int),
-    c_body_b: wp.array(dtype=int),
-    c_normal: wp.array(dtype=wp.vec2),
-    c_tangent: wp.array(dtype=wp.vec2),
-    c_ra: wp.array(dtype=wp.vec2),
-    c_rb: wp.array(dtype=wp.vec2),
-    c_P: wp.array(dtype=wp.vec2),
-    c_slot_a: wp.array(dtype=int),
-    c_slot_b: wp.array(dtype=int),
-    # Out:
-    entry_f: wp.array(dtype=wp.vec2),
-    entry_tau: wp.array(dtype=float),
-):
-    c = wp.tid()
-    if c >= count[0]:
-        return
-    pw = frame_matrix_2d(c_normal[c]) * c_P[c]
-    store_entries_2d(c, c_body_b[c], pw, c_ra[c], c_rb[c], c_slot_a, c_slot_b, entry_f, entry_tau)
-
-
-@wp.kernel
-def body_gather_2d(
-    iter_state: wp.array(dtype=int),
-    # Model:
-    body_inv_mass: wp.array(dtype=float),
-    inv_I_world: wp.array(dtype=float),
-    # Body-contact list:
-    body_start: wp.array(dtype=int),
-    body_count: wp.array(dtype=int),
-    entry_f: wp.array(dtype=wp.vec2),
-    entry_tau: wp.array(dtype=float),
-    # Free velocities in:
-    v_free: wp.array(dtype=wp.vec2),
-    w_free: wp.array(dtype=float),
-    # Iterate out:
-    body_v: wp.array(dtype=wp.vec2),
-    body_w: wp.array(dtype=float),
-):
-    b = wp.tid()
-    if iter_state[1] != 0:
-        return
-    f = wp.vec2(0.0, 0.0)
-    tau = float(0.0)
-    s = body_start[b]
-    for k in range(s, s + body_count[b]):
-        f = f + entry_f[k]
-        tau = tau + entry_tau[k]
-    body_v[b] = v_free[b] + body_inv_mass[b] * f
-    body_w[b] = w_free[b] + inv_I_world[b] * tau
-
-
-@wp.kernel
-def contact_stats_2d(
-    count: wp.array(dtype=int),
-    needed: wp.array(dtype=int),
-    step_counter: wp.array(dtype=int),
-    hist_len: int,
-    c_gap: wp.array(dtype=float),
-    c_code: wp.array(dtype=int),
-    c_P: wp.array(dtype=wp.vec2),
-    c_W: wp.array(dtype=wp.mat22),
-    c_mu: wp.array(dtype=float),
-    # Out:
-    stats_int: wp.array2d(dtype=int),
-    stats_float: wp.array2d(dtype=float),
-):
-    c = wp.tid()
-    slot = step_counter[0] % hist_len
-    if c == 0:
-        stats_int[slot, S_CONTACTS] = count[0]
-        stats_int[slot, S_NEEDED] = needed[0]
-    if c >= count[0]:
-        return
-    wp.atomic_add(stats_int, slot, S_PATH0 + (c_code[c] & PATH_MASK), 1)
-    W = c_W[c]
-    if c_mu[c] * wp.abs(W[0, 1]) >= W[0, 0]:  # Painleve: the 2D problem is ill posed
-        wp.atomic_add(stats_int, slot, S_ILL, 1)
-    p = c_P[c]
-    if not (wp.isfinite(p[0]) and wp.isfinite(p[1])):
-        wp.atomic_add(stats_int, slot, S_NONFINITE, 1)
-    if p[0] > 0.0:
-        wp.atomic_max(stats_float, slot, F_MAX_OVERLAP, -c_gap[c])
-
-
-@wp.kernel
-def body_stats_2d(
-    step_counter: wp.array(dtype=int),
-    hist_len: int,
-    t0: float,
-    dt: float,
-    body_v: wp.array(dtype=wp.vec2),
-    body_w: wp.array(dtype=float),
-    # Out:
-    stats_int: wp.array2d(dtype=int),
-    stats_float: wp.array2d(dtype=float),
-):
-    b = wp.tid()
-    slot = step_counter[0] % hist_len
-    if b == 0:
-        stats_float[slot, F_TIME] = t0 + float(step_counter[0] + 1) * dt
-    v = body_v[b]
-    if not (wp.isfinite(wp.dot(v, v)) and wp.isfinite(body_w[b])):
-        wp.atomic_add(stats_int, slot, S_NONFINITE, 1)
+for _k in (contact_sweep, contact_entries, body_gather, contact_stats, body_stats):
+    instantiate(_k)

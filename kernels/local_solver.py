@@ -1,4 +1,4 @@
-"""Exact local solvers of one frictional contact, 3D and 2D (DESIGN.md section 5).
+"""Exact local solvers of one frictional contact, 3D and 2D (docs/method.md).
 
 Problem, in the contact frame (n, t, s), everything else frozen:
 
@@ -29,22 +29,16 @@ counted as stick.
 Ill-posed (Painleve-like) contacts, mu |W_nT| >= W_nn, get the ILL_POSED bit in the
 returned code whatever path solved them.
 
-The returned code packs  path | ILL_POSED | newton_iterations << 4.
+The returned code packs  path | Code.ILL_POSED | newton_iterations << Code.ITER_SHIFT
+(kernels/enums.py).
 """
 
 from typing import Any
 
 import warp as wp
 
-PATH_SEPARATE = wp.constant(0)
-PATH_STICK = wp.constant(1)
-PATH_NEWTON = wp.constant(2)
-PATH_FALLBACK = wp.constant(3)
-PATH_UNRESOLVED = wp.constant(4)
-PATH_MASK = wp.constant(7)
-PATH_SLIDE_2D = wp.constant(2)  # the 2D closed-form slide is counted on the Newton path
-ILL_POSED = wp.constant(8)
-ITER_SHIFT = wp.constant(4)
+from .dim import instantiate
+from .enums import Code, LocalPath
 
 NEWTON_MAX_ITER = wp.constant(30)
 NEWTON_TOL = wp.constant(5.0e-7)  # relative residual of both conics (float32: eps 6e-8)
@@ -237,9 +231,9 @@ def solve_local_3d(W: wp.mat33, q: wp.vec3, mu: float):
     code = int(0)
     wnT = wp.sqrt(W[0, 1] * W[0, 1] + W[0, 2] * W[0, 2])
     if mu * wnT >= W[0, 0]:
-        code = ILL_POSED
+        code = Code.ILL_POSED
     if q[0] >= 0.0:
-        return wp.vec3(0.0, 0.0, 0.0), code | PATH_SEPARATE
+        return wp.vec3(0.0, 0.0, 0.0), code | LocalPath.SEPARATE
     # stick; a stick solution outside the cone by float32 round-off only is put back on it
     P = -(wp.inverse(W) * q)
     ptn = wp.sqrt(P[1] * P[1] + P[2] * P[2])
@@ -247,9 +241,9 @@ def solve_local_3d(W: wp.mat33, q: wp.vec3, mu: float):
         if ptn > mu * P[0]:
             f = mu * P[0] / ptn
             P = wp.vec3(P[0], f * P[1], f * P[2])
-        return P, code | PATH_STICK
+        return P, code | LocalPath.STICK
     if mu == 0.0:
-        return wp.vec3(-q[0] / W[0, 0], 0.0, 0.0), code | PATH_STICK
+        return wp.vec3(-q[0] / W[0, 0], 0.0, 0.0), code | LocalPath.STICK
     # initial guess: friction opposite to the frictionless slip velocity
     pn0 = -q[0] / W[0, 0]
     ut0 = wp.vec2(q[1] + W[1, 0] * pn0, q[2] + W[2, 0] * pn0)
@@ -263,12 +257,12 @@ def solve_local_3d(W: wp.mat33, q: wp.vec3, mu: float):
         pg = pn0
     x0 = mu * pg * wp.vec2(wp.cos(phi0), wp.sin(phi0))
     x, iters, ok = _newton_slide(W, q, mu, x0)
-    code = code | (iters << ITER_SHIFT)
+    code = code | (iters << Code.ITER_SHIFT)
     if ok:
-        return wp.vec3(_normal_impulse(W, q, x), x[0], x[1]), code | PATH_NEWTON
+        return wp.vec3(_normal_impulse(W, q, x), x[0], x[1]), code | LocalPath.NEWTON
     xf, okf = _fallback_slide(W, q, mu, phi0)
     if okf:
-        return wp.vec3(_normal_impulse(W, q, xf), xf[0], xf[1]), code | PATH_FALLBACK
+        return wp.vec3(_normal_impulse(W, q, xf), xf[0], xf[1]), code | LocalPath.FALLBACK
     # unresolved: the admissible candidate of smallest natural-map residual among the
     # frictionless impulse, the stick solution projected on the cone and Newton's last iterate
     best = wp.vec3(pn0, 0.0, 0.0)
@@ -282,7 +276,7 @@ def solve_local_3d(W: wp.mat33, q: wp.vec3, mu: float):
     r = natural_map_residual(W, q, mu, cand)
     if r < best_r:
         best = cand
-    return best, code | PATH_UNRESOLVED
+    return best, code | LocalPath.UNRESOLVED
 
 
 @wp.func
@@ -303,17 +297,17 @@ def solve_local_2d(W: wp.mat22, q: wp.vec2, mu: float):
     P_t = -mu P_n, P_n = -q_n / (W_nn - mu W_nt)   (slip u_t > 0), or
     P_t = +mu P_n, P_n = -q_n / (W_nn + mu W_nt)   (slip u_t < 0).
     Well posed iff mu |W_nt| < W_nn (Painleve: -1 < -mu W_nt / W_nn < 1); otherwise the
-    ILL_POSED bit is set and, if neither side gives a valid slide, the admissible
+    Code.ILL_POSED bit is set and, if neither side gives a valid slide, the admissible
     candidate of smallest natural-map residual is returned as UNRESOLVED.
     Returns (P, code) with the same codes as the 3D solver (Newton iterations 0)."""
     code = int(0)
     if mu * wp.abs(W[0, 1]) >= W[0, 0]:
-        code = ILL_POSED
+        code = Code.ILL_POSED
     if q[0] >= 0.0:
-        return wp.vec2(0.0, 0.0), code | PATH_SEPARATE
+        return wp.vec2(0.0, 0.0), code | LocalPath.SEPARATE
     P = -(wp.inverse(W) * q)
     if P[0] > 0.0 and wp.abs(P[1]) <= mu * P[0] * (1.0 + STICK_TOL):
-        return wp.vec2(P[0], wp.clamp(P[1], -mu * P[0], mu * P[0])), code | PATH_STICK
+        return wp.vec2(P[0], wp.clamp(P[1], -mu * P[0], mu * P[0])), code | LocalPath.STICK
     # the side the stick solution violates first, then the other one
     s = float(-1.0)
     if P[1] > 0.0:
@@ -326,7 +320,7 @@ def solve_local_2d(W: wp.mat22, q: wp.vec2, mu: float):
             # friction s mu P_n must oppose the slip: s ut <= 0 (to round-off)
             vs = wp.length(q) + (wp.abs(W[1, 0]) + wp.abs(W[1, 1])) * pn * (1.0 + mu)
             if pn > 0.0 and s * ut <= ROOT_TOL * vs:
-                return wp.vec2(pn, s * mu * pn), code | PATH_SLIDE_2D
+                return wp.vec2(pn, s * mu * pn), code | LocalPath.NEWTON
         s = -s
     # unresolved (ill-posed only): smallest residual of frictionless / clamped stick
     best = wp.vec2(-q[0] / W[0, 0], 0.0)
@@ -335,7 +329,7 @@ def solve_local_2d(W: wp.mat22, q: wp.vec2, mu: float):
     cand = wp.vec2(pc, wp.clamp(P[1], -mu * pc, mu * pc))
     if natural_map_residual_2d(W, q, mu, cand) < best_r:
         best = cand
-    return best, code | PATH_UNRESOLVED
+    return best, code | LocalPath.UNRESOLVED
 
 
 @wp.func
@@ -347,6 +341,16 @@ def solve_local(W: wp.mat33, q: wp.vec3, mu: float):
 @wp.func
 def solve_local(W: wp.mat22, q: wp.vec2, mu: float):  # noqa: F811
     return solve_local_2d(W, q, mu)
+
+
+@wp.func
+def contact_update(W: Any, q: Any, P: Any, mu: float, relaxation: float):
+    """The contact update every sweep makes (engine Jacobi, atomic scatter, the
+    assembled-problem Jacobi and Gauss-Seidel sweeps): the local problem u = W P' + q of one
+    contact, with q its local velocity less its own contribution W P, solved exactly, and
+    the answer relaxed, P + omega (P_hat - P). Returns (new P, local-solver code)."""
+    P_hat, code = solve_local(W, q, mu)
+    return P + relaxation * (P_hat - P), code
 
 
 @wp.kernel
@@ -363,3 +367,6 @@ def solve_local_batch(
     p, c = solve_local(W[i], q[i], mu[i])
     P[i] = p
     code[i] = c
+
+
+instantiate(solve_local_batch)

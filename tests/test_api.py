@@ -198,8 +198,8 @@ def test_template_principal_frame():
     qn = q / np.linalg.norm(q)
     expect = np.array([1.0, 2.0, 3.0]) + quat_rotate_np(np.tile(qn, (3, 1)), c)
     sim = gw.Simulation(model, dt=1e-3)
-    sim._detect()
-    np.testing.assert_allclose(sim.sphere_x.numpy(), expect, atol=1e-6)
+    gw.stages.detect(*sim.stage_args)
+    np.testing.assert_allclose(sim.scratch.sphere_x.numpy(), expect, atol=1e-6)
     # inertia of the template is diagonal in its principal frame
     tm = model.templates[t]
     R = np.linalg.eigh(shape.inertia)[1]

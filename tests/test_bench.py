@@ -37,8 +37,7 @@ def test_detection_thread_order_does_not_change_the_contacts():
     b, _, _ = packed_column(200, width_rods=4, length_rods=5, shuffle=True)
     sim = gw.Simulation(b.finalize("cpu"), dt=2e-4)
     a = sim.detect()
-    sim.cell_order = 0
-    sim._cmds.clear()
+    sim.settings.cell_order = 0
     s = sim.detect()
     for k in ("sphere_a", "partner", "normal", "gap"):
         np.testing.assert_array_equal(a[k], s[k])
@@ -56,8 +55,6 @@ def test_atomic_accumulation_solves_the_same_problem():
     b2 = gw.ModelBuilder(dim=2)
     t = b2.add_shape(shapes2d.disk(0.01), 1.0)
     b2.add_grain(t, pos=(0.0, 0.05))
-    with pytest.raises(ValueError, match="3D models only"):
-        gw.Simulation(b2.finalize("cpu"), dt=1e-3, solver=gw.SolverSettings(accumulate="atomic"))
     with pytest.raises(ValueError, match="accumulate"):
         gw.Simulation(b2.finalize("cpu"), dt=1e-3, solver=gw.SolverSettings(accumulate="scatter"))
 

@@ -319,7 +319,7 @@ def test_delassus_blocks_match_the_assembled_h_m_h(rng):
     # of the assembled problem once the step converged tightly
     sim.solver.tol = 1e-7
     sim.solver.max_iter = 3000
-    sim._solve()
+    gw.stages.solve(*sim.stage_args)
     P = sim.contacts.P.numpy()[: p.n_contacts].astype(np.float64).ravel()
     assert gw.fclib.error(p, P) < 1e-5
 

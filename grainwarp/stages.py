@@ -1,0 +1,377 @@
+"""The stages of one Moreau-Jean step, as public functions.
+
+Every stage has the signature `stage(model, state, contacts, scratch, settings)` and
+launches kernels only: it allocates nothing and reads nothing back, so a whole step can be
+captured as a CUDA graph (`solve` with capturing=True keeps the Jacobi loop on the device).
+One step is
+
+    clear_step_stats -> detect (sphere_positions, build_grid, find_contacts)
+    -> free_velocities -> prepare_contacts -> solve (gather, then iteration until
+    converged: sweep + gather or scatter_iteration, check) -> finish (contact_stats,
+    integrate, save_warm_start, body_stats, advance the clock)
+
+`Simulation` orchestrates them (batches, buffer regrowth, snapshots, graph capture);
+benchmarks, the assembled-problem code and tests call them directly, e.g.
+`stages.free_velocities(*sim.stage_args)`. The same functions serve 2D and 3D: the
+kernels are generic and the element types come from the arrays (kernels/dim.py).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import warp as wp
+
+from .kernels import bodies as kb
+from .kernels import body_contacts as kbc
+from .kernels import contact_frame as kcf
+from .kernels import detection as kd
+from .kernels import jacobi as kj
+from .kernels import scatter as ksc
+from .kernels.dim import TYPES
+from .kernels.enums import FStat, Law, Stat
+from .model import Contacts, Model, State
+
+ACCUMULATE = ("gather", "atomic")
+
+
+@dataclass
+class SolverSettings:
+    """Jacobi solver settings.
+
+    tol: convergence when max |P^{k+1} - P^k| <= tol * max |P^{k+1}| (over contacts);
+      tol = 0 runs exactly max_iter sweeps every step (a fixed cost per step).
+    max_iter: cap on sweeps per step (a step that reaches it is counted as unconverged).
+    relaxation: omega in (0, 1], P^{k+1} = P^k + omega (P_hat - P^k).
+    mass_split: solve each contact with the mass-split block W_s (bodies' mobility scaled
+      by their contact counts) instead of W; the plain sweep (False) diverges in piles
+      where bodies carry many contacts unless omega is small.
+    warm_start: start from the previous step's impulses of persisting contacts.
+    accumulate: "gather" (default) rebuilds each body's velocity from its own contact list
+      in a fixed order: bit-identical runs on every device. "atomic" scatters each
+      contact's impulse change into the bodies with float atomics instead: the order of
+      the additions, and so the last bits, vary run to run on a GPU.
+    """
+
+    tol: float = 1e-4
+    max_iter: int = 200
+    relaxation: float = 1.0
+    mass_split: bool = True
+    warm_start: bool = True
+    accumulate: str = "gather"
+
+    def check(self):
+        if not (0.0 < self.relaxation <= 1.0):
+            raise ValueError(f"relaxation must be in (0, 1], got {self.relaxation}")
+        if not (self.tol >= 0):
+            raise ValueError(f"tol must be >= 0 (0: a fixed max_iter sweeps per step), got {self.tol}")
+        if not (int(self.max_iter) >= 1):
+            raise ValueError(f"max_iter must be >= 1, got {self.max_iter}")
+        if self.accumulate not in ACCUMULATE:
+            raise ValueError(f"accumulate must be one of {ACCUMULATE}, got {self.accumulate!r}")
+
+
+@dataclass
+class StepSettings:
+    """What a step needs besides arrays. gravity: the model's vector type (wp.vec3 or
+    wp.vec2); query_radius: hash-grid query radius 2 r_max + alert; cell_order: detection
+    threads in hash-grid cell order (1) or in sphere order (0, for benchmarks); t0: the
+    time of step 0; history: per-step statistics slots between host reads."""
+
+    dt: float
+    gravity: object
+    law: Law
+    restitution: float
+    alert: float
+    query_radius: float
+    solver: SolverSettings
+    cell_order: int = 1
+    t0: float = 0.0
+    history: int = 256
+
+
+class Launcher:
+    """Launches through a cache of pre-packed launches (Warp's record_cmd): packing the
+    arguments dominates the cost of small launches on the CPU. The key holds the ids of
+    the array arguments: `clear()` whenever buffers are replaced."""
+
+    def __init__(self, device):
+        self.device = device
+        self._cmds = {}
+
+    def __call__(self, kernel, dim, inputs):
+        key = (kernel.key, dim, tuple(x if isinstance(x, (int, float)) else id(x) for x in inputs))
+        cmd = self._cmds.get(key)
+        if cmd is None:
+            cmd = wp.launch(kernel, dim=dim, inputs=inputs, device=self.device, record_cmd=True)
+            self._cmds[key] = cmd
+        cmd.launch()
+
+    def clear(self):
+        self._cmds.clear()
+
+
+@dataclass
+class Scratch:
+    """Per-step work arrays that are neither State nor Contacts (N bodies, S spheres).
+
+    sphere_x (S,) vec3: sphere centres as hash-grid points (2D: at z = grid_z);
+    v_free, w_free (N,): free velocities; inv_I_world (N,): world inverse inertia (mat33;
+    2D float); body_dv, body_dw (N,): atomic-scatter increments (accumulate="atomic" only,
+    else None); grid: the wp.HashGrid (grid_id its typed id), cells cell_width wide; step_counter (1,): steps
+    since the start (device clock); wall_remove_at (n_walls,): this run's removal times;
+    iter_state (2,) int: sweeps done, done flag; iter_max (2,): max |dP| and max |P| of the
+    sweep; cond (1,): the capture_while flag; stats_int (history, Stat.COUNT),
+    stats_float (history, FStat.COUNT): per-step statistics ring; launch: the Launcher.
+    """
+
+    sphere_x: wp.array
+    v_free: wp.array
+    w_free: wp.array
+    inv_I_world: wp.array
+    body_dv: wp.array | None
+    body_dw: wp.array | None
+    grid: wp.HashGrid
+    grid_id: object  # wp.uint64(grid.id), made once: a generic launch needs the typed value
+    cell_width: float
+    grid_z: float
+    step_counter: wp.array
+    wall_remove_at: wp.array
+    iter_state: wp.array
+    iter_max: wp.array
+    cond: wp.array
+    stats_int: wp.array
+    stats_float: wp.array
+    launch: Launcher = field(repr=False)
+
+    @staticmethod
+    def allocate(model: Model, settings: StepSettings) -> "Scratch":
+        m, t = model, TYPES[model.dim]
+        # Hash-grid cells are h = 2.002 R wide (R: the query radius), not R: a query's
+        # range [x - R, x + R] then spans at most 2 cells per axis, 2 x 2 x 2 cells in 3D
+        # instead of 3 x 3 x 3. Cell visits, not candidate pairs, dominate a query
+        # (`grainwarp study grid_cells`). 3D: about 8 cells per sphere, at most 256^3 (a
+        # hashed grid: more cells than that only shortens the bucket chains). 2D: one
+        # layer deep, the disks at z = h / 2: a query's z range [h/2 - R, h/2 + R] stays
+        # inside layer 0, so it visits at most 2 x 2 cells.
+        cell_width = 2.002 * settings.query_radius
+        with wp.ScopedDevice(m.device):
+            if m.dim == 3:
+                g = int(np.clip(np.ceil(2.0 * m.n_spheres ** (1.0 / 3.0)), 8, 256))
+                grid = wp.HashGrid(g, g, g)
+            else:
+                g = int(np.clip(np.ceil(np.sqrt(m.n_spheres)), 8, 2048))
+                grid = wp.HashGrid(g, g, 1)
+            atomic = settings.solver.accumulate == "atomic"
+            return Scratch(
+                sphere_x=wp.zeros(m.n_spheres, dtype=wp.vec3),
+                v_free=wp.zeros(m.n_bodies, dtype=t["vec"]),
+                w_free=wp.zeros(m.n_bodies, dtype=t["ang"]),
+                inv_I_world=wp.zeros(m.n_bodies, dtype=t["inv_I"]),
+                body_dv=wp.zeros(m.n_bodies, dtype=t["vec"]) if atomic else None,
+                body_dw=wp.zeros(m.n_bodies, dtype=t["ang"]) if atomic else None,
+                grid=grid,
+                grid_id=wp.uint64(grid.id),
+                cell_width=cell_width,
+                grid_z=0.5 * cell_width if m.dim == 2 else 0.0,
+                step_counter=wp.zeros(1, dtype=int),
+                wall_remove_at=wp.clone(m.wall_remove_at),
+                iter_state=wp.zeros(2, dtype=int),
+                iter_max=wp.zeros(2, dtype=float),
+                cond=wp.zeros(1, dtype=int),
+                stats_int=wp.zeros((settings.history, Stat.COUNT), dtype=int),
+                stats_float=wp.zeros((settings.history, FStat.COUNT), dtype=float),
+                launch=Launcher(m.device),
+            )
+
+    def scatter_buffers(self, model: Model):
+        """Make the atomic-scatter increments if they are missing (a benchmark of a
+        gather run times the scatter iteration too)."""
+        if self.body_dv is None:
+            t = TYPES[model.dim]
+            with wp.ScopedDevice(model.device):
+                self.body_dv = wp.zeros(model.n_bodies, dtype=t["vec"])
+                self.body_dw = wp.zeros(model.n_bodies, dtype=t["ang"])
+
+
+# ---------------------------------------------------------------------- detection
+def sphere_positions(model: Model, state: State, contacts: Contacts, scratch: Scratch, settings: StepSettings):
+    """Sphere centres in the world (hash-grid points) from the bodies' poses."""
+    m = model
+    scratch.launch(kb.sphere_world_positions, m.n_spheres,
+                   [scratch.grid_z, m.sphere_body, m.sphere_offset, state.body_x, state.body_q, scratch.sphere_x])
+
+
+def build_grid(model, state, contacts, scratch, settings):
+    scratch.grid.build(scratch.sphere_x, scratch.cell_width)
+
+
+def find_contacts(model, state, contacts, scratch, settings):
+    """Count, scan, write: the contact list of the current positions (sphere pairs, then
+    walls, per sphere), `contacts.needed` raised when the capacity is too small."""
+    m, c, s = model, contacts, scratch
+    walls = [m.wall_kind, m.wall_normal, m.wall_offset, m.wall_lo, m.wall_hi]
+    out = [c.sphere_a, c.partner, c.body_a, c.body_b, c.normal, c.gap, c.point, c.mu]
+
+    def pairs(write):
+        s.launch(kd.sphere_contacts, m.n_spheres,
+                 [s.grid_id, settings.cell_order, settings.query_radius, settings.alert, write, c.capacity, m.n_spheres,
+                  m.mu, m.sphere_body, m.sphere_radius, *walls, m.wall_mu, s.wall_remove_at, m.n_walls, s.sphere_x,
+                  c.sphere_start, state.time, c.sphere_count, *out])
+
+    pairs(0)
+    wp.utils.array_scan(c.sphere_count, c.sphere_start, inclusive=False)
+    s.launch(kd.total_contacts, 1, [c.sphere_count, c.sphere_start, c.capacity, c.count, c.needed])
+    pairs(1)
+
+
+def detect(model, state, contacts, scratch, settings):
+    for stage in (sphere_positions, build_grid, find_contacts):
+        stage(model, state, contacts, scratch, settings)
+
+
+# ---------------------------------------------------------------------- assembly
+def free_velocities(model, state, contacts, scratch, settings):
+    """u_free = u + dt M^-1 f (gravity, gyroscopic term) and the world inverse inertia."""
+    m, s = model, scratch
+    s.launch(kb.free_velocities, m.n_bodies, [m.body_inertia, m.body_inv_inertia, settings.gravity, settings.dt,
+             state.body_q, state.body_v, state.body_w, s.v_free, s.w_free, s.inv_I_world])
+
+
+def prepare_contacts(model, state, contacts, scratch, settings):
+    """Body -> contact lists, then each contact's frame, lever arms, W and W_s, law bias and
+    warm-start impulse, and the warm-start entries of the body lists."""
+    m, c, s, sv = model, contacts, scratch, settings.solver
+    C = c.capacity
+    c.body_count.zero_()
+    c.body_fill.zero_()
+    s.launch(kbc.count_body_contacts, C, [c.count, c.body_a, c.body_b, c.body_count])
+    wp.utils.array_scan(c.body_count, c.body_start, inclusive=False)
+    s.launch(kbc.fill_body_contacts, C, [c.count, c.body_a, c.body_b, c.body_start, c.body_fill, c.body_list])
+    s.launch(kbc.sort_body_contacts, m.n_bodies, [c.body_start, c.body_count, c.body_list])
+    s.launch(kbc.entry_slots, m.n_bodies, [c.body_start, c.body_count, c.body_list, c.slot_a, c.slot_b])
+    s.launch(kcf.prepare_contacts, C, [settings.dt, int(settings.law), settings.restitution, m.body_inv_mass, c.count,
+             state.body_x, state.body_v, state.body_w, s.inv_I_world, c.sphere_a, c.partner, c.body_a, c.body_b,
+             c.normal, c.gap, c.point, c.prev_sphere_start, c.prev_sphere_count, c.prev_partner, c.prev_P_world,
+             int(sv.warm_start), int(sv.mass_split), c.body_count, c.tangent, c.r_a, c.r_b, c.W, c.Ws, c.bias, c.P])
+    s.launch(kj.contact_entries, C, [c.count, c.body_b, c.normal, c.tangent, c.r_a, c.r_b, c.P, c.slot_a, c.slot_b,
+             c.entry_f, c.entry_tau])
+
+
+# ---------------------------------------------------------------------- solve
+def begin_solve(model, state, contacts, scratch, settings):
+    """Reset the sweep counter, the done flag and the residual maxima."""
+    s = scratch
+    s.launch(kj.begin_iterations, 1, [s.iter_state, s.iter_max, s.cond])
+
+
+def gather(model, state, contacts, scratch, settings):
+    """u = u_free + M^-1 H^T P from each body's entries (fixed order)."""
+    m, c, s = model, contacts, scratch
+    s.launch(kj.body_gather, m.n_bodies, [s.iter_state, m.body_inv_mass, s.inv_I_world, c.body_start, c.body_count,
+             c.entry_f, c.entry_tau, s.v_free, s.w_free, state.body_v, state.body_w])
+
+
+def sweep(model, state, contacts, scratch, settings):
+    """One Jacobi sweep over the contacts against the current iterate."""
+    c, s, sv = contacts, scratch, settings.solver
+    s.launch(kj.contact_sweep, c.capacity, [sv.relaxation, s.iter_state, c.count, c.body_a, c.body_b, c.normal,
+             c.tangent, c.r_a, c.r_b, c.Ws, c.mu, c.bias, state.body_v, state.body_w, c.P, c.code, s.iter_max,
+             c.slot_a, c.slot_b, c.entry_f, c.entry_tau])
+
+
+def scatter_iteration(model, state, contacts, scratch, settings):
+    """Sweep with atomic scatter of the impulse changes, then apply them (needs
+    scratch.body_dv / body_dw: accumulate="atomic" or `Scratch.scatter_buffers`)."""
+    m, c, s, sv = model, contacts, scratch, settings.solver
+    s.launch(ksc.contact_sweep_scatter, c.capacity, [sv.relaxation, s.iter_state, c.count, m.body_inv_mass,
+             s.inv_I_world, c.body_a, c.body_b, c.normal, c.tangent, c.r_a, c.r_b, c.Ws, c.mu, c.bias,
+             state.body_v, state.body_w, c.P, c.code, s.iter_max, s.body_dv, s.body_dw])
+    s.launch(ksc.apply_increments, m.n_bodies, [s.iter_state, s.body_dv, s.body_dw, state.body_v, state.body_w])
+
+
+def check_convergence(model, state, contacts, scratch, settings):
+    s, sv = scratch, settings.solver
+    s.launch(kj.check_convergence, 1, [sv.tol, int(sv.max_iter), s.step_counter, settings.history, s.iter_state,
+             s.iter_max, s.cond, s.stats_int, s.stats_float])
+
+
+def iteration(model, state, contacts, scratch, settings):
+    """One solver iteration: sweep and accumulation, then the convergence check."""
+    args = (model, state, contacts, scratch, settings)
+    if settings.solver.accumulate == "atomic":
+        scatter_iteration(*args)
+    else:
+        sweep(*args)
+        gather(*args)
+    check_convergence(*args)
+
+
+def solve(model, state, contacts, scratch, settings, capturing: bool = False):
+    """Iterate to convergence or max_iter. When capturing, the loop is a device-side
+    `wp.capture_while` on the done flag; otherwise (eager) the flag is read each sweep,
+    which on the CPU is a plain memory read."""
+    args = (model, state, contacts, scratch, settings)
+    begin_solve(*args)
+    gather(*args)  # u^0 = u_free + M^-1 H^T P_warm
+    if capturing:
+        wp.capture_while(scratch.cond, lambda: iteration(*args))
+    else:
+        for _ in range(int(settings.solver.max_iter)):
+            iteration(*args)
+            if scratch.iter_state.numpy()[1]:
+                break
+
+
+# ---------------------------------------------------------------------- finish
+def clear_step_stats(model, state, contacts, scratch, settings):
+    s = scratch
+    s.launch(kj.clear_step_stats, max(Stat.COUNT, FStat.COUNT), [s.step_counter, settings.history, s.stats_int,
+             s.stats_float])
+
+
+def contact_stats(model, state, contacts, scratch, settings):
+    c, s = contacts, scratch
+    s.launch(kj.contact_stats, c.capacity, [c.count, c.needed, s.step_counter, settings.history, c.gap, c.code, c.P,
+             c.W, c.mu, s.stats_int, s.stats_float])
+
+
+def integrate(model, state, contacts, scratch, settings):
+    """x += dt v, q updated with w (the step's end velocities)."""
+    scratch.launch(kb.integrate_positions, model.n_bodies, [settings.dt, state.body_v, state.body_w, state.body_x,
+                   state.body_q])
+
+
+def save_warm_start(model, state, contacts, scratch, settings):
+    m, c = model, contacts
+    scratch.launch(kcf.save_warm_start, max(c.capacity, m.n_spheres), [c.capacity, c.count, c.sphere_start,
+                   c.sphere_count, c.partner, c.normal, c.tangent, c.P, c.prev_sphere_start, c.prev_sphere_count,
+                   c.prev_partner, c.prev_P_world])
+
+
+def body_stats(model, state, contacts, scratch, settings):
+    s = scratch
+    s.launch(kj.body_stats, model.n_bodies, [s.step_counter, settings.history, settings.t0, settings.dt,
+             state.body_v, state.body_w, s.stats_int, s.stats_float])
+
+
+def advance_clock(model, state, contacts, scratch, settings):
+    scratch.launch(kb.advance_clock, 1, [settings.t0, settings.dt, state.time, scratch.step_counter])
+
+
+def finish(model, state, contacts, scratch, settings):
+    for stage in (contact_stats, integrate, save_warm_start, body_stats, advance_clock):
+        stage(model, state, contacts, scratch, settings)
+
+
+def step(model, state, contacts, scratch, settings, capturing: bool = False):
+    """One Moreau-Jean step: the list of stages. Allocates nothing; when capturing, reads
+    nothing back."""
+    args = (model, state, contacts, scratch, settings)
+    clear_step_stats(*args)
+    detect(*args)
+    free_velocities(*args)
+    prepare_contacts(*args)
+    solve(*args, capturing=capturing)
+    finish(*args)

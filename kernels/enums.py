@@ -1,0 +1,83 @@
+"""Every code shared by the host and the kernels, defined once.
+
+The classes are IntEnums, which Warp kernels read as integer constants
+(`if kind == Wall.BOX:`), and whose names the host prints (`Law(0).name`).
+"""
+
+from enum import Enum, IntEnum
+
+
+class Wall(IntEnum):
+    """Wall kinds (`Model.wall_kind`)."""
+
+    PLANE = 0  # half-space {x : n . x >= offset} (2D: a line)
+    BOX = 1  # solid axis-aligned box [lo, hi] (2D: a rectangle)
+
+
+class Law(IntEnum):
+    """Normal contact laws (the normal bias of `contact_frame.normal_bias`)."""
+
+    QUASI_INELASTIC = 0
+    RESTITUTION = 1
+
+    @classmethod
+    def from_name(cls, name: str) -> "Law":
+        names = [m.name.lower() for m in cls]
+        if name not in names:
+            raise ValueError(f"law must be one of {names}, got {name!r}")
+        return cls[name.upper()]
+
+
+class LocalPath(IntEnum):
+    """How the local solver answered one contact (the low bits of its code)."""
+
+    SEPARATE = 0
+    STICK = 1
+    NEWTON = 2  # in 2D: the closed-form slide
+    FALLBACK = 3
+    UNRESOLVED = 4
+
+
+class Code(IntEnum):
+    """Layout of the local solver's packed code: path | ILL_POSED | iterations << ITER_SHIFT."""
+
+    PATH_MASK = 7
+    ILL_POSED = 8
+    ITER_SHIFT = 4
+
+
+PATH_NAMES = tuple(p.name.lower() for p in LocalPath)
+
+
+class Stat(IntEnum):
+    """Columns of the per-step integer statistics (`stats_int[slot, :]`)."""
+
+    ITERATIONS = 0
+    CONTACTS = 1
+    PATH0 = 2  # one counter per LocalPath follows
+    ILL_POSED = PATH0 + len(LocalPath)
+    NONFINITE = ILL_POSED + 1
+    NEEDED = NONFINITE + 1
+    COUNT = NEEDED + 1  # number of columns
+
+
+class FStat(IntEnum):
+    """Columns of the per-step float statistics (`stats_float[slot, :]`)."""
+
+    RESIDUAL = 0
+    MAX_OVERLAP = 1
+    TIME = 2
+    COUNT = 3
+
+
+class Method(str, Enum):
+    """Global solvers of assembled problems (`grainwarp.fclib_solvers.solve`)."""
+
+    JACOBI = "jacobi"
+    JACOBI_SCALED = "jacobi_scaled"
+    GAUSS_SEIDEL = "gauss_seidel"
+    COLORED_GAUSS_SEIDEL = "colored_gauss_seidel"
+
+    @classmethod
+    def names(cls) -> tuple:
+        return tuple(m.value for m in cls)
