@@ -1,5 +1,10 @@
-"""Command line: `grainwarp fclib FILE... [--method M] [--tol T] [--max-iter N]` and
-`grainwarp bench [--device D] [--sizes 1e3,1e4] [--out results/bench.json]`."""
+"""Command line:
+
+    grainwarp collapse [options]           the main job: a column of grains collapsing
+    grainwarp study NAME [options]         a study (grainwarp study --help lists them)
+    grainwarp bench [--device D] [--sizes 1e3,1e4] [--out results/bench.json]
+    grainwarp fclib FILE... [--method M] [--tol T] [--max-iter N]
+"""
 
 from __future__ import annotations
 
@@ -7,11 +12,13 @@ import argparse
 import os
 import sys
 
+from .kernels.enums import Method
+
 
 def _fclib(a):
     from . import fclib
 
-    methods = ["gauss_seidel", "colored_gauss_seidel", "jacobi", "jacobi_scaled"] if a.method == "all" else [a.method]
+    methods = list(Method.names()) if a.method == "all" else [a.method]
     print(f"{'problem':42s} {'d':>1s} {'contacts':>8s} {'method':20s} {'sweeps':>6s} {'error':>9s} {'seconds':>8s}")
     status = 0
     for path in a.files:
@@ -30,13 +37,32 @@ def _fclib(a):
     return status
 
 
+def _study(a):
+    from . import studies
+
+    if a.name is None:
+        print("usage: grainwarp study NAME [options]\n\nstudies:\n" + studies.listing())
+        return 0
+    studies.run(a.name, a.args)
+    return 0
+
+
 def main(argv=None):
+    from . import studies
+
+    argv = sys.argv[1:] if argv is None else list(argv)
     ap = argparse.ArgumentParser(prog="grainwarp")
     sub = ap.add_subparsers(dest="command", required=True)
+    sub.add_parser("collapse", help="the main job: a column of grains rained, settled, released (grainwarp collapse "
+                                    "--help)", add_help=False)
+    st = sub.add_parser("study", help="run a study (grainwarp study --help lists them)",
+                        description="Run one study; its own options follow its name (grainwarp study NAME --help).",
+                        epilog="studies:\n" + studies.listing(), formatter_class=argparse.RawDescriptionHelpFormatter)
+    st.add_argument("name", nargs="?", choices=list(studies.STUDIES), metavar="NAME")
+    st.add_argument("args", nargs=argparse.REMAINDER, help="the study's options")
     f = sub.add_parser("fclib", help="solve Siconos .dat / FCLIB .hdf5 frictional-contact problems")
     f.add_argument("files", nargs="+")
-    f.add_argument("--method", default="all",
-                   choices=["all", "gauss_seidel", "colored_gauss_seidel", "jacobi", "jacobi_scaled"])
+    f.add_argument("--method", default="all", choices=["all", *Method.names()])
     f.add_argument("--tol", type=float, default=1e-6)
     f.add_argument("--max-iter", type=int, default=2000)
     f.add_argument("--relaxation", type=float, default=1.0)
@@ -53,9 +79,16 @@ def main(argv=None):
     bn.add_argument("--kernel-cache", default=None,
                     help="Warp kernel cache folder for this run (an empty one measures cold compilation)")
     bn.add_argument("--out", default="results/bench.json")
+    if argv[:1] == ["collapse"]:  # the main job parses its own options
+        from . import collapse
+
+        collapse.main(argv[1:])
+        return 0
     a = ap.parse_args(argv)
     if a.command == "fclib":
         return _fclib(a)
+    if a.command == "study":
+        return _study(a)
     if a.command == "bench":
         if a.kernel_cache:
             import warp as wp

@@ -14,12 +14,12 @@ blocks and vec2 impulses. Masses in 2D are per unit depth (density is M/L^2).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import warp as wp
 
-from .kernels.enums import Wall
+from .kernels.enums import Wall  # noqa: F401 (wall_kind holds Wall codes)
 
 
 @dataclass

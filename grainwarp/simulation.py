@@ -12,7 +12,7 @@ import warp as wp
 
 from . import stages
 from .kernels.enums import PATH_NAMES, Code, FStat, Law, Stat
-from .model import Contacts, Model, State, quat_rotate_np
+from .model import Contacts, Model, quat_rotate_np
 from .stages import Scratch, SolverSettings, StepSettings
 
 __all__ = ["Simulation", "SolverSettings", "StepStats"]

@@ -83,7 +83,7 @@ def union_mass_properties(centers, radii, n_theta: int = 48, turn: bool = True):
     spheres, unit density. The error estimate is the relative change of (volume, inertia)
     between n_theta and 2 n_theta angular nodes; the finer result is returned. turn=False
     uses the same nodes for every sphere (kept to show what the per-sphere turn buys:
-    examples/union_accuracy.py)."""
+    grainwarp study union_accuracy)."""
     out = []
     for n in (n_theta, 2 * n_theta):
         vol, m1, m2 = _moments(centers, radii, n, turn)

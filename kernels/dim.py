@@ -85,6 +85,22 @@ def moment(r: wp.vec2, p: wp.vec2):  # noqa: F811
 
 
 @wp.func
+def zero(like: wp.array(dtype=wp.vec3)):
+    """The zero of an array's element type (no load: a constant)."""
+    return wp.vec3(0.0, 0.0, 0.0)
+
+
+@wp.func
+def zero(like: wp.array(dtype=wp.vec2)):  # noqa: F811
+    return wp.vec2(0.0, 0.0)
+
+
+@wp.func
+def zero(like: wp.array(dtype=float)):  # noqa: F811
+    return float(0.0)
+
+
+@wp.func
 def finite(x: wp.vec3):
     return wp.isfinite(x[0]) and wp.isfinite(x[1]) and wp.isfinite(x[2])
 
@@ -136,15 +152,17 @@ def grid_point(p: wp.vec3, like: wp.array(dtype=wp.vec2)):  # noqa: F811
 
 
 @wp.func
-def world_inertia(q: wp.quat, inertia: wp.vec3):
-    """R diag(inertia) R^T: principal moments (or their inverses) in world axes."""
+def world_inertias(q: wp.quat, inertia: wp.vec3, inv_inertia: wp.vec3):
+    """R diag(inertia) R^T and R diag(inv_inertia) R^T: the principal moments and their
+    inverses in world axes (one rotation matrix for both)."""
     R = wp.quat_to_matrix(q)
-    return R * wp.diag(inertia) * wp.transpose(R)
+    RT = wp.transpose(R)
+    return R * wp.diag(inertia) * RT, R * wp.diag(inv_inertia) * RT
 
 
 @wp.func
-def world_inertia(theta: float, inertia: float):  # noqa: F811
-    return inertia  # a polar moment does not turn with the body
+def world_inertias(theta: float, inertia: float, inv_inertia: float):  # noqa: F811
+    return inertia, inv_inertia  # a polar moment does not turn with the body
 
 
 GYRO_NEWTON = wp.constant(4)

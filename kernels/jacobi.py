@@ -21,7 +21,7 @@ from typing import Any
 import warp as wp
 
 from .contact_frame import relative_velocity
-from .dim import along_normal, finite, frame, ill_posed, instantiate, moment
+from .dim import along_normal, finite, frame, ill_posed, instantiate, moment, zero
 from .enums import Code, FStat, Stat
 from .local_solver import contact_update
 
@@ -192,16 +192,14 @@ def body_gather(
     b = wp.tid()
     if iter_state[1] != 0:
         return
-    vf = v_free[b]
-    wf = w_free[b]
-    f = type(vf)(0.0)
-    tau = type(wf)(0.0)
+    f = zero(entry_f)
+    tau = zero(entry_tau)
     s = body_start[b]
     for k in range(s, s + body_count[b]):
         f = f + entry_f[k]
         tau = tau + entry_tau[k]
-    body_v[b] = vf + body_inv_mass[b] * f
-    body_w[b] = wf + inv_I_world[b] * tau
+    body_v[b] = v_free[b] + body_inv_mass[b] * f
+    body_w[b] = w_free[b] + inv_I_world[b] * tau
 
 
 @wp.kernel

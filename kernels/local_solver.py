@@ -332,18 +332,20 @@ def solve_local_2d(W: wp.mat22, q: wp.vec2, mu: float):
     return best, code | LocalPath.UNRESOLVED
 
 
-@wp.func
+# the dispatchers and the contact update are inlined: the sweeps reach the dimension's
+# solver through no extra call level
+@wp.func(inline=True)
 def solve_local(W: wp.mat33, q: wp.vec3, mu: float):
     """The local solver of the problem's dimension (Warp overload by argument types)."""
     return solve_local_3d(W, q, mu)
 
 
-@wp.func
+@wp.func(inline=True)
 def solve_local(W: wp.mat22, q: wp.vec2, mu: float):  # noqa: F811
     return solve_local_2d(W, q, mu)
 
 
-@wp.func
+@wp.func(inline=True)
 def contact_update(W: Any, q: Any, P: Any, mu: float, relaxation: float):
     """The contact update every sweep makes (engine Jacobi, atomic scatter, the
     assembled-problem Jacobi and Gauss-Seidel sweeps): the local problem u = W P' + q of one

@@ -1,77 +1,91 @@
-"""Contact detection against an O(n^2) brute-force search."""
+"""Contact detection against an O(n^2) brute-force search, in 2D and 3D; its order,
+repeatability and independence of the thread order; buffer regrowth."""
 
 import numpy as np
+import pytest
+from conftest import DIMS, add_wall, posed_clump, small_column, vec
 
 import grainwarp as gw
-from grainwarp.model import quat_rotate_np
+from grainwarp import shapes2d, stages
+from grainwarp.kernels.enums import Wall
+from grainwarp.scenes import packed_column
 
 
-def random_clump(rng, k):
-    c = rng.normal(scale=0.01, size=(k, 3))
+def random_clump(rng, dim, k):
+    c = rng.normal(scale=0.01, size=(k, dim))
     r = rng.uniform(0.003, 0.008, k)
+    if dim == 2:
+        return shapes2d.disk_cluster(c, r)
     vol, com, J = gw.shapes.cluster_mass_properties(c, r)
     # mass properties are irrelevant here; give them to allow overlapping spheres
     return gw.shapes.Shape(c, r, volume=vol, centroid=com, inertia=J)
 
 
-def brute_force(model, x, q, alert, walls_active):
+def brute_force(model, alert):
+    """Every (sphere, partner) pair with gap below alert, and its gap, in float64."""
+    sx = model.sphere_world(model.x0, model.q0)
     sb = model.sphere_body.numpy()
-    sx = x[sb] + quat_rotate_np(q[sb], model.sphere_offset.numpy().astype(np.float64))
     r = model.sphere_radius.numpy().astype(np.float64)
-    pairs = set()
     n = len(r)
+    pairs = {}
     for i in range(n):
         d = np.linalg.norm(sx[i + 1:] - sx[i], axis=1) - r[i] - r[i + 1:]
         for j in np.nonzero(d < alert)[0] + i + 1:
             if sb[j] != sb[i]:
-                pairs.add((i, int(j)))
+                pairs[(i, int(j))] = d[j - i - 1]
     for w, wall in enumerate(model.wall_host):
-        if not walls_active[w]:
-            continue
-        d = sx @ wall["normal"] - wall["offset"] - r
+        if wall["kind"] == Wall.PLANE:
+            d = sx @ wall["normal"] - wall["offset"] - r
+        else:
+            cl = np.clip(sx, wall["lo"], wall["hi"])
+            inside = np.minimum(sx - wall["lo"], wall["hi"] - sx).min(1)  # centre inside: nearest face
+            d = np.where(inside > 0, -inside, np.linalg.norm(sx - cl, axis=1)) - r
         for i in np.nonzero(d < alert)[0]:
-            pairs.add((int(i), n + w))
+            pairs[(int(i), n + w)] = d[i]
     return pairs, sx, r
 
 
-def test_detection_matches_brute_force(rng):
-    b = gw.ModelBuilder(mu=0.3)
-    templates = [b.add_shape(random_clump(rng, k), 2000.0) for k in (1, 3, 5)]
-    n = 120
-    pos = rng.uniform(-0.15, 0.05, size=(n, 3))  # negative coordinates on purpose
-    quat = rng.normal(size=(n, 4))
+@DIMS
+def test_detection_matches_brute_force(dim, rng):
+    b = gw.ModelBuilder(dim=dim, mu=0.3)
+    templates = [b.add_shape(random_clump(rng, dim, k), 2000.0) for k in (1, 3, 5)]
+    n = 120 if dim == 3 else 300
+    lo, hi = (-0.15, 0.05) if dim == 3 else (-0.2, 0.05)
+    pos = rng.uniform(lo, hi, size=(n, dim))  # negative coordinates on purpose
     for i in range(n):
-        b.add_grain(templates[i % 3], pos[i], quat[i])
-    b.add_plane((0, 0, 1), (0, 0, -0.12), mu=0.2)
-    b.add_plane((1, 0, 0), (-0.13, 0, 0), mu=0.2)
+        pose = dict(quat=rng.normal(size=4)) if dim == 3 else dict(angle=rng.uniform(0, 2 * np.pi))
+        b.add_grain(templates[i % 3], pos[i], **pose)
+    add_wall(b, vec(dim, 0.0, 1.0), vec(dim, 0.0, lo + 0.02), mu=0.2)
+    add_wall(b, vec(dim, 1.0, 0.0), vec(dim, lo + 0.01, 0.0), mu=0.2)
+    box_lo, box_hi = (np.full(dim, -0.1), np.full(dim, -0.06))
+    b.add_box(box_lo, box_hi)
     model = b.finalize("cpu", overlap_tol=np.inf)
-    alert = 0.004
+    alert = 0.004 if dim == 3 else 0.003
     sim = gw.Simulation(model, dt=1e-4, alert=alert, capacity=16)  # tiny capacity: regrowth is exercised
     c = sim.detect()
-    found = set(zip(c["sphere_a"].tolist(), c["partner"].tolist()))
-    assert len(found) == len(c["sphere_a"]), "duplicate contacts"
-    st = sim.state.numpy()
-    ref, sx, r = brute_force(model, st["x"].astype(np.float64), st["q"].astype(np.float64), alert, [True, True])
-    # pairs right at the alert threshold may differ by float32 rounding
-    sb = model.sphere_body.numpy()
+    assert sim.contacts.capacity > 16
+    found = list(zip(c["sphere_a"].tolist(), c["partner"].tolist()))
+    assert len(set(found)) == len(found), "duplicate contacts (a cell or z layer visited twice?)"
+    ref, sx, r = brute_force(model, alert)
     assert len(ref) > 100
-    sym = found ^ ref
-    for i, j in sym:
-        if j < model.n_spheres:
-            d = np.linalg.norm(sx[i] - sx[j]) - r[i] - r[j]
-        else:
-            w = model.wall_host[j - model.n_spheres]
-            d = sx[i] @ w["normal"] - w["offset"] - r[i]
-        assert abs(d - alert) < 1e-6, f"pair {(i, j)} gap {d} missed or spurious"
-    # no intra-grain pair
+    assert any(j >= model.n_spheres + 2 for _, j in ref), "the box must touch some spheres"
+    # pairs right at the alert threshold may differ by float32 rounding
+    for pair in set(found) ^ set(ref):
+        assert abs(ref.get(pair, alert) - alert) < 1e-6, f"pair {pair} missed or spurious"
+    for k, pair in enumerate(found):
+        if pair in ref:
+            assert abs(c["gap"][k] - ref[pair]) < 1e-6
+    # no intra-grain pair; normals from a to b
+    sb = model.sphere_body.numpy()
     pa = c["partner"] < model.n_spheres
-    assert np.all(sb[c["sphere_a"][pa]] != sb[c["partner"][pa]])
-    # the geometry of each contact: gap and normal from a to b
-    for k in np.nonzero(pa)[0][:200]:
-        i, j = c["sphere_a"][k], c["partner"][k]
-        d = sx[j] - sx[i]
-        assert abs(c["gap"][k] - (np.linalg.norm(d) - r[i] - r[j])) < 1e-6
-        np.testing.assert_allclose(c["normal"][k], d / np.linalg.norm(d), atol=1e-5)
+    i, j = c["sphere_a"][pa], c["partner"][pa]
+    assert np.all(sb[i] != sb[j])
+    d = sx[j] - sx[i]
+    dist = np.linalg.norm(d, axis=1)
+    # float32 centres (|x| <= 0.2): the normal's round-off grows as the centres close in
+    err = np.linalg.norm(c["normal"][pa] - d / dist[:, None], axis=1)
+    assert np.all(err < 2e-5 + 1e-7 / dist), err.max()
+    assert c["normal"].shape[1] == dim and c["W"].shape[1:] == (dim, dim)
 
 
 def test_detection_is_ordered_and_repeatable(rng):
@@ -88,3 +102,71 @@ def test_detection_is_ordered_and_repeatable(rng):
     np.testing.assert_array_equal(c1["partner"], c2["partner"])
     assert np.all(np.diff(c1["sphere_a"]) >= 0), "contacts are grouped by owning sphere"
     assert np.all(c1["partner"] > c1["sphere_a"])
+
+
+def test_detection_thread_order_does_not_change_the_contacts():
+    b, _, _ = packed_column(200, width_rods=4, length_rods=5, shuffle=True)
+    sim = gw.Simulation(b.finalize("cpu"), dt=2e-4)
+    a = sim.detect()
+    sim.settings.cell_order = 0
+    s = sim.detect()
+    for k in ("sphere_a", "partner", "normal", "gap"):
+        np.testing.assert_array_equal(a[k], s[k])
+
+
+def test_packed_column_is_contact_ready_and_overlap_free():
+    b, walls, geo = packed_column(400, width_rods=4, length_rods=5)
+    model = b.finalize("cpu")  # with the overlap check
+    assert model.n_bodies == 400 and model.n_spheres == 2000 and geo["layers"] == 20
+    sim = gw.Simulation(model, dt=2e-4)
+    c = sim.detect()
+    grain = c["body_b"] >= 0
+    # every rod touches its lattice neighbours across and above: 5 sphere pairs each
+    assert grain.sum() >= 400 * 5
+    b2, _, _ = packed_column(400, width_rods=4, length_rods=5, shuffle=True)
+    m2 = b2.finalize("cpu")
+    assert not np.array_equal(m2.x0, model.x0)
+    np.testing.assert_array_equal(np.sort(m2.x0, axis=0), np.sort(model.x0, axis=0))
+
+
+@DIMS
+def test_capacity_regrowth_drops_nothing(dim):
+    """A run that starts with room for 8 contacts regrows and redoes its batches: it is
+    bit-identical to one that never ran out."""
+    big, _ = small_column(dim, capacity=100000)
+    small, _ = small_column(dim, capacity=8)
+    big.step(300)
+    small.step(300)
+    assert small.contacts.capacity > 8 and big.stats.contacts.max() > 8
+    for k in ("x", "q", "v", "w"):
+        np.testing.assert_array_equal(big.state.numpy()[k], small.state.numpy()[k])
+    np.testing.assert_array_equal(big.stats.contacts, small.stats.contacts)
+
+
+def test_sphere_positions_stage_places_the_shape_by_pos_and_quat():
+    model, _, expect = posed_clump()
+    sim = gw.Simulation(model, dt=1e-3)
+    stages.sphere_positions(*sim.stage_args)
+    np.testing.assert_allclose(sim.scratch.sphere_x.numpy(), expect, atol=1e-6)
+
+
+def test_planar_sphere_positions_lie_in_the_grid_layer():
+    b = gw.ModelBuilder(dim=2)
+    t = b.add_shape(shapes2d.rod_2d(3.0, 0.01, n_disks=3), 1000.0)
+    b.add_grain(t, (0.1, 0.2), angle=0.4)
+    sim = gw.Simulation(b.finalize("cpu"), dt=1e-3)
+    stages.sphere_positions(*sim.stage_args)
+    sx = sim.scratch.sphere_x.numpy()
+    np.testing.assert_allclose(sx[:, :2], sim.model.sphere_world(sim.model.x0, sim.model.q0), atol=1e-6)
+    assert np.all(sx[:, 2] == np.float32(sim.scratch.grid_z)) and sim.scratch.grid_z > sim.settings.query_radius
+
+
+@pytest.mark.parametrize("dim", [3, 2])
+def test_alert_distance_decides_what_is_a_contact(dim):
+    b = gw.ModelBuilder(dim=dim)
+    t = b.add_shape(gw.shapes.sphere(0.01) if dim == 3 else shapes2d.disk(0.01), 1.0)
+    b.add_grain(t, vec(dim, 0.0, 0.0))
+    b.add_grain(t, vec(dim, 0.0203, 0.0))  # gap 0.3 mm
+    assert len(gw.Simulation(b.finalize("cpu"), dt=1e-4, alert=2e-4).detect()["gap"]) == 0
+    c = gw.Simulation(b.finalize("cpu"), dt=1e-4, alert=4e-4).detect()
+    assert len(c["gap"]) == 1 and abs(c["gap"][0] - 3e-4) < 1e-7

@@ -2,7 +2,7 @@
 Jacobi, the row-scaled Jacobi and the Gauss-Seidel reference, all from zero reactions on
 the same assembled problem (the step that would start from the settled state).
 
-    python examples/column_solvers.py --grains 300 [--aspect 1] [--device cuda:0]
+    grainwarp study column_solvers --grains 300 [--aspect 1] [--device cuda:0]
 
 The column is rained and settled with the engine (mass-split Jacobi, tol 1e-3), then the
 problem u = W r + q of the next step is assembled (grainwarp.assemble) and each method is
@@ -16,16 +16,13 @@ error at r = 0 small (about 1e-3): read the levels against that start.
 import argparse
 import json
 import os
-import sys
 import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-
-import grainwarp as gw  # noqa: E402
-from grainwarp import assemble, fclib  # noqa: E402
-from grainwarp.scenes import ColumnSetup, column_collapse  # noqa: E402
+from .. import assemble, fclib
+from ..scenes import ColumnSetup, column_collapse
+from ..simulation import Simulation, SolverSettings
 
 LEVELS = (1e-4, 1e-5, 1e-6)  # natural-map errors at which sweeps and seconds are reported
 
@@ -34,7 +31,7 @@ def settled_column(a):
     setup = ColumnSetup(n_grains=a.grains, aspect_ratio=a.aspect, diameter=a.diameter, n_spheres=a.spheres,
                         L0=a.L0, width=a.width, seed=a.seed)
     b, _ = column_collapse(setup)
-    sim = gw.Simulation(b.finalize(a.device), dt=a.dt, solver=gw.SolverSettings(tol=1e-3, max_iter=100))
+    sim = Simulation(b.finalize(a.device), dt=a.dt, solver=SolverSettings(tol=1e-3, max_iter=100))
     m = sim.model.templates[0].mass
     rest = 1e-4 * sim.model.n_bodies * m * 9.81 * a.diameter
     t0 = time.perf_counter()
@@ -45,8 +42,9 @@ def settled_column(a):
     return sim, time.perf_counter() - t0
 
 
-def main():
-    p = argparse.ArgumentParser()
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="grainwarp study column_solvers", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--grains", type=int, default=300)
     p.add_argument("--aspect", type=float, default=3.0)
     p.add_argument("--spheres", type=int, default=3)
@@ -62,7 +60,7 @@ def main():
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="results/column_solvers")
     p.add_argument("--skip", default="", help="comma-separated method labels to leave out")
-    a = p.parse_args()
+    a = p.parse_args(argv)
     sim, t_settle = settled_column(a)
     prob = assemble.assemble(sim, name=f"column{a.grains}")
     Ds = assemble.diag_blocks(sim, mass_split=True)
@@ -125,7 +123,5 @@ def main():
     fig.tight_layout()
     fig.savefig(a.out + ".png", dpi=90)
     print(f"wrote {a.out}.json and {a.out}.png")
+    return dict(contacts=prob.n_contacts, rows=rows)
 
-
-if __name__ == "__main__":
-    main()

@@ -1,14 +1,21 @@
-"""Real frictional-contact problems from other codes (../shared/data/fclib)."""
+"""Assembled frictional-contact problems u = W r + q: other people's problems (Siconos
+dumps, FCLIB HDF5) read and solved with the engine's local solvers, the error measure,
+the engine's own step assembled (blocks against H M^-1 H^T) and solved by its stages, and
+global 2D problems turned back into bodies and contacts."""
 
 import os
 
 import numpy as np
 import pytest
 import scipy.sparse as sp
+from conftest import DIMS, FCLIB, have_fclib, settling_pile
 
-from grainwarp import fclib
+import grainwarp as gw
+from grainwarp import assemble, fclib, stages
 
-DATA = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data", "fclib")
+DATA = FCLIB
+ROVER = os.path.join(os.path.dirname(__file__), "data", "Rover4396.dat")
+
 # file: (dim, contacts, form, error at r = 0 from INDEX.md)
 EXPECTED = {
     "Rover4396.dat": (3, 2, "local", 2.28e-01),
@@ -20,10 +27,9 @@ EXPECTED = {
     "Box_Stacks-i0122-82-5.hdf5": (3, 82, "global", 9.45e-01),
     "gfc2d_granularflowonwall_00069_00350.dat": (2, 69, "global", 7.67e-01),
 }
-have_data = pytest.mark.skipif(not os.path.isdir(DATA), reason="../shared/data/fclib not present")
 
 
-@have_data
+@have_fclib
 @pytest.mark.parametrize("name", sorted(EXPECTED))
 def test_every_shared_problem_loads(name):
     d, nc, form, err0 = EXPECTED[name]
@@ -33,7 +39,7 @@ def test_every_shared_problem_loads(name):
     assert np.all(p.W.diagonal() > 0)
 
 
-@have_data
+@have_fclib
 @pytest.mark.parametrize("name", ["Rover4396.dat", "FrictionContactProblem00071.dat", "Box_Stacks-i0122-82-5.hdf5",
                                   "gfc2d_granularflowonwall_00069_00350.dat", "Capsules-i101-404.dat"])
 def test_gauss_seidel_reaches_1e6(name):
@@ -46,7 +52,7 @@ def test_gauss_seidel_reaches_1e6(name):
     assert np.all(np.linalg.norm(R[:, 1:], axis=1) <= p.mu * R[:, 0] * (1 + 1e-5) + 1e-12)
 
 
-@have_data
+@have_fclib
 def test_scaled_jacobi_converges_where_plain_jacobi_diverges():
     p = fclib.load(os.path.join(DATA, "Capsules-i101-404.dat"))
     plain = fclib.solve(p, method="jacobi", tol=1e-4, max_iter=1000, check_every=10)
@@ -86,7 +92,7 @@ def test_bad_problem_files(tmp_path):
         fclib.solve(fclib.Problem(3, sp.identity(3, format="csr"), np.zeros(3), np.array([0.1])), method="sor")
 
 
-@have_data
+@have_fclib
 def test_cli_prints_a_row_per_problem_and_method(capsys):
     from grainwarp.cli import main
 
@@ -98,7 +104,7 @@ def test_cli_prints_a_row_per_problem_and_method(capsys):
     assert main(["fclib", os.path.join(DATA, "INDEX.md")]) == 1  # not a problem file: reported, not a crash
 
 
-@have_data
+@have_fclib
 def test_colored_gauss_seidel_matches_sequential():
     from grainwarp.fclib_solvers import block_csr, greedy_colors
 
@@ -111,3 +117,67 @@ def test_colored_gauss_seidel_matches_sequential():
     seq = fclib.solve(p, method="gauss_seidel", tol=1e-6, max_iter=2000, check_every=10)
     par = fclib.solve(p, method="colored_gauss_seidel", tol=1e-6, max_iter=2000, check_every=10)
     assert par.error <= 1e-6 and par.iterations <= 2 * seq.iterations
+
+
+def test_the_repository_copy_of_rover_solves_without_shared_data():
+    p = fclib.load(ROVER)
+    assert (p.dim, p.n_contacts, p.form) == (3, 2, "local")
+    assert np.isclose(fclib.error(p, np.zeros_like(p.q)), 2.28e-01, rtol=5e-3)  # INDEX.md's error at r = 0
+    res = fclib.solve(p, method="gauss_seidel", tol=1e-6, max_iter=200)
+    assert res.error <= 1e-6 and np.isclose(fclib.error(p, res.r), res.error)
+
+
+# ---------------------------------------------------------------------- the engine's own problem
+@DIMS
+def test_delassus_blocks_match_the_assembled_h_m_h(dim, rng):
+    """The engine's blocks (with their coupling terms) equal the diagonal blocks of
+    H M^-1 H^T, and its sweep solves the assembled problem of the step."""
+    sim = settling_pile(dim, rng)
+    sim.step(300)
+    p = assemble.assemble(sim)
+    d = dim
+    Wd = p.W.toarray()
+    blocks = np.stack([Wd[d * c: d * c + d, d * c: d * c + d] for c in range(p.n_contacts)])
+    W = sim.contacts.W.numpy()[: p.n_contacts].astype(np.float64)
+    np.testing.assert_allclose(W, blocks, rtol=1e-4, atol=1e-6 * np.abs(blocks).max())
+    assert np.abs(blocks[:, 0, 1:]).max() > 1e-3 * np.abs(blocks[:, 0, 0]).max()
+    # the engine's sweep solves this problem: its impulses from the step are near a solution
+    # of the assembled problem once the step converged tightly
+    sim.solver.tol = 1e-7
+    sim.solver.max_iter = 3000
+    stages.solve(*sim.stage_args)
+    P = sim.contacts.P.numpy()[: p.n_contacts].astype(np.float64).ravel()
+    assert fclib.error(p, P) < 1e-5
+
+
+# ---------------------------------------------------------------------- 2D problems through the engine
+@have_fclib
+def test_global_2d_fclib_problem_through_the_engine_stages():
+    from grainwarp import fclib, fclib_engine
+
+    p = fclib.load(os.path.join(DATA, "gfc2d_granularflowonwall_00069_00350.dat"))
+    res = fclib_engine.solve_global_2d(p, gw.SolverSettings(tol=1e-7, max_iter=5000, warm_start=False))
+    assert res["reconstruction_error"] < 1e-12  # the file's H is exactly a rigid-body one
+    assert res["error"] < 1e-6, res["error"]
+    assert res["paths"][3:].sum() == 0
+    # INDEX.md's reference solution has 19 separated, 47 sticking, 3 sliding contacts
+    assert tuple(res["paths"][:3]) == (19, 47, 3)
+    # the engine's reactions agree with Gauss-Seidel on the condensed problem
+    gs = fclib.solve(p, method="gauss_seidel", tol=1e-7, max_iter=2000, check_every=5)
+    np.testing.assert_allclose(res["r"], gs.r, atol=1e-4 * np.abs(gs.r).max())
+    # the plain relaxed sweep (no mass splitting) through the same stages
+    relaxed = fclib_engine.solve_global_2d(p, gw.SolverSettings(tol=1e-7, max_iter=5000, warm_start=False,
+                                                                mass_split=False, relaxation=0.5))
+    assert relaxed["error"] < 1e-6 and relaxed["iterations"] < 5000
+
+
+@have_fclib
+@pytest.mark.parametrize("name", ["FrictionContactProblem00071.dat", "fc2d_granularflowonwall_02020_00213.dat"])
+def test_local_2d_fclib_problems_with_the_engine_local_solver(name):
+    """Local problems carry no bodies: they go through the assembled Jacobi sweep, which
+    calls the engine's own 2D closed-form solver (`solve_local`)."""
+    from grainwarp import fclib
+
+    p = fclib.load(os.path.join(DATA, name))
+    res = fclib.solve(p, method="jacobi_scaled", tol=1e-4, max_iter=6000, check_every=10)  # 4350 sweeps on the 2020 one
+    assert res.error <= 1e-4, res.error

@@ -1,9 +1,9 @@
 """Shape error against sphere count: the shape families, clumps fitted to meshes and
 polygons, and a random set of spherical-harmonic grains.
 
-    python examples/shape_fit.py            # about 3 minutes on 2 CPU cores
+    grainwarp study shape_fit --out docs      # about 5 minutes on 2 CPU cores
 
-Writes docs/shapes.json (every row), docs/shape_fit.png (the chart) and prints the tables
+Writes OUT/shapes.json (every row), OUT/shape_fit.png (the chart; OUT defaults to results) and prints the tables
 that docs/shapes.md quotes. Errors: volume (2D: area) of the union, inertia tensor
 (Frobenius, relative), mean and max surface distance both ways in units of the
 volume-equivalent diameter d_eq (grainwarp.fitting.shape_error).
@@ -14,16 +14,12 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 import time
 
 import numpy as np
+import trimesh
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-
-import trimesh  # noqa: E402
-
-from grainwarp import fitting, harmonics, shapes, shapes2d, targets  # noqa: E402
+from .. import fitting, harmonics, shapes, shapes2d, targets
 
 FAMILY_COUNTS = (1, 2, 3, 5, 9, 17, 33)
 FIT_COUNTS = (1, 2, 5, 10, 20, 50, 100)
@@ -36,13 +32,13 @@ def ellipse_polygon(a, b, k):
     return np.stack([a * np.cos(t), b * np.sin(t)], 1)
 
 
-def families(aspect):
+def families(aspect, counts=FAMILY_COUNTS):
     """Rows for the rod and spheroid families (3D) and their 2D twins."""
     d = 1.0
     span = (aspect - 1) * d
     ell_poly = ellipse_polygon(aspect / 2, 0.5, 2048)
     rows = []
-    for n in FAMILY_COUNTS:
+    for n in counts:
         cases = []
         if n >= 2:
             cases.append(("rod", shapes.rod(aspect, d, n_spheres=n), targets.Capsule(span, d / 2)))
@@ -65,7 +61,7 @@ def outline_2d(seed=0, k=256):
     return np.stack([r * np.cos(phi), r * np.sin(phi)], 1)
 
 
-def mesh_fits(n_samples, n_samples_2d, seed):
+def mesh_fits(n_samples, n_samples_2d, seed, counts=None):
     grain = harmonics.random_grains(1, elongation=0.7, flatness=0.8, roughness=0.05, seed=seed).meshes[0]
     solids = {
         "box 1 x 0.7 x 0.4": trimesh.creation.box((1.0, 0.7, 0.4)),
@@ -80,11 +76,11 @@ def mesh_fits(n_samples, n_samples_2d, seed):
     rows = []
     for name, m in solids.items():
         t0 = time.perf_counter()
-        for rep in fitting.fit_curve(m, FIT_COUNTS, n_samples=n_samples):
+        for rep in fitting.fit_curve(m, counts or FIT_COUNTS, n_samples=n_samples):
             rows.append(dict(family=name, dim=3, **rep.row()))
         print(f"  fitted {name} in {time.perf_counter() - t0:.1f} s", flush=True)
     for name, v in polys.items():
-        for rep in fitting.fit_curve(v, FIT_COUNTS_2D, n_samples=n_samples_2d):
+        for rep in fitting.fit_curve(v, counts or FIT_COUNTS_2D, n_samples=n_samples_2d):
             rows.append(dict(family=name, dim=2, **rep.row()))
     return rows
 
@@ -146,21 +142,26 @@ def chart(path, fam, fits):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(prog="grainwarp study shape_fit", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--aspect", type=float, default=3.0, help="aspect ratio of the rod and spheroid families")
     p.add_argument("--samples", type=int, default=30000, help="interior grid points for the 3D fits")
     p.add_argument("--samples-2d", type=int, default=100000, help="interior grid points for the 2D fits")
     p.add_argument("--set", type=int, default=20, help="grains in the random spherical-harmonic set")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default="docs", help="folder for shapes.json and shape_fit.png")
+    p.add_argument("--out", default="results", help="folder for shapes.json and shape_fit.png")
+    p.add_argument("--counts", default=None, help="comma-separated sphere counts of the fits (default 1,2,5,10,20,50,100)")
+    p.add_argument("--family-counts", default=",".join(map(str, FAMILY_COUNTS)),
+                   help="sphere counts of the rod and spheroid families")
+    p.add_argument("--set-counts", default="10,30", help="sphere counts of the spherical-harmonic set fits")
     a = p.parse_args(argv)
     os.makedirs(a.out, exist_ok=True)
     t0 = time.perf_counter()
-    fam = families(a.aspect)
+    fam = families(a.aspect, tuple(int(x) for x in a.family_counts.split(",")))
     table(fam, f"Families (aspect {a.aspect:g}) against their exact solids")
-    fits = mesh_fits(a.samples, a.samples_2d, a.seed)
+    counts = tuple(int(x) for x in a.counts.split(",")) if a.counts else None
+    fits = mesh_fits(a.samples, a.samples_2d, a.seed, counts)
     table(fits, "Greedy inscribed fits against meshes (3D) and polygons (2D)")
-    sh = sh_set(a.set, (10, 30), a.seed + 1, a.samples)
+    sh = sh_set(a.set, tuple(int(x) for x in a.set_counts.split(",")), a.seed + 1, a.samples)
     s = sh["summary"]
     print(f"\nSpherical-harmonic set of {a.set}: requested elongation 0.7, flatness 0.8, roughness D_n = 0.05 (n/3)^-1.6")
     for k in ("elongation", "flatness", "sphericity"):
@@ -173,7 +174,5 @@ def main(argv=None):
     with open(os.path.join(a.out, "shapes.json"), "w") as f:
         json.dump(dict(families=fam, fits=fits, sh_set=sh, seconds=time.perf_counter() - t0), f, indent=1)
     print(f"\nwrote {a.out}/shapes.json and {a.out}/shape_fit.png in {time.perf_counter() - t0:.0f} s")
+    return dict(families=fam, fits=fits, sh_set=sh)
 
-
-if __name__ == "__main__":
-    main()

@@ -4,50 +4,42 @@ Runs the main job twice in one process, on one device: the planar column (`--dim
 of disks) and a 3D slab of the same rods (spheres), the same number of grains, the same
 L0, a channel one lattice cell (1.02 grain lengths) wide, so that the 3D column is one
 grain thick. Both run to rest with the same solver settings. Writes
-docs/dim_compare.json and prints steps per second, time per contact-iteration and the
+OUT (default results/dim_compare.json) and prints steps per second, time per contact-iteration and the
 ratios.
 
-    python examples/dim_compare.py                 # 300 rods, CPU
-    python examples/dim_compare.py --grains 1000 --device cuda:0
+    grainwarp study dim_compare --out docs/dim_compare.json     # 300 rods, CPU
+    grainwarp study dim_compare --grains 1000 --device cuda:0
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import os
 import platform
-import sys
 import time
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.join(HERE, ".."))
-
-
-def load_main_job():
-    spec = importlib.util.spec_from_file_location("column_collapse", os.path.join(HERE, "column_collapse.py"))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+from .. import collapse
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(prog="grainwarp study dim_compare", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--grains", type=int, default=300)
     p.add_argument("--L0", type=float, default=0.12)
     p.add_argument("--device", default="cpu")
-    p.add_argument("--out", default=os.path.join(HERE, "..", "docs", "dim_compare.json"))
+    p.add_argument("--out", default="results/dim_compare.json")
+    p.add_argument("--settle-max", type=float, default=0.8, help="longest settling time, s")
+    p.add_argument("--run-max", type=float, default=1.2, help="longest run after the gate opens, s")
     a = p.parse_args(argv)
-    job = load_main_job()
     aspect, d, spheres = 3.0, 0.005, 3
     common = ["--grains", str(a.grains), "--L0", str(a.L0), "--aspect", str(aspect), "--diameter", str(d),
-              "--spheres", str(spheres), "--device", a.device, "--quiet"]
+              "--spheres", str(spheres), "--device", a.device, "--quiet",
+              "--settle-max", str(a.settle_max), "--run-max", str(a.run_max)]
     runs = {}
     for dim, extra in ((2, []), (3, ["--width", str(1.02 * aspect * d)])):
-        out = os.path.join(HERE, "..", "results", f"dim_compare_{dim}d.h5")
+        out = os.path.join(os.path.dirname(os.path.abspath(a.out)), f"dim_compare_{dim}d.h5")
         t0 = time.perf_counter()
-        res = job.main(common + ["--dim", str(dim), "--out", out] + extra)
+        res = collapse.main(common + ["--dim", str(dim), "--out", out] + extra)
         res["process_seconds"] = time.perf_counter() - t0
         res["seconds_per_contact_iteration"] = 1.0 / res["contact_iterations_per_second"]
         runs[f"{dim}d"] = res
@@ -56,7 +48,7 @@ def main(argv=None):
         "date": time.strftime("%Y-%m-%d"),
         "machine": f"{platform.processor() or platform.machine()} ({os.cpu_count()} cores)",
         "device": a.device,
-        "command": "python examples/dim_compare.py " + " ".join(argv or sys.argv[1:]),
+        "command": "grainwarp study dim_compare " + " ".join(argv or []),
         "steps_per_second_ratio_2d_over_3d": r2["steps_per_second"] / r3["steps_per_second"],
         "contact_iteration_cost_ratio_3d_over_2d": r3["seconds_per_contact_iteration"] / r2["seconds_per_contact_iteration"],
         "runs": {k: {f: v[f] for f in ("steps", "wall_seconds", "steps_per_second", "contact_iterations_per_second",
@@ -76,6 +68,3 @@ def main(argv=None):
     print(f"wrote {a.out}")
     return summary
 
-
-if __name__ == "__main__":
-    main()

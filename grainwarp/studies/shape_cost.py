@@ -1,16 +1,16 @@
 """What a column of shaped grains costs to simulate, per grain, against a sphere column.
 
-Runs the main job (examples/column_collapse.py: rain, settle, open the gate, run to rest)
+Runs the main job (`grainwarp collapse`: rain, settle, open the gate, run to rest)
 once per grain shape, in one process on one device, all with the same number of grains,
 the same box, time step and solver, and reports the cost per grain-step and per
 sphere-step relative to the column of spheres.
 
-    python examples/shape_cost.py              # about 6 minutes on 2 CPU cores
+    grainwarp study shape_cost --out docs/shape_cost.json     # about 10 minutes on 2 CPU cores
 
 Shapes: spheres of the rod's volume-equivalent diameter; rods of aspect 3 with 3 and 5
 spheres; the spheroid clump of aspect 3 with 5 spheres; a set of 8 random
 spherical-harmonic grains (elongation 0.7, flatness 0.8) fitted with 10 and 30 spheres.
-Writes docs/shape_cost.json.
+Writes OUT (default results/shape_cost.json).
 """
 
 from __future__ import annotations
@@ -18,25 +18,20 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 import time
 
 import numpy as np
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.join(HERE, ".."))
-sys.path.insert(0, HERE)
-
-import column_collapse  # noqa: E402
-
-from grainwarp import shapes  # noqa: E402
+from .. import collapse, shapes
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(prog="grainwarp study shape_cost", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--grains", type=int, default=300)
     p.add_argument("--device", default="cpu")
-    p.add_argument("--out", default="docs/shape_cost.json")
+    p.add_argument("--out", default="results/shape_cost.json")
+    p.add_argument("--settle-max", type=float, default=0.8, help="longest settling time, s")
+    p.add_argument("--run-max", type=float, default=1.2, help="longest run after the gate opens, s")
     p.add_argument("--only", default=None, help="comma-separated subset of the case names")
     a = p.parse_args(argv)
     d = 0.005
@@ -51,13 +46,14 @@ def main(argv=None):
     }
     if a.only:
         cases = {k: v for k, v in cases.items() if k in a.only.split(",")}
-    os.makedirs("results/shape_cost", exist_ok=True)
+    runs = os.path.join(os.path.dirname(os.path.abspath(a.out)), "shape_cost")
+    os.makedirs(runs, exist_ok=True)
     rows = {}
     for name, extra in cases.items():
         t0 = time.perf_counter()
-        argv_case = ["--grains", str(a.grains), "--device", a.device, "--quiet",
-                     "--out", f"results/shape_cost/{name.replace(' ', '_')}.h5"] + extra
-        r = column_collapse.main(argv_case)
+        argv_case = ["--grains", str(a.grains), "--device", a.device, "--quiet", "--settle-max", str(a.settle_max),
+                     "--run-max", str(a.run_max), "--out", os.path.join(runs, f"{name.replace(' ', '_')}.h5")] + extra
+        r = collapse.main(argv_case)
         steps, wall = r["steps"], r["wall_seconds"]
         rows[name] = dict(
             args=" ".join(extra), steps=steps, wall_seconds=wall, setup_seconds=time.perf_counter() - t0 - wall,
@@ -85,7 +81,5 @@ def main(argv=None):
     with open(a.out, "w") as f:
         json.dump(dict(grains=a.grains, device=a.device, d_eq=d_eq, rows=rows), f, indent=1)
     print(f"wrote {a.out}")
+    return rows
 
-
-if __name__ == "__main__":
-    main()

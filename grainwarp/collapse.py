@@ -6,10 +6,12 @@ height H0, the gate is removed and the grains run out until rest. Writes an HDF5
 (L_inf - L0) / L0, the final height H_inf / L0 and the fit of the orientation
 distribution P(theta) = (1/2pi)(1 + a cos 2(theta - theta*)) in the x-z plane.
 
-    python examples/column_collapse.py                       # small CPU run (about 1 min)
-    python examples/column_collapse.py --dim 2               # the planar column (2D rods of disks)
-    python examples/column_collapse.py --shape sh --spheres 10   # random spherical-harmonic grains
-    python examples/column_collapse.py --device cuda:0 --grains 20000
+    grainwarp collapse                            # small CPU run (about 2 min)
+    grainwarp collapse --dim 2                    # the planar column (2D rods of disks)
+    grainwarp collapse --shape sh --spheres 10    # random spherical-harmonic grains
+    grainwarp collapse --device cuda:0 --grains 20000
+
+`main(argv)` runs it from Python and returns the results dictionary.
 """
 
 from __future__ import annotations
@@ -17,21 +19,18 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-
-import grainwarp as gw  # noqa: E402
-from grainwarp import analysis  # noqa: E402
-from grainwarp.io import RunWriter  # noqa: E402
-from grainwarp.scenes import ColumnSetup, column_collapse  # noqa: E402
+from . import analysis
+from .io import RunWriter
+from .scenes import ColumnSetup, column_collapse
+from .simulation import Simulation, SolverSettings
 
 
 def parse(argv=None):
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(prog="grainwarp collapse", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--dim", type=int, default=3, choices=(2, 3), help="3: rods of spheres in a channel; 2: planar rods of disks")
     p.add_argument("--grains", type=int, default=300, help="number of grains (default 300)")
     p.add_argument("--shape", default="rod", choices=("rod", "spheroid", "sh"),
@@ -70,7 +69,7 @@ def parse(argv=None):
 
 def grain_shapes(a):
     """None for the rod family (ColumnSetup builds it), else the list of shapes."""
-    from grainwarp import fitting, harmonics, shapes, shapes2d
+    from . import fitting, harmonics, shapes, shapes2d
 
     if a.shape == "rod":
         return None
@@ -168,8 +167,8 @@ def main(argv=None):
                         shape=grain_shapes(a))
     builder, walls = column_collapse(setup)
     model = builder.finalize(a.device)
-    solver = gw.SolverSettings(tol=a.tol, max_iter=a.max_iter, relaxation=a.relaxation, mass_split=not a.no_mass_split)
-    sim = gw.Simulation(model, dt=a.dt, gravity=(0, 0, -9.81) if a.dim == 3 else (0, -9.81), solver=solver)
+    solver = SolverSettings(tol=a.tol, max_iter=a.max_iter, relaxation=a.relaxation, mass_split=not a.no_mass_split)
+    sim = Simulation(model, dt=a.dt, gravity=(0, 0, -9.81) if a.dim == 3 else (0, -9.81), solver=solver)
     m_grain = float(np.mean([model.templates[t].mass for t in model.body_template]))
     rest_energy = a.rest * model.n_bodies * m_grain * 9.81 * a.diameter
     chunk = max(1, int(round(a.frame_every / a.dt)))
@@ -270,6 +269,3 @@ def main(argv=None):
     print(json.dumps({k: results[k] for k in ("runout", "H_inf_over_L0", "orientation_a_final", "steps_per_second")}))
     return results
 
-
-if __name__ == "__main__":
-    main()

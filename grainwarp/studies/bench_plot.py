@@ -1,20 +1,34 @@
-"""Charts of a `grainwarp bench` JSON: time per step against grains (with the linear
-reference) and each stage's share of the copy bandwidth.
+"""Charts and tables of a `grainwarp bench` JSON: time per step against grains (with the
+linear reference), ns per rod-step and each stage's share of the copy bandwidth.
 
-    python examples/benchmarks/plot_bench.py results/gpu/bench_gpu.json docs/bench_scaling.png
+    grainwarp study bench_plot results/gpu/bench_gpu.json docs/bench_scaling.png [--markdown]
 """
 
+import argparse
 import json
-import sys
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import numpy as np
 
 
-def main(src, dst):
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="grainwarp study bench_plot", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("src", help="a JSON written by `grainwarp bench --out`")
+    p.add_argument("dst", help="the PNG to write")
+    p.add_argument("--markdown", action="store_true", help="also print the BENCHMARKS.md tables")
+    a = p.parse_args(argv)
+    plot(a.src, a.dst)
+    if a.markdown:
+        print(markdown(a.src))
+    return dict(png=a.dst)
+
+
+def plot(src, dst):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
     r = json.load(open(src))
     rows = [s for s in r["sizes"] if not s["shuffled"]]
     n = np.array([s["n_grains"] for s in rows], float)
@@ -43,11 +57,8 @@ def main(src, dst):
     fig.suptitle(f"{r['name']}, copy bandwidth {r['copy_bandwidth'] / 1e9:.0f} GB/s, {r['date']}", fontsize=10)
     fig.tight_layout()
     fig.savefig(dst, dpi=90)
+    plt.close(fig)
     print(f"wrote {dst}")
-
-
-if __name__ == "__main__":
-    main(*sys.argv[1:3])
 
 
 def markdown(src):
@@ -81,7 +92,3 @@ def markdown(src):
             lines.append(f"- {k}: reruns bit-identical {v['bit_identical']}, max position difference "
                          f"{v['max_position_difference']:.3g} m, {v['steps_per_second']:.1f} steps/s")
     return "\n".join(lines)
-
-
-if __name__ == "__main__" and len(sys.argv) > 3 and sys.argv[3] == "--markdown":
-    print(markdown(sys.argv[1]))

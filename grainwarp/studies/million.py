@@ -1,6 +1,6 @@
 """A million rods collapsing on one GPU.
 
-    python examples/million.py --device cuda:0 [--grains 1000000] [--steps 500]
+    grainwarp study million --device cuda:0 [--grains 1000000] [--steps 500]
 
 A packed column of rods of aspect 3 with 5 spheres each (`scenes.packed_column`: 50 x 40
 rods per layer, 500 layers, 0.77 m x 0.20 m x 2.55 m) is released at t = 0 (gate open)
@@ -15,22 +15,17 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 import time
 
 import numpy as np
+import warp as wp
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-
-import warp as wp  # noqa: E402
-
-import grainwarp as gw  # noqa: E402
-from grainwarp.bench import allocated_bytes  # noqa: E402
-from grainwarp.scenes import packed_column  # noqa: E402
+from ..scenes import packed_column
+from ..simulation import Simulation, SolverSettings
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(prog="grainwarp study million", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--grains", type=int, default=1_000_000)
     p.add_argument("--steps", type=int, default=500)
     p.add_argument("--chunk", type=int, default=100)
@@ -49,8 +44,8 @@ def main(argv=None):
     model = b.finalize(dev, overlap_tol=float("inf"))
     wp.synchronize_device(dev)
     t_final = time.perf_counter() - t0
-    sim = gw.Simulation(model, dt=2e-4, solver=gw.SolverSettings(tol=a.tol, max_iter=a.sweeps),
-                        capacity=3 * model.n_spheres)
+    sim = Simulation(model, dt=2e-4, solver=SolverSettings(tol=a.tol, max_iter=a.sweeps),
+                     capacity=3 * model.n_spheres)
     sim.remove_wall(walls["gate"])
     t0 = time.perf_counter()
     sim.step(1)
@@ -58,7 +53,6 @@ def main(argv=None):
     t_first = time.perf_counter() - t0
     chunks = []
     done = 1
-    r = model.sphere_radius.numpy()
     while done < a.steps:
         k = min(a.chunk, a.steps - done)
         t0 = time.perf_counter()
@@ -76,7 +70,7 @@ def main(argv=None):
               f"({1 / c['seconds_per_step']:.2f} steps/s)  {c['contacts']:.3g} contacts  {c['sweeps']:.0f} sweeps  "
               f"front {(c['front'] - geo['L0']) / geo['L0']:+.3f} L0", flush=True)
     mem = (free0 - dev.free_memory) if dev.is_cuda else None
-    alloc = allocated_bytes(sim)
+    alloc = sim.allocated_bytes()
     steady = chunks[1:] or chunks
     res = dict(device=dev.name, grains=a.grains, spheres=model.n_spheres, geometry={k: float(v) for k, v in geo.items()},
                scene_seconds=t_scene, finalize_seconds=t_final, first_step_seconds=t_first, device_memory_bytes=mem,
@@ -105,8 +99,7 @@ def main(argv=None):
     ax.set_ylabel("z / L0")
     ax.set_title(f"{a.grains} rods at t = {sim.time:.3f} s ({done} steps)", fontsize=9)
     fig.savefig(os.path.join(a.out, "million.png"), dpi=110)
+    plt.close(fig)
     print(f"wrote {a.out}/million.json and million.png")
+    return res
 
-
-if __name__ == "__main__":
-    main()

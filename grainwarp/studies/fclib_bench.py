@@ -1,27 +1,25 @@
 """Solve frictional-contact problems from other codes (Siconos dumps, FCLIB HDF5) with
 the engine's local solvers: Gauss-Seidel (reference) and the Jacobi variants.
 
-    python examples/fclib_bench.py [FILE ...] [--max-iter 10000] [--out docs/fclib]
+    grainwarp study fclib_bench [FILE ...] [--max-iter 10000] [--out docs/fclib]
 
 Prints per problem and method: contacts, iterations, error reached, time; writes
 OUT.json, OUT.png (error against sweeps and against time) and OUT.md (the table).
-Without FILE arguments it runs every problem in ../shared/data/fclib.
+Without FILE arguments it runs every problem in ../shared/data/fclib (beside the
+checkout; GRAINWARP_FCLIB names another folder).
 """
 
 import argparse
 import glob
 import json
 import os
-import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+from .. import fclib
 
-from grainwarp import fclib  # noqa: E402
-
-HERE = os.path.dirname(os.path.abspath(__file__))
-DEFAULT_DIR = os.path.join(HERE, "..", "..", "shared", "data", "fclib")
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+DEFAULT_DIR = os.environ.get("GRAINWARP_FCLIB", os.path.join(REPO, "..", "shared", "data", "fclib"))
 # (label, method, relaxation, tolerance)
 METHODS = [
     ("Gauss-Seidel", "gauss_seidel", 1.0, 1e-6),
@@ -32,16 +30,17 @@ METHODS = [
 ]
 
 
-def main():
-    p = argparse.ArgumentParser()
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="grainwarp study fclib_bench", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("files", nargs="*")
     p.add_argument("--max-iter", type=int, default=10000)
-    p.add_argument("--out", default=os.path.join(HERE, "..", "docs", "fclib"))
+    p.add_argument("--out", default="results/fclib")
     p.add_argument("--device", default="cpu")
-    a = p.parse_args()
+    a = p.parse_args(argv)
     files = a.files or sorted(f for f in glob.glob(os.path.join(DEFAULT_DIR, "*")) if not f.endswith(".md"))
     if not files:
-        sys.exit(f"no problem files given and none found in {DEFAULT_DIR}")
+        raise SystemExit(f"no problem files given and none found in {DEFAULT_DIR}")
     rows, curves = [], {}
     print(f"{'problem':42s} {'d':>1s} {'contacts':>8s} {'method':18s} {'sweeps':>6s} {'error':>9s} {'seconds':>8s}")
     for f in files:
@@ -65,11 +64,12 @@ def main():
     write_table(rows, a.out + ".md", a.max_iter, a.device)
     plot(curves, files, a.out + ".png")
     print(f"wrote {a.out}.json, {a.out}.md, {a.out}.png")
+    return dict(rows=rows)
 
 
 def write_table(rows, path, max_iter, device):
     with open(path, "w") as fh:
-        fh.write(f"Command: `python examples/fclib_bench.py --max-iter {max_iter}` on {device}. Tolerance 1e-6 for "
+        fh.write(f"Command: `grainwarp study fclib_bench --max-iter {max_iter} --out docs/fclib` on {device}. Tolerance 1e-6 for "
                  "Gauss-Seidel and 1e-4 for the Jacobi variants; an error in *italics* did not reach it.\n\n")
         fh.write("| problem | d | contacts | method | sweeps | error | seconds | sweeps to 1e-4 | seconds to 1e-4 |\n"
                  "|---|---|---|---|---|---|---|---|---|\n")
@@ -108,6 +108,3 @@ def plot(curves, files, path):
     fig.tight_layout()
     fig.savefig(path, dpi=90)
 
-
-if __name__ == "__main__":
-    main()

@@ -1,0 +1,176 @@
+"""Model building: shapes and parameters refused where they enter, templates in their
+principal frame, the dimension checks of a 2D builder, start overlaps."""
+
+import numpy as np
+import pytest
+from conftest import G, posed_clump
+
+import grainwarp as gw
+from grainwarp import shapes2d
+from grainwarp.model import rotate_2d_np
+
+
+def one_sphere_builder():
+    b = gw.ModelBuilder()
+    t = b.add_shape(gw.shapes.sphere(0.01), 1000.0)
+    return b, t
+
+
+# ---------------------------------------------------------------- bad input
+@pytest.mark.parametrize("radius", [0.0, -1.0, np.nan])
+def test_bad_radius(radius):
+    with pytest.raises(ValueError, match="radius"):
+        gw.shapes.sphere(radius)
+    with pytest.raises(ValueError, match="radii"):
+        gw.shapes.Shape(np.zeros((1, 3)), np.array([radius]))
+
+
+def test_bad_shapes():
+    with pytest.raises(ValueError, match="at least one sphere"):
+        gw.shapes.Shape(np.zeros((0, 3)), np.zeros(0))
+    with pytest.raises(ValueError, match="shape"):
+        gw.shapes.Shape(np.zeros((2, 3)), np.ones(3))
+    with pytest.raises(ValueError, match="aspect_ratio"):
+        gw.shapes.rod(0.5, 0.01)
+    with pytest.raises(ValueError, match="diameter"):
+        gw.shapes.rod(3.0, -0.01)
+    with pytest.raises(ValueError, match="overlap"):
+        gw.shapes.rod(3.0, 0.01, overlap=1.0)
+
+
+@pytest.mark.parametrize("density", [0.0, -5.0, np.inf])
+def test_bad_density(density):
+    b = gw.ModelBuilder()
+    with pytest.raises(ValueError, match="density"):
+        b.add_shape(gw.shapes.sphere(0.01), density)
+
+
+def test_bad_friction():
+    with pytest.raises(ValueError, match="mu"):
+        gw.ModelBuilder(mu=-0.1)
+    b, t = one_sphere_builder()
+    with pytest.raises(ValueError, match="mu"):
+        b.add_plane((0, 0, 1), mu=-1.0)
+    with pytest.raises(ValueError, match="mu"):
+        b.add_box((0, 0, 0), (1, 1, 1), mu=np.nan)
+
+
+@pytest.mark.parametrize("field,value", [("pos", (np.nan, 0, 0)), ("pos", (np.inf, 0, 0)),
+                                         ("vel", (0, np.nan, 0)), ("omega", (0, 0, np.inf))])
+def test_non_finite_state(field, value):
+    b, t = one_sphere_builder()
+    kw = {"pos": (0, 0, 0), field: value}
+    with pytest.raises(ValueError, match=field):
+        b.add_grain(t, **kw)
+    assert b.n_bodies == 0  # nothing half-added
+
+
+def test_zero_quaternion_and_shapes_of_arrays():
+    b, t = one_sphere_builder()
+    with pytest.raises(ValueError, match="quat"):
+        b.add_grain(t, (0, 0, 0), quat=(0, 0, 0, 0))
+    with pytest.raises(ValueError, match="vel has 1 rows but pos has 2"):
+        b.add_grains(t, np.zeros((2, 3)), vel=np.zeros((1, 3)))
+    with pytest.raises(ValueError, match="template"):
+        b.add_grain(7, (0, 0, 0))
+
+
+def test_empty_scene_and_bad_dt():
+    b, t = one_sphere_builder()
+    with pytest.raises(ValueError, match="empty"):
+        b.finalize("cpu")
+    b.add_grain(t, (0, 0, 0.5))
+    model = b.finalize("cpu")
+    for dt in (0.0, -1e-3, np.nan):
+        with pytest.raises(ValueError, match="dt"):
+            gw.Simulation(model, dt=dt)
+    with pytest.raises(ValueError, match="relaxation"):
+        gw.Simulation(model, dt=1e-3, solver=gw.SolverSettings(relaxation=1.5))
+    with pytest.raises(ValueError, match="law"):
+        gw.Simulation(model, dt=1e-3, law="elastic")
+
+
+def test_overlapping_start_positions():
+    b, t = one_sphere_builder()
+    b.add_grain(t, (0, 0, 0))
+    b.add_grain(t, (0.0199, 0, 0))  # 0.1 mm overlap = 1% of r: within tolerance
+    b.finalize("cpu")
+    b.add_grain(t, (0.0, 0.015, 0))  # 5 mm overlap with grain 0
+    with pytest.raises(ValueError, match="overlap"):
+        b.finalize("cpu")
+    b2, t2 = one_sphere_builder()
+    b2.add_grain(t2, (0, 0, 0.005))
+    b2.add_plane((0, 0, 1))
+    with pytest.raises(ValueError, match="wall"):
+        b2.finalize("cpu")
+
+
+@pytest.mark.parametrize("bad", [dict(centers=[[0, 0]], radii=[-1.0]), dict(centers=np.zeros((0, 2)), radii=[]),
+                                 dict(centers=[[0, 0, 0]], radii=[1.0]), dict(centers=[[np.nan, 0]], radii=[1.0])])
+def test_bad_planar_shapes(bad):
+    with pytest.raises(ValueError, match="radii|centers|empty"):
+        shapes2d.Shape2D(**bad)
+
+
+# ---------------------------------------------------------------- templates and dimensions
+def test_template_stored_in_principal_frame_3d():
+    model, shape, expect = posed_clump()
+    # the world sphere centres equal the shape placed by (pos, quat)
+    np.testing.assert_allclose(model.sphere_world(model.x0, model.q0), expect, atol=1e-12)
+    # inertia of the template is diagonal in its principal frame
+    tm = model.templates[0]
+    R = np.linalg.eigh(shape.inertia)[1]
+    assert np.allclose(np.sort(tm.inertia), np.sort(np.linalg.eigvalsh(shape.inertia)) * 1000.0)
+    assert R.shape == (3, 3)
+
+
+def test_template_stored_in_principal_frame_2d():
+    # a rod drawn at 30 degrees: the template's long axis is x, the grain keeps its pose
+    ang = np.deg2rad(30.0)
+    xs = np.linspace(-0.01, 0.01, 3)
+    c = np.stack([xs * np.cos(ang), xs * np.sin(ang)], 1) + [0.1, 0.2]
+    s = shapes2d.disk_cluster(c, np.full(3, 0.005))
+    b = gw.ModelBuilder(dim=2)
+    t = b.add_shape(s, 1000.0)
+    tm = b.templates[t]
+    assert abs(tm.offsets[:, 1]).max() < 1e-12
+    assert tm.q_principal[0] == pytest.approx(ang)
+    b.add_grain(t, (0.0, 0.0), angle=0.0)
+    model = b.finalize("cpu")
+    world = model.sphere_world(model.x0, model.q0)
+    np.testing.assert_allclose(world, c, atol=1e-7)
+    assert model.body_inertia.numpy()[0] == pytest.approx(1000.0 * s.polar_moment, rel=1e-6)
+
+
+def test_builder_checks_dimensions():
+    b = gw.ModelBuilder(dim=2)
+    with pytest.raises(TypeError, match="Shape2D"):
+        b.add_shape(gw.shapes.sphere(0.01), 1000.0)
+    t = b.add_shape(shapes2d.disk(0.01), 1000.0)
+    with pytest.raises(ValueError, match="pos"):
+        b.add_grain(t, (0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="angle"):
+        b.add_grains(t, np.zeros((1, 2)), quat=np.array([[0, 0, 0, 1.0]]))
+    with pytest.raises(ValueError, match="normal"):
+        b.add_line((0, 0, 1))
+    with pytest.raises(ValueError, match="lo"):
+        b.add_box((0, 0, 0), (1, 1, 1))
+    with pytest.raises(ValueError, match="vel"):
+        b.add_grains(t, np.zeros((2, 2)) + [[0, 0], [0.1, 0]], vel=np.zeros((3, 2)))
+    with pytest.raises(TypeError, match="Shape "):
+        gw.ModelBuilder(dim=3).add_shape(shapes2d.disk(0.01), 1000.0)
+    with pytest.raises(ValueError, match="dim"):
+        gw.ModelBuilder(dim=4)
+    b.add_grain(t, (0.0, 0.0))
+    with pytest.raises(ValueError, match="overlap"):
+        b.add_grain(t, (0.015, 0.0))
+        b.finalize("cpu")
+    model = gw.ModelBuilder(dim=2)
+    model.add_grain(model.add_shape(shapes2d.disk(0.01), 1.0), (0.0, 0.0))
+    with pytest.raises(ValueError, match="gravity"):
+        gw.Simulation(model.finalize("cpu"), dt=1e-4, gravity=(0, 0, -G))
+
+
+def test_planar_rotation_helper():
+    v = np.array([[1.0, 0.0], [0.0, 2.0]])
+    np.testing.assert_allclose(rotate_2d_np(np.array([np.pi / 2, np.pi / 2]), v), [[0, 1], [-2, 0]], atol=1e-15)

@@ -1,0 +1,49 @@
+"""Determinism: the same inputs on the same device give the same results, bit for bit,
+however the steps are batched; host snapshots are copies."""
+
+import numpy as np
+from conftest import DIMS, small_column
+
+import grainwarp as gw
+
+
+def run_column(dim, batches):
+    sim, walls = small_column(dim)
+    for k in batches[:-1]:
+        sim.step(k)
+    sim.remove_wall(walls["gate"])
+    sim.step(batches[-1])
+    return sim.state.numpy(), sim.stats.arrays()
+
+
+@DIMS
+def test_same_scene_twice_is_bit_identical(dim):
+    out = [run_column(dim, [250, 100]) for _ in range(2)]
+    for k in ("x", "q", "v", "w"):
+        np.testing.assert_array_equal(out[0][0][k], out[1][0][k])
+    for k in out[0][1]:
+        np.testing.assert_array_equal(out[0][1][k], out[1][1][k])
+    assert out[0][1]["contacts"].max() > 20
+
+
+@DIMS
+def test_batching_of_steps_does_not_change_the_trajectory(dim):
+    """step(250) and step(1) + step(249) + ... run the same steps: one batch per
+    statistics window or many small ones give the same bits."""
+    one = run_column(dim, [250, 100])
+    many = run_column(dim, [1, 120, 129, 37, 63])
+    for k in ("x", "q", "v", "w"):
+        np.testing.assert_array_equal(one[0][k], many[0][k])
+    np.testing.assert_array_equal(one[1]["iterations"], many[1]["iterations"])
+
+
+def test_host_snapshots_do_not_alias_the_live_state():
+    b = gw.ModelBuilder()
+    t = b.add_shape(gw.shapes.sphere(0.01), 1000.0)
+    b.add_grain(t, (0, 0, 0.5))
+    sim = gw.Simulation(b.finalize("cpu"), dt=1e-3)
+    before = sim.state.numpy()
+    contacts = sim.contact_arrays()
+    sim.step(10)
+    assert before["x"][0, 2] == 0.5 and sim.state.numpy()["x"][0, 2] < 0.5
+    assert len(contacts["gap"]) == 0

@@ -1,0 +1,153 @@
+"""Every study runs end to end at a small size and returns figures that make sense."""
+
+import json
+import math
+import os
+
+import numpy as np
+import pytest
+
+from grainwarp import bench, studies
+
+DATA = os.path.join(os.path.dirname(__file__), "data")
+
+
+@pytest.fixture(scope="module")
+def bench_json(tmp_path_factory):
+    path = tmp_path_factory.mktemp("bench") / "b.json"
+    bench.main("cpu", sizes=(200,), sweeps=2, steps=1, reps=1, out=str(path))
+    return str(path)
+
+
+def finite(x):
+    return isinstance(x, (int, float)) and math.isfinite(x)
+
+
+def test_every_study_module_is_listed_and_has_main():
+    here = os.path.dirname(studies.__file__)
+    modules = sorted(f[:-3] for f in os.listdir(here) if f.endswith(".py") and f != "__init__.py")
+    assert modules == sorted(studies.STUDIES)
+    for name in studies.STUDIES:
+        assert callable(studies.load(name).main)
+    with pytest.raises(ValueError, match="the studies are"):
+        studies.load("nope")
+
+
+def test_bench_compare(bench_json):
+    out = studies.run("bench_compare", [bench_json, bench_json, "--markdown"])
+    assert out["rows"] and all(r["ratio"] == 1.0 for r in out["rows"])
+    assert {"sweep (us)", "settled steps/s"} <= {r["quantity"] for r in out["rows"]}
+
+
+def test_bench_plot(bench_json, tmp_path):
+    png = tmp_path / "b.png"
+    studies.run("bench_plot", [bench_json, str(png), "--markdown"])
+    assert png.stat().st_size > 1000
+
+
+def test_column_solvers(tmp_path):
+    out = studies.run("column_solvers", ["--grains", "24", "--settle-max", "0.02", "--tol", "1e-3", "--max-iter", "30",
+                                         "--gs-max-iter", "30", "--out", str(tmp_path / "cs")])
+    assert out["contacts"] > 0 and len(out["rows"]) == 8
+    assert all(finite(r["error"]) for r in out["rows"])
+    assert (tmp_path / "cs.json").exists() and (tmp_path / "cs.png").exists()
+
+
+def test_dim_compare(tmp_path):
+    out = studies.run("dim_compare", ["--grains", "16", "--settle-max", "0.01", "--run-max", "0.01",
+                                      "--out", str(tmp_path / "dc.json")])
+    assert out["steps_per_second_ratio_2d_over_3d"] > 0
+    assert set(out["runs"]) == {"2d", "3d"} and all(r["steps"] > 0 for r in out["runs"].values())
+    assert json.load(open(tmp_path / "dc.json"))["device"] == "cpu"
+
+
+def test_fclib_bench(tmp_path):
+    out = studies.run("fclib_bench", [os.path.join(DATA, "Rover4396.dat"), "--max-iter", "200",
+                                      "--out", str(tmp_path / "f")])
+    rows = out["rows"]
+    assert len(rows) == 5 and all(r["contacts"] == 2 for r in rows)
+    gs = next(r for r in rows if r["method"] == "Gauss-Seidel")
+    assert gs["reached"] and gs["error"] <= 1e-6
+    assert (tmp_path / "f.md").exists()
+
+
+def test_grid_cells():
+    out = studies.run("grid_cells", ["--grains", "30", "--repeats", "2", "--settle-3d", "400", "--settle-2d", "400"])
+    for d in ("2d", "3d"):
+        assert out[d]["contacts"] > 0 and out[d]["speedup"] > 0
+
+
+def test_jacobi_variants():
+    out = studies.run("jacobi_variants", ["--grains", "20", "--steps", "20", "--plain", "0.5"])
+    ms = out["mass-split, omega 1.0"]
+    assert set(ms) >= {"rain", "settled", "cold"} and ms["rain"]["sweeps_per_step"] >= 1
+
+
+def test_local_solvers():
+    out = studies.run("local_solvers", ["--n", "200"])
+    for fam in out.values():
+        assert abs(sum(fam["path_percent"]) - 100.0) < 1e-6
+        assert fam["worst_error"] < 1e-3
+
+
+def test_million_on_the_cpu(tmp_path):
+    out = studies.run("million", ["--device", "cpu", "--grains", "2000", "--steps", "3", "--chunk", "1",
+                                  "--sweeps", "3", "--out", str(tmp_path)])
+    assert out["steps"] == 3 and out["steps_per_second"] > 0 and out["allocated_bytes"] > 0
+    assert (tmp_path / "million.png").exists()
+
+
+def test_profile_stages():
+    out = studies.run("profile_stages", ["--grains", "20", "--settle", "5", "--steps", "5"])
+    assert "contact_sweep" in out["share"] and 0 < sum(out["share"].values()) <= 1.0 + 1e-9
+
+
+def test_shape_cost(tmp_path):
+    out = studies.run("shape_cost", ["--grains", "16", "--only", "spheres,rod 3", "--settle-max", "0.01",
+                                     "--run-max", "0.01", "--out", str(tmp_path / "sc.json")])
+    assert set(out) == {"spheres", "rod 3"}
+    assert out["spheres"]["cost_vs_spheres"] == 1.0 and out["rod 3"]["spheres_per_grain"] == 3
+
+
+def test_shape_fit(tmp_path):
+    out = studies.run("shape_fit", ["--samples", "2000", "--samples-2d", "4000", "--set", "2", "--counts", "1,3", "--family-counts", "2,5",
+                                    "--set-counts", "3", "--out", str(tmp_path)])
+    rods = [r for r in out["families"] if r["family"] == "rod"]
+    # more spheres, smaller volume error against the capsule
+    assert abs(rods[-1]["volume_error"]) < abs(rods[0]["volume_error"])
+    assert (tmp_path / "shape_fit.png").exists()
+
+
+def test_union_accuracy():
+    out = studies.run("union_accuracy", ["--mc", "1000000", "--fit-samples", "3000"])
+    assert abs(out["row_error_turn_True"]) < 1e-3
+    mc_err = abs(out["clump_volume"] - out["monte_carlo_volume"])
+    assert mc_err < 5 * out["monte_carlo_stderr"] + 1e-4 * out["monte_carlo_volume"]
+    assert np.isfinite(out["seconds_100"])
+
+
+# ---------------------------------------------------------------------- grainwarp bench
+def test_bench_tool_reports_consistent_numbers(tmp_path):
+    res = bench.main("cpu", sizes=(200,), sweeps=5, steps=2, reps=1, out=str(tmp_path / "b.json"))
+    r = res["sizes"][0]
+    assert res["copy_bandwidth"] > 0 and r["contacts"] > 0
+    assert r["settled"]["iterations_mean"] == 5
+    for name, s in r["stages"].items():
+        assert s["seconds"] > 0
+        if "bytes" in s:
+            S, N, C = r["n_spheres"], r["n_grains"], r["contacts"]
+            assert s["bytes"] == bench.STAGE_BYTES[name](S, N, C) > 0
+    assert set(bench.STAGES) <= set(r["stages"])
+    assert (tmp_path / "b.json").exists()
+
+
+def test_study_command_line_lists_and_runs(capsys):
+    from grainwarp.cli import main as cli
+
+    assert cli(["study"]) == 0
+    listing = capsys.readouterr().out
+    assert all(name in listing for name in studies.STUDIES)
+    assert cli(["study", "local_solvers", "--n", "50"]) == 0
+    assert "problems per family" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        cli(["study", "no_such_study"])
