@@ -19,7 +19,6 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from .kernels.enums import Wall  # noqa: F401 (wall_kind holds Wall codes)
 
 
 @dataclass
@@ -67,7 +66,7 @@ class Model:
     sphere_radius: wp.array  # float, L
 
     # Walls (n_walls,)
-    wall_kind: wp.array  # int: Wall.PLANE or Wall.BOX
+    wall_kind: wp.array  # int: kernels.enums.Wall (PLANE or BOX)
     wall_normal: wp.array  # vec3 (2D: vec2): plane (line) normal pointing into the free side
     wall_offset: wp.array  # float: plane is {x : n . x = offset}
     wall_lo: wp.array  # vec3 (2D: vec2): box lower corner
