@@ -10,7 +10,7 @@ from typing import Any
 
 import warp as wp
 
-from .dim import embed, free_spin, instantiate, rotate, rotation_step, world_inertias
+from .dim import embed, free_spin, instantiate, rotate, rotation_step, world_inertia
 
 
 @wp.kernel
@@ -47,10 +47,10 @@ def free_velocities(
     inv_I_world: wp.array(dtype=Any),
 ):
     b = wp.tid()
-    I_world, inv_I = world_inertias(body_q[b], body_inertia[b], body_inv_inertia[b])
+    q = body_q[b]
     v_free[b] = body_v[b] + dt * gravity
-    w_free[b] = free_spin(body_w[b], I_world, dt)
-    inv_I_world[b] = inv_I
+    w_free[b] = free_spin(body_w[b], world_inertia(q, body_inertia[b]), dt)
+    inv_I_world[b] = world_inertia(q, body_inv_inertia[b])
 
 
 @wp.kernel
