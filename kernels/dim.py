@@ -1,8 +1,7 @@
 """The functions that differ by dimension, overloaded on their argument types.
 
 Every stage kernel is written once with `typing.Any` and calls these; Warp picks the 2D
-or 3D overload from the concrete types of the instantiation. The small ones are inlined
-(`inline=True`), as the expressions they replace were. The types of one dimension:
+or 3D overload from the concrete types of the instantiation. The types of one dimension:
 
     quantity                        3D                 2D
     position, velocity, normal, P   vec3               vec2
@@ -63,103 +62,103 @@ def instantiate(kernel):
 
 
 # ---------------------------------------------------------------------- small algebra
-@wp.func(inline=True)
+@wp.func
 def skew(a: wp.vec3):
     return wp.mat33(0.0, -a[2], a[1], a[2], 0.0, -a[0], -a[1], a[0], 0.0)
 
 
-@wp.func(inline=True)
+@wp.func
 def perp(a: wp.vec2):
     return wp.vec2(-a[1], a[0])
 
 
-@wp.func(inline=True)
+@wp.func
 def moment(r: wp.vec3, p: wp.vec3):
     """Angular impulse r x p (3D: vec3)."""
     return wp.cross(r, p)
 
 
-@wp.func(inline=True)
+@wp.func
 def moment(r: wp.vec2, p: wp.vec2):  # noqa: F811
     """2D: the scalar r_x p_y - r_y p_x."""
     return r[0] * p[1] - r[1] * p[0]
 
 
-@wp.func(inline=True)
+@wp.func
 def zero(like: wp.array(dtype=wp.vec3)):
     """The zero of an array's element type (no load: a constant)."""
     return wp.vec3(0.0, 0.0, 0.0)
 
 
-@wp.func(inline=True)
+@wp.func
 def zero(like: wp.array(dtype=wp.vec2)):  # noqa: F811
     return wp.vec2(0.0, 0.0)
 
 
-@wp.func(inline=True)
+@wp.func
 def zero(like: wp.array(dtype=float)):  # noqa: F811
     return float(0.0)
 
 
-@wp.func(inline=True)
+@wp.func
 def finite(x: wp.vec3):
     return wp.isfinite(x[0]) and wp.isfinite(x[1]) and wp.isfinite(x[2])
 
 
-@wp.func(inline=True)
+@wp.func
 def finite(x: wp.vec2):  # noqa: F811
     return wp.isfinite(x[0]) and wp.isfinite(x[1])
 
 
-@wp.func(inline=True)
+@wp.func
 def finite(x: float):  # noqa: F811
     return wp.isfinite(x)
 
 
 # ---------------------------------------------------------------------- bodies
-@wp.func(inline=True)
+@wp.func
 def rotate(q: wp.quat, p: wp.vec3):
     """A body-frame point p in world axes."""
     return wp.quat_rotate(q, p)
 
 
-@wp.func(inline=True)
+@wp.func
 def rotate(theta: float, p: wp.vec2):  # noqa: F811
     c = wp.cos(theta)
     s = wp.sin(theta)
     return wp.vec2(c * p[0] - s * p[1], s * p[0] + c * p[1])
 
 
-@wp.func(inline=True)
+@wp.func
 def embed(p: wp.vec3, z: float):
     """A point as the hash grid stores it: 3D as it is, 2D at height z."""
     return p
 
 
-@wp.func(inline=True)
+@wp.func
 def embed(p: wp.vec2, z: float):  # noqa: F811
     return wp.vec3(p[0], p[1], z)
 
 
-@wp.func(inline=True)
+@wp.func
 def grid_point(p: wp.vec3, like: wp.array(dtype=wp.vec3)):
     """The inverse of `embed`: a hash-grid point in the dimension of the array `like`."""
     return p
 
 
-@wp.func(inline=True)
+@wp.func
 def grid_point(p: wp.vec3, like: wp.array(dtype=wp.vec2)):  # noqa: F811
     return wp.vec2(p[0], p[1])
 
 
-@wp.func(inline=True)
+@wp.func
 def world_inertia(q: wp.quat, inertia: wp.vec3):
     """R diag(inertia) R^T: principal moments (or their inverses) in world axes."""
     R = wp.quat_to_matrix(q)
     return R * wp.diag(inertia) * wp.transpose(R)
 
 
-@wp.func(inline=True)
+@wp.func
 def world_inertia(theta: float, inertia: float):  # noqa: F811
     return inertia  # a polar moment does not turn with the body
 
@@ -184,7 +183,7 @@ def free_spin(w: wp.vec3, I: wp.mat33, dt: float):
     return wn
 
 
-@wp.func(inline=True)
+@wp.func
 def free_spin(w: float, I: float, dt: float):  # noqa: F811
     return w  # a planar body has no gyroscopic term
 
@@ -199,7 +198,7 @@ def rotation_step(q: wp.quat, w: wp.vec3, dt: float):
     return q
 
 
-@wp.func(inline=True)
+@wp.func
 def rotation_step(theta: float, w: float, dt: float):  # noqa: F811
     t = theta + dt * w
     # keep the angle in [-pi, pi) so float32 keeps its resolution over many turns
@@ -209,7 +208,7 @@ def rotation_step(theta: float, w: float, dt: float):  # noqa: F811
 
 
 # ---------------------------------------------------------------------- contact frames
-@wp.func(inline=True)
+@wp.func
 def tangent(n: wp.vec3):
     """A unit tangent t orthogonal to n (s = n x t completes the frame)."""
     a = wp.vec3(1.0, 0.0, 0.0)
@@ -218,65 +217,65 @@ def tangent(n: wp.vec3):
     return wp.normalize(a - wp.dot(a, n) * n)
 
 
-@wp.func(inline=True)
+@wp.func
 def tangent(n: wp.vec2):  # noqa: F811
     return perp(n)
 
 
-@wp.func(inline=True)
+@wp.func
 def frame(n: wp.vec3, t: wp.vec3):
     """F = [n t s] (columns), s = n x t: local (n, t, s) components to world."""
     s = wp.cross(n, t)
     return wp.mat33(n[0], t[0], s[0], n[1], t[1], s[1], n[2], t[2], s[2])
 
 
-@wp.func(inline=True)
+@wp.func
 def frame(n: wp.vec2, t: wp.vec2):  # noqa: F811
     """F = [n t] with t = perp(n)."""
     return wp.mat22(n[0], -n[1], n[1], n[0])
 
 
-@wp.func(inline=True)
+@wp.func
 def default_normal(dx: wp.vec3):
     """The normal of two coincident centres (any unit vector will do)."""
     return wp.vec3(0.0, 0.0, 1.0)
 
 
-@wp.func(inline=True)
+@wp.func
 def default_normal(dx: wp.vec2):  # noqa: F811
     return wp.vec2(0.0, 1.0)
 
 
-@wp.func(inline=True)
+@wp.func
 def along_normal(b: float, like: wp.vec3):
     """b e_n in the local frame."""
     return wp.vec3(b, 0.0, 0.0)
 
 
-@wp.func(inline=True)
+@wp.func
 def along_normal(b: float, like: wp.vec2):  # noqa: F811
     return wp.vec2(b, 0.0)
 
 
-@wp.func(inline=True)
+@wp.func
 def point_velocity(v: wp.vec3, w: wp.vec3, r: wp.vec3):
     """Velocity of the body point at lever arm r: v + w x r (2D: v + w perp(r))."""
     return v + wp.cross(w, r)
 
 
-@wp.func(inline=True)
+@wp.func
 def point_velocity(v: wp.vec2, w: float, r: wp.vec2):  # noqa: F811
     return v + w * perp(r)
 
 
-@wp.func(inline=True)
+@wp.func
 def point_mobility(inv_mass: float, inv_I: wp.mat33, r: wp.vec3):
     """K with dv(point) = K p for an impulse p at lever arm r: I/m - [r]x I^-1 [r]x."""
     S = skew(r)
     return inv_mass * wp.identity(n=3, dtype=float) - S * inv_I * S
 
 
-@wp.func(inline=True)
+@wp.func
 def point_mobility(inv_mass: float, inv_I: float, r: wp.vec2):  # noqa: F811
     """2D: I/m + perp(r) perp(r)^T / I_polar."""
     p = perp(r)
@@ -284,13 +283,13 @@ def point_mobility(inv_mass: float, inv_I: float, r: wp.vec2):  # noqa: F811
                     inv_I * p[1] * p[0], inv_mass + inv_I * p[1] * p[1])
 
 
-@wp.func(inline=True)
+@wp.func
 def ill_posed(W: wp.mat33, mu: float):
     """mu |W_nT| >= W_nn: the cone-boundary conic is no ellipse (3D Painleve condition)."""
     return mu * wp.sqrt(W[0, 1] * W[0, 1] + W[0, 2] * W[0, 2]) >= W[0, 0]
 
 
-@wp.func(inline=True)
+@wp.func
 def ill_posed(W: wp.mat22, mu: float):  # noqa: F811
     return mu * wp.abs(W[0, 1]) >= W[0, 0]
 
