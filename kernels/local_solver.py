@@ -290,7 +290,7 @@ def natural_map_residual_2d(W: wp.mat22, q: wp.vec2, mu: float, P: wp.vec2):
 
 @wp.func
 def solve_local_2d(W: wp.mat22, q: wp.vec2, mu: float):
-    """Closed-form 2D Signorini-Coulomb contact (lecture seed; DESIGN.md section 5).
+    """Closed-form 2D Signorini-Coulomb contact (lecture seed; docs/method.md).
 
     u = W P + q in (n, t). Separation if q_n >= 0; else the stick solution
     P = -W^-1 q if it lies in the cone; else sliding on the violated side:

@@ -1,5 +1,5 @@
 """Shape families, clumps fitted to meshes and polygons, spherical-harmonic grains,
-shape-error measures and solid fractions (issue 5)."""
+shape-error measures and solid fractions."""
 
 import numpy as np
 import pytest
