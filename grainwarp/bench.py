@@ -1,9 +1,10 @@
 """Benchmarks: per-stage microbenchmarks against the measured copy bandwidth, whole steps,
 and the scaling of a packed rod column (`grainwarp bench`, JSON out).
 
-Every stage is timed alone, repeated between device synchronisations (median of the
-repeats), on the state of a packed column of rods (`scenes.packed_column`: rods of 5
-spheres, every neighbour a contact from the first step). Each stage's figure is set
+Every stage is timed alone, in batches of calls between device synchronisations long
+enough that the synchronisation does not dominate (median of the repeats, per call), on
+the state of a packed column of rods (`scenes.packed_column`: rods of 5 spheres, every
+neighbour a contact from the first step). Each stage's figure is set
 against the bytes it must move at least (`STAGE_BYTES`: every array element the stage
 reads or writes, counted once; per-body data counted once even where the kernel reads it
 once per contact; hash-grid sort passes and cache reuse not counted) and against the
@@ -71,16 +72,26 @@ def copy_bandwidth(device, mib: int = 1024, reps: int = 10) -> float:
     return 2.0 * n * 4 / t
 
 
-def _median_time(fn, device, reps: int, warmup: int = 2) -> float:
+def _median_time(fn, device, reps: int, warmup: int = 2, min_batch_seconds: float = 2e-3) -> float:
+    """Median time of one call of fn. Calls are timed in batches between device
+    synchronisations, each batch long enough (min_batch_seconds) that the cost of the
+    synchronisation and the host's timer do not dominate a microsecond kernel: a batch of
+    one call for stages of milliseconds, up to 200 calls for the smallest."""
     for _ in range(warmup):
         fn()
     wp.synchronize_device(device)
+    t0 = time.perf_counter()
+    fn()
+    wp.synchronize_device(device)
+    one = time.perf_counter() - t0
+    batch = int(np.clip(np.ceil(min_batch_seconds / max(one, 1e-9)), 1, 200))
     ts = []
     for _ in range(reps):
         t0 = time.perf_counter()
-        fn()
+        for _ in range(batch):
+            fn()
         wp.synchronize_device(device)
-        ts.append(time.perf_counter() - t0)
+        ts.append((time.perf_counter() - t0) / batch)
     return float(np.median(ts))
 
 

@@ -11,6 +11,16 @@ SIZES=${SIZES:-1e4,1e5,1e6}
 mkdir -p "$OUT"
 case "$OUT" in /*) ABS=$OUT ;; *) ABS=$PWD/$OUT ;; esac
 nvidia-smi --query-gpu=name,driver_version,memory.total,clocks.max.memory --format=csv > "$OUT/gpu.txt" 2>&1
+# the baseline's bench times stages the way this tree's does (its _median_time replaced;
+# timing only, nothing it measures changes)
+python3 - <<'P'
+import re
+src = open("grainwarp/bench.py").read()
+new = re.search(r"def _median_time\(.*?(?=\ndef )", src, re.S).group(0)
+p = ".base/grainwarp/bench.py"
+old = open(p).read()
+open(p, "w").write(re.sub(r"def _median_time\(.*?(?=\ndef )", lambda m: new, old, count=1, flags=re.S))
+P
 # the package is not installed there (no registry): grainwarp.kernels is a link to kernels/
 [ -e grainwarp/kernels ] || ln -s ../kernels grainwarp/kernels
 bench() { (cd "$1" && PYTHONPATH=/tmp/site:$PWD timeout 280 python3 -m grainwarp.cli bench --device cuda:0 --sizes "$SIZES" --reps "${REPS:-10}" --out "$2") ; }
