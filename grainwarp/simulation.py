@@ -18,6 +18,9 @@ from .stages import Scratch, SolverSettings, StepSettings
 __all__ = ["Simulation", "SolverSettings", "StepStats"]
 
 WARM_FIELDS = ("prev_sphere_start", "prev_sphere_count", "prev_partner", "prev_P_world")
+# what detection alone computes, and what a step adds
+DETECTION_FIELDS = ("sphere_a", "partner", "body_a", "body_b", "normal", "point", "gap", "mu")
+STEP_FIELDS = DETECTION_FIELDS + ("tangent", "W", "P")
 
 
 class StepStats:
@@ -25,11 +28,13 @@ class StepStats:
 
     Arrays (one entry per step): time, iterations, residual, contacts, one count per
     local-solver path (separate, stick, newton, fallback, unresolved), ill_posed (contacts
-    with mu |W_nT| >= W_nn) and max_overlap (deepest overlap among pushing contacts, L).
+    with mu |W_nT| >= W_nn), max_overlap (deepest overlap among pushing contacts, L) and
+    law_residual (the contact law's residual of the step's result, max over contacts, in
+    units of the reference velocity, |g| dt by default: `SolverSettings`).
     """
 
     INT_FIELDS = ("iterations", "contacts") + PATH_NAMES + ("ill_posed",)
-    FLOAT_FIELDS = ("residual", "max_overlap", "time")
+    FLOAT_FIELDS = ("residual", "max_overlap", "time", "law_residual")
 
     def __init__(self):
         self._chunks_i = []
@@ -70,6 +75,7 @@ class StepStats:
             "iterations_mean": float(it.mean()) if len(it) else 0.0,
             "iterations_max": int(it.max()) if len(it) else 0,
             "residual_max": float(a["residual"][sl].max()) if len(it) else 0.0,
+            "law_residual_max": float(a["law_residual"][sl].max()) if len(it) else 0.0,
             "contacts_mean": float(a["contacts"][sl].mean()) if len(it) else 0.0,
             "ill_posed_total": int(a["ill_posed"][sl].sum()),
         }
@@ -125,7 +131,7 @@ class Simulation:
         self.settings = StepSettings(
             dt=dt, gravity=(wp.vec3 if dim == 3 else wp.vec2)(*g.astype(np.float32)), law=law_code,
             restitution=float(restitution), alert=alert, query_radius=2.0 * model.r_max + alert, solver=solver,
-            history=self.HISTORY)
+            v_ref=self._reference_velocity(solver, g, dt), history=self.HISTORY)
         with wp.ScopedDevice(self.device):
             self.state = model.state()
             self._backup = model.state()
@@ -135,6 +141,13 @@ class Simulation:
         self._allocate_contacts(int(cap))
         self._graph = None
         self._eager_done = False
+
+    @staticmethod
+    def _reference_velocity(solver: SolverSettings, g: np.ndarray, dt: float) -> float:
+        if solver.reference_velocity is not None:
+            return float(solver.reference_velocity)
+        v = float(np.linalg.norm(g)) * dt
+        return v if v > 0 else 1.0
 
     # ------------------------------------------------------------------ views
     @property
@@ -256,26 +269,32 @@ class Simulation:
         self.stats.append(si[slots], sf[slots])
         self.steps_done += k
 
-    def contact_arrays(self) -> dict:
-        """The contacts of the last step (or of the last `detect()`) as NumPy arrays:
-        sphere_a, partner (sphere index, or n_spheres + wall id), body_a, body_b (-1: wall),
-        normal, tangent, point, gap, W, mu, P (impulse in (n, t, s)), path (LocalPath)."""
+    def contact_arrays(self, fields=STEP_FIELDS) -> dict:
+        """The contacts of the last step as NumPy arrays: sphere_a, partner (sphere index,
+        or n_spheres + wall id), body_a, body_b (-1: wall), normal, point, gap, mu (what
+        detection computes), tangent, W, P (impulse in (n, t, s)) and path (LocalPath,
+        added with P). `fields` picks a subset."""
+        bad = sorted(set(fields) - set(STEP_FIELDS))
+        if bad:
+            raise ValueError(f"fields must be among {STEP_FIELDS}, got {bad}")
         c = self.contacts
         n = min(int(c.count.numpy()[0]), c.capacity)
         # copies: on the CPU device .numpy() aliases the live buffers
-        out = {name: getattr(c, name).numpy()[:n].copy() for name in
-               ("sphere_a", "partner", "body_a", "body_b", "normal", "tangent", "point", "gap", "W", "mu", "P")}
-        out["path"] = c.code.numpy()[:n] & Code.PATH_MASK
+        out = {name: getattr(c, name).numpy()[:n].copy() for name in fields}
+        if "P" in fields:
+            out["path"] = c.code.numpy()[:n] & Code.PATH_MASK
         return out
 
     def detect(self) -> dict:
         """Run contact detection alone on the current state (regrowing the buffers if
-        needed) and return `contact_arrays()`. Leaves the state untouched."""
+        needed) and return what it computed: the `DETECTION_FIELDS` of `contact_arrays()`
+        (no frame tangent, blocks, impulses or paths: only a step computes those). Leaves
+        the state untouched."""
         while True:
             stages.detect(*self.stage_args)
             needed = int(self.contacts.needed.numpy()[0])
             if needed <= self.contacts.capacity:
-                return self.contact_arrays()
+                return self.contact_arrays(DETECTION_FIELDS)
             self._allocate_contacts(int(needed * 1.5) + 16, keep=self.contacts)
 
     def prepare(self):

@@ -30,7 +30,7 @@ from .kernels import detection as kd
 from .kernels import jacobi as kj
 from .kernels import scatter as ksc
 from .kernels.dim import TYPES
-from .kernels.enums import FStat, Law, Stat
+from .kernels.enums import FStat, Law, Stat, Stop
 from .model import Contacts, Model, State
 
 ACCUMULATE = ("gather", "atomic")
@@ -48,6 +48,13 @@ class SolverSettings:
       by their contact counts) instead of W; the plain sweep (False) diverges in piles
       where bodies carry many contacts unless omega is small.
     warm_start: start from the previous step's impulses of persisting contacts.
+    stop: "change" (default) stops on the change between sweeps (tol as above); "law"
+      stops when the contact law's residual at the iterate, max over contacts of
+      W_nn |P - proj_K(P - u_hat / W_nn)| (a velocity), is at most tol * reference_velocity;
+      it costs one more pass over the contacts per sweep. Either way the law residual of
+      each step's result is reported (`sim.stats.law_residual`, in reference velocities).
+    reference_velocity: the velocity the law residual is measured in (L/T); default
+      |g| dt, the velocity gravity adds in one step (1 when there is no gravity).
     accumulate: "gather" (default) rebuilds each body's velocity from its own contact list
       in a fixed order: bit-identical runs on every device. "atomic" scatters each
       contact's impulse change into the bodies with float atomics instead: the order of
@@ -60,6 +67,8 @@ class SolverSettings:
     mass_split: bool = True
     warm_start: bool = True
     accumulate: str = "gather"
+    stop: str = "change"
+    reference_velocity: float | None = None
 
     def check(self):
         if not (0.0 < self.relaxation <= 1.0):
@@ -70,13 +79,20 @@ class SolverSettings:
             raise ValueError(f"max_iter must be >= 1, got {self.max_iter}")
         if self.accumulate not in ACCUMULATE:
             raise ValueError(f"accumulate must be one of {ACCUMULATE}, got {self.accumulate!r}")
+        stops = [s.name.lower() for s in Stop]
+        if self.stop not in stops:
+            raise ValueError(f"stop must be one of {stops}, got {self.stop!r}")
+        v = self.reference_velocity
+        if v is not None and not (np.isfinite(v) and v > 0):
+            raise ValueError(f"reference_velocity must be > 0 (L/T), got {v}")
 
 
 @dataclass
 class StepSettings:
     """What a step needs besides arrays. gravity: the model's vector type (wp.vec3 or
     wp.vec2); query_radius: hash-grid query radius 2 r_max + alert; cell_order: detection
-    threads in hash-grid cell order (1) or in sphere order (0, for benchmarks); t0: the
+    threads in hash-grid cell order (1) or in sphere order (0, for benchmarks); v_ref: the
+    reference velocity of the law residual (SolverSettings.reference_velocity); t0: the
     time of step 0; history: per-step statistics slots between host reads."""
 
     dt: float
@@ -86,6 +102,7 @@ class StepSettings:
     alert: float
     query_radius: float
     solver: SolverSettings
+    v_ref: float = 1.0
     cell_order: int = 1
     t0: float = 0.0
     history: int = 256
@@ -121,8 +138,8 @@ class Scratch:
     2D float); body_dv, body_dw (N,): atomic-scatter increments (accumulate="atomic" only,
     else None); grid: the wp.HashGrid (grid_id its typed id), cells cell_width wide; step_counter (1,): steps
     since the start (device clock); wall_remove_at (n_walls,): this run's removal times;
-    iter_state (2,) int: sweeps done, done flag; iter_max (2,): max |dP| and max |P| of the
-    sweep; cond (1,): the capture_while flag; stats_int (history, Stat.COUNT),
+    iter_state (2,) int: sweeps done, done flag; iter_max (3,): max |dP| and max |P| of the
+    sweep, max law residual; cond (1,): the capture_while flag; stats_int (history, Stat.COUNT),
     stats_float (history, FStat.COUNT): per-step statistics ring; launch: the Launcher.
     """
 
@@ -178,7 +195,7 @@ class Scratch:
                 step_counter=wp.zeros(1, dtype=int),
                 wall_remove_at=wp.clone(m.wall_remove_at),
                 iter_state=wp.zeros(2, dtype=int),
-                iter_max=wp.zeros(2, dtype=float),
+                iter_max=wp.zeros(3, dtype=float),
                 cond=wp.zeros(1, dtype=int),
                 stats_int=wp.zeros((settings.history, Stat.COUNT), dtype=int),
                 stats_float=wp.zeros((settings.history, FStat.COUNT), dtype=float),
@@ -291,20 +308,36 @@ def scatter_iteration(model, state, contacts, scratch, settings):
     s.launch(ksc.apply_increments, m.n_bodies, [s.iter_state, s.body_dv, s.body_dw, state.body_v, state.body_w])
 
 
+def law_residual(model, state, contacts, scratch, settings):
+    """The contact law's residual at the current iterate, into scratch.iter_max[2]."""
+    c, s = contacts, scratch
+    s.launch(kj.contact_law_residual, c.capacity, [c.count, c.body_a, c.body_b, c.normal, c.tangent, c.r_a, c.r_b,
+             c.W, c.mu, c.bias, c.P, state.body_v, state.body_w, s.iter_max])
+
+
+def record_law_residual(model, state, contacts, scratch, settings):
+    s = scratch
+    s.launch(kj.record_law_residual, 1, [s.step_counter, settings.history, settings.v_ref, s.iter_max,
+             s.stats_float])
+
+
 def check_convergence(model, state, contacts, scratch, settings):
     s, sv = scratch, settings.solver
-    s.launch(kj.check_convergence, 1, [sv.tol, int(sv.max_iter), s.step_counter, settings.history, s.iter_state,
-             s.iter_max, s.cond, s.stats_int, s.stats_float])
+    s.launch(kj.check_convergence, 1, [int(Stop[sv.stop.upper()]), sv.tol, settings.v_ref, int(sv.max_iter),
+             s.step_counter, settings.history, s.iter_state, s.iter_max, s.cond, s.stats_int, s.stats_float])
 
 
 def iteration(model, state, contacts, scratch, settings):
-    """One solver iteration: sweep and accumulation, then the convergence check."""
+    """One solver iteration: sweep and accumulation, the law residual when the step stops
+    on it, then the convergence check."""
     args = (model, state, contacts, scratch, settings)
     if settings.solver.accumulate == "atomic":
         scatter_iteration(*args)
     else:
         sweep(*args)
         gather(*args)
+    if settings.solver.stop == "law":
+        law_residual(*args)
     check_convergence(*args)
 
 
@@ -322,6 +355,9 @@ def solve(model, state, contacts, scratch, settings, capturing: bool = False):
             iteration(*args)
             if scratch.iter_state.numpy()[1]:
                 break
+    if settings.solver.stop != "law":  # the law check recorded it already
+        law_residual(*args)
+        record_law_residual(*args)
 
 
 # ---------------------------------------------------------------------- finish

@@ -64,10 +64,18 @@ class Stat(IntEnum):
 class FStat(IntEnum):
     """Columns of the per-step float statistics (`stats_float[slot, :]`)."""
 
-    RESIDUAL = 0
+    RESIDUAL = 0  # max |P^{k+1} - P^k| / max |P^{k+1}| of the last sweep
     MAX_OVERLAP = 1
     TIME = 2
-    COUNT = 3
+    LAW_RESIDUAL = 3  # contact-law residual of the step's final iterate / reference velocity
+    COUNT = 4
+
+
+class Stop(IntEnum):
+    """What ends a step's iterations (`SolverSettings.stop`)."""
+
+    CHANGE = 0  # max |P^{k+1} - P^k| <= tol max |P^{k+1}|
+    LAW = 1  # contact-law residual <= tol * reference velocity
 
 
 class Method(str, Enum):

@@ -22,8 +22,8 @@ import warp as wp
 
 from .contact_frame import relative_velocity
 from .dim import along_normal, finite, frame, ill_posed, instantiate, moment, zero
-from .enums import Code, FStat, Stat
-from .local_solver import contact_update
+from .enums import Code, FStat, Stat, Stop
+from .local_solver import contact_update, law_residual
 
 
 @wp.kernel
@@ -36,6 +36,7 @@ def begin_iterations(
     iter_state[1] = 0  # done flag
     iter_max[0] = 0.0
     iter_max[1] = 0.0
+    iter_max[2] = 0.0
     cond[0] = 1
 
 
@@ -203,8 +204,53 @@ def body_gather(
 
 
 @wp.kernel
+def contact_law_residual(
+    count: wp.array(dtype=int),
+    c_body_a: wp.array(dtype=int),
+    c_body_b: wp.array(dtype=int),
+    c_normal: wp.array(dtype=Any),
+    c_tangent: wp.array(dtype=Any),
+    c_ra: wp.array(dtype=Any),
+    c_rb: wp.array(dtype=Any),
+    c_W: wp.array(dtype=Any),
+    c_mu: wp.array(dtype=float),
+    c_bias: wp.array(dtype=float),
+    c_P: wp.array(dtype=Any),
+    body_v: wp.array(dtype=Any),
+    body_w: wp.array(dtype=Any),
+    # Out: iter_max[2] = max over contacts of the law residual (velocity units)
+    iter_max: wp.array(dtype=float),
+):
+    """The contact law's residual at the current iterate (P and the body velocities
+    rebuilt from it), with the true block W for the scale (`local_solver.law_residual`)."""
+    c = wp.tid()
+    if c >= count[0]:
+        return
+    F = frame(c_normal[c], c_tangent[c])
+    P = c_P[c]
+    u = wp.transpose(F) * relative_velocity(c_body_a[c], c_body_b[c], c_ra[c], c_rb[c], body_v, body_w)
+    r = law_residual(c_W[c], u + along_normal(c_bias[c], P), P, c_mu[c])
+    if r > iter_max[2]:
+        wp.atomic_max(iter_max, 2, r)
+
+
+@wp.kernel
+def record_law_residual(
+    step_counter: wp.array(dtype=int),
+    hist_len: int,
+    v_ref: float,
+    iter_max: wp.array(dtype=float),
+    stats_float: wp.array2d(dtype=float),
+):
+    """The step's law residual, in units of the reference velocity."""
+    stats_float[step_counter[0] % hist_len, FStat.LAW_RESIDUAL] = iter_max[2] / v_ref
+
+
+@wp.kernel
 def check_convergence(
+    stop: int,
     tol: float,
+    v_ref: float,
     max_iter: int,
     step_counter: wp.array(dtype=int),
     hist_len: int,
@@ -227,7 +273,16 @@ def check_convergence(
     slot = step_counter[0] % hist_len
     stats_int[slot, Stat.ITERATIONS] = it
     stats_float[slot, FStat.RESIDUAL] = res
-    if (tol > 0.0 and dp <= tol * pm) or it >= max_iter:  # tol = 0: always max_iter sweeps
+    done = it >= max_iter
+    if stop == Stop.LAW:
+        law = iter_max[2]
+        stats_float[slot, FStat.LAW_RESIDUAL] = law / v_ref
+        if tol > 0.0 and law <= tol * v_ref:
+            done = True
+        iter_max[2] = 0.0
+    elif tol > 0.0 and dp <= tol * pm:  # tol = 0: always max_iter sweeps
+        done = True
+    if done:
         iter_state[1] = 1
         cond[0] = 0
     iter_max[0] = 0.0
@@ -302,5 +357,5 @@ def body_stats(
         wp.atomic_add(stats_int, slot, Stat.NONFINITE, 1)
 
 
-for _k in (contact_sweep, contact_entries, body_gather, contact_stats, body_stats):
+for _k in (contact_sweep, contact_entries, body_gather, contact_law_residual, contact_stats, body_stats):
     instantiate(_k)

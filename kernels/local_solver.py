@@ -334,6 +334,26 @@ def solve_local_2d(W: wp.mat22, q: wp.vec2, mu: float):
 
 # the dispatchers and the contact update are inlined: the sweeps reach the dimension's
 # solver through no extra call level
+@wp.func
+def law_residual(W: wp.mat33, u: wp.vec3, P: wp.vec3, mu: float):
+    """The contact law's residual in velocity units: the natural map with step 1/W_nn,
+    W_nn |P - proj_K(P - u_hat / W_nn)|, u_hat = u + mu |u_T| e_n, u the contact's local
+    velocity (bias included). Zero iff (P, u) satisfies Signorini-Coulomb; an open contact
+    (P = 0, u_n > 0) contributes nothing, whatever its speed."""
+    s = W[0, 0]
+    uh = wp.vec3(u[0] + mu * wp.sqrt(u[1] * u[1] + u[2] * u[2]), u[1], u[2])
+    return s * wp.length(P - project_cone(P - uh / s, mu))
+
+
+@wp.func
+def law_residual(W: wp.mat22, u: wp.vec2, P: wp.vec2, mu: float):  # noqa: F811
+    s = W[0, 0]
+    uh = wp.vec2(u[0] + mu * wp.abs(u[1]), u[1])
+    z = P - uh / s
+    pr = project_cone(wp.vec3(z[0], z[1], 0.0), mu)
+    return s * wp.length(P - wp.vec2(pr[0], pr[1]))
+
+
 @wp.func(inline=True)
 def solve_local(W: wp.mat33, q: wp.vec3, mu: float):
     """The local solver of the problem's dimension (Warp overload by argument types)."""

@@ -9,6 +9,7 @@ import grainwarp as gw
 from grainwarp import shapes2d, stages
 from grainwarp.kernels.enums import Wall
 from grainwarp.scenes import packed_column
+from grainwarp.simulation import DETECTION_FIELDS
 
 
 def random_clump(rng, dim, k):
@@ -85,7 +86,7 @@ def test_detection_matches_brute_force(dim, rng):
     # float32 centres (|x| <= 0.2): the normal's round-off grows as the centres close in
     err = np.linalg.norm(c["normal"][pa] - d / dist[:, None], axis=1)
     assert np.all(err < 2e-5 + 1e-7 / dist), err.max()
-    assert c["normal"].shape[1] == dim and c["W"].shape[1:] == (dim, dim)
+    assert c["normal"].shape[1] == dim and set(c) == set(DETECTION_FIELDS)  # nothing stale from a step
 
 
 def test_detection_is_ordered_and_repeatable(rng):
