@@ -118,6 +118,15 @@ def test_shape_fit(tmp_path):
     assert (tmp_path / "shape_fit.png").exists()
 
 
+def test_towers():
+    out = studies.run("towers", ["--sizes", "10", "--steps", "300", "--settings", "change:1e-4,law:1e-3"])
+    rows = {(r["dim"], r["stop"]): r for r in out["rows"]}
+    assert len(rows) == 4
+    for dim in (3, 2):
+        assert rows[(dim, "law")]["law_residual"] <= 1e-3 * (1 + 1e-6)
+        assert rows[(dim, "law")]["error"] < 1e-2 and rows[(dim, "change")]["error"] < 0.2
+
+
 def test_union_accuracy():
     out = studies.run("union_accuracy", ["--mc", "1000000", "--fit-samples", "3000"])
     assert abs(out["row_error_turn_True"]) < 1e-3

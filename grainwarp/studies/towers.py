@@ -1,0 +1,70 @@
+"""Towers of touching spheres (2D: disks) on a floor, the textbook check of a contact
+solver: the k-th contact from the top carries k m g dt. For each dimension, height and
+stopping setting: the worst relative impulse error after the run, the sweeps per step,
+the law residual and the change between sweeps the steps reported, and the time per step.
+
+    grainwarp study towers [--sizes 40,80] [--steps 2000] [--settings change:1e-4,law:1e-3]
+"""
+
+import argparse
+import time
+
+import numpy as np
+
+from ..builder import ModelBuilder
+from ..shapes import sphere
+from ..shapes2d import disk
+from ..simulation import Simulation, SolverSettings
+
+G = 9.81
+
+
+def tower(dim: int, n: int, solver: SolverSettings, dt: float = 1e-4, r: float = 0.005, device="cpu"):
+    b = ModelBuilder(dim=dim, mu=0.5)
+    t = b.add_shape(sphere(r) if dim == 3 else disk(r), 2500.0)
+    up = np.eye(dim)[-1]
+    b.add_grains(t, np.array([(r + 2 * r * k) * up for k in range(n)]))
+    (b.add_plane if dim == 3 else b.add_line)(up, np.zeros(dim), mu=0.5)
+    return Simulation(b.finalize(device), dt=dt, solver=solver)
+
+
+def impulse_error(sim: Simulation, n: int) -> float:
+    """Worst |P_n - k m g dt| / (k m g dt) over the tower's contacts."""
+    c = sim.contact_arrays()
+    lower = np.where(c["body_b"] < 0, c["body_a"], np.minimum(c["body_a"], c["body_b"]))
+    above = np.where(c["body_b"] < 0, n, n - 1 - lower)
+    expect = above * sim.model.body_mass_host[0] * G * sim.dt
+    return float(np.max(np.abs(c["P"][:, 0] - expect) / expect))
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="grainwarp study towers", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--sizes", default="40,80", help="tower heights (spheres)")
+    p.add_argument("--dims", default="3,2")
+    p.add_argument("--steps", type=int, default=2000, help="steps of dt = 1e-4 s")
+    p.add_argument("--settings", default="change:1e-4,law:1e-2,law:1e-3,law:1e-4",
+                   help="comma-separated STOP:TOL pairs (SolverSettings.stop and tol)")
+    p.add_argument("--max-iter", type=int, default=200)
+    p.add_argument("--last", type=int, default=200, help="steps the per-step figures are taken over")
+    p.add_argument("--device", default="cpu")
+    a = p.parse_args(argv)
+    rows = []
+    print("| dim | spheres | stop | tol | worst impulse error | sweeps/step (max) | law residual max | change max "
+          "| ms/step |\n|---|---|---|---|---|---|---|---|---|")
+    for dim in (int(x) for x in a.dims.split(",")):
+        for n in (int(x) for x in a.sizes.split(",")):
+            for item in a.settings.split(","):
+                stop, tol = item.split(":")
+                sim = tower(dim, n, SolverSettings(tol=float(tol), max_iter=a.max_iter, stop=stop), device=a.device)
+                t0 = time.perf_counter()
+                sim.step(a.steps)
+                ms = 1e3 * (time.perf_counter() - t0) / a.steps
+                s = sim.stats.summary(last=min(a.last, a.steps))
+                row = dict(dim=dim, n=n, stop=stop, tol=float(tol), error=impulse_error(sim, n),
+                           sweeps=s["iterations_mean"], sweeps_max=s["iterations_max"],
+                           law_residual=s["law_residual_max"], change=s["residual_max"], ms_per_step=ms)
+                rows.append(row)
+                print(f"| {dim}D | {n} | {stop} | {float(tol):g} | {row['error']:.2e} | {row['sweeps']:.1f} "
+                      f"({row['sweeps_max']}) | {row['law_residual']:.2e} | {row['change']:.1e} | {ms:.2f} |", flush=True)
+    return dict(rows=rows)
