@@ -218,7 +218,8 @@ def load(path: str) -> Problem:
 
 
 def solve(problem: Problem, method: str = "gauss_seidel", tol: float = 1e-6, max_iter: int = 1000,
-          relaxation: float = 1.0, check_every: int = 1, device="cpu", r0=None, diag_blocks=None) -> SolveResult:
+          relaxation: float = 1.0, check_every: int = 1, device="cpu", r0=None, diag_blocks=None,
+          safeguard: bool = True) -> SolveResult:
     """Solve with the engine's local solvers on Warp kernels.
 
     method: "jacobi" (all contacts in parallel against the previous iterate, relaxed,
@@ -228,6 +229,13 @@ def solve(problem: Problem, method: str = "gauss_seidel", tol: float = 1e-6, max
     or "colored_gauss_seidel" (contacts greedily coloured so that no two of a colour share
     a block of W; colours in turn, the contacts of a colour in parallel).
     diag_blocks: (n, d, d) blocks for "jacobi" to solve each contact with instead of W_aa.
-    Stops when error(problem, r) <= tol, checked every `check_every` sweeps."""
-    return fclib_solvers.solve(problem, method, tol, max_iter, relaxation, check_every, device, r0, diag_blocks)
+    Stops when error(problem, r) <= tol, checked every `check_every` sweeps.
+    safeguard (default on): the solve keeps the best iterate it passed through and returns
+    it, so it never ends with a larger error than it reached; when the error has not
+    improved for `fclib_solvers.PATIENCE` checks, or turns non-finite, it goes back to the
+    best iterate and continues with the relaxation times `fclib_solvers.BACKOFF` (at most
+    `MAX_RESTARTS` times). safeguard=False runs the plain sweeps (and may cycle or diverge:
+    `status` says so)."""
+    return fclib_solvers.solve(problem, method, tol, max_iter, relaxation, check_every, device, r0, diag_blocks,
+                               safeguard)
 

@@ -13,6 +13,9 @@ from .kernels.enums import Method
 from .problems import SolveResult, error
 
 METHODS = Method.names()
+PATIENCE = 5  # checks without a new best error before the safeguard steps in
+BACKOFF = 0.7  # relaxation factor of each safeguard restart
+MAX_RESTARTS = 8
 
 
 def block_csr(W: sp.csr_matrix, d: int):
@@ -50,7 +53,7 @@ def greedy_colors(row_ptr, col) -> np.ndarray:
     return color
 
 
-def solve(problem, method, tol, max_iter, relaxation, check_every, device, r0, diag_blocks=None):
+def solve(problem, method, tol, max_iter, relaxation, check_every, device, r0, diag_blocks=None, safeguard=True):
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     if not (0 < relaxation <= 2):
@@ -81,11 +84,12 @@ def solve(problem, method, tol, max_iter, relaxation, check_every, device, r0, d
         r = wp.array(r_init.astype(np.float32), dtype=vec)
         r2 = wp.zeros_like(r)
         code = wp.zeros(n, dtype=int)
+        omega = [float(relaxation)]  # the safeguard lowers it
         if method == "gauss_seidel":
             kern = ka.gauss_seidel_sweep
 
             def sweep():
-                wp.launch(kern, 1, inputs=[n, a_row, a_col, a_blk, a_diag, a_q, a_mu, float(relaxation), r, code])
+                wp.launch(kern, 1, inputs=[n, a_row, a_col, a_blk, a_diag, a_q, a_mu, omega[0], r, code])
         elif method == "colored_gauss_seidel":
             color = greedy_colors(row_ptr, col)
             groups = [wp.array(np.nonzero(color == k)[0].astype(np.int32), dtype=int) for k in range(color.max() + 1)]
@@ -93,13 +97,13 @@ def solve(problem, method, tol, max_iter, relaxation, check_every, device, r0, d
             def sweep():
                 for g in groups:
                     wp.launch(ka.colored_gauss_seidel_sweep, g.shape[0], inputs=[g, a_row, a_col, a_blk, a_diag, a_q,
-                                                                                  a_mu, float(relaxation), r, code])
+                                                                                  a_mu, omega[0], r, code])
         else:
             kern = ka.jacobi_sweep
             bufs = [r, r2]
 
             def sweep():
-                wp.launch(kern, n, inputs=[a_row, a_col, a_blk, a_D, a_q, a_mu, float(relaxation),
+                wp.launch(kern, n, inputs=[a_row, a_col, a_blk, a_D, a_q, a_mu, omega[0],
                                            bufs[0], bufs[1], code])
                 bufs.reverse()
 
@@ -116,6 +120,8 @@ def solve(problem, method, tol, max_iter, relaxation, check_every, device, r0, d
         spent = 0.0
         it = 0
         err = history[0][1]
+        best_err, best_x = err, r_init.ravel().copy()
+        stale, restarts, diverged = 0, 0, False
         while it < max_iter and err > tol:
             k = min(check_every, max_iter - it)
             t = time.perf_counter()
@@ -127,8 +133,25 @@ def solve(problem, method, tol, max_iter, relaxation, check_every, device, r0, d
             x = current()
             err = error(problem, x) if np.all(np.isfinite(x)) else float("inf")
             history.append((it, err, spent))
-            if not np.isfinite(err):
-                break
+            if err < best_err:
+                best_err, best_x, stale = err, x.copy(), 0
+            else:
+                stale += 1
+            if not np.isfinite(err) or (safeguard and stale >= PATIENCE):
+                if not safeguard or restarts >= MAX_RESTARTS:
+                    diverged = not np.isfinite(err) or err > 10.0 * best_err
+                    break
+                # back to the best iterate, with a smaller relaxation
+                restarts += 1
+                omega[0] *= BACKOFF
+                stale = 0
+                r.assign(best_x.reshape(n, d).astype(np.float32))
+                if method in ("jacobi", "jacobi_scaled"):
+                    bufs[:] = [r, r2]
+                err = best_err
         x = current()
+        if safeguard and not (err <= best_err):
+            x, err = best_x, best_err
+    status = "converged" if err <= tol else ("diverged" if diverged or not np.isfinite(err) else "unconverged")
     return SolveResult(r=x, u=problem.W @ x + problem.q, error=err, iterations=it, seconds=spent,
-                       method=method, history=history)
+                       method=method, history=history, status=status, restarts=restarts, relaxation=omega[0])

@@ -54,7 +54,10 @@ def error(problem: Problem, r) -> float:
 @dataclass
 class SolveResult:
     """r, u: reactions and velocities; error: the measure above; iterations; seconds;
-    history: (iteration, error, seconds) at each check."""
+    history: (iteration, error, seconds) at each check; status: "converged" (error <= tol),
+    "unconverged" (max_iter reached) or "diverged" (non-finite or growing without
+    recovery); restarts: how often the safeguard went back to the best iterate with a
+    smaller relaxation, which ended at `relaxation`."""
 
     r: np.ndarray
     u: np.ndarray
@@ -63,3 +66,6 @@ class SolveResult:
     seconds: float
     method: str
     history: list
+    status: str = "converged"
+    restarts: int = 0
+    relaxation: float = 1.0

@@ -55,10 +55,31 @@ def test_gauss_seidel_reaches_1e6(name):
 @have_fclib
 def test_scaled_jacobi_converges_where_plain_jacobi_diverges():
     p = fclib.load(os.path.join(DATA, "Capsules-i101-404.dat"))
-    plain = fclib.solve(p, method="jacobi", tol=1e-4, max_iter=1000, check_every=10)
+    plain = fclib.solve(p, method="jacobi", tol=1e-4, max_iter=1000, check_every=10, safeguard=False)
     scaled = fclib.solve(p, method="jacobi_scaled", tol=1e-4, max_iter=1000, check_every=10)
     assert not np.isfinite(plain.error) or plain.error > 1e-2
+    assert plain.status == "diverged" and scaled.status == "converged"
     assert scaled.error <= 1e-4
+
+
+@have_fclib
+def test_safeguard_never_ends_worse_than_it_passed_through():
+    """Plain Jacobi at relaxation 1 diverges on this problem; with the safeguard it backs
+    off, and whatever it reaches, it returns the best iterate of its history."""
+    p = fclib.load(os.path.join(DATA, "Capsules-i101-404.dat"))
+    res = fclib.solve(p, method="jacobi", tol=1e-4, max_iter=1000, check_every=10)
+    assert res.restarts >= 1 and res.relaxation < 1.0
+    assert np.isfinite(res.error) and res.error == min(e for _, e, _ in res.history)
+    assert np.isclose(fclib.error(p, res.r), res.error)
+    assert res.error < res.history[0][1]  # better than the start, unlike the plain sweep
+
+
+def test_safeguarded_and_plain_solves_agree_when_the_sweep_converges():
+    p = fclib.load(ROVER)
+    a = fclib.solve(p, method="gauss_seidel", tol=1e-6, max_iter=200)
+    b = fclib.solve(p, method="gauss_seidel", tol=1e-6, max_iter=200, safeguard=False)
+    assert a.restarts == 0 and a.status == b.status == "converged"
+    np.testing.assert_array_equal(a.r, b.r)
 
 
 def test_error_is_zero_at_a_solution_and_condense():

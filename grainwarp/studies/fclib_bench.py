@@ -37,6 +37,7 @@ def main(argv=None):
     p.add_argument("--max-iter", type=int, default=10000)
     p.add_argument("--out", default="results/fclib")
     p.add_argument("--device", default="cpu")
+    p.add_argument("--no-safeguard", action="store_true", help="plain sweeps (fclib.solve(safeguard=False))")
     a = p.parse_args(argv)
     files = a.files or sorted(f for f in glob.glob(os.path.join(DEFAULT_DIR, "*")) if not f.endswith(".md"))
     if not files:
@@ -49,36 +50,41 @@ def main(argv=None):
         for label, method, om, tol in METHODS:
             check = 1 if prob.n_contacts < 50 else 10
             res = fclib.solve(prob, method=method, tol=tol, max_iter=a.max_iter, relaxation=om, check_every=check,
-                              device=a.device)
+                              device=a.device, safeguard=not a.no_safeguard)
             reached = res.error <= tol
             to4 = next(((it, sec) for it, e, sec in res.history if e <= 1e-4), (None, None))
             rows.append(dict(problem=name, dim=prob.dim, contacts=prob.n_contacts, form=prob.form, method=label,
                              tol=tol, iterations=res.iterations, error=res.error, seconds=res.seconds, reached=reached,
-                             sweeps_to_1e4=to4[0], seconds_to_1e4=to4[1]))
+                             sweeps_to_1e4=to4[0], seconds_to_1e4=to4[1], status=res.status, restarts=res.restarts,
+                             final_relaxation=res.relaxation))
             curves[(name, label)] = res.history
+            back = f"  ({res.restarts} safeguard restarts, relaxation {res.relaxation:.2f})" if res.restarts else ""
             print(f"{name:42s} {prob.dim:1d} {prob.n_contacts:8d} {label:18s} {res.iterations:6d} {res.error:9.2e} "
-                  f"{res.seconds:8.3f}{'' if reached else '  (tol not reached)'}")
+                  f"{res.seconds:8.3f}{'' if reached else '  (tol not reached)'}{back}")
     os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
     with open(a.out + ".json", "w") as fh:
         json.dump(dict(device=str(a.device), max_iter=a.max_iter, rows=rows), fh, indent=1)
-    write_table(rows, a.out + ".md", a.max_iter, a.device)
+    write_table(rows, a.out + ".md", a.max_iter, a.device, not a.no_safeguard)
     plot(curves, files, a.out + ".png")
     print(f"wrote {a.out}.json, {a.out}.md, {a.out}.png")
     return dict(rows=rows)
 
 
-def write_table(rows, path, max_iter, device):
+def write_table(rows, path, max_iter, device, safeguard=True):
     with open(path, "w") as fh:
-        fh.write(f"Command: `grainwarp study fclib_bench --max-iter {max_iter} --out docs/fclib` on {device}. Tolerance 1e-6 for "
-                 "Gauss-Seidel and 1e-4 for the Jacobi variants; an error in *italics* did not reach it.\n\n")
-        fh.write("| problem | d | contacts | method | sweeps | error | seconds | sweeps to 1e-4 | seconds to 1e-4 |\n"
-                 "|---|---|---|---|---|---|---|---|---|\n")
+        flag = "" if safeguard else " --no-safeguard"
+        fh.write(f"Command: `grainwarp study fclib_bench --max-iter {max_iter}{flag} --out OUT` on {device}. Tolerance 1e-6 "
+                 "for Gauss-Seidel and 1e-4 for the Jacobi variants; an error in *italics* did not reach it. Restarts: "
+                 "the safeguard's returns to the best iterate with the relaxation times 0.7.\n\n")
+        fh.write("| problem | d | contacts | method | sweeps | error | seconds | sweeps to 1e-4 | seconds to 1e-4 | "
+                 "restarts (final relaxation) |\n|---|---|---|---|---|---|---|---|---|---|\n")
         for r in rows:
             e = f"{r['error']:.2e}" if r["reached"] else f"*{r['error']:.2e}*"
             s4 = "-" if r["sweeps_to_1e4"] is None else str(r["sweeps_to_1e4"])
             t4 = "-" if r["seconds_to_1e4"] is None else f"{r['seconds_to_1e4']:.4f}"
+            rs = f"{r['restarts']} ({r['final_relaxation']:.2f})" if r.get("restarts") else "0"
             fh.write(f"| {r['problem']} | {r['dim']} | {r['contacts']} | {r['method']} | {r['iterations']} | {e} | "
-                     f"{r['seconds']:.3f} | {s4} | {t4} |\n")
+                     f"{r['seconds']:.3f} | {s4} | {t4} | {rs} |\n")
 
 
 def plot(curves, files, path):
