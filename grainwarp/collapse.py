@@ -259,6 +259,11 @@ def main(argv=None):
           f" final a = {orient['a']:.3f}, theta* = {np.degrees(orient['theta_star']):.1f} deg (n = {orient['n']}, "
           f"stderr of a ~ {orient['a_stderr']:.2f})")
     print(f"settled column: {settled_stats['iterations_mean']:.1f} Jacobi iterations/step, residual <= {settled_stats['residual_max']:.2e}")
+    summ = sim.stats.summary()
+    law = stats["law_residual"]
+    print(f"steps ending at the {a.max_iter}-sweep cap without meeting tol: {summ['unconverged_steps']} of "
+          f"{summ['steps']}; contact-law residual of the steps' results: median {np.median(law):.2e}, "
+          f"max {law.max():.2e} (units of g dt)")
     print(f"{sim.steps_done} steps in {wall:.1f} s: {results['steps_per_second']:.1f} steps/s, "
           f"{results['contact_iterations_per_second']:.3g} contact-iterations/s; at rest: {results['at_rest']}")
     print("local-solver paths:", {k[5:]: v for k, v in sim.stats.summary().items() if k.startswith("path_")},

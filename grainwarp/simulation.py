@@ -30,10 +30,13 @@ class StepStats:
     local-solver path (separate, stick, newton, fallback, unresolved), ill_posed (contacts
     with mu |W_nT| >= W_nn), max_overlap (deepest overlap among pushing contacts, L) and
     law_residual (the contact law's residual of the step's result, max over contacts, in
-    units of the reference velocity, |g| dt by default: `SolverSettings`).
+    units of the reference velocity, |g| dt by default: `SolverSettings`), unconverged (1
+    where the iterations reached max_iter without meeting tol; never with tol = 0).
     """
 
-    INT_FIELDS = ("iterations", "contacts") + PATH_NAMES + ("ill_posed",)
+    INT_FIELDS = ("iterations", "contacts") + PATH_NAMES + ("ill_posed", "unconverged")
+    INT_COLUMNS = (Stat.ITERATIONS, Stat.CONTACTS) + tuple(Stat.PATH0 + k for k in range(len(PATH_NAMES))) + (
+        Stat.ILL_POSED, Stat.UNCONVERGED)
     FLOAT_FIELDS = ("residual", "max_overlap", "time", "law_residual")
 
     def __init__(self):
@@ -42,7 +45,7 @@ class StepStats:
         self._cache = None
 
     def append(self, si: np.ndarray, sf: np.ndarray):
-        self._chunks_i.append(si[:, : Stat.NONFINITE].copy())
+        self._chunks_i.append(si[:, list(self.INT_COLUMNS)].copy())
         self._chunks_f.append(sf.copy())
         self._cache = None
 
@@ -55,7 +58,7 @@ class StepStats:
         return self._cache
 
     def _concatenate(self) -> dict:
-        si = np.concatenate(self._chunks_i) if self._chunks_i else np.zeros((0, Stat.NONFINITE), np.int32)
+        si = np.concatenate(self._chunks_i) if self._chunks_i else np.zeros((0, len(self.INT_COLUMNS)), np.int32)
         sf = np.concatenate(self._chunks_f) if self._chunks_f else np.zeros((0, FStat.COUNT), np.float32)
         out = {name: si[:, k] for k, name in enumerate(self.INT_FIELDS)}
         out.update({name: sf[:, k] for k, name in enumerate(self.FLOAT_FIELDS)})
@@ -78,6 +81,7 @@ class StepStats:
             "law_residual_max": float(a["law_residual"][sl].max()) if len(it) else 0.0,
             "contacts_mean": float(a["contacts"][sl].mean()) if len(it) else 0.0,
             "ill_posed_total": int(a["ill_posed"][sl].sum()),
+            "unconverged_steps": int(a["unconverged"][sl].sum()),
         }
         for p in PATH_NAMES:
             out[f"path_{p}"] = int(a[p][sl].sum())

@@ -58,7 +58,8 @@ class Stat(IntEnum):
     ILL_POSED = PATH0 + len(LocalPath)
     NONFINITE = ILL_POSED + 1
     NEEDED = NONFINITE + 1
-    COUNT = NEEDED + 1  # number of columns
+    UNCONVERGED = NEEDED + 1  # 1 when the step's iterations ended at max_iter without meeting tol
+    COUNT = UNCONVERGED + 1  # number of columns
 
 
 class FStat(IntEnum):

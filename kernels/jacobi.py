@@ -273,15 +273,17 @@ def check_convergence(
     slot = step_counter[0] % hist_len
     stats_int[slot, Stat.ITERATIONS] = it
     stats_float[slot, FStat.RESIDUAL] = res
-    done = it >= max_iter
+    met = False
     if stop == Stop.LAW:
         law = iter_max[2]
         stats_float[slot, FStat.LAW_RESIDUAL] = law / v_ref
-        if tol > 0.0 and law <= tol * v_ref:
-            done = True
+        met = tol > 0.0 and law <= tol * v_ref
         iter_max[2] = 0.0
-    elif tol > 0.0 and dp <= tol * pm:  # tol = 0: always max_iter sweeps
-        done = True
+    else:
+        met = tol > 0.0 and dp <= tol * pm  # tol = 0: always max_iter sweeps
+    done = met or it >= max_iter
+    if done and not met and tol > 0.0:
+        stats_int[slot, Stat.UNCONVERGED] = 1
     if done:
         iter_state[1] = 1
         cond[0] = 0

@@ -86,3 +86,15 @@ def test_stop_and_reference_velocity_are_checked():
         gw.Simulation(model, dt=DT, solver=gw.SolverSettings(reference_velocity=0.0))
     assert gw.Simulation(model, dt=DT).settings.v_ref == pytest.approx(9.81 * DT)
     assert gw.Simulation(model, dt=DT, gravity=(0, 0, 0)).settings.v_ref == 1.0
+
+
+def test_steps_that_end_at_the_cap_are_flagged():
+    capped = tower(3, 40, tol=1e-9, max_iter=3)  # a tolerance three sweeps cannot meet
+    capped.step(20)
+    assert np.all(capped.stats.unconverged == 1) and capped.stats.summary()["unconverged_steps"] == 20
+    fixed = tower(3, 40, tol=0.0, max_iter=3)  # tol = 0: a fixed number of sweeps, never "unconverged"
+    fixed.step(20)
+    assert np.all(fixed.stats.unconverged == 0)
+    easy = tower(3, 10, stop="law", tol=1e-2, max_iter=200)
+    easy.step(200)
+    assert easy.stats.unconverged[-50:].sum() == 0
