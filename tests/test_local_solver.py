@@ -166,3 +166,23 @@ def test_fallback_bisection_hits_an_exact_zero():
     assert len(ref) == 1 and not res.ill_posed[0]
     np.testing.assert_allclose(res.P[0], ref[0], rtol=1e-4)
     assert res.path[0] in (2, 3)
+
+
+def test_grazing_wall_contact_is_unresolved_but_harmless():
+    """A degenerate class found in sphere columns (issue 12, item 5; 246 unresolved solves
+    in a 1,500-sphere CPU column): a sphere sliding past a wall at 6 cm/s whose approach
+    velocity is 3e-16 m/s, 5e-15 of |q|. The solution is a slide with P_n ~ 1e-20, whose
+    conics underflow in float32 (|x|^2 ~ 1e-41), so Newton and the fallback find no
+    validated root and the solver returns its least-residual candidate, counted as
+    unresolved. Against the problem's impulse scale |q| / W_nn the answer is exact to 1e-12:
+    the count is of round-off, not of wrong impulses."""
+    W = np.array([[24446.19921875, 0.0, 0.0], [0.0, 85561.6171875, 0.010285163298249245],
+                  [0.0, 0.010285163298249245, 85561.59375]])
+    q = np.array([-3.151720922971586e-16, -0.006258190143853426, -0.06424518674612045])
+    mu = 0.4
+    res = local.solve_3d(W, q, np.array([mu]))
+    assert res.path[0] == 4 and not res.ill_posed[0]  # unresolved, well posed
+    sols = reference.enumerate_3d(W, q, mu)[0]
+    assert len(sols) == 1
+    scale = np.linalg.norm(q) / W[0, 0]
+    assert np.linalg.norm(res.P[0] - sols[0]) < 1e-12 * scale
