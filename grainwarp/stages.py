@@ -315,12 +315,6 @@ def law_residual(model, state, contacts, scratch, settings):
              c.W, c.mu, c.bias, c.P, state.body_v, state.body_w, s.iter_max])
 
 
-def record_law_residual(model, state, contacts, scratch, settings):
-    s = scratch
-    s.launch(kj.record_law_residual, 1, [s.step_counter, settings.history, settings.v_ref, s.iter_max,
-             s.stats_float])
-
-
 def check_convergence(model, state, contacts, scratch, settings):
     s, sv = scratch, settings.solver
     s.launch(kj.check_convergence, 1, [int(Stop[sv.stop.upper()]), sv.tol, settings.v_ref, int(sv.max_iter),
@@ -355,9 +349,7 @@ def solve(model, state, contacts, scratch, settings, capturing: bool = False):
             iteration(*args)
             if scratch.iter_state.numpy()[1]:
                 break
-    if settings.solver.stop != "law":  # the law check recorded it already
-        law_residual(*args)
-        record_law_residual(*args)
+
 
 
 # ---------------------------------------------------------------------- finish
@@ -369,8 +361,9 @@ def clear_step_stats(model, state, contacts, scratch, settings):
 
 def contact_stats(model, state, contacts, scratch, settings):
     c, s = contacts, scratch
-    s.launch(kj.contact_stats, c.capacity, [c.count, c.needed, s.step_counter, settings.history, c.gap, c.code, c.P,
-             c.W, c.mu, s.stats_int, s.stats_float])
+    s.launch(kj.contact_stats, c.capacity, [c.count, c.needed, s.step_counter, settings.history, settings.v_ref,
+             c.gap, c.code, c.body_a, c.body_b, c.normal, c.tangent, c.r_a, c.r_b, c.W, c.mu, c.bias, c.P,
+             state.body_v, state.body_w, s.stats_int, s.stats_float])
 
 
 def integrate(model, state, contacts, scratch, settings):

@@ -203,6 +203,30 @@ def body_gather(
     body_w[b] = w_free[b] + inv_I_world[b] * tau
 
 
+@wp.func
+def contact_law_residual_at(
+    c: int,
+    c_body_a: wp.array(dtype=int),
+    c_body_b: wp.array(dtype=int),
+    c_normal: wp.array(dtype=Any),
+    c_tangent: wp.array(dtype=Any),
+    c_ra: wp.array(dtype=Any),
+    c_rb: wp.array(dtype=Any),
+    c_W: wp.array(dtype=Any),
+    c_mu: wp.array(dtype=float),
+    c_bias: wp.array(dtype=float),
+    c_P: wp.array(dtype=Any),
+    body_v: wp.array(dtype=Any),
+    body_w: wp.array(dtype=Any),
+):
+    """Contact c's law residual (velocity units) at the current iterate: P and the body
+    velocities rebuilt from it, the true block W for the scale (`local_solver.law_residual`)."""
+    F = frame(c_normal[c], c_tangent[c])
+    P = c_P[c]
+    u = wp.transpose(F) * relative_velocity(c_body_a[c], c_body_b[c], c_ra[c], c_rb[c], body_v, body_w)
+    return law_residual(c_W[c], u + along_normal(c_bias[c], P), P, c_mu[c])
+
+
 @wp.kernel
 def contact_law_residual(
     count: wp.array(dtype=int),
@@ -221,29 +245,14 @@ def contact_law_residual(
     # Out: iter_max[2] = max over contacts of the law residual (velocity units)
     iter_max: wp.array(dtype=float),
 ):
-    """The contact law's residual at the current iterate (P and the body velocities
-    rebuilt from it), with the true block W for the scale (`local_solver.law_residual`)."""
+    """The law residual of the iterate, for the stop="law" test after each sweep."""
     c = wp.tid()
     if c >= count[0]:
         return
-    F = frame(c_normal[c], c_tangent[c])
-    P = c_P[c]
-    u = wp.transpose(F) * relative_velocity(c_body_a[c], c_body_b[c], c_ra[c], c_rb[c], body_v, body_w)
-    r = law_residual(c_W[c], u + along_normal(c_bias[c], P), P, c_mu[c])
+    r = contact_law_residual_at(c, c_body_a, c_body_b, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu, c_bias, c_P,
+                                body_v, body_w)
     if r > iter_max[2]:
         wp.atomic_max(iter_max, 2, r)
-
-
-@wp.kernel
-def record_law_residual(
-    step_counter: wp.array(dtype=int),
-    hist_len: int,
-    v_ref: float,
-    iter_max: wp.array(dtype=float),
-    stats_float: wp.array2d(dtype=float),
-):
-    """The step's law residual, in units of the reference velocity."""
-    stats_float[step_counter[0] % hist_len, FStat.LAW_RESIDUAL] = iter_max[2] / v_ref
 
 
 @wp.kernel
@@ -275,9 +284,7 @@ def check_convergence(
     stats_float[slot, FStat.RESIDUAL] = res
     met = False
     if stop == Stop.LAW:
-        law = iter_max[2]
-        stats_float[slot, FStat.LAW_RESIDUAL] = law / v_ref
-        met = tol > 0.0 and law <= tol * v_ref
+        met = tol > 0.0 and iter_max[2] <= tol * v_ref
         iter_max[2] = 0.0
     else:
         met = tol > 0.0 and dp <= tol * pm  # tol = 0: always max_iter sweeps
@@ -312,15 +319,27 @@ def contact_stats(
     needed: wp.array(dtype=int),
     step_counter: wp.array(dtype=int),
     hist_len: int,
+    v_ref: float,
     c_gap: wp.array(dtype=float),
     c_code: wp.array(dtype=int),
-    c_P: wp.array(dtype=Any),
+    c_body_a: wp.array(dtype=int),
+    c_body_b: wp.array(dtype=int),
+    c_normal: wp.array(dtype=Any),
+    c_tangent: wp.array(dtype=Any),
+    c_ra: wp.array(dtype=Any),
+    c_rb: wp.array(dtype=Any),
     c_W: wp.array(dtype=Any),
     c_mu: wp.array(dtype=float),
+    c_bias: wp.array(dtype=float),
+    c_P: wp.array(dtype=Any),
+    body_v: wp.array(dtype=Any),
+    body_w: wp.array(dtype=Any),
     # Out:
     stats_int: wp.array2d(dtype=int),
     stats_float: wp.array2d(dtype=float),
 ):
+    """Per-step contact statistics of the step's result: paths, ill-posed blocks,
+    non-finite impulses, the deepest pushing overlap and the law residual (in v_ref)."""
     c = wp.tid()
     slot = step_counter[0] % hist_len
     if c == 0:
@@ -337,6 +356,11 @@ def contact_stats(
         wp.atomic_add(stats_int, slot, Stat.NONFINITE, 1)
     if p[0] > 0.0:
         wp.atomic_max(stats_float, slot, FStat.MAX_OVERLAP, -c_gap[c])
+    r = contact_law_residual_at(c, c_body_a, c_body_b, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu, c_bias, c_P,
+                                body_v, body_w)
+    rv = r / v_ref
+    if rv > stats_float[slot, FStat.LAW_RESIDUAL]:  # read first: few threads issue the atomic (record_max)
+        wp.atomic_max(stats_float, slot, FStat.LAW_RESIDUAL, rv)
 
 
 @wp.kernel
