@@ -4,30 +4,23 @@ floor, whose k-th contact from the top carries k m g dt."""
 
 import numpy as np
 import pytest
-from conftest import DIMS, G, add_floor, ball, vec
+from conftest import DIMS, add_floor
 
 import grainwarp as gw
+from grainwarp.studies import towers
 
 DT = 1e-4
 R = 0.005
 
 
 def tower(dim, n, **solver):
-    b = gw.ModelBuilder(dim=dim, mu=0.5)
-    t = b.add_shape(ball(dim, R), 2500.0)
-    b.add_grains(t, np.array([vec(dim, 0.0, R + 2 * R * k) for k in range(n)]))
-    add_floor(b, mu=0.5)
-    return gw.Simulation(b.finalize("cpu"), dt=DT, solver=gw.SolverSettings(**solver))
+    return towers.tower(dim, n, gw.SolverSettings(**solver), dt=DT, r=R)
 
 
 def tower_error(sim, n):
     """Worst relative error of the normal impulses against k m g dt."""
-    c = sim.contact_arrays()
-    assert len(c["P"]) == n  # n - 1 sphere pairs and the floor
-    lower = np.where(c["body_b"] < 0, c["body_a"], np.minimum(c["body_a"], c["body_b"]))
-    above = np.where(c["body_b"] < 0, n, n - 1 - lower)
-    expect = above * sim.model.body_mass_host[0] * G * DT
-    return float(np.max(np.abs(c["P"][:, 0] - expect) / expect))
+    assert len(sim.contact_arrays()["P"]) == n  # n - 1 sphere pairs and the floor
+    return towers.impulse_error(sim, n)
 
 
 @DIMS
