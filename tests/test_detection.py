@@ -85,7 +85,7 @@ def test_detection_matches_brute_force(dim, rng):
     dist = np.linalg.norm(d, axis=1)
     # float32 centres (|x| <= 0.2): the normal's round-off grows as the centres close in
     err = np.linalg.norm(c["normal"][pa] - d / dist[:, None], axis=1)
-    assert np.all(err < 2e-5 + 1e-7 / dist), err.max()
+    assert np.all(err < (1e-5 if dim == 3 else 2e-5) + 1e-7 / dist), err.max()
     assert c["normal"].shape[1] == dim and set(c) == set(DETECTION_FIELDS)  # nothing stale from a step
 
 

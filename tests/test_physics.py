@@ -142,14 +142,16 @@ def collision_errors(dim, dt, T=0.08):
 
 @DIMS
 def test_collision_conserves_momentum_and_never_adds_energy(dim):
+    # no rotation-update error in the plane: L kept to float32 round-off, which grows with
+    # the steps (800 steps at 1e-4: 8e-6 measured; 1600 at 5e-5: 2.2e-5; the 3D
+    # rotation-update error is 1e-3, below)
+    L_bound = {1e-4: 1e-5, 5e-5: 5e-5}
     for dt in (1e-4, 5e-5):
         ep, eL, dE = collision_errors(dim, dt)
         assert ep < 1e-5  # impulses act in equal and opposite pairs
         assert dE < 1e-6  # frictional, inelastic contact never adds energy
         if dim == 2:
-            # no rotation-update error in the plane: L kept to float32 round-off over 800 to
-            # 1600 steps (2e-5 measured; the 3D rotation-update error is 1e-3, below)
-            assert eL < 5e-5
+            assert eL < L_bound[dt]
 
 
 def test_collision_angular_momentum_error_is_the_rotation_update_and_first_order():
