@@ -147,6 +147,7 @@ def _restore_state(sim, snap):
     st.body_q.assign(snap["q"])
     st.body_v.assign(snap["v"])
     st.body_w.assign(snap["w"])
+    st.body_L.assign(snap["L"])
 
 
 def step_rate(sim: Simulation, steps: int) -> dict:

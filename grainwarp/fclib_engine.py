@@ -158,11 +158,11 @@ def solve_global_2d(problem: Problem, solver: SolverSettings | None = None, devi
     b.add_grains(t, g["x"])
     model = b.finalize(device, overlap_tol=np.inf)
     model.body_inv_mass.assign((1.0 / g["mass"]).astype(np.float32))
+    model.body_inertia.assign(g["inertia"].astype(np.float32))
     model.body_inv_inertia.assign((1.0 / g["inertia"]).astype(np.float32))
     model.body_mass_host = g["mass"].copy()
     sim = Simulation(model, dt=1.0, gravity=(0.0, 0.0), solver=solver, capacity=nc)
-    sim.state.body_v.assign(g["v_free"][:, :2].astype(np.float32))
-    sim.state.body_w.assign(g["v_free"][:, 2].astype(np.float32))
+    sim.state.set_velocities(model, v=g["v_free"][:, :2], w=g["v_free"][:, 2])
     c = sim.contacts
     f32 = np.float32
     c.count.assign(np.array([nc], dtype=np.int32))

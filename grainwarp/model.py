@@ -90,8 +90,21 @@ class Model:
                 body_q=wp.array(self.q0, dtype=rot),
                 body_v=wp.array(self.v0, dtype=vec),
                 body_w=wp.array(self.w0, dtype=ang),
+                body_L=wp.array(self.angular_momentum(self.q0, self.w0), dtype=ang),
                 time=wp.zeros(1, dtype=float),
             )
+
+    def angular_momentum(self, q: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """L = I(q) w about each body's centre of mass, world frame, float64 on the host:
+        (n_bodies, 3) from quaternions and world angular velocities (2D: (n_bodies,))."""
+        inertia = self.body_inertia.numpy().astype(np.float64)
+        w = np.asarray(w, dtype=np.float64)
+        if self.dim == 2:
+            return inertia * w
+        q = np.asarray(q, dtype=np.float64)
+        q = q / np.linalg.norm(q, axis=1, keepdims=True)
+        q_inv = q * np.array([-1.0, -1.0, -1.0, 1.0])
+        return quat_rotate_np(q, inertia * quat_rotate_np(q_inv, w))
 
     def body_axes(self, q: np.ndarray) -> np.ndarray:
         """World long axis of each body (n_bodies, dim) from orientations q (quaternions
@@ -117,7 +130,9 @@ class State:
     body_x: wp.array  # vec3 (2D: vec2), centre of mass, L
     body_q: wp.array  # quat (xyzw), principal frame -> world (2D: float angle, rad)
     body_v: wp.array  # vec3 (2D: vec2), L/T
-    body_w: wp.array  # vec3, world-frame angular velocity, 1/T (2D: float)
+    body_w: wp.array  # vec3, world-frame angular velocity, 1/T (2D: float); = I(q)^-1 L, written by the step
+    body_L: wp.array  # vec3, world-frame angular momentum about the centre of mass, M L^2/T (2D: float):
+    #                   the rotational state a step starts from (set it with `set_velocities`)
     time: wp.array  # (1,) float, T
 
     def numpy(self) -> dict:
@@ -127,12 +142,25 @@ class State:
             "q": self.body_q.numpy().copy(),
             "v": self.body_v.numpy().copy(),
             "w": self.body_w.numpy().copy(),
+            "L": self.body_L.numpy().copy(),
             "time": float(self.time.numpy()[0]),
         }
 
     def copy_from(self, other: "State"):
-        for name in ("body_x", "body_q", "body_v", "body_w", "time"):
+        for name in ("body_x", "body_q", "body_v", "body_w", "body_L", "time"):
             wp.copy(getattr(self, name), getattr(other, name))
+
+    def set_velocities(self, model: "Model", v=None, w=None):
+        """Set body velocities between steps: v (n_bodies, dim) and/or the world angular
+        velocities w ((n_bodies, 3); 2D: (n_bodies,)), from which the angular momentum
+        the next step starts from is computed at the current orientations. (Writing
+        body_w alone does not change the motion: the step starts from body_L.)"""
+        if v is not None:
+            self.body_v.assign(np.asarray(v, dtype=np.float32))
+        if w is not None:
+            w = np.asarray(w, dtype=np.float64)
+            self.body_w.assign(w.astype(np.float32))
+            self.body_L.assign(model.angular_momentum(self.body_q.numpy(), w).astype(np.float32))
 
 
 @dataclass

@@ -250,10 +250,10 @@ def detect(model, state, contacts, scratch, settings):
 
 # ---------------------------------------------------------------------- assembly
 def free_velocities(model, state, contacts, scratch, settings):
-    """u_free = u + dt M^-1 f (gravity, gyroscopic term) and the world inverse inertia."""
+    """v_free = v + dt g, w_free = I(q)^-1 L, and the world inverse inertia."""
     m, s = model, scratch
     s.launch(kb.free_velocities, m.n_bodies, [m.body_inertia, m.body_inv_inertia, settings.gravity, settings.dt,
-             state.body_q, state.body_v, state.body_w, s.v_free, s.w_free, s.inv_I_world])
+             state.body_q, state.body_v, state.body_L, s.v_free, s.w_free, s.inv_I_world])
 
 
 def prepare_contacts(model, state, contacts, scratch, settings):
@@ -367,9 +367,11 @@ def contact_stats(model, state, contacts, scratch, settings):
 
 
 def integrate(model, state, contacts, scratch, settings):
-    """x += dt v, q updated with w (the step's end velocities)."""
-    scratch.launch(kb.integrate_positions, model.n_bodies, [settings.dt, state.body_v, state.body_w, state.body_x,
-                   state.body_q])
+    """x += dt v; L takes the step's angular impulses; q turns by the torque-free rotation
+    at the new L; w = I(q)^-1 L."""
+    m, s, st = model, scratch, state
+    s.launch(kb.integrate_positions, m.n_bodies, [settings.dt, m.body_inertia, m.body_inv_inertia, s.w_free,
+             st.body_v, st.body_x, st.body_q, st.body_L, st.body_w])
 
 
 def save_warm_start(model, state, contacts, scratch, settings):

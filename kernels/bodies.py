@@ -1,16 +1,19 @@
 """Body stages: sphere world positions, free velocities, position update (2D and 3D).
 
 Moreau-Jean (docs/method.md):
-    u_free = u^i + dt M^-1 f^i,   u^{i+1} = u_free + M^-1 H^T P,
-    x^{i+1} = x^i + dt v^{i+1},   q^{i+1} = exp(dt w^{i+1} / 2) q^i   (2D: theta + dt w).
-The gyroscopic term (3D) is integrated with the implicit midpoint rule (`dim.free_spin`).
+    v_free = v^i + dt g,   w_free = I(q^i)^-1 L^i,   u^{i+1} = u_free + M^-1 H^T P,
+    x^{i+1} = x^i + dt v^{i+1},   L^{i+1} = L^i + I(q^i) (w^{i+1} - w_free),
+    q^{i+1} = the torque-free rotation over dt at L^{i+1} (`dim.free_rotation`; 2D: theta + dt w),
+    w^{i+1} <- I(q^{i+1})^-1 L^{i+1}.
+The rotational state carried from step to step is the world angular momentum L (body_L);
+body_w is its angular velocity, written by the step.
 """
 
 from typing import Any
 
 import warp as wp
 
-from .dim import embed, free_spin, instantiate, rotate, rotation_step, world_inertia
+from .dim import embed, free_rotation, instantiate, momentum_update, rotate, spin, world_inertia
 
 
 @wp.kernel
@@ -40,7 +43,7 @@ def free_velocities(
     # State in:
     body_q: wp.array(dtype=Any),
     body_v: wp.array(dtype=Any),
-    body_w: wp.array(dtype=Any),
+    body_L: wp.array(dtype=Any),
     # Out:
     v_free: wp.array(dtype=Any),
     w_free: wp.array(dtype=Any),
@@ -49,23 +52,33 @@ def free_velocities(
     b = wp.tid()
     q = body_q[b]
     v_free[b] = body_v[b] + dt * gravity
-    w_free[b] = free_spin(body_w[b], world_inertia(q, body_inertia[b]), dt)
+    w_free[b] = spin(q, body_L[b], body_inv_inertia[b])
     inv_I_world[b] = world_inertia(q, body_inv_inertia[b])
 
 
 @wp.kernel
 def integrate_positions(
     dt: float,
-    # Velocities in:
+    # Model:
+    body_inertia: wp.array(dtype=Any),
+    body_inv_inertia: wp.array(dtype=Any),
+    # In: the step's free and end velocities
+    w_free: wp.array(dtype=Any),
     body_v: wp.array(dtype=Any),
-    body_w: wp.array(dtype=Any),
     # State in/out:
     body_x: wp.array(dtype=Any),
     body_q: wp.array(dtype=Any),
+    body_L: wp.array(dtype=Any),
+    body_w: wp.array(dtype=Any),  # in: the solve's w^{i+1}; out: I(q^{i+1})^-1 L^{i+1}
 ):
     b = wp.tid()
     body_x[b] = body_x[b] + dt * body_v[b]
-    body_q[b] = rotation_step(body_q[b], body_w[b], dt)
+    q = body_q[b]
+    L = momentum_update(body_L[b], q, body_inertia[b], body_w[b], w_free[b])
+    q = free_rotation(q, L, body_inertia[b], body_inv_inertia[b], dt)
+    body_L[b] = L
+    body_q[b] = q
+    body_w[b] = spin(q, L, body_inv_inertia[b])
 
 
 @wp.kernel

@@ -29,7 +29,7 @@ TYPES = {
 
 # generic argument name -> quantity (names shared by every kernel that takes them)
 ROLES = {
-    "body_x": "vec", "body_q": "rot", "body_v": "vec", "body_w": "ang",
+    "body_x": "vec", "body_q": "rot", "body_v": "vec", "body_w": "ang", "body_L": "ang",
     "body_inertia": "inertia", "body_inv_inertia": "inertia", "inv_I_world": "inv_I",
     "v_free": "vec", "w_free": "ang", "body_dv": "vec", "body_dw": "ang",
     "gravity": "vec", "sphere_offset": "vec",
@@ -163,31 +163,6 @@ def world_inertia(theta: float, inertia: float):  # noqa: F811
     return inertia  # a polar moment does not turn with the body
 
 
-GYRO_NEWTON = wp.constant(4)
-
-
-@wp.func
-def free_spin(w: wp.vec3, I: wp.mat33, dt: float):
-    """Torque-free angular velocity after dt: the implicit midpoint step of Euler's
-    equations, I (w' - w) / dt + w_m x I w_m = 0 with w_m = (w + w') / 2, in the world frame
-    with the world inertia I of the start of the step (Newton, GYRO_NEWTON iterations).
-    It keeps |I w| and w . I w of a torque-free body; working in the world frame avoids
-    the float32 round-off of rotating w to the body frame and back every step."""
-    wn = w
-    for _k in range(GYRO_NEWTON):
-        wm = 0.5 * (w + wn)
-        Lm = I * wm
-        F = I * (wn - w) + dt * wp.cross(wm, Lm)
-        J = I + 0.5 * dt * (skew(wm) * I - skew(Lm))
-        wn = wn - wp.inverse(J) * F
-    return wn
-
-
-@wp.func
-def free_spin(w: float, I: float, dt: float):  # noqa: F811
-    return w  # a planar body has no gyroscopic term
-
-
 @wp.func
 def rotation_step(q: wp.quat, w: wp.vec3, dt: float):
     """q' = exp(dt w / 2) q (w in the world frame)."""
@@ -205,6 +180,68 @@ def rotation_step(theta: float, w: float, dt: float):  # noqa: F811
     if t >= wp.pi or t < -wp.pi:
         t = t - 2.0 * wp.pi * wp.floor((t + wp.pi) / (2.0 * wp.pi))
     return t
+
+
+@wp.func
+def spin(q: wp.quat, L: wp.vec3, inv_inertia: wp.vec3):
+    """The angular velocity w = I(q)^-1 L of angular momentum L (world frame)."""
+    return world_inertia(q, inv_inertia) * L
+
+
+@wp.func
+def spin(theta: float, L: float, inv_inertia: float):  # noqa: F811
+    return L * inv_inertia
+
+
+@wp.func
+def momentum_update(L: wp.vec3, q: wp.quat, inertia: wp.vec3, w: wp.vec3, w_free: wp.vec3):
+    """L + I(q) (w - w_free): the angular momentum after the step's contact impulses, whose
+    velocity change w - w_free = I(q)^-1 sum r x P the solve worked with. A body without
+    contacts has w == w_free bit for bit, so its L does not change at all."""
+    return L + world_inertia(q, inertia) * (w - w_free)
+
+
+@wp.func
+def momentum_update(L: float, theta: float, inertia: float, w: float, w_free: float):  # noqa: F811
+    return L + inertia * (w - w_free)
+
+
+@wp.func
+def axis_turn(q: wp.quatd, pi: wp.vec3d, k: int, inertia: wp.vec3d, h: wp.float64):
+    """The exact flow, over h, of the part pi_k^2 / (2 I_k) of the kinetic energy: the body
+    turns about its own axis k by h pi_k / I_k, and pi (body frame) turns the other way.
+    Returns the new orientation and pi."""
+    e = wp.vec3d(wp.float64(0.0))
+    e[k] = wp.float64(1.0)
+    dq = wp.quat_from_axis_angle(e, h * pi[k] / inertia[k])
+    return q * dq, wp.quat_rotate_inv(dq, pi)
+
+
+@wp.func
+def free_rotation(q: wp.quat, L: wp.vec3, inertia: wp.vec3, inv_inertia: wp.vec3, dt: float):
+    """The torque-free rotation over dt at world angular momentum L: the symmetric
+    splitting of the free rigid body into rotations about the principal axes
+    (x, y for dt/2, z for dt, y, x for dt/2; Dullweber, Leimkuhler & McLachlan 1997),
+    each integrated exactly. L is not touched, so it is kept exactly; the energy is kept
+    to O(dt^2) without drift (the map is symplectic). Worked in float64 (a few dozen
+    operations per body), so that only the storage of q rounds: float32 turns would
+    drift the energy by about 1e-9 per step."""
+    qd = wp.quatd(wp.float64(q[0]), wp.float64(q[1]), wp.float64(q[2]), wp.float64(q[3]))
+    I = wp.vec3d(wp.float64(inertia[0]), wp.float64(inertia[1]), wp.float64(inertia[2]))
+    pi = wp.quat_rotate_inv(qd, wp.vec3d(wp.float64(L[0]), wp.float64(L[1]), wp.float64(L[2])))
+    h = wp.float64(0.5 * dt)
+    qd, pi = axis_turn(qd, pi, 0, I, h)
+    qd, pi = axis_turn(qd, pi, 1, I, h)
+    qd, pi = axis_turn(qd, pi, 2, I, wp.float64(dt))
+    qd, pi = axis_turn(qd, pi, 1, I, h)
+    qd, pi = axis_turn(qd, pi, 0, I, h)
+    qd = wp.normalize(qd)
+    return wp.quat(float(qd[0]), float(qd[1]), float(qd[2]), float(qd[3]))
+
+
+@wp.func
+def free_rotation(theta: float, L: float, inertia: float, inv_inertia: float, dt: float):  # noqa: F811
+    return rotation_step(theta, L * inv_inertia, dt)
 
 
 # ---------------------------------------------------------------------- contact frames

@@ -70,43 +70,96 @@ def test_incline_slides_with_coulomb_deceleration(dim, mu):
 
 
 # ---------------------------------------------------------------------- free flight, collisions
-def angular_momentum(model, st):
-    """Total angular momentum about the origin (3D: a vector, 2D: a scalar), float64."""
+def angular_momentum(model, st, spin="L"):
+    """Total angular momentum about the origin (3D: a vector, 2D: a scalar), float64: the
+    bodies' own from the state's L, or (spin="w") recomputed as I(q) w."""
     x, v = st["x"].astype(np.float64), st["v"].astype(np.float64)
     m = model.body_mass_host
-    inertia = model.body_inertia.numpy().astype(np.float64)
+    own = st["L"].astype(np.float64) if spin == "L" else model.angular_momentum(st["q"], st["w"])
     if model.dim == 2:
-        return float(np.sum(inertia * st["w"] + m * (x[:, 0] * v[:, 1] - x[:, 1] * v[:, 0])))
-    qi = st["q"] * np.array([-1, -1, -1, 1.0])
-    wb = quat_rotate_np(qi, st["w"].astype(np.float64))
-    L = quat_rotate_np(st["q"].astype(np.float64), inertia * wb)
-    return np.sum(L + np.cross(x, m[:, None] * v), axis=0)
+        return float(np.sum(own + m * (x[:, 0] * v[:, 1] - x[:, 1] * v[:, 0])))
+    return np.sum(own + np.cross(x, m[:, None] * v), axis=0)
 
 
-def free_flight(dt, T=0.5):
+def tumbling_clump(dt, omega_body):
+    """An asymmetric three-sphere clump in free flight with body-frame angular velocity
+    omega_body: (simulation, principal moments float64)."""
     c = np.array([[0.0, 0, 0], [0.025, 0.004, 0], [-0.004, 0.018, 0.009]])
     shape = gw.shapes.Shape(c, np.array([0.010, 0.006, 0.004]))
     b = gw.ModelBuilder()
     t = b.add_shape(shape, 2000.0)
-    b.add_grain(t, (0, 0, 0), vel=(0.1, 0, 0), omega=(3.0, -7.0, 11.0))
+    b.add_grain(t, (0, 0, 0), vel=(0.1, 0, 0), quat=(0.1, -0.3, 0.2, 0.9))
     model = b.finalize("cpu")
     sim = gw.Simulation(model, dt=dt, gravity=(0, 0, 0))
-    L0 = angular_momentum(model, sim.state.numpy())
+    q0 = sim.state.body_q.numpy().astype(np.float64)
+    sim.state.set_velocities(model, w=quat_rotate_np(q0, np.asarray(omega_body, dtype=np.float64)[None]))
+    return sim, model.body_inertia.numpy()[0].astype(np.float64)
+
+
+def body_spin(st):
+    """Body-frame angular velocity of body 0."""
+    q = st["q"][:1].astype(np.float64)
+    return quat_rotate_np(q * np.array([-1, -1, -1, 1.0]), st["w"][:1].astype(np.float64))[0]
+
+
+def test_free_flight_of_an_asymmetric_body_keeps_angular_momentum_and_energy():
+    """3D: the torque-free rotation (splitting into exact turns about the principal axes)
+    leaves L untouched and keeps the energy without drift; w stays I(q)^-1 L."""
+    for dt in (2e-3, 5e-4):
+        sim, _ = tumbling_clump(dt, (3.0, -7.0, 11.0))
+        L0 = angular_momentum(sim.model, sim.state.numpy())
+        E0 = sim.kinetic_energy()
+        sim.step(int(round(0.5 / dt)))
+        st = sim.state.numpy()
+        eL = np.linalg.norm(angular_momentum(sim.model, st) - L0) / np.linalg.norm(L0)
+        assert eL < 1e-6, f"angular momentum drift {eL} at dt={dt}"
+        assert abs(sim.kinetic_energy() / E0 - 1) < 2e-6, f"kinetic energy drift at dt={dt}"
+        L_w = angular_momentum(sim.model, st, spin="w")  # the written w agrees with L
+        assert np.linalg.norm(L_w - L0) / np.linalg.norm(L0) < 1e-6
+
+
+def test_intermediate_axis_flip_happens_at_the_float64_reference_time():
+    """A clump spun about its intermediate axis, slightly perturbed, flips over (the
+    Dzhanibekov effect). Euler's equations in float64 (scipy, rtol 1e-12) from the same
+    float32 state give the time of the first flip; over one second of flight (5,000 steps)
+    L is kept to 1e-6 and the energy to 1e-5."""
+    from scipy.integrate import solve_ivp
+
+    dt, T = 2e-4, 1.0
+    sim, I = tumbling_clump(dt, (0.0, 0.0, 0.0))
+    mid = int(np.argsort(I)[1])
+    wb = np.full(3, 0.4)
+    wb[mid] = 20.0
+    q0 = sim.state.body_q.numpy().astype(np.float64)
+    sim.state.set_velocities(sim.model, w=quat_rotate_np(q0, wb[None]))
+    st0 = sim.state.numpy()
+    L0 = angular_momentum(sim.model, st0)
     E0 = sim.kinetic_energy()
-    sim.step(int(round(T / dt)))
-    st = sim.state.numpy()
-    return np.linalg.norm(angular_momentum(model, st) - L0) / np.linalg.norm(L0), abs(sim.kinetic_energy() - E0) / E0
+    q0n = q0 / np.linalg.norm(q0)
+    pi0 = quat_rotate_np(q0n * np.array([-1, -1, -1, 1.0]), st0["L"].astype(np.float64))[0]
 
+    def flip(t, p):
+        return p[mid]
+    flip.direction = -1
+    ref = solve_ivp(lambda t, p: np.cross(p, p / I), (0.0, T), pi0, rtol=1e-12, atol=1e-20, events=flip)
+    t_ref = ref.t_events[0]
+    assert len(t_ref) >= 1
 
-def test_free_flight_of_an_asymmetric_body_keeps_energy_and_angular_momentum_to_first_order():
-    """3D only: a planar body has no gyroscopic term and its free flight is exact."""
-    errs = {dt: free_flight(dt) for dt in (2e-3, 1e-3, 5e-4)}
-    w_T = np.linalg.norm([3.0, -7.0, 11.0]) * 0.5  # |omega| T, radians turned
-    for dt, (eL, eE) in errs.items():
-        assert eE < 2e-6, f"kinetic energy drift {eE} at dt={dt}"  # implicit midpoint: exact but round-off
-        assert eL < 0.5 * dt * w_T, f"angular momentum drift {eL} at dt={dt}"
-    # first order in dt: halving the step halves the drift of L (within float32 noise)
-    assert errs[5e-4][0] < 0.7 * errs[2e-3][0]
+    flips, prev, worst_L, worst_E = [], body_spin(st0)[mid], 0.0, 0.0
+    every = 2  # steps between reads
+    for k in range(int(round(T / dt)) // every):
+        sim.step(every)
+        st = sim.state.numpy()
+        w_mid = body_spin(st)[mid]
+        if prev > 0.0 >= w_mid:  # linear interpolation of the crossing
+            flips.append((k + prev / (prev - w_mid)) * every * dt)
+        prev = w_mid
+        worst_L = max(worst_L, np.linalg.norm(angular_momentum(sim.model, st) - L0) / np.linalg.norm(L0))
+        worst_E = max(worst_E, abs(sim.kinetic_energy() / E0 - 1))
+    assert len(flips) == len(t_ref)
+    err = np.abs(np.array(flips) - t_ref).max()
+    assert err < 2e-3 * t_ref[0], (flips, t_ref)  # measured: 2.7e-5 of it (the old update: 1.4e-6, with L off by 9e-4)
+    assert worst_L < 1e-6 and worst_E < 1e-5, (worst_L, worst_E)
 
 
 def two_grain_collision(dim, dt=1e-4):
@@ -142,24 +195,14 @@ def collision_errors(dim, dt, T=0.08):
 
 @DIMS
 def test_collision_conserves_momentum_and_never_adds_energy(dim):
-    # no rotation-update error in the plane: L kept to float32 round-off, which grows with
-    # the steps (800 steps at 1e-4: 8e-6 measured; 1600 at 5e-5: 2.2e-5; the 3D
-    # rotation-update error is 1e-3, below)
-    L_bound = {1e-4: 1e-5, 5e-5: 5e-5}
+    # impulses act in equal and opposite pairs and the rotation update keeps L, so what
+    # remains is float32 round-off, which grows with the steps (3D: 1.6e-5 at dt 1e-4,
+    # 9.8e-6 at 5e-5; 2D: 8.3e-6, 2.2e-5; the old frozen-inertia update lost 1e-3 in 3D)
     for dt in (1e-4, 5e-5):
         ep, eL, dE = collision_errors(dim, dt)
-        assert ep < 1e-5  # impulses act in equal and opposite pairs
+        assert ep < 1e-5
         assert dE < 1e-6  # frictional, inelastic contact never adds energy
-        if dim == 2:
-            assert eL < L_bound[dt]
-
-
-def test_collision_angular_momentum_error_is_the_rotation_update_and_first_order():
-    """3D: the contact impulses conserve angular momentum exactly; what remains is the
-    first-order error of the rotation update of spinning bodies, which halves with dt."""
-    _, eL1, _ = collision_errors(3, 1e-4)
-    _, eL2, _ = collision_errors(3, 5e-5)
-    assert eL2 < 0.6 * eL1 and eL1 < 2e-3, (eL1, eL2)
+        assert eL < 5e-5, (dt, eL)
 
 
 @DIMS
