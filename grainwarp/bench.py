@@ -175,7 +175,7 @@ def run_size(n_grains: int, device, sweeps: int = 50, steps: int = 20, reps: int
     b, walls, geo = packed_column(n_grains, seed=seed, shuffle=shuffle)
     model = b.finalize(dev, overlap_tol=float("inf"))
     build = time.perf_counter() - t0
-    sim = Simulation(model, dt=2e-4, solver=SolverSettings(tol=0.0, max_iter=sweeps), capacity=3 * model.n_spheres)
+    sim = Simulation(model, dt=2e-4, solver=SolverSettings(tol=0.0, max_iter=sweeps, stop="change"), capacity=3 * model.n_spheres)
     t0 = time.perf_counter()
     sim.step(1)
     wp.synchronize_device(dev)
@@ -206,7 +206,7 @@ def reproducibility(device, n_grains: int = 10000, steps: int = 50) -> dict:
         for _ in range(2):
             b, walls, _ = packed_column(n_grains)
             sim = Simulation(b.finalize(device, overlap_tol=float("inf")), dt=2e-4,
-                             solver=SolverSettings(tol=1e-3, max_iter=100, accumulate=acc))
+                             solver=SolverSettings(tol=1e-3, max_iter=100, accumulate=acc, stop="change"))
             sim.remove_wall(walls["gate"])
             sim.step(5)
             rates.append(step_rate(sim, steps))

@@ -46,7 +46,11 @@ def parse(argv=None):
     p.add_argument("--mu", type=float, default=0.4, help="grain-grain friction")
     p.add_argument("--mu-wall", type=float, default=0.4, help="grain-wall friction")
     p.add_argument("--dt", type=float, default=2e-4, help="time step, s")
-    p.add_argument("--tol", type=float, default=1e-3, help="Jacobi tolerance (relative impulse change)")
+    p.add_argument("--tol", type=float, default=1e-3,
+                   help="solver tolerance: relative impulse change (--stop change) or law residual in g dt (--stop law)")
+    p.add_argument("--stop", choices=("change", "law"), default="change",
+                   help="stopping test (SolverSettings.stop); the main job keeps the quick change test by default")
+    p.add_argument("--method", choices=("jacobi", "nesterov"), default="jacobi", help="SolverSettings.method")
     p.add_argument("--max-iter", type=int, default=100, help="Jacobi sweeps per step at most")
     p.add_argument("--relaxation", type=float, default=1.0, help="Jacobi relaxation in (0, 1]")
     p.add_argument("--no-mass-split", action="store_true", help="plain Jacobi blocks W instead of mass-split ones")
@@ -167,7 +171,8 @@ def main(argv=None):
                         shape=grain_shapes(a))
     builder, walls = column_collapse(setup)
     model = builder.finalize(a.device)
-    solver = SolverSettings(tol=a.tol, max_iter=a.max_iter, relaxation=a.relaxation, mass_split=not a.no_mass_split)
+    solver = SolverSettings(tol=a.tol, max_iter=a.max_iter, relaxation=a.relaxation, mass_split=not a.no_mass_split,
+                            stop=a.stop, method=a.method)
     sim = Simulation(model, dt=a.dt, gravity=(0, 0, -9.81) if a.dim == 3 else (0, -9.81), solver=solver)
     m_grain = float(np.mean([model.templates[t].mass for t in model.body_template]))
     rest_energy = a.rest * model.n_bodies * m_grain * 9.81 * a.diameter

@@ -150,7 +150,7 @@ def solve_global_2d(problem: Problem, solver: SolverSettings | None = None, devi
     Returns r (the reactions in the file's frame), error (the FCLIB measure on the
     file's condensed problem), iterations, reconstruction_error and the engine's
     local-solver paths."""
-    solver = solver or SolverSettings(tol=1e-7, max_iter=5000, warm_start=False)
+    solver = solver or SolverSettings(tol=1e-7, max_iter=5000, warm_start=False, stop="change")
     g = geometry(problem)
     nb, nc = g["n_bodies"], len(g["body_a"])
     b = ModelBuilder(dim=2, mu=0.0)

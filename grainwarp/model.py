@@ -197,6 +197,7 @@ class Contacts:
     bias: wp.array  # (C,) float, normal velocity term of the law (q_n = U_n + bias), L/T
     P: wp.array  # (C,) vec3, impulse in (n, t, s), M L/T
     code: wp.array  # (C,) int, local-solver code of the last sweep
+    P_accepted: wp.array  # (C,) vec3, the iterate X of method="nesterov" (P holds the extrapolated Y); else (0,)
 
     # warm start: the previous step's contacts
     prev_sphere_start: wp.array  # (n_spheres,) int
@@ -215,7 +216,8 @@ class Contacts:
     entry_tau: wp.array  # (2C,) vec3, its angular impulse r x P about the body's centre (2D: float)
 
     @staticmethod
-    def allocate(capacity: int, n_spheres: int, n_bodies: int, device, dim: int = 3) -> "Contacts":
+    def allocate(capacity: int, n_spheres: int, n_bodies: int, device, dim: int = 3,
+                 accelerated: bool = False) -> "Contacts":
         C = int(capacity)
         vec, mat = (wp.vec3, wp.mat33) if dim == 3 else (wp.vec2, wp.mat22)
         with wp.ScopedDevice(device):
@@ -241,6 +243,7 @@ class Contacts:
                 bias=wp.zeros(C, dtype=float),
                 P=wp.zeros(C, dtype=vec),
                 code=wp.zeros(C, dtype=int),
+                P_accepted=wp.zeros(C if accelerated else 0, dtype=vec),
                 prev_sphere_start=wp.zeros(n_spheres, dtype=int),
                 prev_sphere_count=wp.zeros(n_spheres, dtype=int),
                 prev_partner=wp.zeros(C, dtype=int),

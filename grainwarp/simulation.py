@@ -178,7 +178,8 @@ class Simulation:
     # ------------------------------------------------------------------ buffers
     def _allocate_contacts(self, capacity: int, keep: Contacts | None = None):
         m = self.model
-        c = Contacts.allocate(capacity, m.n_spheres, m.n_bodies, self.device, m.dim)
+        c = Contacts.allocate(capacity, m.n_spheres, m.n_bodies, self.device, m.dim,
+                              accelerated=self.settings.solver.method != "jacobi")
         if keep is not None:  # carry the warm-start data into the larger buffers
             n = keep.capacity
             for name in ("prev_partner", "prev_P_world"):
@@ -307,6 +308,31 @@ class Simulation:
         self.detect()
         stages.free_velocities(*self.stage_args)
         stages.prepare_contacts(*self.stage_args)
+
+    def fork(self, **changes) -> "Simulation":
+        """A new Simulation of the same model that starts where this one stands: the state,
+        the clock, the warm-start impulses and the walls removed so far, with any of the
+        constructor's arguments changed (solver=..., dt=..., law=..., capacity=... at least
+        the current one).
+        For comparing settings from one prepared packing; the two runs share nothing
+        afterwards (the model is shared, and read only)."""
+        st = self.settings
+        kw = dict(dt=st.dt, gravity=tuple(float(x) for x in st.gravity), law=Law(st.law).name.lower(),
+                  restitution=st.restitution, alert=st.alert, solver=st.solver, capacity=self.contacts.capacity,
+                  use_graph=self.use_graph)
+        unknown = sorted(set(changes) - set(kw))
+        if unknown:
+            raise ValueError(f"fork() takes {sorted(kw)}, got {unknown}")
+        kw.update(changes)
+        kw["capacity"] = max(int(kw["capacity"]), self.contacts.capacity)  # room for the warm start
+        new = Simulation(self.model, **kw)
+        new.state.copy_from(self.state)
+        for name in WARM_FIELDS:
+            src, dst = getattr(self.contacts, name), getattr(new.contacts, name)
+            wp.copy(dst, src, count=min(src.shape[0], dst.shape[0]))
+        wp.copy(new.scratch.wall_remove_at, self.scratch.wall_remove_at)
+        new.settings.t0 = self.time  # the clock goes on from here (t = t0 + k dt)
+        return new
 
     def remove_wall(self, wall: int):
         """Remove a wall from now on (e.g. open the gate of a column). Takes effect at the

@@ -30,7 +30,7 @@ from .kernels import detection as kd
 from .kernels import jacobi as kj
 from .kernels import scatter as ksc
 from .kernels.dim import TYPES
-from .kernels.enums import FStat, Law, Stat, Stop
+from .kernels.enums import EngineMethod, FStat, Law, Stat, Stop
 from .model import Contacts, Model, State
 
 ACCUMULATE = ("gather", "atomic")
@@ -40,7 +40,8 @@ ACCUMULATE = ("gather", "atomic")
 class SolverSettings:
     """Jacobi solver settings.
 
-    tol: convergence when max |P^{k+1} - P^k| <= tol * max |P^{k+1}| (over contacts);
+    tol: what a step converges to (see stop), default 1e-3: with stop="law" the contact
+      law's residual of the step's result is at most 1e-3 |g| dt at every contact;
       tol = 0 runs exactly max_iter sweeps every step (a fixed cost per step).
     max_iter: cap on sweeps per step (a step that reaches it is counted as unconverged).
     relaxation: omega in (0, 1], P^{k+1} = P^k + omega (P_hat - P^k).
@@ -48,27 +49,37 @@ class SolverSettings:
       by their contact counts) instead of W; the plain sweep (False) diverges in piles
       where bodies carry many contacts unless omega is small.
     warm_start: start from the previous step's impulses of persisting contacts.
-    stop: "change" (default) stops on the change between sweeps (tol as above); "law"
-      stops when the contact law's residual at the iterate, max over contacts of
-      W_nn |P - proj_K(P - u_hat / W_nn)| (a velocity), is at most tol * reference_velocity;
-      it costs one more pass over the contacts per sweep. Either way the law residual of
-      each step's result is reported (`sim.stats.law_residual`, in reference velocities).
+    stop: "law" (default) stops when the contact law's residual of the iterate, max over
+      contacts of W_nn |P - proj_K(P - u_hat / W_nn)| (a velocity), is at most
+      tol * reference_velocity: each sweep takes that residual of the iterate it starts
+      from with the sweep's own block (about 19 % more time per sweep on the CPU), and
+      when it meets tol the next iterate's exact residual is taken, which is what the
+      step stops on. "change" stops when max |P^{k+1} - P^k| <= tol max |P^{k+1}|, which
+      says little about the error: a 40-sphere tower ends 5 % off at tol 1e-4
+      (BENCHMARKS.md, towers). Either way the law residual of each step's result is
+      reported (`sim.stats.law_residual`, in reference velocities).
     reference_velocity: the velocity the law residual is measured in (L/T); default
       |g| dt, the velocity gravity adds in one step (1 when there is no gravity).
+    method: "jacobi" (default) or "nesterov": the same Jacobi step (exact local solves,
+      relaxation, mass splitting) taken from the extrapolated point
+      Y^k = X^k + beta_k (X^k - X^{k-1}), beta_k from Nesterov's sequence, and restarted
+      (beta = 0) whenever the stopping measure rises; the step returns the iterate X, which
+      lies in the friction cones. Needs accumulate="gather".
     accumulate: "gather" (default) rebuilds each body's velocity from its own contact list
       in a fixed order: bit-identical runs on every device. "atomic" scatters each
       contact's impulse change into the bodies with float atomics instead: the order of
       the additions, and so the last bits, vary run to run on a GPU.
     """
 
-    tol: float = 1e-4
+    tol: float = 1e-3
     max_iter: int = 200
     relaxation: float = 1.0
     mass_split: bool = True
     warm_start: bool = True
     accumulate: str = "gather"
-    stop: str = "change"
+    stop: str = "law"
     reference_velocity: float | None = None
+    method: str = "jacobi"
 
     def check(self):
         if not (0.0 < self.relaxation <= 1.0):
@@ -79,6 +90,9 @@ class SolverSettings:
             raise ValueError(f"max_iter must be >= 1, got {self.max_iter}")
         if self.accumulate not in ACCUMULATE:
             raise ValueError(f"accumulate must be one of {ACCUMULATE}, got {self.accumulate!r}")
+        EngineMethod.from_name(self.method)
+        if self.method != "jacobi" and self.accumulate != "gather":
+            raise ValueError(f"method={self.method!r} needs accumulate='gather', got {self.accumulate!r}")
         stops = [s.name.lower() for s in Stop]
         if self.stop not in stops:
             raise ValueError(f"stop must be one of {stops}, got {self.stop!r}")
@@ -138,8 +152,11 @@ class Scratch:
     2D float); body_dv, body_dw (N,): atomic-scatter increments (accumulate="atomic" only,
     else None); grid: the wp.HashGrid (grid_id its typed id), cells cell_width wide; step_counter (1,): steps
     since the start (device clock); wall_remove_at (n_walls,): this run's removal times;
-    iter_state (2,) int: sweeps done, done flag; iter_max (3,): max |dP| and max |P| of the
-    sweep, max law residual; cond (1,): the capture_while flag; stats_int (history, Stat.COUNT),
+    iter_state (3,) int: sweeps done, done flag, exact law check armed; iter_max (4,): max |dP|
+    and max |P| of the sweep, the sweep's law residual (of the iterate it started from) and
+    the exact one of the current iterate (stop="law"); cond (1,): the capture_while flag; accel (4,): theta, beta, the
+    best stopping measure since the last restart and the sweeps since it (method="nesterov"); no_stop (3,) int: zeros, the iter_state
+    of the gather after the loop; stats_int (history, Stat.COUNT),
     stats_float (history, FStat.COUNT): per-step statistics ring; launch: the Launcher.
     """
 
@@ -158,6 +175,8 @@ class Scratch:
     iter_state: wp.array
     iter_max: wp.array
     cond: wp.array
+    accel: wp.array
+    no_stop: wp.array
     stats_int: wp.array
     stats_float: wp.array
     launch: Launcher = field(repr=False)
@@ -194,9 +213,11 @@ class Scratch:
                 grid_z=0.5 * cell_width if m.dim == 2 else 0.0,
                 step_counter=wp.zeros(1, dtype=int),
                 wall_remove_at=wp.clone(m.wall_remove_at),
-                iter_state=wp.zeros(2, dtype=int),
-                iter_max=wp.zeros(3, dtype=float),
+                iter_state=wp.zeros(3, dtype=int),
+                iter_max=wp.zeros(4, dtype=float),
                 cond=wp.zeros(1, dtype=int),
+                accel=wp.zeros(4, dtype=float),
+                no_stop=wp.zeros(3, dtype=int),
                 stats_int=wp.zeros((settings.history, Stat.COUNT), dtype=int),
                 stats_float=wp.zeros((settings.history, FStat.COUNT), dtype=float),
                 launch=Launcher(m.device),
@@ -279,21 +300,30 @@ def prepare_contacts(model, state, contacts, scratch, settings):
 # ---------------------------------------------------------------------- solve
 def begin_solve(model, state, contacts, scratch, settings):
     """Reset the sweep counter, the done flag and the residual maxima."""
-    s = scratch
+    s, c = scratch, contacts
     s.launch(kj.begin_iterations, 1, [s.iter_state, s.iter_max, s.cond])
+    if settings.solver.method == "nesterov":
+        s.launch(kj.begin_accelerated, c.capacity, [c.count, c.P, c.P_accepted, s.accel])
 
 
-def gather(model, state, contacts, scratch, settings):
-    """u = u_free + M^-1 H^T P from each body's entries (fixed order)."""
+def gather(model, state, contacts, scratch, settings, final: bool = False):
+    """u = u_free + M^-1 H^T P from each body's entries (fixed order); final: also once the
+    iterations are done."""
     m, c, s = model, contacts, scratch
-    s.launch(kj.body_gather, m.n_bodies, [s.iter_state, m.body_inv_mass, s.inv_I_world, c.body_start, c.body_count,
+    s.launch(kj.body_gather, m.n_bodies, [s.no_stop if final else s.iter_state, m.body_inv_mass, s.inv_I_world, c.body_start, c.body_count,
              c.entry_f, c.entry_tau, s.v_free, s.w_free, state.body_v, state.body_w])
 
 
 def sweep(model, state, contacts, scratch, settings):
     """One Jacobi sweep over the contacts against the current iterate."""
     c, s, sv = contacts, scratch, settings.solver
-    s.launch(kj.contact_sweep, c.capacity, [sv.relaxation, s.iter_state, c.count, c.body_a, c.body_b, c.normal,
+    law = int(sv.stop == "law")
+    if sv.method == "nesterov":
+        s.launch(kj.contact_sweep_accelerated, c.capacity, [sv.relaxation, law, s.iter_state, c.count, s.accel, c.body_a,
+                 c.body_b, c.normal, c.tangent, c.r_a, c.r_b, c.Ws, c.mu, c.bias, state.body_v, state.body_w, c.P,
+                 c.P_accepted, c.code, s.iter_max, c.slot_a, c.slot_b, c.entry_f, c.entry_tau])
+        return
+    s.launch(kj.contact_sweep, c.capacity, [sv.relaxation, law, s.iter_state, c.count, c.body_a, c.body_b, c.normal,
              c.tangent, c.r_a, c.r_b, c.Ws, c.mu, c.bias, state.body_v, state.body_w, c.P, c.code, s.iter_max,
              c.slot_a, c.slot_b, c.entry_f, c.entry_tau])
 
@@ -302,28 +332,31 @@ def scatter_iteration(model, state, contacts, scratch, settings):
     """Sweep with atomic scatter of the impulse changes, then apply them (needs
     scratch.body_dv / body_dw: accumulate="atomic" or `Scratch.scatter_buffers`)."""
     m, c, s, sv = model, contacts, scratch, settings.solver
-    s.launch(ksc.contact_sweep_scatter, c.capacity, [sv.relaxation, s.iter_state, c.count, m.body_inv_mass,
+    s.launch(ksc.contact_sweep_scatter, c.capacity, [sv.relaxation, int(sv.stop == "law"), s.iter_state, c.count, m.body_inv_mass,
              s.inv_I_world, c.body_a, c.body_b, c.normal, c.tangent, c.r_a, c.r_b, c.Ws, c.mu, c.bias,
              state.body_v, state.body_w, c.P, c.code, s.iter_max, s.body_dv, s.body_dw])
     s.launch(ksc.apply_increments, m.n_bodies, [s.iter_state, s.body_dv, s.body_dw, state.body_v, state.body_w])
 
 
 def law_residual(model, state, contacts, scratch, settings):
-    """The contact law's residual at the current iterate, into scratch.iter_max[2]."""
+    """stop="law": the exact law residual of the current iterate into scratch.iter_max[3],
+    when the check has armed it (else the launch returns at once)."""
     c, s = contacts, scratch
-    s.launch(kj.contact_law_residual, c.capacity, [c.count, c.body_a, c.body_b, c.normal, c.tangent, c.r_a, c.r_b,
-             c.W, c.mu, c.bias, c.P, state.body_v, state.body_w, s.iter_max])
+    s.launch(kj.contact_law_residual, c.capacity, [s.iter_state, c.count, c.body_a, c.body_b, c.normal, c.tangent,
+             c.r_a, c.r_b, c.W, c.mu, c.bias, c.P, state.body_v, state.body_w, s.iter_max])
 
 
 def check_convergence(model, state, contacts, scratch, settings):
     s, sv = scratch, settings.solver
-    s.launch(kj.check_convergence, 1, [int(Stop[sv.stop.upper()]), sv.tol, settings.v_ref, int(sv.max_iter),
-             s.step_counter, settings.history, s.iter_state, s.iter_max, s.cond, s.stats_int, s.stats_float])
+    s.launch(kj.check_convergence, 1, [int(Stop[sv.stop.upper()]), int(EngineMethod.from_name(sv.method)), sv.tol, settings.v_ref, int(sv.max_iter),
+             s.step_counter, settings.history, s.iter_state, s.iter_max, s.cond, s.accel, s.stats_int, s.stats_float])
 
 
 def iteration(model, state, contacts, scratch, settings):
-    """One solver iteration: sweep and accumulation, the law residual when the step stops
-    on it, then the convergence check."""
+    """One solver iteration: sweep and accumulation, then the convergence check. With
+    stop="law" the sweep takes the law residual of the iterate it starts from (free: it has
+    read everything it needs); when that meets tol, the next iteration also takes the
+    exact residual of its own iterate (`law_residual`), which is what the step stops on."""
     args = (model, state, contacts, scratch, settings)
     if settings.solver.accumulate == "atomic":
         scatter_iteration(*args)
@@ -349,6 +382,11 @@ def solve(model, state, contacts, scratch, settings, capturing: bool = False):
             iteration(*args)
             if scratch.iter_state.numpy()[1]:
                 break
+    if settings.solver.method == "nesterov":  # the result is the iterate X, not the extrapolated Y
+        c, s = contacts, scratch
+        s.launch(kj.accept_accelerated, c.capacity, [c.count, c.body_b, c.normal, c.tangent, c.r_a, c.r_b,
+                 c.P_accepted, c.slot_a, c.slot_b, c.P, c.entry_f, c.entry_tau])
+        gather(*args, final=True)
 
 
 

@@ -35,7 +35,7 @@ ROLES = {
     "gravity": "vec", "sphere_offset": "vec",
     "wall_normal": "vec", "wall_lo": "vec", "wall_hi": "vec",
     "c_normal": "vec", "c_tangent": "vec", "c_point": "vec", "c_ra": "vec", "c_rb": "vec",
-    "c_W": "mat", "c_Ws": "mat", "c_P": "vec", "prev_P_world": "vec",
+    "c_W": "mat", "c_Ws": "mat", "c_P": "vec", "c_X": "vec", "prev_P_world": "vec",
     "entry_f": "vec", "entry_tau": "ang",
     # assembled problems and local-solver batches
     "blocks": "mat", "D_blocks": "mat", "W": "mat", "q": "vec", "r": "vec", "r_in": "vec", "r_out": "vec", "P": "vec",

@@ -79,6 +79,20 @@ class Stop(IntEnum):
     LAW = 1  # contact-law residual <= tol * reference velocity
 
 
+class EngineMethod(IntEnum):
+    """Iterations of the engine's solve (`SolverSettings.method`)."""
+
+    JACOBI = 0  # P^{k+1} = the contacts' local solves at the velocities of P^k
+    NESTEROV = 1  # the same Jacobi step taken from an extrapolated point, restarted when the residual rises
+
+    @classmethod
+    def from_name(cls, name: str) -> "EngineMethod":
+        names = [m.name.lower() for m in cls]
+        if name not in names:
+            raise ValueError(f"method must be one of {names}, got {name!r}")
+        return cls[name.upper()]
+
+
 class Method(str, Enum):
     """Global solvers of assembled problems (`grainwarp.fclib_solvers.solve`)."""
 

@@ -22,8 +22,10 @@ import warp as wp
 
 from .contact_frame import relative_velocity
 from .dim import along_normal, finite, frame, ill_posed, instantiate, moment, zero
-from .enums import Code, FStat, Stat, Stop
+from .enums import Code, EngineMethod, FStat, Stat, Stop
 from .local_solver import contact_update, law_residual
+
+PATIENCE = wp.constant(10)  # sweeps without a new best measure before a restart (method="nesterov")
 
 
 @wp.kernel
@@ -34,9 +36,11 @@ def begin_iterations(
 ):
     iter_state[0] = 0  # iterations done
     iter_state[1] = 0  # done flag
+    iter_state[2] = 1  # armed: the exact law residual is taken after this iteration (stop="law")
     iter_max[0] = 0.0
     iter_max[1] = 0.0
     iter_max[2] = 0.0
+    iter_max[3] = 0.0
     cond[0] = 1
 
 
@@ -53,9 +57,21 @@ def record_max(iter_max: wp.array(dtype=float), dp: float, p: float):
 
 
 @wp.func
+def record_law(iter_max: wp.array(dtype=float), W: Any, u: Any, P: Any, mu: float):
+    """Running maximum of the law residual (`local_solver.law_residual`) of the iterate a
+    sweep starts from, into iter_max[2]: computed inside the sweep from what it has read
+    anyway, with the sweep's own block for the scale (W_s when mass splitting, whose
+    larger W_nn makes the measure, if anything, stricter)."""
+    r = law_residual(W, u, P, mu)
+    if r > iter_max[2]:
+        wp.atomic_max(iter_max, 2, r)
+
+
+@wp.func
 def solve_contact(
     c: int,
     relaxation: float,
+    law: int,
     ba: int,
     bb: int,
     c_normal: wp.array(dtype=Any),
@@ -72,13 +88,16 @@ def solve_contact(
     iter_max: wp.array(dtype=float),
 ):
     """One contact of an engine sweep: local velocity from the iterate, the contact update,
-    P stored with its code and the residual maxima. Returns the frame and the old and new
-    impulses for the accumulation that follows (gather entries or atomic scatter)."""
+    P stored with its code and the residual maxima (law != 0: also the law residual of
+    the iterate the sweep starts from, `record_law`). Returns the frame and the old and
+    new impulses for the accumulation that follows (gather entries or atomic scatter)."""
     F = frame(c_normal[c], c_tangent[c])
     U = wp.transpose(F) * relative_velocity(ba, bb, c_ra[c], c_rb[c], body_v, body_w)
     W = c_W[c]
     P_old = c_P[c]
     q = U - W * P_old + along_normal(c_bias[c], P_old)
+    if law != 0:
+        record_law(iter_max, W, U + along_normal(c_bias[c], P_old), P_old, c_mu[c])
     P_new, code = contact_update(W, q, P_old, c_mu[c], relaxation)
     c_P[c] = P_new
     c_code[c] = code
@@ -112,6 +131,7 @@ def store_entries(
 @wp.kernel
 def contact_sweep(
     relaxation: float,
+    law: int,
     iter_state: wp.array(dtype=int),
     count: wp.array(dtype=int),
     # Contacts in:
@@ -141,9 +161,111 @@ def contact_sweep(
     if iter_state[1] != 0 or c >= count[0]:
         return
     bb = c_body_b[c]
-    F, P_old, P_new = solve_contact(c, relaxation, c_body_a[c], bb, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu, c_bias,
+    F, P_old, P_new = solve_contact(c, relaxation, law, c_body_a[c], bb, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu, c_bias,
                                     body_v, body_w, c_P, c_code, iter_max)
     store_entries(c, bb, F * P_new, c_ra[c], c_rb[c], c_slot_a, c_slot_b, entry_f, entry_tau)
+
+
+@wp.kernel
+def contact_sweep_accelerated(
+    relaxation: float,
+    law: int,
+    iter_state: wp.array(dtype=int),
+    count: wp.array(dtype=int),
+    accel: wp.array(dtype=float),  # [theta, beta, best measure, sweeps since] (`check_convergence`)
+    # Contacts in:
+    c_body_a: wp.array(dtype=int),
+    c_body_b: wp.array(dtype=int),
+    c_normal: wp.array(dtype=Any),
+    c_tangent: wp.array(dtype=Any),
+    c_ra: wp.array(dtype=Any),
+    c_rb: wp.array(dtype=Any),
+    c_W: wp.array(dtype=Any),
+    c_mu: wp.array(dtype=float),
+    c_bias: wp.array(dtype=float),
+    # Iterate in:
+    body_v: wp.array(dtype=Any),
+    body_w: wp.array(dtype=Any),
+    # In/out: c_P the extrapolated point Y^k (the body velocities are Y's), c_X the iterate X^k
+    c_P: wp.array(dtype=Any),
+    c_X: wp.array(dtype=Any),
+    c_code: wp.array(dtype=int),
+    iter_max: wp.array(dtype=float),
+    # Body-list entries out (of Y^{k+1}):
+    c_slot_a: wp.array(dtype=int),
+    c_slot_b: wp.array(dtype=int),
+    entry_f: wp.array(dtype=Any),
+    entry_tau: wp.array(dtype=Any),
+):
+    """Nesterov-accelerated Jacobi: X^{k+1} = the Jacobi step (exact local solves) from
+    Y^k, then Y^{k+1} = X^{k+1} + beta (X^{k+1} - X^k). The residual maxima are those of
+    the iterates X (change X^{k+1} - X^k); the velocities follow Y."""
+    c = wp.tid()
+    if iter_state[1] != 0 or c >= count[0]:
+        return
+    ba = c_body_a[c]
+    bb = c_body_b[c]
+    F = frame(c_normal[c], c_tangent[c])
+    U = wp.transpose(F) * relative_velocity(ba, bb, c_ra[c], c_rb[c], body_v, body_w)
+    W = c_W[c]
+    Y = c_P[c]
+    q = U - W * Y + along_normal(c_bias[c], Y)
+    if law != 0:
+        record_law(iter_max, W, U + along_normal(c_bias[c], Y), Y, c_mu[c])
+    X_new, code = contact_update(W, q, Y, c_mu[c], relaxation)
+    X_old = c_X[c]
+    Y_new = X_new + accel[1] * (X_new - X_old)
+    c_X[c] = X_new
+    c_P[c] = Y_new
+    c_code[c] = code
+    record_max(iter_max, wp.length(X_new - X_old), wp.length(X_new))
+    store_entries(c, bb, F * Y_new, c_ra[c], c_rb[c], c_slot_a, c_slot_b, entry_f, entry_tau)
+
+
+@wp.kernel
+def begin_accelerated(
+    count: wp.array(dtype=int),
+    c_P: wp.array(dtype=Any),
+    # Out:
+    c_X: wp.array(dtype=Any),
+    accel: wp.array(dtype=float),
+):
+    """X^0 = Y^0 = the warm-start impulses; theta = 1, beta = 0."""
+    c = wp.tid()
+    if c == 0:
+        accel[0] = 1.0
+        accel[1] = 0.0
+        accel[2] = 1.0e30
+        accel[3] = 0.0
+    if c < count[0]:
+        c_X[c] = c_P[c]
+
+
+@wp.kernel
+def accept_accelerated(
+    count: wp.array(dtype=int),
+    c_body_b: wp.array(dtype=int),
+    c_normal: wp.array(dtype=Any),
+    c_tangent: wp.array(dtype=Any),
+    c_ra: wp.array(dtype=Any),
+    c_rb: wp.array(dtype=Any),
+    c_X: wp.array(dtype=Any),
+    c_slot_a: wp.array(dtype=int),
+    c_slot_b: wp.array(dtype=int),
+    # Out:
+    c_P: wp.array(dtype=Any),
+    entry_f: wp.array(dtype=Any),
+    entry_tau: wp.array(dtype=Any),
+):
+    """After the last sweep: the step's impulses are the iterate X (inside the cones),
+    not the extrapolated Y; its entries, for the gather that follows."""
+    c = wp.tid()
+    if c >= count[0]:
+        return
+    X = c_X[c]
+    c_P[c] = X
+    store_entries(c, c_body_b[c], frame(c_normal[c], c_tangent[c]) * X, c_ra[c], c_rb[c], c_slot_a, c_slot_b,
+                  entry_f, entry_tau)
 
 
 @wp.kernel
@@ -229,6 +351,7 @@ def contact_law_residual_at(
 
 @wp.kernel
 def contact_law_residual(
+    iter_state: wp.array(dtype=int),
     count: wp.array(dtype=int),
     c_body_a: wp.array(dtype=int),
     c_body_b: wp.array(dtype=int),
@@ -242,22 +365,26 @@ def contact_law_residual(
     c_P: wp.array(dtype=Any),
     body_v: wp.array(dtype=Any),
     body_w: wp.array(dtype=Any),
-    # Out: iter_max[2] = max over contacts of the law residual (velocity units)
+    # Out: iter_max[3] = max over contacts of the law residual (velocity units)
     iter_max: wp.array(dtype=float),
 ):
-    """The law residual of the iterate, for the stop="law" test after each sweep."""
+    """stop="law": the exact law residual of the current iterate (its impulses and the
+    velocities gathered from them, the true W for the scale), only when the check armed
+    it (iter_state[2]): after the first sweep, and after a sweep whose own (one sweep
+    behind) measure met tol. Every other sweep returns at once."""
     c = wp.tid()
-    if c >= count[0]:
+    if iter_state[1] != 0 or iter_state[2] == 0 or c >= count[0]:
         return
     r = contact_law_residual_at(c, c_body_a, c_body_b, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu, c_bias, c_P,
                                 body_v, body_w)
-    if r > iter_max[2]:
-        wp.atomic_max(iter_max, 2, r)
+    if r > iter_max[3]:
+        wp.atomic_max(iter_max, 3, r)
 
 
 @wp.kernel
 def check_convergence(
     stop: int,
+    method: int,
     tol: float,
     v_ref: float,
     max_iter: int,
@@ -267,6 +394,7 @@ def check_convergence(
     iter_state: wp.array(dtype=int),
     iter_max: wp.array(dtype=float),
     cond: wp.array(dtype=int),
+    accel: wp.array(dtype=float),
     stats_int: wp.array2d(dtype=int),
     stats_float: wp.array2d(dtype=float),
 ):
@@ -283,11 +411,40 @@ def check_convergence(
     stats_int[slot, Stat.ITERATIONS] = it
     stats_float[slot, FStat.RESIDUAL] = res
     met = False
+    measure = res
+    arm = False
     if stop == Stop.LAW:
-        met = tol > 0.0 and iter_max[2] <= tol * v_ref
+        # met only on the exact residual of this iterate (when armed); the sweep's own
+        # measure, of the iterate before, arms that check for the next iteration
+        measure = iter_max[2] / v_ref
+        if iter_state[2] != 0:
+            met = tol > 0.0 and iter_max[3] <= tol * v_ref
+        arm = tol > 0.0 and iter_max[2] <= tol * v_ref
+        iter_state[2] = 0
+        if arm and not met:
+            iter_state[2] = 1
         iter_max[2] = 0.0
+        iter_max[3] = 0.0
     else:
         met = tol > 0.0 and dp <= tol * pm  # tol = 0: always max_iter sweeps
+    if method == EngineMethod.NESTEROV:
+        # the momentum of the next extrapolation; a restart (no momentum) once the measure
+        # has not improved on its best since the last restart for PATIENCE sweeps
+        theta = accel[0]
+        if measure < accel[2]:
+            accel[2] = measure
+            accel[3] = 0.0
+        else:
+            accel[3] = accel[3] + 1.0
+        if accel[3] >= float(PATIENCE) or arm:  # armed: no momentum, so that the checked Y is X
+            accel[0] = 1.0
+            accel[1] = 0.0
+            accel[2] = 1.0e30
+            accel[3] = 0.0
+        else:
+            theta_next = 0.5 * (1.0 + wp.sqrt(1.0 + 4.0 * theta * theta))
+            accel[0] = theta_next
+            accel[1] = (theta - 1.0) / theta_next
     done = met or it >= max_iter
     if done and not met and tol > 0.0:
         stats_int[slot, Stat.UNCONVERGED] = 1
@@ -383,5 +540,6 @@ def body_stats(
         wp.atomic_add(stats_int, slot, Stat.NONFINITE, 1)
 
 
-for _k in (contact_sweep, contact_entries, body_gather, contact_law_residual, contact_stats, body_stats):
+for _k in (contact_sweep, contact_sweep_accelerated, begin_accelerated, accept_accelerated, contact_entries, body_gather,
+           contact_law_residual, contact_stats, body_stats):
     instantiate(_k)

@@ -19,6 +19,7 @@ from .jacobi import solve_contact
 @wp.kernel
 def contact_sweep_scatter(
     relaxation: float,
+    law: int,
     iter_state: wp.array(dtype=int),
     count: wp.array(dtype=int),
     # Model:
@@ -50,7 +51,7 @@ def contact_sweep_scatter(
         return
     ba = c_body_a[c]
     bb = c_body_b[c]
-    F, P_old, P_new = solve_contact(c, relaxation, ba, bb, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu, c_bias,
+    F, P_old, P_new = solve_contact(c, relaxation, law, ba, bb, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu, c_bias,
                                     body_v, body_w, c_P, c_code, iter_max)
     dp = F * (P_new - P_old)
     # signs as in the gather: side a takes -P, side b +P

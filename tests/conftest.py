@@ -99,11 +99,13 @@ def single_on_floor(dim, shape, mu=0.5, height=0.0, density=2500.0):
     return b.finalize("cpu")
 
 
-def small_column(dim=3, n=60, capacity=None, tol=1e-3, max_iter=50):
+def small_column(dim=3, n=60, capacity=None, tol=1e-3, max_iter=50, stop="change"):
+    """The main job's column, small, with its solver settings (the quick change test)."""
     setup = ColumnSetup(n_grains=n, diameter=0.005, L0=0.05 if dim == 3 else 0.08, width=0.032, dim=dim)
     b, walls = column_collapse(setup)
     model = b.finalize("cpu")
-    sim = gw.Simulation(model, dt=2e-4, solver=gw.SolverSettings(tol=tol, max_iter=max_iter), capacity=capacity)
+    sim = gw.Simulation(model, dt=2e-4, solver=gw.SolverSettings(tol=tol, max_iter=max_iter, stop=stop),
+                        capacity=capacity)
     return sim, walls
 
 
@@ -131,4 +133,4 @@ def settling_pile(dim, rng, tol=1e-5):
         n[axis] = 1
         add_wall(b, n, mu=0.3)
         add_wall(b, -n, n * side, mu=0.3)
-    return gw.Simulation(b.finalize("cpu"), dt=2e-4, solver=gw.SolverSettings(tol=tol, max_iter=300))
+    return gw.Simulation(b.finalize("cpu"), dt=2e-4, solver=gw.SolverSettings(tol=tol, max_iter=300, stop="change"))

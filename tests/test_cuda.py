@@ -9,24 +9,31 @@ import grainwarp as gw
 from grainwarp.scenes import ColumnSetup, column_collapse
 
 
-def column_sim(device, use_graph=None, n=80, dim=3):
+SOLVERS = {"change": dict(stop="change"), "law": dict(stop="law"), "nesterov": dict(stop="law", method="nesterov")}
+
+
+def column_sim(device, use_graph=None, n=80, dim=3, solver="change"):
     setup = ColumnSetup(n_grains=n, diameter=0.005, L0=0.05, width=0.032, dim=dim)
     b, walls = column_collapse(setup)
     model = b.finalize(device)
-    return gw.Simulation(model, dt=2e-4, solver=gw.SolverSettings(tol=1e-3, max_iter=50), use_graph=use_graph), walls
+    settings = gw.SolverSettings(tol=1e-3, max_iter=50, **SOLVERS[solver])
+    return gw.Simulation(model, dt=2e-4, solver=settings, use_graph=use_graph), walls
 
 
 @requires_cuda
 @pytest.mark.parametrize("dim", [3, 2])
-def test_cuda_graph_matches_eager_and_is_deterministic(dim):
+@pytest.mark.parametrize("solver", list(SOLVERS))
+def test_cuda_graph_matches_eager_and_is_deterministic(dim, solver):
+    """Each stopping test and method, captured in the step's graph (capture_while), gives
+    the bits of the eager loop, run after run."""
     runs = []
     for use_graph in (True, True, False):
-        sim, walls = column_sim("cuda:0", use_graph, dim=dim)
+        sim, walls = column_sim("cuda:0", use_graph, dim=dim, solver=solver)
         sim.step(300)
         sim.remove_wall(walls["gate"])
         sim.step(100)
         runs.append((sim.state.numpy(), sim.stats.arrays()))
-    for k in ("x", "q", "v", "w"):
+    for k in ("x", "q", "v", "w", "L"):
         np.testing.assert_array_equal(runs[0][0][k], runs[1][0][k])  # bit-identical on one device
         np.testing.assert_array_equal(runs[0][0][k], runs[2][0][k])  # graph == eager
     assert runs[0][1]["contacts"].max() > 20

@@ -19,7 +19,7 @@ def run_column(dim, batches):
 @DIMS
 def test_same_scene_twice_is_bit_identical(dim):
     out = [run_column(dim, [250, 100]) for _ in range(2)]
-    for k in ("x", "q", "v", "w"):
+    for k in ("x", "q", "v", "w", "L"):
         np.testing.assert_array_equal(out[0][0][k], out[1][0][k])
     for k in out[0][1]:
         np.testing.assert_array_equal(out[0][1][k], out[1][1][k])
@@ -32,7 +32,7 @@ def test_batching_of_steps_does_not_change_the_trajectory(dim):
     statistics window or many small ones give the same bits."""
     one = run_column(dim, [250, 100])
     many = run_column(dim, [1, 120, 129, 37, 63])
-    for k in ("x", "q", "v", "w"):
+    for k in ("x", "q", "v", "w", "L"):
         np.testing.assert_array_equal(one[0][k], many[0][k])
     np.testing.assert_array_equal(one[1]["iterations"], many[1]["iterations"])
 
@@ -47,3 +47,40 @@ def test_host_snapshots_do_not_alias_the_live_state():
     sim.step(10)
     assert before["x"][0, 2] == 0.5 and sim.state.numpy()["x"][0, 2] < 0.5
     assert len(contacts["gap"]) == 0
+
+
+@DIMS
+def test_a_fork_goes_on_as_the_original_would(dim):
+    """Simulation.fork() carries the state, the clock, the warm start and the removed gate:
+    the fork and the original then run the same steps, bit for bit; a fork with other
+    solver settings starts from the same packing."""
+    sim, walls = small_column(dim)
+    sim.step(200)
+    sim.remove_wall(walls["gate"])
+    sim.step(20)
+    twin = sim.fork()
+    other = sim.fork(solver=gw.SolverSettings(stop="law", tol=1e-4, max_iter=300))
+    assert twin.time == sim.time and other.solver.stop == "law"
+    for s in (sim, twin):
+        s.step(60)
+    a, b = sim.state.numpy(), twin.state.numpy()
+    for k in ("x", "q", "v", "w", "L"):
+        np.testing.assert_array_equal(a[k], b[k])
+    np.testing.assert_array_equal(sim.stats.iterations[-60:], twin.stats.iterations)
+    assert abs(twin.time - sim.time) <= 1e-6 * sim.time
+    # the gate's removal is carried (not only through the state): it stays open
+    np.testing.assert_array_equal(other.scratch.wall_remove_at.numpy(), sim.scratch.wall_remove_at.numpy())
+    assert np.isfinite(other.scratch.wall_remove_at.numpy()[walls["gate"]])
+
+
+@DIMS
+def test_accelerated_jacobi_is_bit_identical_run_to_run(dim):
+    out = []
+    for _ in range(2):
+        sim, walls = small_column(dim)
+        sim = sim.fork(solver=gw.SolverSettings(method="nesterov", max_iter=50))
+        sim.step(150)
+        out.append((sim.state.numpy(), sim.stats.arrays()))
+    for k in ("x", "q", "v", "w", "L"):
+        np.testing.assert_array_equal(out[0][0][k], out[1][0][k])
+    np.testing.assert_array_equal(out[0][1]["iterations"], out[1][1]["iterations"])

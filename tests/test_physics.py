@@ -17,7 +17,7 @@ from grainwarp.scenes import packed_column
 def test_rest_on_the_floor_without_drift(dim, kind):
     shape = ball(dim, 0.01) if kind == "ball" else flat_grain(dim)
     model = single_on_floor(dim, shape, height=0.01 if kind == "ball" else 0.0)
-    sim = gw.Simulation(model, dt=1e-4, solver=gw.SolverSettings(tol=1e-6, max_iter=200))
+    sim = gw.Simulation(model, dt=1e-4, solver=gw.SolverSettings(stop="change", tol=1e-6, max_iter=200))
     x0 = sim.state.numpy()["x"].copy()
     q0 = sim.state.numpy()["q"].copy()
     sim.step(2000)
@@ -39,7 +39,7 @@ def incline_run(dim, theta_deg, mu, steps=1500, dt=1e-4):
     model = single_on_floor(dim, flat_grain(dim), mu=mu)
     # tilt gravity instead of the floor: down-slope is +x
     g = vec(dim, G * np.sin(th), -G * np.cos(th))
-    sim = gw.Simulation(model, dt=dt, gravity=g, solver=gw.SolverSettings(tol=1e-6, max_iter=300))
+    sim = gw.Simulation(model, dt=dt, gravity=g, solver=gw.SolverSettings(stop="change", tol=1e-6, max_iter=300))
     vs = []
     for _ in range(steps // 100):
         sim.step(100)
@@ -173,7 +173,7 @@ def two_grain_collision(dim, dt=1e-4):
         b.add_grain(t1, (-0.04, 0.0), vel=(1.0, 0.1), omega=5.0)
         b.add_grain(t2, (0.04, 0.004), angle=0.6, vel=(-0.5, 0.0), omega=-2.0)
     return gw.Simulation(b.finalize("cpu"), dt=dt, gravity=vec(dim, 0.0, 0.0),
-                         solver=gw.SolverSettings(tol=1e-6, max_iter=500))
+                         solver=gw.SolverSettings(stop="change", tol=1e-6, max_iter=500))
 
 
 def collision_errors(dim, dt, T=0.08):
@@ -284,7 +284,7 @@ def test_warm_start_reuses_impulses_of_persisting_contacts(dim):
     iters = {}
     for warm in (True, False):
         model = single_on_floor(dim, flat_grain(dim))
-        sim = gw.Simulation(model, dt=1e-4, solver=gw.SolverSettings(tol=1e-6, max_iter=500, warm_start=warm))
+        sim = gw.Simulation(model, dt=1e-4, solver=gw.SolverSettings(stop="change", tol=1e-6, max_iter=500, warm_start=warm))
         sim.step(50)
         iters[warm] = sim.stats.iterations[10:]
     assert np.all(iters[True] <= 2)  # the resting impulses carry over: converged at once
@@ -309,10 +309,10 @@ def test_atomic_accumulation_solves_the_same_problem(dim, rng):
         if dim == 3:
             b, walls, _ = packed_column(200, width_rods=4, length_rods=5)
             sim = gw.Simulation(b.finalize("cpu"), dt=2e-4,
-                                solver=gw.SolverSettings(tol=1e-6, max_iter=300, accumulate=acc))
+                                solver=gw.SolverSettings(stop="change", tol=1e-6, max_iter=300, accumulate=acc))
         else:
             sim = settling_pile(2, np.random.default_rng(5), tol=1e-6)
-            sim = gw.Simulation(sim.model, dt=2e-4, solver=gw.SolverSettings(tol=1e-6, max_iter=300, accumulate=acc))
+            sim = gw.Simulation(sim.model, dt=2e-4, solver=gw.SolverSettings(stop="change", tol=1e-6, max_iter=300, accumulate=acc))
         sim.step(30 if dim == 3 else 300)  # the 2D pile lands after about 200 steps
         out[acc] = (sim.state.numpy(), sim.stats.arrays())
     assert out["gather"][1]["contacts"].max() > 10

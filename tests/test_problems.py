@@ -177,7 +177,7 @@ def test_global_2d_fclib_problem_through_the_engine_stages():
     from grainwarp import fclib, fclib_engine
 
     p = fclib.load(os.path.join(DATA, "gfc2d_granularflowonwall_00069_00350.dat"))
-    res = fclib_engine.solve_global_2d(p, gw.SolverSettings(tol=1e-7, max_iter=5000, warm_start=False))
+    res = fclib_engine.solve_global_2d(p, gw.SolverSettings(stop="change", tol=1e-7, max_iter=5000, warm_start=False))
     assert res["reconstruction_error"] < 1e-12  # the file's H is exactly a rigid-body one
     assert res["error"] < 1e-6, res["error"]
     assert res["paths"][3:].sum() == 0
@@ -187,7 +187,7 @@ def test_global_2d_fclib_problem_through_the_engine_stages():
     gs = fclib.solve(p, method="gauss_seidel", tol=1e-7, max_iter=2000, check_every=5)
     np.testing.assert_allclose(res["r"], gs.r, atol=1e-4 * np.abs(gs.r).max())
     # the plain relaxed sweep (no mass splitting) through the same stages
-    relaxed = fclib_engine.solve_global_2d(p, gw.SolverSettings(tol=1e-7, max_iter=5000, warm_start=False,
+    relaxed = fclib_engine.solve_global_2d(p, gw.SolverSettings(tol=1e-7, max_iter=5000, warm_start=False, stop="change",
                                                                 mass_split=False, relaxation=0.5))
     assert relaxed["error"] < 1e-6 and relaxed["iterations"] < 5000
 

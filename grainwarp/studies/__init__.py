@@ -25,6 +25,7 @@ STUDIES = {
     "profile_stages": "share of a CPU step spent in each kernel",
     "shape_cost": "cost per grain-step of columns of shaped grains against spheres",
     "shape_fit": "shape error against sphere count: families, mesh and polygon fits, SH sets",
+    "speed_accuracy": "solver settings: wall time per step against the FCLIB error of the steps' own problems",
     "towers": "towers of touching spheres against k m g dt: impulse error and sweeps per stopping setting",
     "union_accuracy": "accuracy and speed of the union-of-spheres mass properties",
 }

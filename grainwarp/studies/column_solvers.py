@@ -31,7 +31,7 @@ def settled_column(a):
     setup = ColumnSetup(n_grains=a.grains, aspect_ratio=a.aspect, diameter=a.diameter, n_spheres=a.spheres,
                         L0=a.L0, width=a.width, seed=a.seed)
     b, _ = column_collapse(setup)
-    sim = Simulation(b.finalize(a.device), dt=a.dt, solver=SolverSettings(tol=1e-3, max_iter=100))
+    sim = Simulation(b.finalize(a.device), dt=a.dt, solver=SolverSettings(tol=1e-3, max_iter=100, stop="change"))
     m = sim.model.templates[0].mass
     rest = 1e-4 * sim.model.n_bodies * m * 9.81 * a.diameter
     t0 = time.perf_counter()

@@ -36,7 +36,7 @@ def main(argv=None):
     out = {}
     for dim, L0, settle in ((3, 0.05, a.settle_3d), (2, 0.12, a.settle_2d)):
         b, _ = column_collapse(ColumnSetup(n_grains=a.grains, diameter=0.005, L0=L0, width=0.032, dim=dim))
-        sim = Simulation(b.finalize("cpu"), dt=2e-4, solver=SolverSettings(tol=1e-3, max_iter=100))
+        sim = Simulation(b.finalize("cpu"), dt=2e-4, solver=SolverSettings(tol=1e-3, max_iter=100, stop="change"))
         sim.step(settle)
         R = sim.settings.query_radius
         n = sim.model.n_spheres

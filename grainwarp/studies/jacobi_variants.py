@@ -21,7 +21,8 @@ def run(n, steps, mass_split, relaxation, tol, max_iter, device, aspect=3.0, L0=
     setup = ColumnSetup(n_grains=n, aspect_ratio=aspect, diameter=0.005, L0=L0, width=width)
     b, _ = column_collapse(setup)
     sim = Simulation(b.finalize(device), dt=dt,
-                     solver=SolverSettings(tol=tol, max_iter=max_iter, relaxation=relaxation, mass_split=mass_split))
+                     solver=SolverSettings(tol=tol, max_iter=max_iter, relaxation=relaxation, mass_split=mass_split,
+                                                stop="change"))
     t = time.perf_counter()
     sim.step(steps)
     wall = time.perf_counter() - t

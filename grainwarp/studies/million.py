@@ -44,7 +44,7 @@ def main(argv=None):
     model = b.finalize(dev, overlap_tol=float("inf"))
     wp.synchronize_device(dev)
     t_final = time.perf_counter() - t0
-    sim = Simulation(model, dt=2e-4, solver=SolverSettings(tol=a.tol, max_iter=a.sweeps),
+    sim = Simulation(model, dt=2e-4, solver=SolverSettings(tol=a.tol, max_iter=a.sweeps, stop="change"),
                      capacity=3 * model.n_spheres)
     sim.remove_wall(walls["gate"])
     t0 = time.perf_counter()
