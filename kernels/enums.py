@@ -14,18 +14,26 @@ class Wall(IntEnum):
     BOX = 1  # solid axis-aligned box [lo, hi] (2D: a rectangle)
 
 
-class Law(IntEnum):
+class Named(IntEnum):
+    """An IntEnum chosen by its lower-case name; `what` names the setting in errors."""
+
+    @classmethod
+    def from_name(cls, name: str):
+        names = [m.name.lower() for m in cls]
+        if name not in names:
+            raise ValueError(f"{cls.what()} must be one of {names}, got {name!r}")
+        return cls[name.upper()]
+
+
+class Law(Named):
     """Normal contact laws (the normal bias of `contact_frame.normal_bias`)."""
 
     QUASI_INELASTIC = 0
     RESTITUTION = 1
 
-    @classmethod
-    def from_name(cls, name: str) -> "Law":
-        names = [m.name.lower() for m in cls]
-        if name not in names:
-            raise ValueError(f"law must be one of {names}, got {name!r}")
-        return cls[name.upper()]
+    @staticmethod
+    def what():
+        return "law"
 
 
 class LocalPath(IntEnum):
@@ -79,18 +87,15 @@ class Stop(IntEnum):
     LAW = 1  # contact-law residual <= tol * reference velocity
 
 
-class EngineMethod(IntEnum):
+class EngineMethod(Named):
     """Iterations of the engine's solve (`SolverSettings.method`)."""
 
     JACOBI = 0  # P^{k+1} = the contacts' local solves at the velocities of P^k
-    NESTEROV = 1  # the same Jacobi step taken from an extrapolated point, restarted when the residual rises
+    NESTEROV = 1  # the same Jacobi step taken from an extrapolated point, restarted when it stalls
 
-    @classmethod
-    def from_name(cls, name: str) -> "EngineMethod":
-        names = [m.name.lower() for m in cls]
-        if name not in names:
-            raise ValueError(f"method must be one of {names}, got {name!r}")
-        return cls[name.upper()]
+    @staticmethod
+    def what():
+        return "method"
 
 
 class Method(str, Enum):

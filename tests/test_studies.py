@@ -118,6 +118,20 @@ def test_shape_fit(tmp_path):
     assert (tmp_path / "shape_fit.png").exists()
 
 
+def test_speed_accuracy(tmp_path):
+    out = studies.run("speed_accuracy", ["--scenes", "tower,pile2d", "--tower", "12", "--grains", "40", "--steps", "4",
+                                         "--every", "2", "--settings", "change:1e-4:100,law:1e-3:100:nesterov",
+                                         "--out", str(tmp_path / "sa")])
+    res = out["results"]
+    assert set(res) == {"tower", "pile2d"}
+    for scene in res.values():
+        assert set(scene["_sweep_us"]) == {"change/jacobi", "law/nesterov"}
+        for name in ("change:1e-4:100", "law:1e-3:100:nesterov"):
+            r = scene[name]
+            assert len(r["errors"]) == 2 and np.all(np.isfinite(r["errors"])) and r["ms_per_step"] > 0
+    assert (tmp_path / "sa.png").exists() and (tmp_path / "sa.json").exists()
+
+
 def test_towers():
     out = studies.run("towers", ["--sizes", "10", "--steps", "300", "--settings", "change:1e-4,law:1e-3"])
     rows = {(r["dim"], r["stop"]): r for r in out["rows"]}
