@@ -16,7 +16,7 @@ b = gw.ModelBuilder(dim=3, mu=0.5)
 ball = b.add_shape(gw.shapes.sphere(0.005), density=2500)
 b.add_grains(ball, pos=[[0.0, 0.0, 0.005], [0.0, 0.0, 0.015], [0.0, 0.0, 0.025]])   # a tower of three
 b.add_plane(normal=(0, 0, 1), point=(0, 0, 0))
-sim = gw.Simulation(b.finalize("cpu"), dt=1e-4, solver=gw.SolverSettings(tol=1e-7, max_iter=1000))
+sim = gw.Simulation(b.finalize("cpu"), dt=1e-4, solver=gw.SolverSettings(stop="change", tol=1e-7, max_iter=1000))
 sim.step(10)
 problem = assemble.assemble(sim)                     # the next step's problem: detect, free velocities, prepare
 stages.solve(*sim.stage_args)                        # the engine's own sweeps on it (no time advance)

@@ -13,7 +13,7 @@ b.add_box(lo=(0.1, -1, 0), hi=(0.12, 1, 0.02), mu=0.4)         # a solid step
 model = b.finalize("cpu")                                      # or "cuda:0"
 
 sim = gw.Simulation(model, dt=2e-4, gravity=(0, 0, -9.81),
-                    solver=gw.SolverSettings(tol=1e-4, max_iter=200))
+                    solver=gw.SolverSettings(tol=1e-3, max_iter=200))  # the defaults: law residual <= 1e-3 g dt
 sim.step(200)
 state = sim.state.numpy()        # x (centres of mass), q (xyzw), v, w (world angular velocity), time
 print(sim.stats.summary())       # iterations, residual, contacts, local-solver paths, ill-posed count

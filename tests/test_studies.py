@@ -118,6 +118,16 @@ def test_shape_fit(tmp_path):
     assert (tmp_path / "shape_fit.png").exists()
 
 
+def test_failure_map(tmp_path):
+    out = studies.run("failure_map", ["--grains", "20", "--dt-factors", "1,10", "--mu", "0.5", "--time", "0.03",
+                                      "--methods", "jacobi", "--out", str(tmp_path / "fm")])
+    cells = out["cells"]
+    assert len(cells) == 2 and all(c["status"] in studies.load("failure_map").CLASSES for c in cells)
+    small, large = sorted(cells, key=lambda c: c["dt"])
+    assert large["max_overlap_over_d"] > small["max_overlap_over_d"]  # a 10x step sinks grains deeper
+    assert (tmp_path / "fm.png").exists()
+
+
 def test_speed_accuracy(tmp_path):
     out = studies.run("speed_accuracy", ["--scenes", "tower,pile2d", "--tower", "12", "--grains", "40", "--steps", "4",
                                          "--every", "2", "--settings", "change:1e-4:100,law:1e-3:100:nesterov",

@@ -38,8 +38,8 @@ from ..scenes import ColumnSetup, column_collapse
 from ..simulation import Simulation, SolverSettings
 from . import towers
 
-DEFAULT_SETTINGS = ("change:1e-4:200,change:1e-6:200,change:1e-3:100,law:1e-2:200,law:1e-3:200,law:1e-4:200,"
-                    "law:1e-3:1000,law:1e-3:200:0.8")
+DEFAULT_SETTINGS = ("change:1e-4:200,change:1e-3:100,law:1e-2:200,law:1e-3:200,law:1e-3:200:0.8,law:1e-3:200:nesterov,"
+                    "law:1e-3:1000,law:1e-3:1000:nesterov")
 SCENES = ("settled", "collapse", "tower", "pile2d")
 PREP = SolverSettings(tol=1e-3, max_iter=100, stop="change")  # the main job's settings, to prepare the scenes
 
@@ -159,6 +159,7 @@ def plot(path: str, results: dict):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     names = list(results)
     fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.8), squeeze=False)
@@ -171,6 +172,7 @@ def plot(path: str, results: dict):
                         label=setting)
         ax.set_xscale("log")
         ax.set_yscale("log")
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.set_xlabel("wall ms per step")
         ax.set_title(name)
         ax.grid(True, which="both", alpha=0.3)
@@ -179,6 +181,12 @@ def plot(path: str, results: dict):
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def replot(json_path: str):
+    """Redraw OUT.png from OUT.json."""
+    with open(json_path) as f:
+        plot(json_path[:-5] + ".png", json.load(f)["results"])
 
 
 def main(argv=None):

@@ -3,7 +3,7 @@ solver: the k-th contact from the top carries k m g dt. For each dimension, heig
 stopping setting: the worst relative impulse error after the run, the sweeps per step,
 the law residual and the change between sweeps the steps reported, and the time per step.
 
-    grainwarp study towers [--sizes 40,80] [--steps 2000] [--settings change:1e-4,law:1e-3]
+    grainwarp study towers [--sizes 40,80] [--steps 2000] [--settings change:1e-4,law:1e-3,law:1e-3:nesterov]
 """
 
 import argparse
@@ -44,27 +44,29 @@ def main(argv=None):
     p.add_argument("--dims", default="3,2")
     p.add_argument("--steps", type=int, default=2000, help="steps of dt = 1e-4 s")
     p.add_argument("--settings", default="change:1e-4,law:1e-2,law:1e-3,law:1e-4",
-                   help="comma-separated STOP:TOL pairs (SolverSettings.stop and tol)")
+                   help="comma-separated STOP:TOL[:METHOD] (SolverSettings.stop, tol and method)")
     p.add_argument("--max-iter", type=int, default=200)
     p.add_argument("--last", type=int, default=200, help="steps the per-step figures are taken over")
     p.add_argument("--device", default="cpu")
     a = p.parse_args(argv)
     rows = []
-    print("| dim | spheres | stop | tol | worst impulse error | sweeps/step (max) | law residual max | change max "
-          "| ms/step |\n|---|---|---|---|---|---|---|---|---|")
+    print("| dim | spheres | stop | tol | method | worst impulse error | sweeps/step (max) | law residual max | change max "
+          "| ms/step |\n|---|---|---|---|---|---|---|---|---|---|")
     for dim in (int(x) for x in a.dims.split(",")):
         for n in (int(x) for x in a.sizes.split(",")):
             for item in a.settings.split(","):
-                stop, tol = item.split(":")
-                sim = tower(dim, n, SolverSettings(tol=float(tol), max_iter=a.max_iter, stop=stop), device=a.device)
+                stop, tol, *method = item.split(":")
+                method = method[0] if method else "jacobi"
+                sim = tower(dim, n, SolverSettings(tol=float(tol), max_iter=a.max_iter, stop=stop, method=method),
+                            device=a.device)
                 t0 = time.perf_counter()
                 sim.step(a.steps)
                 ms = 1e3 * (time.perf_counter() - t0) / a.steps
                 s = sim.stats.summary(last=min(a.last, a.steps))
-                row = dict(dim=dim, n=n, stop=stop, tol=float(tol), error=impulse_error(sim, n),
+                row = dict(dim=dim, n=n, stop=stop, tol=float(tol), method=method, error=impulse_error(sim, n),
                            sweeps=s["iterations_mean"], sweeps_max=s["iterations_max"],
                            law_residual=s["law_residual_max"], change=s["residual_max"], ms_per_step=ms)
                 rows.append(row)
-                print(f"| {dim}D | {n} | {stop} | {float(tol):g} | {row['error']:.2e} | {row['sweeps']:.1f} "
+                print(f"| {dim}D | {n} | {stop} | {float(tol):g} | {method} | {row['error']:.2e} | {row['sweeps']:.1f} "
                       f"({row['sweeps_max']}) | {row['law_residual']:.2e} | {row['change']:.1e} | {ms:.2f} |", flush=True)
     return dict(rows=rows)
