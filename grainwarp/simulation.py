@@ -7,6 +7,8 @@ regrowth with a redo of the batch, snapshots, CUDA-graph capture, statistics.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import warp as wp
 
@@ -144,6 +146,7 @@ class Simulation:
         cap = capacity if capacity is not None else max(64, 8 * model.n_spheres)
         self._allocate_contacts(int(cap))
         self._graph = None
+        self._overlap_warned = False
         self._eager_done = False
 
     @staticmethod
@@ -272,7 +275,24 @@ class Simulation:
                 "lower relaxation"
             )
         self.stats.append(si[slots], sf[slots])
+        self._check_overlap(sf[slots, FStat.MAX_OVERLAP])
         self.steps_done += k
+
+    OVERLAP_WARN = 0.01  # of the smallest sphere diameter
+
+    def _check_overlap(self, overlaps: np.ndarray):
+        """Warn (once per simulation) when a pushing contact overlaps by more than
+        OVERLAP_WARN of the smallest sphere diameter: the time step is too large for the
+        impacts, or the steps end unconverged (`grainwarp study failure_map`)."""
+        limit = self.OVERLAP_WARN * 2.0 * self.model.r_min
+        worst = float(np.max(overlaps, initial=0.0))
+        if worst > limit and not self._overlap_warned:
+            self._overlap_warned = True
+            first = self.steps_done + int(np.argmax(overlaps > limit))
+            warnings.warn(f"overlap {worst:.3g} (= {worst / (2.0 * self.model.r_min):.1%} of the smallest sphere "
+                          f"diameter) by step {first}: dt = {self.dt:g} is too large for these impacts or the steps "
+                          f"end unconverged ({int(self.stats.unconverged.sum())} so far at the cap)", RuntimeWarning,
+                          stacklevel=4)  # the caller of step()
 
     def contact_arrays(self, fields=STEP_FIELDS) -> dict:
         """The contacts of the last step as NumPy arrays: sphere_a, partner (sphere index,

@@ -319,3 +319,23 @@ def test_atomic_accumulation_solves_the_same_problem(dim, rng):
     np.testing.assert_allclose(out["gather"][0]["v"], out["atomic"][0]["v"], atol=2e-4)
     with pytest.raises(ValueError, match="accumulate"):
         gw.Simulation(sim.model, dt=1e-3, solver=gw.SolverSettings(accumulate="scatter"))
+
+
+@DIMS
+def test_deep_overlaps_are_reported(dim):
+    """A step 10x the main job's lets raining grains sink into each other by several % of
+    their size (`grainwarp study failure_map`): the run warns, once, naming dt. At the
+    main job's step the same rain stays below the 1 % threshold."""
+    import warnings
+
+    from conftest import small_column
+
+    sim, _ = small_column(dim)
+    coarse = sim.fork(dt=2e-3)
+    with pytest.warns(RuntimeWarning, match="overlap .* dt = 0.002"):
+        coarse.step(60)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        coarse.step(10)  # once per simulation
+        sim.step(600)
+    assert np.max(sim.stats.max_overlap) < 0.01 * 0.005

@@ -125,7 +125,16 @@ def test_failure_map(tmp_path):
     assert len(cells) == 2 and all(c["status"] in studies.load("failure_map").CLASSES for c in cells)
     small, large = sorted(cells, key=lambda c: c["dt"])
     assert large["max_overlap_over_d"] > small["max_overlap_over_d"]  # a 10x step sinks grains deeper
+    for c in cells:  # the engine's own warning agrees with the map
+        assert c["overlap_warned"] == (c["max_overlap_over_d"] > 0.01)
     assert (tmp_path / "fm.png").exists()
+
+
+def test_rotation():
+    out = studies.run("rotation", ["--dts", "1e-3", "--time", "0.3", "--spin", "20"])
+    r = out["rows"][0]
+    assert r["L_error"] < 1e-6 and r["E_error"] < 1e-5
+    assert len(r["flips"]) == len(r["flips_ref"])
 
 
 def test_speed_accuracy(tmp_path):

@@ -24,6 +24,7 @@ STUDIES = {
     "local_solvers": "local-solver paths, Newton iterations and worst error against float64 enumeration",
     "million": "a million rods collapsing on one GPU: time per step, memory, front",
     "profile_stages": "share of a CPU step spent in each kernel",
+    "rotation": "a free asymmetric clump: angular momentum, energy and its intermediate-axis flip against float64",
     "shape_cost": "cost per grain-step of columns of shaped grains against spheres",
     "shape_fit": "shape error against sphere count: families, mesh and polygon fits, SH sets",
     "speed_accuracy": "solver settings: wall time per step against the FCLIB error of the steps' own problems",

@@ -18,6 +18,9 @@ cell is classified, the first that applies:
 - unconverged: more than 10 % of the steps ended at the sweep cap;
 - converged otherwise.
 
+Each cell also records whether the engine itself warned of a deep overlap at run time
+(`overlap_warned`, the RuntimeWarning of `Simulation.OVERLAP_WARN`).
+
 Prints the map per method and writes OUT.json and OUT.png (one panel per method).
 """
 
@@ -26,6 +29,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import warnings
 
 import numpy as np
 
@@ -58,24 +62,27 @@ def run_cell(a, method: str, factor: float, mu: float) -> dict:
     steps = int(round(a.time / dt))
     e_rise, p_max, status = 0.0, 0.0, None
     done = 0
-    try:
-        while done < steps:
-            k = min(chunk, steps - done)
-            sim.step(k)
-            done += k
-            e_rise = max(e_rise, total_energy(sim, g) - e0)
-            p_max = max(p_max, float(np.abs(sim.contact_arrays(("P",))["P"][:, 0]).max(initial=0.0)))
-            if p_max > 100.0 * weight_dt:
-                status = "diverged"
-                break
-    except FloatingPointError:
-        status = "diverged"
+    with warnings.catch_warnings(record=True) as heard:
+        warnings.simplefilter("always", RuntimeWarning)
+        try:
+            while done < steps:
+                k = min(chunk, steps - done)
+                sim.step(k)
+                done += k
+                e_rise = max(e_rise, total_energy(sim, g) - e0)
+                p_max = max(p_max, float(np.abs(sim.contact_arrays(("P",))["P"][:, 0]).max(initial=0.0)))
+                if p_max > 100.0 * weight_dt:
+                    status = "diverged"
+                    break
+        except FloatingPointError:
+            status = "diverged"
     s = sim.stats.arrays()
     out = dict(method=method, dt=dt, mu=mu, steps=len(s["iterations"]),
                unconverged_fraction=float(np.mean(s["unconverged"])) if len(s["iterations"]) else 1.0,
                max_overlap_over_d=float(np.max(s["max_overlap"], initial=0.0)) / D,
                energy_rise_over_pe=e_rise / pe_scale, impulse_over_weight_dt=p_max / weight_dt,
-               law_residual_median=float(np.median(s["law_residual"])) if len(s["iterations"]) else float("nan"))
+               law_residual_median=float(np.median(s["law_residual"])) if len(s["iterations"]) else float("nan"),
+               overlap_warned=any("overlap" in str(w.message) for w in heard))
     if status is None:
         if out["energy_rise_over_pe"] > 0.01:
             status = "energy gained"
