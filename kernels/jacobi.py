@@ -68,6 +68,38 @@ def record_law(iter_max: wp.array(dtype=float), W: Any, u: Any, P: Any, mu: floa
 
 
 @wp.func
+def local_step(
+    c: int,
+    relaxation: float,
+    law: int,
+    ba: int,
+    bb: int,
+    c_normal: wp.array(dtype=Any),
+    c_tangent: wp.array(dtype=Any),
+    c_ra: wp.array(dtype=Any),
+    c_rb: wp.array(dtype=Any),
+    c_W: wp.array(dtype=Any),
+    c_mu: wp.array(dtype=float),
+    c_bias: wp.array(dtype=float),
+    body_v: wp.array(dtype=Any),
+    body_w: wp.array(dtype=Any),
+    P_start: Any,
+    iter_max: wp.array(dtype=float),
+):
+    """Contact c's Jacobi step from the impulse P_start whose velocities the bodies hold:
+    local velocity, the contact update (law != 0: also the law residual of P_start,
+    `record_law`). Returns the frame, the new impulse and its code."""
+    F = frame(c_normal[c], c_tangent[c])
+    U = wp.transpose(F) * relative_velocity(ba, bb, c_ra[c], c_rb[c], body_v, body_w)
+    W = c_W[c]
+    q = U - W * P_start + along_normal(c_bias[c], P_start)
+    if law != 0:
+        record_law(iter_max, W, U + along_normal(c_bias[c], P_start), P_start, c_mu[c])
+    P_new, code = contact_update(W, q, P_start, c_mu[c], relaxation)
+    return F, P_new, code
+
+
+@wp.func
 def solve_contact(
     c: int,
     relaxation: float,
@@ -87,18 +119,12 @@ def solve_contact(
     c_code: wp.array(dtype=int),
     iter_max: wp.array(dtype=float),
 ):
-    """One contact of an engine sweep: local velocity from the iterate, the contact update,
-    P stored with its code and the residual maxima (law != 0: also the law residual of
-    the iterate the sweep starts from, `record_law`). Returns the frame and the old and
-    new impulses for the accumulation that follows (gather entries or atomic scatter)."""
-    F = frame(c_normal[c], c_tangent[c])
-    U = wp.transpose(F) * relative_velocity(ba, bb, c_ra[c], c_rb[c], body_v, body_w)
-    W = c_W[c]
+    """One contact of an engine sweep: the Jacobi step from P (`local_step`), P stored with
+    its code and the residual maxima. Returns the frame and the old and new impulses for
+    the accumulation that follows (gather entries or atomic scatter)."""
     P_old = c_P[c]
-    q = U - W * P_old + along_normal(c_bias[c], P_old)
-    if law != 0:
-        record_law(iter_max, W, U + along_normal(c_bias[c], P_old), P_old, c_mu[c])
-    P_new, code = contact_update(W, q, P_old, c_mu[c], relaxation)
+    F, P_new, code = local_step(c, relaxation, law, ba, bb, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu, c_bias,
+                                body_v, body_w, P_old, iter_max)
     c_P[c] = P_new
     c_code[c] = code
     record_max(iter_max, wp.length(P_new - P_old), wp.length(P_new))
@@ -203,16 +229,10 @@ def contact_sweep_accelerated(
     c = wp.tid()
     if iter_state[1] != 0 or c >= count[0]:
         return
-    ba = c_body_a[c]
     bb = c_body_b[c]
-    F = frame(c_normal[c], c_tangent[c])
-    U = wp.transpose(F) * relative_velocity(ba, bb, c_ra[c], c_rb[c], body_v, body_w)
-    W = c_W[c]
     Y = c_P[c]
-    q = U - W * Y + along_normal(c_bias[c], Y)
-    if law != 0:
-        record_law(iter_max, W, U + along_normal(c_bias[c], Y), Y, c_mu[c])
-    X_new, code = contact_update(W, q, Y, c_mu[c], relaxation)
+    F, X_new, code = local_step(c, relaxation, law, c_body_a[c], bb, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu,
+                                c_bias, body_v, body_w, Y, iter_max)
     X_old = c_X[c]
     Y_new = X_new + accel[1] * (X_new - X_old)
     c_X[c] = X_new

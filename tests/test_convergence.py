@@ -74,7 +74,7 @@ def test_law_residual_is_zero_at_rest_and_in_free_flight():
     assert np.all(np.isfinite(s["law_residual"]))
 
 
-def test_stop_and_reference_velocity_are_checked():
+def test_stop_method_and_reference_velocity_are_checked():
     b = gw.ModelBuilder()
     b.add_grain(b.add_shape(gw.shapes.sphere(R), 1.0), (0.0, 0.0, 0.1))
     model = b.finalize("cpu")
@@ -82,6 +82,10 @@ def test_stop_and_reference_velocity_are_checked():
         gw.Simulation(model, dt=DT, solver=gw.SolverSettings(stop="energy"))
     with pytest.raises(ValueError, match="reference_velocity"):
         gw.Simulation(model, dt=DT, solver=gw.SolverSettings(reference_velocity=0.0))
+    with pytest.raises(ValueError, match="method must be one of"):
+        gw.Simulation(model, dt=DT, solver=gw.SolverSettings(method="cg"))
+    with pytest.raises(ValueError, match="needs accumulate='gather'"):
+        gw.Simulation(model, dt=DT, solver=gw.SolverSettings(method="nesterov", accumulate="atomic"))
     assert gw.Simulation(model, dt=DT).settings.v_ref == pytest.approx(9.81 * DT)
     assert gw.Simulation(model, dt=DT, gravity=(0, 0, 0)).settings.v_ref == 1.0
 
@@ -126,13 +130,3 @@ def test_nesterov_jacobi_is_more_accurate_at_equal_sweeps_and_stays_in_the_cones
         errs[method] = error(problem, c["P"].astype(np.float64).ravel())
         assert cone_violation(c["P"].astype(np.float64), c["mu"]) < 1e-5
     assert errs["nesterov"] < 0.85 * errs["jacobi"], errs  # measured: 0.70 of it (3D and 2D)
-
-
-def test_method_is_checked():
-    b = gw.ModelBuilder()
-    b.add_grain(b.add_shape(gw.shapes.sphere(R), 1.0), (0.0, 0.0, 0.1))
-    model = b.finalize("cpu")
-    with pytest.raises(ValueError, match="method must be one of"):
-        gw.Simulation(model, dt=DT, solver=gw.SolverSettings(method="cg"))
-    with pytest.raises(ValueError, match="needs accumulate='gather'"):
-        gw.Simulation(model, dt=DT, solver=gw.SolverSettings(method="nesterov", accumulate="atomic"))
