@@ -224,8 +224,10 @@ def solve(problem: Problem, method: str = "gauss_seidel", tol: float = 1e-6, max
 
     method: "jacobi" (all contacts in parallel against the previous iterate, relaxed,
     the engine's sweep), "jacobi_scaled" (the same with each contact's block scaled by the
-    number of blocks in its row: the algebraic analogue of mass splitting) or
-    "gauss_seidel" (contacts in order, each against the latest reactions; the reference)
+    number of blocks in its row: the algebraic analogue of mass splitting), "nesterov" (the
+    Jacobi sweep from an extrapolated point, y = x^k + beta_k (x^k - x^{k-1}), beta_k from
+    Nesterov's sequence; the momentum is dropped whenever the error rose since the last
+    check; returns the iterate x), "gauss_seidel" (contacts in order, each against the latest reactions; the reference)
     or "colored_gauss_seidel" (contacts greedily coloured so that no two of a colour share
     a block of W; colours in turn, the contacts of a colour in parallel).
     diag_blocks: (n, d, d) blocks for "jacobi" to solve each contact with instead of W_aa.

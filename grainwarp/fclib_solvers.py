@@ -13,6 +13,7 @@ from .kernels.enums import Method
 from .problems import SolveResult, error
 
 METHODS = Method.names()
+PARALLEL = ("jacobi", "jacobi_scaled", "nesterov")  # methods whose sweep writes a second buffer
 PATIENCE = 5  # checks without a new best error before the safeguard steps in
 BACKOFF = 0.7  # relaxation factor of each safeguard restart
 MAX_RESTARTS = 8
@@ -65,10 +66,10 @@ def solve(problem, method, tol, max_iter, relaxation, check_every, device, r0, d
     if np.any(blocks[diag][:, 0, 0] <= 0):
         raise ValueError("W_nn must be > 0 for every contact")
     vec, mat = (wp.vec3, wp.mat33) if d == 3 else (wp.vec2, wp.mat22)
-    scale = np.ones(n) if method != "jacobi_scaled" else np.diff(row_ptr).astype(np.float64)
+    scale = np.diff(row_ptr).astype(np.float64) if method in ("jacobi_scaled", "nesterov") else np.ones(n)
     if diag_blocks is not None:  # Jacobi with given diagonal blocks D_a (e.g. the engine's mass-split W_s)
-        if method != "jacobi":
-            raise ValueError("diag_blocks is for method='jacobi'")
+        if method not in ("jacobi", "nesterov"):
+            raise ValueError(f"diag_blocks is for method='jacobi' or 'nesterov', got {method!r}")
         D = np.asarray(diag_blocks, dtype=np.float64).reshape(n, d, d)
     else:
         D = scale[:, None, None] * blocks[diag]
@@ -98,6 +99,19 @@ def solve(problem, method, tol, max_iter, relaxation, check_every, device, r0, d
                 for g in groups:
                     wp.launch(ka.colored_gauss_seidel_sweep, g.shape[0], inputs=[g, a_row, a_col, a_blk, a_diag, a_q,
                                                                                   a_mu, omega[0], r, code])
+        elif method == "nesterov":
+            # bufs[0] = x^k (the result), bufs[1] = x^{k-1}, y: the extrapolated point
+            y = wp.zeros_like(r)
+            bufs = [r, r2]
+            accel = {"theta": 1.0}
+
+            def sweep():
+                wp.launch(ka.jacobi_sweep, n, inputs=[a_row, a_col, a_blk, a_D, a_q, a_mu, omega[0], y, bufs[1], code])
+                theta = accel["theta"]
+                theta_next = 0.5 * (1.0 + np.sqrt(1.0 + 4.0 * theta * theta))
+                accel["theta"] = theta_next
+                wp.launch(ka.extrapolate, n, inputs=[float((theta - 1.0) / theta_next), bufs[1], bufs[0], y])
+                bufs.reverse()
         else:
             kern = ka.jacobi_sweep
             bufs = [r, r2]
@@ -108,14 +122,21 @@ def solve(problem, method, tol, max_iter, relaxation, check_every, device, r0, d
                 bufs.reverse()
 
         def current():
-            return (bufs[0] if method in ("jacobi", "jacobi_scaled") else r).numpy().astype(np.float64).ravel()
+            return (bufs[0] if method in PARALLEL else r).numpy().astype(np.float64).ravel()
+
+        def restart(x):
+            """Back to x: the iterate (and, for nesterov, the extrapolated point, with no momentum)."""
+            r.assign(x.reshape(n, d).astype(np.float32))
+            if method in PARALLEL:
+                bufs[:] = [r, r2]
+            if method == "nesterov":
+                wp.copy(y, r)
+                wp.copy(r2, r)
+                accel["theta"] = 1.0
 
         sweep()  # compile and warm up outside the timing
         wp.synchronize_device()
-        r.assign(r_init.astype(np.float32))
-        r2.zero_()
-        if method in ("jacobi", "jacobi_scaled"):
-            bufs[:] = [r, r2]
+        restart(r_init.ravel())
         history = [(0, error(problem, r_init.ravel()), 0.0)]
         spent = 0.0
         it = 0
@@ -133,6 +154,8 @@ def solve(problem, method, tol, max_iter, relaxation, check_every, device, r0, d
             x = current()
             err = error(problem, x) if np.all(np.isfinite(x)) else float("inf")
             history.append((it, err, spent))
+            if method == "nesterov" and err > history[-2][1]:
+                restart(x)  # adaptive restart: the error rose since the last check, drop the momentum
             if err < best_err:
                 best_err, best_x, stale = err, x.copy(), 0
             else:
@@ -145,9 +168,7 @@ def solve(problem, method, tol, max_iter, relaxation, check_every, device, r0, d
                 restarts += 1
                 omega[0] *= BACKOFF
                 stale = 0
-                r.assign(best_x.reshape(n, d).astype(np.float32))
-                if method in ("jacobi", "jacobi_scaled"):
-                    bufs[:] = [r, r2]
+                restart(best_x)
                 err = best_err
         x = current()
         if safeguard and not (err <= best_err):

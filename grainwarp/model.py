@@ -199,6 +199,16 @@ class Contacts:
     code: wp.array  # (C,) int, local-solver code of the last sweep
     P_accepted: wp.array  # (C,) vec3, the iterate X of method="nesterov" (P holds the extrapolated Y); else (0,)
 
+    # colouring of method="gauss_seidel" (kernels/coloring.py); else (0,) arrays
+    color: wp.array  # (C,) int, each contact's colour
+    color_selected: wp.array  # (C,) int, scratch of the colouring rounds
+    color_order: wp.array  # (C,) int, contact indices, colour by colour
+    color_count: wp.array  # (MAX_COLORS,) int, contacts of each colour
+    color_start: wp.array  # (MAX_COLORS,) int, exclusive scan of color_count
+    color_fill: wp.array  # (MAX_COLORS,) int, scratch fill counters
+    color_state: wp.array  # (4,) int: colours, waiting flag, contacts past MAX_COLORS, sweep cursor
+    color_cond: wp.array  # (1,) int, loop flag of the colouring rounds
+
     # warm start: the previous step's contacts
     prev_sphere_start: wp.array  # (n_spheres,) int
     prev_sphere_count: wp.array  # (n_spheres,) int
@@ -217,8 +227,15 @@ class Contacts:
 
     @staticmethod
     def allocate(capacity: int, n_spheres: int, n_bodies: int, device, dim: int = 3,
-                 accelerated: bool = False) -> "Contacts":
+                 method: str = "jacobi") -> "Contacts":
+        """Buffers for `capacity` contacts; `method` (SolverSettings.method) adds what it
+        needs: nesterov the iterate X, gauss_seidel the colouring."""
+        from .kernels.coloring import MAX_COLORS
+
         C = int(capacity)
+        accelerated = method == "nesterov"
+        K = int(MAX_COLORS) if method == "gauss_seidel" else 0
+        Cc = C if K else 0
         vec, mat = (wp.vec3, wp.mat33) if dim == 3 else (wp.vec2, wp.mat22)
         with wp.ScopedDevice(device):
             return Contacts(
@@ -244,6 +261,14 @@ class Contacts:
                 P=wp.zeros(C, dtype=vec),
                 code=wp.zeros(C, dtype=int),
                 P_accepted=wp.zeros(C if accelerated else 0, dtype=vec),
+                color=wp.zeros(Cc, dtype=int),
+                color_selected=wp.zeros(Cc, dtype=int),
+                color_order=wp.zeros(Cc, dtype=int),
+                color_count=wp.zeros(K, dtype=int),
+                color_start=wp.zeros(K, dtype=int),
+                color_fill=wp.zeros(K, dtype=int),
+                color_state=wp.zeros(4 if K else 0, dtype=int),
+                color_cond=wp.zeros(1 if K else 0, dtype=int),
                 prev_sphere_start=wp.zeros(n_spheres, dtype=int),
                 prev_sphere_count=wp.zeros(n_spheres, dtype=int),
                 prev_partner=wp.zeros(C, dtype=int),

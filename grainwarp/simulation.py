@@ -13,6 +13,7 @@ import numpy as np
 import warp as wp
 
 from . import stages
+from .kernels.coloring import MAX_COLORS
 from .kernels.enums import PATH_NAMES, Code, FStat, Law, Stat
 from .model import Contacts, Model, quat_rotate_np
 from .stages import Scratch, SolverSettings, StepSettings
@@ -33,13 +34,15 @@ class StepStats:
     with mu |W_nT| >= W_nn), max_overlap (deepest overlap among pushing contacts, L) and
     law_residual (the contact law's residual of the step's result, max over contacts, in
     units of the reference velocity, |g| dt by default: `SolverSettings`), unconverged (1
-    where the iterations reached max_iter without meeting tol; never with tol = 0).
+    where the iterations reached max_iter without meeting tol; never with tol = 0),
+    relaxation (what the step's iterations ended with: method="gauss_seidel" lowers it
+    when a step stalls) and colors (contacts' colours, method="gauss_seidel"; else 0).
     """
 
-    INT_FIELDS = ("iterations", "contacts") + PATH_NAMES + ("ill_posed", "unconverged")
+    INT_FIELDS = ("iterations", "contacts") + PATH_NAMES + ("ill_posed", "unconverged", "colors")
     INT_COLUMNS = (Stat.ITERATIONS, Stat.CONTACTS) + tuple(Stat.PATH0 + k for k in range(len(PATH_NAMES))) + (
-        Stat.ILL_POSED, Stat.UNCONVERGED)
-    FLOAT_FIELDS = ("residual", "max_overlap", "time", "law_residual")
+        Stat.ILL_POSED, Stat.UNCONVERGED, Stat.COLORS)
+    FLOAT_FIELDS = ("residual", "max_overlap", "time", "law_residual", "relaxation")
 
     def __init__(self):
         self._chunks_i = []
@@ -147,6 +150,11 @@ class Simulation:
         self._allocate_contacts(int(cap))
         self._graph = None
         self._overlap_warned = False
+        self._ill_posed_warned = False
+        self._energy_warned = False
+        self._energy_min = None
+        self._energy_last = None
+        self._energy_scale = 0.0
         self._eager_done = False
 
     @staticmethod
@@ -182,7 +190,7 @@ class Simulation:
     def _allocate_contacts(self, capacity: int, keep: Contacts | None = None):
         m = self.model
         c = Contacts.allocate(capacity, m.n_spheres, m.n_bodies, self.device, m.dim,
-                              accelerated=self.settings.solver.method != "jacobi")
+                              method=self.settings.solver.method)
         if keep is not None:  # carry the warm-start data into the larger buffers
             n = keep.capacity
             for name in ("prev_partner", "prev_P_world"):
@@ -235,6 +243,7 @@ class Simulation:
         n = int(n)
         if n < 1:
             raise ValueError(f"n must be >= 1, got {n}")
+        self._energy_baseline()
         done = 0
         while done < n:
             k = min(self.HISTORY, n - done)
@@ -274,13 +283,22 @@ class Simulation:
                 f"(t = {sf[slots[first], FStat.TIME]:.6g}): the solver diverged; reduce dt, raise max_iter or "
                 "lower relaxation"
             )
+        over = si[slots, Stat.COLOR_OVERFLOW]
+        if np.any(over):
+            first = int(np.argmax(over > 0))
+            raise RuntimeError(
+                f"step {self.steps_done + first}: {int(over[first])} contacts need more than {int(MAX_COLORS)} colours "
+                "(a body pair with that many contacts); method='gauss_seidel' cannot sweep them, use 'jacobi'")
         self.stats.append(si[slots], sf[slots])
-        self._check_overlap(sf[slots, FStat.MAX_OVERLAP])
         self.steps_done += k
+        self._check_overlap(sf[slots, FStat.MAX_OVERLAP], self.steps_done - k)
+        self._check_ill_posed(si[slots, Stat.ILL_POSED], self.steps_done - k)
+        self._check_energy()
 
     OVERLAP_WARN = 0.01  # of the smallest sphere diameter
+    ENERGY_WARN = 0.01  # of the grains' weight times the smallest sphere diameter
 
-    def _check_overlap(self, overlaps: np.ndarray):
+    def _check_overlap(self, overlaps: np.ndarray, start: int):
         """Warn (once per simulation) when a pushing contact overlaps by more than
         OVERLAP_WARN of the smallest sphere diameter: the time step is too large for the
         impacts, or the steps end unconverged (`grainwarp study failure_map`)."""
@@ -288,11 +306,62 @@ class Simulation:
         worst = float(np.max(overlaps, initial=0.0))
         if worst > limit and not self._overlap_warned:
             self._overlap_warned = True
-            first = self.steps_done + int(np.argmax(overlaps > limit))
+            first = start + int(np.argmax(overlaps > limit))
             warnings.warn(f"overlap {worst:.3g} (= {worst / (2.0 * self.model.r_min):.1%} of the smallest sphere "
                           f"diameter) by step {first}: dt = {self.dt:g} is too large for these impacts or the steps "
                           f"end unconverged ({int(self.stats.unconverged.sum())} so far at the cap)", RuntimeWarning,
                           stacklevel=4)  # the caller of step()
+
+    def _check_ill_posed(self, counts: np.ndarray, start: int):
+        """Warn (once per simulation) at the first step with a contact whose block is
+        ill-posed (mu |W_nT| >= W_nn: friction strong enough for Painleve's paradox; the
+        local solver then takes the jam or lift-off solution, `grainwarp study
+        failure_cases`). `sim.stats.ill_posed` counts them per step."""
+        if np.any(counts) and not self._ill_posed_warned:
+            self._ill_posed_warned = True
+            first = int(np.argmax(counts > 0))
+            warnings.warn(f"{int(counts[first])} ill-posed contacts (mu |W_nT| >= W_nn, Painleve) at step "
+                          f"{start + first}: the friction allows no sliding solution there, the step takes an "
+                          "impulsive one (sim.stats.ill_posed counts them)", RuntimeWarning, stacklevel=4)
+
+    def energy(self) -> float:
+        """Kinetic plus gravitational energy of the grains (float64 on the host; the
+        potential's zero at the origin)."""
+        x = self.state.body_x.numpy().astype(np.float64)
+        g = np.asarray(self.settings.gravity, dtype=np.float64)
+        return self.kinetic_energy() - float(np.sum(self.model.body_mass_host * (x @ g)))
+
+    def _energy_baseline(self):
+        """Where the energy check starts from: the energy before the first step, and again
+        whenever the state was changed between two calls of step() (new velocities)."""
+        if self._energy_warned:
+            return
+        e = self.energy()
+        if self._energy_last is None or e != self._energy_last:
+            self._energy_min = e
+            self._energy_scale = self.ENERGY_WARN * (self._weight() * 2.0 * self.model.r_min + self.kinetic_energy())
+
+    def _weight(self) -> float:
+        return float(np.sum(self.model.body_mass_host)) * float(np.linalg.norm(np.asarray(self.settings.gravity)))
+
+    def _check_energy(self):
+        """Warn (once per simulation) when the total energy rises above its lowest value
+        since the baseline by more than ENERGY_WARN times (the grains' weight times the
+        smallest sphere diameter plus the kinetic energy of the baseline): the contact
+        laws dissipate (or, at restitution 1, keep) energy, so a rise is a solver or
+        time-step failure. Checked after every batch of steps."""
+        if self._energy_warned:
+            return
+        e = self.energy()
+        self._energy_last = e
+        self._energy_min = min(self._energy_min, e)
+        rise = e - self._energy_min
+        if self._energy_scale > 0 and rise > self._energy_scale:
+            self._energy_warned = True
+            warnings.warn(f"the total energy rose by {rise:.3g} J by step {self.steps_done}, more than "
+                          f"{self.ENERGY_WARN:.0%} of (weight x smallest diameter + initial kinetic energy): the steps "
+                          f"gain energy (dt = {self.dt:g}, {int(self.stats.unconverged.sum())} steps at the cap so far)",
+                          RuntimeWarning, stacklevel=4)
 
     def contact_arrays(self, fields=STEP_FIELDS) -> dict:
         """The contacts of the last step as NumPy arrays: sphere_a, partner (sphere index,

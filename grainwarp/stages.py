@@ -25,8 +25,10 @@ import warp as wp
 
 from .kernels import bodies as kb
 from .kernels import body_contacts as kbc
+from .kernels import coloring as kcol
 from .kernels import contact_frame as kcf
 from .kernels import detection as kd
+from .kernels import gauss_seidel as kgs
 from .kernels import jacobi as kj
 from .kernels import scatter as ksc
 from .kernels.dim import TYPES
@@ -60,11 +62,16 @@ class SolverSettings:
       reported (`sim.stats.law_residual`, in reference velocities).
     reference_velocity: the velocity the law residual is measured in (L/T); default
       |g| dt, the velocity gravity adds in one step (1 when there is no gravity).
-    method: "jacobi" (default) or "nesterov": the same Jacobi step (exact local solves,
+    method: "jacobi" (default), "nesterov" or "gauss_seidel". nesterov: the same Jacobi step (exact local solves,
       relaxation, mass splitting) taken from the extrapolated point
       Y^k = X^k + beta_k (X^k - X^{k-1}), beta_k from Nesterov's sequence, and restarted
       (beta = 0) whenever the stopping measure rises; the step returns the iterate X, which
-      lies in the friction cones. Needs accumulate="gather".
+      lies in the friction cones. Needs accumulate="gather". "gauss_seidel": the contacts
+      coloured on the device every step (no two of one colour share a body) and swept
+      colour by colour, each contact at the velocities the ones before it left (true
+      block W, mass_split unused); relaxation is where it starts, and a step whose
+      stopping measure has not improved for 10 sweeps goes on with 0.7 times it (down to
+      0.2): `sim.stats.relaxation`. Needs accumulate="gather".
     accumulate: "gather" (default) rebuilds each body's velocity from its own contact list
       in a fixed order: bit-identical runs on every device. "atomic" scatters each
       contact's impulse change into the bodies with float atomics instead: the order of
@@ -106,7 +113,9 @@ class StepSettings:
     """What a step needs besides arrays. gravity: the model's vector type (wp.vec3 or
     wp.vec2); query_radius: hash-grid query radius 2 r_max + alert; cell_order: detection
     threads in hash-grid cell order (1) or in sphere order (0, for benchmarks); v_ref: the
-    reference velocity of the law residual (SolverSettings.reference_velocity); t0: the
+    reference velocity of the law residual (SolverSettings.reference_velocity); per_color:
+    method="gauss_seidel" launches its sweep once per colour (True; None: on CUDA) or the
+    whole sweep in one launch, in colour order (the same numbers on the CPU); t0: the
     time of step 0; history: per-step statistics slots between host reads."""
 
     dt: float
@@ -117,6 +126,7 @@ class StepSettings:
     query_radius: float
     solver: SolverSettings
     v_ref: float = 1.0
+    per_color: bool | None = None
     cell_order: int = 1
     t0: float = 0.0
     history: int = 256
@@ -155,7 +165,8 @@ class Scratch:
     iter_state (3,) int: sweeps done, done flag, exact law check armed; iter_max (4,): max |dP|
     and max |P| of the sweep, the sweep's law residual (of the iterate it started from) and
     the exact one of the current iterate (stop="law"); cond (1,): the capture_while flag; accel (4,): theta, beta, the
-    best stopping measure since the last restart and the sweeps since it (method="nesterov"); no_stop (3,) int: zeros, the iter_state
+    best stopping measure since the last restart and the sweeps since it (method="nesterov";
+    gauss_seidel: [relaxation, -, best, sweeps since]); no_stop (4,) int: zeros, the iter_state
     of the gather after the loop; stats_int (history, Stat.COUNT),
     stats_float (history, FStat.COUNT): per-step statistics ring; launch: the Launcher.
     """
@@ -213,11 +224,11 @@ class Scratch:
                 grid_z=0.5 * cell_width if m.dim == 2 else 0.0,
                 step_counter=wp.zeros(1, dtype=int),
                 wall_remove_at=wp.clone(m.wall_remove_at),
-                iter_state=wp.zeros(3, dtype=int),
+                iter_state=wp.zeros(4, dtype=int),
                 iter_max=wp.zeros(4, dtype=float),
                 cond=wp.zeros(1, dtype=int),
                 accel=wp.zeros(4, dtype=float),
-                no_stop=wp.zeros(3, dtype=int),
+                no_stop=wp.zeros(4, dtype=int),
                 stats_int=wp.zeros((settings.history, Stat.COUNT), dtype=int),
                 stats_float=wp.zeros((settings.history, FStat.COUNT), dtype=float),
                 launch=Launcher(m.device),
@@ -300,8 +311,9 @@ def prepare_contacts(model, state, contacts, scratch, settings):
 # ---------------------------------------------------------------------- solve
 def begin_solve(model, state, contacts, scratch, settings):
     """Reset the sweep counter, the done flag and the residual maxima."""
-    s, c = scratch, contacts
-    s.launch(kj.begin_iterations, 1, [s.iter_state, s.iter_max, s.cond])
+    s, c, sv = scratch, contacts, settings.solver
+    s.launch(kj.begin_iterations, 1, [int(EngineMethod.from_name(sv.method)), sv.relaxation, s.iter_state,
+             s.iter_max, s.cond, s.accel])
     if settings.solver.method == "nesterov":
         s.launch(kj.begin_accelerated, c.capacity, [c.count, c.P, c.P_accepted, s.accel])
 
@@ -328,6 +340,50 @@ def sweep(model, state, contacts, scratch, settings):
              c.slot_a, c.slot_b, c.entry_f, c.entry_tau])
 
 
+def per_color(model, settings) -> int:
+    """Whether the Gauss-Seidel sweep is launched once per colour (StepSettings.per_color)."""
+    return int(model.device.is_cuda if settings.per_color is None else settings.per_color)
+
+
+def color_contacts(model, state, contacts, scratch, settings, capturing: bool = False):
+    """method="gauss_seidel": colour the step's contacts from the body -> contact lists
+    (Jones-Plassmann rounds until none is left uncoloured: a device loop when capturing),
+    then order them colour by colour."""
+    c, s = contacts, scratch
+    C = c.capacity
+    s.launch(kcol.begin_coloring, max(C, int(kcol.MAX_COLORS)), [c.count, c.color, c.color_count, c.color_fill,
+             c.color_state, c.color_cond])
+    lists = [c.body_a, c.body_b, c.body_start, c.body_count, c.body_list]
+
+    def round_():
+        s.launch(kcol.select_round, C, [c.count, c.color_cond, *lists, c.color, c.color_selected])
+        s.launch(kcol.assign_round, C, [c.count, *lists, c.color_selected, c.color, c.color_count, c.color_state,
+                 c.color_cond])
+        s.launch(kcol.end_round, 1, [c.color_state, c.color_cond])
+
+    if capturing:
+        wp.capture_while(c.color_cond, round_)
+    else:
+        for _ in range(C + 1):  # each round colours at least the top-ranked uncoloured contact
+            round_()
+            if not c.color_cond.numpy()[0]:
+                break
+    wp.utils.array_scan(c.color_count, c.color_start, inclusive=False)
+    s.launch(kcol.order_by_color, C, [c.count, c.color, c.color_start, c.color_fill, c.color_order])
+    s.launch(kcol.coloring_stats, 1, [s.step_counter, settings.history, c.color_state, s.stats_int])
+
+
+def sweep_colored(model, state, contacts, scratch, settings):
+    """One colour (per_color) or one whole Gauss-Seidel sweep, then the colour cursor."""
+    m, c, s, sv = model, contacts, scratch, settings.solver
+    pc = per_color(model, settings)
+    s.launch(kgs.contact_sweep_colored, c.capacity, [pc, int(sv.stop == "law"), s.iter_state, c.count, s.accel,
+             c.color_state, c.color_start, c.color_count, c.color_order, m.body_inv_mass, s.inv_I_world, c.body_a,
+             c.body_b, c.normal, c.tangent, c.r_a, c.r_b, c.W, c.mu, c.bias, state.body_v, state.body_w, c.P, c.code,
+             s.iter_max, c.slot_a, c.slot_b, c.entry_f, c.entry_tau])
+    s.launch(kgs.advance_color, 1, [pc, s.iter_state, c.color_state])
+
+
 def scatter_iteration(model, state, contacts, scratch, settings):
     """Sweep with atomic scatter of the impulse changes, then apply them (needs
     scratch.body_dv / body_dw: accumulate="atomic" or `Scratch.scatter_buffers`)."""
@@ -348,7 +404,8 @@ def law_residual(model, state, contacts, scratch, settings):
 
 def check_convergence(model, state, contacts, scratch, settings):
     s, sv = scratch, settings.solver
-    s.launch(kj.check_convergence, 1, [int(Stop[sv.stop.upper()]), int(EngineMethod.from_name(sv.method)), sv.tol, settings.v_ref, int(sv.max_iter),
+    s.launch(kj.check_convergence, 1, [int(Stop[sv.stop.upper()]), int(EngineMethod.from_name(sv.method)),
+             sv.relaxation, sv.tol, settings.v_ref, int(sv.max_iter),
              s.step_counter, settings.history, s.iter_state, s.iter_max, s.cond, s.accel, s.stats_int, s.stats_float])
 
 
@@ -358,7 +415,9 @@ def iteration(model, state, contacts, scratch, settings):
     read everything it needs); when that meets tol, the next iteration also takes the
     exact residual of its own iterate (`law_residual`), which is what the step stops on."""
     args = (model, state, contacts, scratch, settings)
-    if settings.solver.accumulate == "atomic":
+    if settings.solver.method == "gauss_seidel":
+        sweep_colored(*args)
+    elif settings.solver.accumulate == "atomic":
         scatter_iteration(*args)
     else:
         sweep(*args)
@@ -369,20 +428,27 @@ def iteration(model, state, contacts, scratch, settings):
 
 
 def solve(model, state, contacts, scratch, settings, capturing: bool = False):
-    """Iterate to convergence or max_iter. When capturing, the loop is a device-side
+    """Iterate to convergence or max_iter (gauss_seidel: after colouring the contacts).
+    When capturing, the loop is a device-side
     `wp.capture_while` on the done flag; otherwise (eager) the flag is read each sweep,
     which on the CPU is a plain memory read."""
     args = (model, state, contacts, scratch, settings)
+    method = settings.solver.method
+    if method == "gauss_seidel":
+        color_contacts(*args, capturing=capturing)
     begin_solve(*args)
     gather(*args)  # u^0 = u_free + M^-1 H^T P_warm
     if capturing:
         wp.capture_while(scratch.cond, lambda: iteration(*args))
     else:
-        for _ in range(int(settings.solver.max_iter)):
+        per_sweep = int(kcol.MAX_COLORS) if method == "gauss_seidel" and per_color(model, settings) else 1
+        for _ in range(int(settings.solver.max_iter) * per_sweep):
             iteration(*args)
             if scratch.iter_state.numpy()[1]:
                 break
-    if settings.solver.method == "nesterov":  # the result is the iterate X, not the extrapolated Y
+    if method == "gauss_seidel":  # the velocities rebuilt from the impulses (the sweep summed in place)
+        gather(*args, final=True)
+    elif method == "nesterov":  # the result is the iterate X, not the extrapolated Y
         c, s = contacts, scratch
         s.launch(kj.accept_accelerated, c.capacity, [c.count, c.body_b, c.normal, c.tangent, c.r_a, c.r_b,
                  c.P_accepted, c.slot_a, c.slot_b, c.P, c.entry_f, c.entry_tau])

@@ -7,6 +7,8 @@ Jacobi: every contact, in parallel, against the reactions of the previous sweep 
     r_out_a = r_in_a + omega (P - r_in_a),
 with D_a = W_aa (plain), s_a W_aa with s_a the number of blocks in the row (scaled) or
 any given block (the engine's mass-split W_s).
+Nesterov: the Jacobi sweep taken from the extrapolated point y = x + beta (x - x_prev)
+(`extrapolate`), beta from Nesterov's sequence, restarted by the host when the error rises.
 Gauss-Seidel: one thread visits the contacts in order, each against the latest r (the
 sequential reference; no parallelism).
 """
@@ -105,5 +107,17 @@ def colored_gauss_seidel_sweep(
     code[a] = c
 
 
-for _k in (jacobi_sweep, gauss_seidel_sweep, colored_gauss_seidel_sweep):
+@wp.kernel
+def extrapolate(
+    beta: float,
+    r_out: wp.array(dtype=Any),  # x^{k+1}
+    r_in: wp.array(dtype=Any),  # x^k
+    # Out:
+    r: wp.array(dtype=Any),  # y = x^{k+1} + beta (x^{k+1} - x^k)
+):
+    a = wp.tid()
+    r[a] = r_out[a] + beta * (r_out[a] - r_in[a])
+
+
+for _k in (jacobi_sweep, gauss_seidel_sweep, colored_gauss_seidel_sweep, extrapolate):
     instantiate(_k)

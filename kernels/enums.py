@@ -67,7 +67,9 @@ class Stat(IntEnum):
     NONFINITE = ILL_POSED + 1
     NEEDED = NONFINITE + 1
     UNCONVERGED = NEEDED + 1  # 1 when the step's iterations ended at max_iter without meeting tol
-    COUNT = UNCONVERGED + 1  # number of columns
+    COLORS = UNCONVERGED + 1  # colours of the step's contacts (method="gauss_seidel")
+    COLOR_OVERFLOW = COLORS + 1  # contacts past coloring.MAX_COLORS (their sweep is not Gauss-Seidel)
+    COUNT = COLOR_OVERFLOW + 1  # number of columns
 
 
 class FStat(IntEnum):
@@ -77,7 +79,8 @@ class FStat(IntEnum):
     MAX_OVERLAP = 1
     TIME = 2
     LAW_RESIDUAL = 3  # contact-law residual of the step's final iterate / reference velocity
-    COUNT = 4
+    RELAXATION = 4  # the relaxation the step's iterations ended with (gauss_seidel lowers it when stalled)
+    COUNT = 5
 
 
 class Stop(IntEnum):
@@ -92,6 +95,7 @@ class EngineMethod(Named):
 
     JACOBI = 0  # P^{k+1} = the contacts' local solves at the velocities of P^k
     NESTEROV = 1  # the same Jacobi step taken from an extrapolated point, restarted when it stalls
+    GAUSS_SEIDEL = 2  # contacts colour by colour, each at the velocities the ones before it left
 
     @staticmethod
     def what():
@@ -103,6 +107,7 @@ class Method(str, Enum):
 
     JACOBI = "jacobi"
     JACOBI_SCALED = "jacobi_scaled"
+    NESTEROV = "nesterov"
     GAUSS_SEIDEL = "gauss_seidel"
     COLORED_GAUSS_SEIDEL = "colored_gauss_seidel"
 

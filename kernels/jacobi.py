@@ -25,23 +25,36 @@ from .dim import along_normal, finite, frame, ill_posed, instantiate, moment, ze
 from .enums import Code, EngineMethod, FStat, Stat, Stop
 from .local_solver import contact_update, law_residual
 
-PATIENCE = wp.constant(10)  # sweeps without a new best measure before a restart (method="nesterov")
+PATIENCE = wp.constant(10)  # sweeps without a new best measure before a restart (nesterov) or a back-off (gauss_seidel)
+BACKOFF = wp.constant(0.7)  # gauss_seidel: relaxation factor of each back-off
+MIN_RELAXATION = wp.constant(0.2)
 
 
 @wp.kernel
 def begin_iterations(
+    method: int,
+    relaxation: float,
     iter_state: wp.array(dtype=int),
     iter_max: wp.array(dtype=float),
     cond: wp.array(dtype=int),
+    accel: wp.array(dtype=float),
 ):
     iter_state[0] = 0  # iterations done
     iter_state[1] = 0  # done flag
     iter_state[2] = 1  # armed: the exact law residual is taken after this iteration (stop="law")
+    iter_state[3] = 1  # a whole sweep ends with this iteration (0: colours of it remain, method="gauss_seidel")
     iter_max[0] = 0.0
     iter_max[1] = 0.0
     iter_max[2] = 0.0
     iter_max[3] = 0.0
     cond[0] = 1
+    # accel: nesterov [theta = 1, beta = 0, best, since]; gauss_seidel [relaxation, -, best, since]
+    accel[0] = 1.0
+    if method == EngineMethod.GAUSS_SEIDEL:
+        accel[0] = relaxation
+    accel[1] = 0.0
+    accel[2] = 1.0e30
+    accel[3] = 0.0
 
 
 @wp.func
@@ -250,13 +263,8 @@ def begin_accelerated(
     c_X: wp.array(dtype=Any),
     accel: wp.array(dtype=float),
 ):
-    """X^0 = Y^0 = the warm-start impulses; theta = 1, beta = 0."""
+    """X^0 = Y^0 = the warm-start impulses (theta = 1, beta = 0: `begin_iterations`)."""
     c = wp.tid()
-    if c == 0:
-        accel[0] = 1.0
-        accel[1] = 0.0
-        accel[2] = 1.0e30
-        accel[3] = 0.0
     if c < count[0]:
         c_X[c] = c_P[c]
 
@@ -393,7 +401,7 @@ def contact_law_residual(
     it (iter_state[2]): after the first sweep, and after a sweep whose own (one sweep
     behind) measure met tol. Every other sweep returns at once."""
     c = wp.tid()
-    if iter_state[1] != 0 or iter_state[2] == 0 or c >= count[0]:
+    if iter_state[1] != 0 or iter_state[2] == 0 or iter_state[3] == 0 or c >= count[0]:
         return
     r = contact_law_residual_at(c, c_body_a, c_body_b, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu, c_bias, c_P,
                                 body_v, body_w)
@@ -405,6 +413,7 @@ def contact_law_residual(
 def check_convergence(
     stop: int,
     method: int,
+    relaxation: float,
     tol: float,
     v_ref: float,
     max_iter: int,
@@ -418,7 +427,7 @@ def check_convergence(
     stats_int: wp.array2d(dtype=int),
     stats_float: wp.array2d(dtype=float),
 ):
-    if iter_state[1] != 0:
+    if iter_state[1] != 0 or iter_state[3] == 0:  # done, or colours of the sweep remain
         return
     it = iter_state[0] + 1
     iter_state[0] = it
@@ -465,6 +474,21 @@ def check_convergence(
             theta_next = 0.5 * (1.0 + wp.sqrt(1.0 + 4.0 * theta * theta))
             accel[0] = theta_next
             accel[1] = (theta - 1.0) / theta_next
+    if method == EngineMethod.GAUSS_SEIDEL:
+        # the safeguard against cycling: a smaller relaxation once the measure has not
+        # improved on its best for PATIENCE sweeps
+        if measure < accel[2]:
+            accel[2] = measure
+            accel[3] = 0.0
+        else:
+            accel[3] = accel[3] + 1.0
+        if accel[3] >= float(PATIENCE):
+            accel[0] = wp.max(BACKOFF * accel[0], MIN_RELAXATION)
+            accel[2] = 1.0e30
+            accel[3] = 0.0
+        stats_float[slot, FStat.RELAXATION] = accel[0]
+    else:
+        stats_float[slot, FStat.RELAXATION] = relaxation
     done = met or it >= max_iter
     if done and not met and tol > 0.0:
         stats_int[slot, Stat.UNCONVERGED] = 1

@@ -111,22 +111,121 @@ def cone_violation(P, mu):
 
 
 @DIMS
-def test_nesterov_jacobi_is_more_accurate_at_equal_sweeps_and_stays_in_the_cones(dim):
-    """From one settled column (a fork), the same step with 60 sweeps: the accelerated
-    Jacobi's impulses score a smaller FCLIB error on the step's own assembled problem than
-    plain Jacobi's, and lie in the friction cones (the step returns X, not the
-    extrapolated point)."""
+@pytest.mark.parametrize("method,sweeps,ratio", [("nesterov", 60, 0.85), ("gauss_seidel", 30, 0.5)])
+def test_faster_methods_are_more_accurate_than_jacobi_at_equal_sweeps(dim, method, sweeps, ratio):
+    """From one settled column (a fork), the same step with a fixed number of sweeps: the
+    accelerated Jacobi's and Gauss-Seidel's impulses score a smaller FCLIB error on the
+    step's own assembled problem than plain Jacobi's (measured: nesterov 0.76 / 0.67 of it
+    at 60 sweeps, Gauss-Seidel 0.35 / 0.43 at 30, 3D / 2D) and lie in the friction cones (nesterov returns X, not the extrapolated point)."""
     from grainwarp import assemble
     from grainwarp.problems import error
 
     sim, _ = small_column(dim)
     sim.step(1200)
     errs = {}
-    for method in ("jacobi", "nesterov"):
-        f = sim.fork(solver=gw.SolverSettings(stop="change", tol=0.0, max_iter=60, method=method))
+    for m in ("jacobi", method):
+        f = sim.fork(solver=gw.SolverSettings(stop="change", tol=0.0, max_iter=sweeps, method=m))
         problem = assemble.assemble(f)
         f.step(1)
         c = f.contact_arrays(("P", "mu"))
-        errs[method] = error(problem, c["P"].astype(np.float64).ravel())
+        errs[m] = error(problem, c["P"].astype(np.float64).ravel())
         assert cone_violation(c["P"].astype(np.float64), c["mu"]) < 1e-5
-    assert errs["nesterov"] < 0.85 * errs["jacobi"], errs  # measured: 0.70 of it (3D and 2D)
+    assert errs[method] < ratio * errs["jacobi"], errs
+
+
+# ---------------------------------------------------------------------- coloured Gauss-Seidel
+def gauss_seidel(**kw):
+    return gw.SolverSettings(method="gauss_seidel", **kw)
+
+
+def colouring(sim):
+    c = sim.contacts
+    n = int(c.count.numpy()[0])
+    return (c.color.numpy()[:n].copy(), c.color_order.numpy()[:n].copy(), c.body_a.numpy()[:n].copy(),
+            c.body_b.numpy()[:n].copy())
+
+
+@DIMS
+def test_the_colouring_is_proper_and_orders_the_contacts(dim):
+    """After steps of a settled column: every contact has a colour, no two contacts of
+    one colour share a body, color_order lists each contact once, colour by colour, and
+    the colours are no more than the largest number of neighbours plus one (the greedy
+    bound) and are reported per step."""
+    sim, _ = small_column(dim)
+    sim.step(600)
+    f = sim.fork(solver=gauss_seidel(stop="change", tol=1e-4, max_iter=50))
+    f.step(3)
+    color, order, ba, bb = colouring(f)
+    n = len(color)
+    assert n > 50 and color.min() >= 0
+    for k in range(color.max() + 1):
+        members = np.nonzero(color == k)[0]
+        bodies = np.concatenate([ba[members], bb[members][bb[members] >= 0]])
+        assert len(np.unique(bodies)) == len(bodies), f"colour {k} has two contacts on one body"
+    assert sorted(order.tolist()) == list(range(n))
+    assert np.all(np.diff(color[order]) >= 0)
+    per_body = np.bincount(np.concatenate([ba, bb[bb >= 0]]), minlength=sim.model.n_bodies)
+    degree = per_body[ba] + np.where(bb >= 0, per_body[np.maximum(bb, 0)], 1) - 2
+    assert color.max() + 1 <= degree.max() + 1
+    assert f.stats.colors[-1] == color.max() + 1
+
+
+@DIMS
+def test_gauss_seidel_is_the_sequential_sweep_in_colour_order(dim):
+    """Five engine sweeps of one step from a settled column equal five sweeps of the
+    assembled problem's sequential Gauss-Seidel (an independent code path: assembled W,
+    `fclib.solve`) in the engine's colour order from the same warm start; and the
+    per-colour launches (CUDA's mode) give the same bits as the one-launch sweep (CPU's)."""
+    from grainwarp import assemble, fclib
+
+    sim, _ = small_column(dim)
+    sim.step(600)
+    settings = gauss_seidel(stop="change", tol=0.0, max_iter=5)
+    run = sim.fork(solver=settings)
+    run.step(1)
+    P = run.contact_arrays(("P",))["P"].astype(np.float64)
+    _, order, _, _ = colouring(run)
+    ref = sim.fork(solver=settings)
+    problem = assemble.assemble(ref)
+    d, n = dim, problem.n_contacts
+    assert n == len(P)
+    rows = (d * order[:, None] + np.arange(d)).ravel()
+    permuted = type(problem)(d, problem.W[rows][:, rows].tocsr(), problem.q[rows], problem.mu[order])
+    r0 = ref.contacts.P.numpy()[:n][order].astype(np.float64)
+    out = fclib.solve(permuted, "gauss_seidel", tol=0.0, max_iter=5, check_every=5, r0=r0, safeguard=False)
+    P_ref = np.empty_like(P)
+    P_ref[order] = out.r.reshape(n, d)
+    assert np.max(np.abs(P - P_ref)) < 1e-4 * np.max(np.abs(P_ref))
+    launches = sim.fork(solver=settings)
+    launches.settings.per_color = True
+    launches.step(1)
+    assert np.array_equal(launches.contacts.P.numpy()[:n], run.contacts.P.numpy()[:n])
+    assert np.array_equal(launches.state.body_v.numpy(), run.state.body_v.numpy())
+
+
+@DIMS
+@pytest.mark.parametrize("n,steps,bound", [(40, 600, 1e-3), (80, 1000, 1e-2)])
+def test_gauss_seidel_towers_in_fewer_sweeps(dim, n, steps, bound):
+    """The towers' k m g dt with method="gauss_seidel" at the default stop (measured after
+    600 / 1000 steps: 40 spheres 9.1e-5 (3D), 6.8e-5 (2D); 80 spheres 3.4e-4, 4.0e-4, one
+    sweep per step against Jacobi's 73 and 61 for the 80-towers)."""
+    sim = tower(dim, n, method="gauss_seidel")
+    sim.step(steps)
+    assert tower_error(sim, n) < bound
+    jac = tower(dim, n)
+    jac.step(steps)
+    assert sim.stats.iterations.sum() <= jac.stats.iterations.sum()
+    backed_off = sim.stats.relaxation < 1.0  # the safeguard acts only on steps that stalled
+    assert np.all(sim.stats.iterations[backed_off] >= 10) and backed_off.mean() < 0.3
+
+
+def test_a_stalled_gauss_seidel_step_lowers_its_relaxation():
+    """The safeguard: once a short tower's law residual is at float32 round-off, a
+    tolerance below it stalls the measure, and each stall of 10 sweeps multiplies the
+    relaxation by 0.7, down to 0.2; the steps are flagged; the answer stays right."""
+    sim = tower(3, 10, method="gauss_seidel", stop="law", tol=1e-9, max_iter=100)
+    sim.step(60)
+    rel = sim.stats.relaxation[-20:]
+    assert np.all(rel < 1.0) and np.all(rel >= 0.2 - 1e-7)
+    assert np.all(sim.stats.unconverged[-20:] == 1)
+    assert sim.stats.law_residual[-20:].max() < 1e-3 and tower_error(sim, 10) < 1e-3

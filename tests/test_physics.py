@@ -339,3 +339,65 @@ def test_deep_overlaps_are_reported(dim):
         coarse.step(10)  # once per simulation
         sim.step(600)
     assert np.max(sim.stats.max_overlap) < 0.01 * 0.005
+
+
+def tilted_rod(dim, mu, theta=np.pi / 6, v=1.0):
+    """A rod of six spheres (aspect 6) touching a floor with its lower end, tilted by
+    theta and sliding with its lower end leading: above mu of about 2 its contact block is
+    ill-posed (Painleve)."""
+    from grainwarp.shapes import rod as rod3
+    from grainwarp.shapes2d import rod_2d
+
+    d = 0.005
+    b = gw.ModelBuilder(dim=dim, mu=mu)
+    t = b.add_shape(rod3(6.0, d, 6) if dim == 3 else rod_2d(6.0, d, 6), 2500.0)
+    h = 0.5 * 5 * d * np.sin(theta) + 0.5 * d + 1e-5
+    if dim == 3:
+        b.add_grain(t, (0, 0, h), quat=(0, np.sin(-theta / 2), 0, np.cos(-theta / 2)), vel=(-v, 0, 0))
+    else:
+        b.add_grain(t, (0, h), angle=theta, vel=(-v, 0))
+    add_floor(b, mu=mu)
+    return gw.Simulation(b.finalize("cpu"), dt=1e-4)
+
+
+@DIMS
+def test_ill_posed_contacts_are_reported(dim):
+    """Painleve: the sliding rod's contact is ill-posed at mu = 2 (counted every step and
+    warned once, naming the step); at mu = 0.5 neither. The run stays finite and gains no
+    energy (measured: the rod jams and hops)."""
+    import warnings
+
+    sim = tilted_rod(dim, mu=2.0)
+    with pytest.warns(RuntimeWarning, match="ill-posed contacts .* at step"):
+        sim.step(300)
+    assert sim.stats.ill_posed.sum() > 50
+    calm = tilted_rod(dim, mu=0.5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        calm.step(300)
+    assert calm.stats.ill_posed.sum() == 0
+
+
+@DIMS
+def test_energy_gain_is_reported_and_a_changed_state_is_a_new_baseline(dim):
+    """The energy check: a bouncing ball at restitution 1 keeps its energy to round-off,
+    which the default threshold lets pass and a threshold below round-off reports; new
+    velocities set between two calls of step() are a new baseline, not a gain."""
+    import warnings
+
+    def ball_sim():
+        b = gw.ModelBuilder(dim=dim, mu=0.0)
+        b.add_grain(b.add_shape(ball(dim, 0.01), 2500.0), vec(dim, 0.0, 0.05))
+        add_floor(b)
+        return gw.Simulation(b.finalize("cpu"), dt=1e-4, law="restitution", restitution=1.0)
+
+    sim = ball_sim()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sim.step(3000)  # several bounces
+        sim.state.set_velocities(sim.model, v=np.tile(vec(dim, 0.0, 2.0), (1, 1)))
+        sim.step(300)
+    strict = ball_sim()
+    strict.ENERGY_WARN = 1e-12
+    with pytest.warns(RuntimeWarning, match="total energy rose"):
+        strict.step(3000)

@@ -63,6 +63,21 @@ def test_scaled_jacobi_converges_where_plain_jacobi_diverges():
 
 
 @have_fclib
+@pytest.mark.parametrize("name", sorted(set(EXPECTED) - {"Rover4396.dat"}))
+def test_nesterov_reaches_1e4_in_fewer_sweeps_than_scaled_jacobi(name):
+    """The accelerated Jacobi (same scaled blocks) on every shared problem but the
+    two-contact rover (10 sweeps either way): measured 2 to 14 times fewer sweeps to 1e-4,
+    with no safeguard restart."""
+    p = fclib.load(os.path.join(DATA, name))
+    fast = fclib.solve(p, method="nesterov", tol=1e-4, max_iter=6000, check_every=10)
+    slow = fclib.solve(p, method="jacobi_scaled", tol=1e-4, max_iter=6000, check_every=10)
+    assert fast.status == slow.status == "converged" and fast.error <= 1e-4
+    assert fast.iterations < slow.iterations
+    R = fast.r.reshape(-1, p.dim)  # the iterate x, in the cones
+    assert np.all(np.linalg.norm(R[:, 1:], axis=1) <= p.mu * R[:, 0] * (1 + 1e-5) + 1e-12)
+
+
+@have_fclib
 def test_safeguard_never_ends_worse_than_it_passed_through():
     """Plain Jacobi at relaxation 1 diverges on this problem; with the safeguard it backs
     off, and whatever it reaches, it returns the best iterate of its history."""
@@ -121,7 +136,7 @@ def test_cli_prints_a_row_per_problem_and_method(capsys):
     out = capsys.readouterr().out
     assert status == 0
     rows = [line for line in out.splitlines() if line.startswith("Rover4396.dat")]
-    assert len(rows) == 4 and all("e-0" in r for r in rows)
+    assert len(rows) == 5 and all("e-0" in r for r in rows)
     assert main(["fclib", os.path.join(DATA, "INDEX.md")]) == 1  # not a problem file: reported, not a crash
 
 

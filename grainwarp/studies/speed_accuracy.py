@@ -17,7 +17,7 @@ column of rods (`pile2d`). From that one state every setting runs the same steps
   independently of the step's stopping test.
 
 A setting is STOP:TOL:MAX_ITER[:RELAXATION][:plain][:METHOD] (plain: no mass splitting;
-METHOD: jacobi or nesterov, `SolverSettings.method`), e.g. law:1e-3:200,
+METHOD: jacobi, nesterov or gauss_seidel, `SolverSettings.method`), e.g. law:1e-3:200,
 change:1e-4:200:0.8 or law:1e-3:200:nesterov. Prints one table per scene and writes OUT.json and
 OUT.png (error against ms per step, one panel per scene).
 """
@@ -33,6 +33,7 @@ import numpy as np
 import warp as wp
 
 from .. import assemble
+from ..kernels.enums import EngineMethod
 from ..problems import error
 from ..scenes import ColumnSetup, column_collapse
 from ..simulation import Simulation, SolverSettings
@@ -52,7 +53,7 @@ def parse_setting(text: str) -> SolverSettings:
     for extra in parts[3:]:
         if extra == "plain":
             kw["mass_split"] = False
-        elif extra in ("jacobi", "nesterov"):
+        elif extra in [m.name.lower() for m in EngineMethod]:
             kw["method"] = extra
         else:
             kw["relaxation"] = float(extra)
