@@ -201,7 +201,8 @@ class Contacts:
 
     # colouring of method="gauss_seidel" (kernels/coloring.py); else (0,) arrays
     color: wp.array  # (C,) int, each contact's colour
-    color_selected: wp.array  # (C,) int, scratch of the colouring rounds
+    color_proposal: wp.array  # (C,) int, a round's proposed colours (scratch)
+    color_keep: wp.array  # (C,) int, which proposals a round keeps (scratch)
     color_order: wp.array  # (C,) int, contact indices, colour by colour
     color_count: wp.array  # (MAX_COLORS,) int, contacts of each colour
     color_start: wp.array  # (MAX_COLORS,) int, exclusive scan of color_count
@@ -262,7 +263,8 @@ class Contacts:
                 code=wp.zeros(C, dtype=int),
                 P_accepted=wp.zeros(C if accelerated else 0, dtype=vec),
                 color=wp.zeros(Cc, dtype=int),
-                color_selected=wp.zeros(Cc, dtype=int),
+                color_proposal=wp.zeros(Cc, dtype=int),
+                color_keep=wp.zeros(Cc, dtype=int),
                 color_order=wp.zeros(Cc, dtype=int),
                 color_count=wp.zeros(K, dtype=int),
                 color_start=wp.zeros(K, dtype=int),

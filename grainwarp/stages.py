@@ -347,8 +347,8 @@ def per_color(model, settings) -> int:
 
 def color_contacts(model, state, contacts, scratch, settings, capturing: bool = False):
     """method="gauss_seidel": colour the step's contacts from the body -> contact lists
-    (Jones-Plassmann rounds until none is left uncoloured: a device loop when capturing),
-    then order them colour by colour."""
+    (rounds of propose / resolve / apply until none is left uncoloured, `coloring.py`: a
+    device loop when capturing), then order them colour by colour."""
     c, s = contacts, scratch
     C = c.capacity
     s.launch(kcol.begin_coloring, max(C, int(kcol.MAX_COLORS)), [c.count, c.color, c.color_count, c.color_fill,
@@ -356,9 +356,10 @@ def color_contacts(model, state, contacts, scratch, settings, capturing: bool = 
     lists = [c.body_a, c.body_b, c.body_start, c.body_count, c.body_list]
 
     def round_():
-        s.launch(kcol.select_round, C, [c.count, c.color_cond, *lists, c.color, c.color_selected])
-        s.launch(kcol.assign_round, C, [c.count, *lists, c.color_selected, c.color, c.color_count, c.color_state,
-                 c.color_cond])
+        s.launch(kcol.propose, C, [c.count, c.color_cond, *lists, c.color, c.color_proposal])
+        s.launch(kcol.resolve, C, [c.count, c.color_cond, *lists, c.color_proposal, c.color_keep])
+        s.launch(kcol.apply, C, [c.count, c.color_cond, c.color_proposal, c.color_keep, c.color, c.color_count,
+                 c.color_state])
         s.launch(kcol.end_round, 1, [c.color_state, c.color_cond])
 
     if capturing:
@@ -377,10 +378,14 @@ def sweep_colored(model, state, contacts, scratch, settings):
     """One colour (per_color) or one whole Gauss-Seidel sweep, then the colour cursor."""
     m, c, s, sv = model, contacts, scratch, settings.solver
     pc = per_color(model, settings)
-    s.launch(kgs.contact_sweep_colored, c.capacity, [pc, int(sv.stop == "law"), s.iter_state, c.count, s.accel,
-             c.color_state, c.color_start, c.color_count, c.color_order, m.body_inv_mass, s.inv_I_world, c.body_a,
-             c.body_b, c.normal, c.tangent, c.r_a, c.r_b, c.W, c.mu, c.bias, state.body_v, state.body_w, c.P, c.code,
-             s.iter_max, c.slot_a, c.slot_b, c.entry_f, c.entry_tau])
+    lists = [m.body_inv_mass, s.inv_I_world, c.body_a, c.body_b, c.normal, c.tangent, c.r_a, c.r_b, c.W, c.mu, c.bias,
+             state.body_v, state.body_w, c.P, c.code, s.iter_max, c.slot_a, c.slot_b, c.entry_f, c.entry_tau]
+    law = int(sv.stop == "law")
+    if pc:
+        s.launch(kgs.sweep_one_color, c.capacity, [law, s.iter_state, s.accel, c.color_state, c.color_start,
+                 c.color_count, c.color_order, *lists])
+    else:
+        s.launch(kgs.sweep_in_color_order, c.capacity, [law, s.iter_state, c.count, s.accel, c.color_order, *lists])
     s.launch(kgs.advance_color, 1, [pc, s.iter_state, c.color_state])
 
 

@@ -3,19 +3,26 @@
 Two contacts conflict when they share a body (walls are not bodies). A colouring gives no
 two conflicting contacts one colour, so all contacts of one colour can be solved at once
 and write their bodies' velocities without atomics. It is rebuilt every step from the
-step's body -> contact lists, in rounds of Jones-Plassmann: each round, every uncoloured
-contact whose priority beats that of every uncoloured neighbour is selected
-(`select_round`), and the selected ones (never neighbours of each other) take the
-smallest colour no neighbour holds (`assign_round`). Priorities are a hash of the
-contact index, so the colouring, like the contact list, is the same on every run.
-Selecting and assigning are two launches: no contact reads a colour written in the same
-launch, which keeps the result independent of thread order.
+step's body -> contact lists, in rounds until every contact has a colour:
 
-Then the colours are counted, scanned into `color_start` and each contact's index is
-written into `color_order` at its colour's run (`order_by_color`); the order inside a
-run is free (its contacts are independent). `color_state` (4,) int = [number of colours,
-a contact waits (this round), contacts past MAX_COLORS, the sweep's colour cursor];
-`color_cond` (1,) is the loop flag of the rounds (1 while some contact is uncoloured).
+1. `propose`: every uncoloured contact c counts its uncoloured neighbours that rank
+   above it (k) and proposes the (k+1)-th smallest colour that no coloured neighbour
+   holds: the contacts of one body, which all conflict, propose different colours at once
+   (plain Jones-Plassmann would colour one of them per round);
+2. `resolve`: c keeps its proposal unless an uncoloured neighbour that ranks above it
+   proposed the same colour (the top-ranked uncoloured contact always keeps its own);
+3. `apply`: the kept proposals become colours.
+
+Ranks are a hash of the contact index, so the colouring, like the contact list, is the
+same on every run; every launch reads only what the launch before it wrote, which keeps
+the result independent of thread order. Then the colours are counted, scanned into
+`color_start` and each contact's index written into `color_order` at its colour's run
+(`order_by_color`; the order inside a run is free: its contacts are independent).
+
+`color_state` (4,) int = [number of colours, a contact waits (this round), contacts past
+MAX_COLORS, the sweep's colour cursor]; `color_cond` (1,) is the loop flag of the rounds
+(1 while some contact is uncoloured); `color_proposal` (C,) holds the round's proposals
+(-1: coloured already) and `color_keep` (C,) what `resolve` decided.
 """
 
 import warp as wp
@@ -68,25 +75,45 @@ def begin_coloring(
 
 
 @wp.func
-def blocked_by(
+def free_color(
     c: int,
-    b: int,
+    ba: int,
+    bb: int,
+    skip: int,
     body_start: wp.array(dtype=int),
     body_count: wp.array(dtype=int),
     body_list: wp.array(dtype=int),
     color: wp.array(dtype=int),
 ):
-    """Whether an uncoloured contact of body b other than c ranks above c."""
-    s = body_start[b]
-    for k in range(s, s + body_count[b]):
-        d = body_list[k] >> 1
-        if d != c and color[d] < 0 and beats(d, c):
-            return True
-    return False
+    """The (skip + 1)-th smallest colour that no coloured contact of body ba or bb (other
+    than c) holds, found 31 colours at a time with a bit mask."""
+    base = int(0)
+    left = skip
+    while True:
+        m = int(0)
+        for side in range(2):
+            b = ba
+            if side == 1:
+                b = bb
+            if b >= 0:
+                s = body_start[b]
+                for k in range(s, s + body_count[b]):
+                    d = body_list[k] >> 1
+                    if d != c:
+                        j = color[d] - base
+                        if j >= 0 and j < 31:
+                            m = m | (1 << j)
+        for j in range(31):
+            if (m & (1 << j)) == 0:
+                if left == 0:
+                    return base + j
+                left = left - 1
+        base = base + 31
+    return -1
 
 
 @wp.kernel
-def select_round(
+def propose(
     count: wp.array(dtype=int),
     color_cond: wp.array(dtype=int),
     c_body_a: wp.array(dtype=int),
@@ -95,86 +122,86 @@ def select_round(
     body_count: wp.array(dtype=int),
     body_list: wp.array(dtype=int),
     color: wp.array(dtype=int),
-    # Out: 1 for the contacts that take a colour this round
-    selected: wp.array(dtype=int),
+    # Out:
+    color_proposal: wp.array(dtype=int),
 ):
     c = wp.tid()
     if color_cond[0] == 0 or c >= count[0]:
         return
-    sel = 0
-    if color[c] < 0:
-        sel = 1
-        if blocked_by(c, c_body_a[c], body_start, body_count, body_list, color):
-            sel = 0
-        bb = c_body_b[c]
-        if sel == 1 and bb >= 0:
-            if blocked_by(c, bb, body_start, body_count, body_list, color):
-                sel = 0
-    selected[c] = sel
-
-
-@wp.func
-def used_colors(
-    c: int,
-    b: int,
-    base: int,
-    mask: int,
-    body_start: wp.array(dtype=int),
-    body_count: wp.array(dtype=int),
-    body_list: wp.array(dtype=int),
-    color: wp.array(dtype=int),
-):
-    """mask with bit j set for every colour base + j (0 <= j < 31) that a contact of body
-    b other than c holds."""
-    m = mask
-    s = body_start[b]
-    for k in range(s, s + body_count[b]):
-        d = body_list[k] >> 1
-        if d != c:
-            j = color[d] - base
-            if j >= 0 and j < 31:
-                m = m | (1 << j)
-    return m
+    if color[c] >= 0:
+        color_proposal[c] = -1
+        return
+    ba = c_body_a[c]
+    bb = c_body_b[c]
+    above = int(0)  # uncoloured neighbours that rank above c
+    for side in range(2):
+        b = ba
+        if side == 1:
+            b = bb
+        if b >= 0:
+            s = body_start[b]
+            for k in range(s, s + body_count[b]):
+                d = body_list[k] >> 1
+                if d != c and color[d] < 0 and beats(d, c):
+                    above = above + 1
+    color_proposal[c] = free_color(c, ba, bb, above, body_start, body_count, body_list, color)
 
 
 @wp.kernel
-def assign_round(
+def resolve(
     count: wp.array(dtype=int),
+    color_cond: wp.array(dtype=int),
     c_body_a: wp.array(dtype=int),
     c_body_b: wp.array(dtype=int),
     body_start: wp.array(dtype=int),
     body_count: wp.array(dtype=int),
     body_list: wp.array(dtype=int),
-    selected: wp.array(dtype=int),
+    color_proposal: wp.array(dtype=int),
+    # Out:
+    color_keep: wp.array(dtype=int),
+):
+    c = wp.tid()
+    if color_cond[0] == 0 or c >= count[0]:
+        return
+    mine = color_proposal[c]
+    keep = int(0)
+    if mine >= 0:
+        keep = int(1)
+        for side in range(2):
+            b = c_body_a[c]
+            if side == 1:
+                b = c_body_b[c]
+            if b >= 0 and keep == 1:
+                s = body_start[b]
+                for k in range(s, s + body_count[b]):
+                    d = body_list[k] >> 1
+                    if d != c and color_proposal[d] == mine and beats(d, c):
+                        keep = int(0)
+    color_keep[c] = keep
+
+
+@wp.kernel
+def apply(
+    count: wp.array(dtype=int),
+    color_cond: wp.array(dtype=int),
+    color_proposal: wp.array(dtype=int),
+    color_keep: wp.array(dtype=int),
     # In/out:
     color: wp.array(dtype=int),
     color_count: wp.array(dtype=int),
     color_state: wp.array(dtype=int),
-    color_cond: wp.array(dtype=int),
 ):
-    """Each selected contact takes the smallest colour its neighbours do not hold (its
-    neighbours are unselected, so no colour it reads changes in this launch). The loop
-    flag is cleared by the first thread of the round and set again by any contact still
-    uncoloured: the flag is read by the next round's launches only."""
+    """Kept proposals become colours (a colour past MAX_COLORS is counted in
+    color_state[2] and clamped); a contact still uncoloured raises the waiting flag."""
     c = wp.tid()
     if color_cond[0] == 0 or c >= count[0]:
         return
-    if selected[c] == 0:
-        if color[c] < 0:
-            color_state[1] = 1  # some contact waits for a later round
+    if color[c] >= 0:
         return
-    ba = c_body_a[c]
-    bb = c_body_b[c]
-    base = int(0)
-    k = int(-1)
-    while k < 0:
-        m = used_colors(c, ba, base, 0, body_start, body_count, body_list, color)
-        if bb >= 0:
-            m = used_colors(c, bb, base, m, body_start, body_count, body_list, color)
-        for j in range(31):
-            if k < 0 and (m & (1 << j)) == 0:
-                k = base + j
-        base = base + 31
+    if color_keep[c] == 0:
+        color_state[1] = 1
+        return
+    k = color_proposal[c]
     if k >= MAX_COLORS:
         wp.atomic_add(color_state, 2, 1)
         k = MAX_COLORS - 1  # counted: the sweep of such a step is not a Gauss-Seidel sweep
@@ -186,7 +213,7 @@ def assign_round(
 @wp.kernel
 def end_round(color_state: wp.array(dtype=int), color_cond: wp.array(dtype=int)):
     """The loop flag of the rounds: 1 while a contact waits (color_state[1], raised by
-    `assign_round`), which is then cleared for the next round."""
+    `apply`), which is then cleared for the next round."""
     color_cond[0] = color_state[1]
     color_state[1] = 0
 

@@ -6,11 +6,12 @@ true block W (no mass splitting: a Gauss-Seidel sweep needs none), relaxes, and 
 change of its impulse into its bodies' velocities at once. No two contacts of one colour
 share a body, so a colour runs in parallel without atomics and in any order.
 
-Two launch modes give the same numbers: per_color = 1 (CUDA) launches the sweep once per
-colour, the colour taken from the cursor `color_state[3]` that `advance_color` moves, so a
+Two launch modes give the same numbers: on CUDA `sweep_one_color` runs once per colour,
+the colour taken from the cursor `color_state[3]` that `advance_color` moves, so a
 captured loop body does one colour and the convergence check acts at the end of each
-sweep (iter_state[3] = 1); per_color = 0 (CPU, where a launch runs its threads in order)
-does the whole sweep in one launch, contacts in colour order.
+sweep (iter_state[3] = 1); on the CPU, where a launch runs its threads in order,
+`sweep_in_color_order` does the whole sweep in one launch, contacts in colour order.
+(Two kernels, not one with a branch on the mode: the branch cost the CPU sweep 40 %.)
 
 The sweep also writes each contact's body-list entries, so that the gather after the
 iterations rebuilds the velocities from the impulses (no drift from the in-place sums).
@@ -24,12 +25,57 @@ from .dim import instantiate, moment
 from .jacobi import solve_contact, store_entries
 
 
+@wp.func
+def solve_in_place(
+    c: int,
+    relaxation: float,
+    law: int,
+    # Model:
+    body_inv_mass: wp.array(dtype=float),
+    inv_I_world: wp.array(dtype=Any),
+    # Contacts in:
+    c_body_a: wp.array(dtype=int),
+    c_body_b: wp.array(dtype=int),
+    c_normal: wp.array(dtype=Any),
+    c_tangent: wp.array(dtype=Any),
+    c_ra: wp.array(dtype=Any),
+    c_rb: wp.array(dtype=Any),
+    c_W: wp.array(dtype=Any),
+    c_mu: wp.array(dtype=float),
+    c_bias: wp.array(dtype=float),
+    # In/out:
+    body_v: wp.array(dtype=Any),
+    body_w: wp.array(dtype=Any),
+    c_P: wp.array(dtype=Any),
+    c_code: wp.array(dtype=int),
+    iter_max: wp.array(dtype=float),
+    # Body-list entries out:
+    c_slot_a: wp.array(dtype=int),
+    c_slot_b: wp.array(dtype=int),
+    entry_f: wp.array(dtype=Any),
+    entry_tau: wp.array(dtype=Any),
+):
+    """Contact c's Gauss-Seidel step: the local solve at the bodies' current velocities
+    (`jacobi.solve_contact`), the change of its impulse added into them at once, its
+    body-list entries written."""
+    ba = c_body_a[c]
+    bb = c_body_b[c]
+    F, P_old, P_new = solve_contact(c, relaxation, law, ba, bb, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu, c_bias,
+                                    body_v, body_w, c_P, c_code, iter_max)
+    dp = F * (P_new - P_old)
+    # plain writes: no other contact of this colour touches these bodies
+    body_v[ba] = body_v[ba] - body_inv_mass[ba] * dp
+    body_w[ba] = body_w[ba] - inv_I_world[ba] * moment(c_ra[c], dp)
+    if bb >= 0:
+        body_v[bb] = body_v[bb] + body_inv_mass[bb] * dp
+        body_w[bb] = body_w[bb] + inv_I_world[bb] * moment(c_rb[c], dp)
+    store_entries(c, bb, F * P_new, c_ra[c], c_rb[c], c_slot_a, c_slot_b, entry_f, entry_tau)
+
+
 @wp.kernel
-def contact_sweep_colored(
-    per_color: int,
+def sweep_one_color(
     law: int,
     iter_state: wp.array(dtype=int),
-    count: wp.array(dtype=int),
     accel: wp.array(dtype=float),  # [relaxation now, -, best measure, sweeps since] (`check_convergence`)
     # Colouring:
     color_state: wp.array(dtype=int),
@@ -61,31 +107,54 @@ def contact_sweep_colored(
     entry_f: wp.array(dtype=Any),
     entry_tau: wp.array(dtype=Any),
 ):
+    """The contacts of colour color_state[3] (the cursor), in parallel."""
     i = wp.tid()
-    if iter_state[1] != 0:
+    k = color_state[3]
+    if iter_state[1] != 0 or k >= color_state[0] or i >= color_count[k]:
         return
-    c = int(0)
-    if per_color != 0:
-        k = color_state[3]
-        if k >= color_state[0] or i >= color_count[k]:
-            return
-        c = color_order[color_start[k] + i]
-    else:
-        if i >= count[0]:
-            return
-        c = color_order[i]
-    ba = c_body_a[c]
-    bb = c_body_b[c]
-    F, P_old, P_new = solve_contact(c, accel[0], law, ba, bb, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu, c_bias,
-                                    body_v, body_w, c_P, c_code, iter_max)
-    dp = F * (P_new - P_old)
-    # plain writes: no other contact of this colour touches these bodies
-    body_v[ba] = body_v[ba] - body_inv_mass[ba] * dp
-    body_w[ba] = body_w[ba] - inv_I_world[ba] * moment(c_ra[c], dp)
-    if bb >= 0:
-        body_v[bb] = body_v[bb] + body_inv_mass[bb] * dp
-        body_w[bb] = body_w[bb] + inv_I_world[bb] * moment(c_rb[c], dp)
-    store_entries(c, bb, F * P_new, c_ra[c], c_rb[c], c_slot_a, c_slot_b, entry_f, entry_tau)
+    solve_in_place(color_order[color_start[k] + i], accel[0], law, body_inv_mass, inv_I_world, c_body_a, c_body_b, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu,
+                   c_bias, body_v, body_w, c_P, c_code, iter_max, c_slot_a, c_slot_b, entry_f, entry_tau)
+
+
+@wp.kernel
+def sweep_in_color_order(
+    law: int,
+    iter_state: wp.array(dtype=int),
+    count: wp.array(dtype=int),
+    accel: wp.array(dtype=float),
+    color_order: wp.array(dtype=int),
+    # Model:
+    body_inv_mass: wp.array(dtype=float),
+    inv_I_world: wp.array(dtype=Any),
+    # Contacts in:
+    c_body_a: wp.array(dtype=int),
+    c_body_b: wp.array(dtype=int),
+    c_normal: wp.array(dtype=Any),
+    c_tangent: wp.array(dtype=Any),
+    c_ra: wp.array(dtype=Any),
+    c_rb: wp.array(dtype=Any),
+    c_W: wp.array(dtype=Any),
+    c_mu: wp.array(dtype=float),
+    c_bias: wp.array(dtype=float),
+    # In/out:
+    body_v: wp.array(dtype=Any),
+    body_w: wp.array(dtype=Any),
+    c_P: wp.array(dtype=Any),
+    c_code: wp.array(dtype=int),
+    iter_max: wp.array(dtype=float),
+    # Body-list entries out:
+    c_slot_a: wp.array(dtype=int),
+    c_slot_b: wp.array(dtype=int),
+    entry_f: wp.array(dtype=Any),
+    entry_tau: wp.array(dtype=Any),
+):
+    """The whole sweep in one launch, contacts in colour order (the CPU runs a launch's
+    threads in order: the per-colour launches' result)."""
+    i = wp.tid()
+    if iter_state[1] != 0 or i >= count[0]:
+        return
+    solve_in_place(color_order[i], accel[0], law, body_inv_mass, inv_I_world, c_body_a, c_body_b, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu,
+                   c_bias, body_v, body_w, c_P, c_code, iter_max, c_slot_a, c_slot_b, entry_f, entry_tau)
 
 
 @wp.kernel
@@ -110,4 +179,5 @@ def advance_color(
         iter_state[3] = 0
 
 
-instantiate(contact_sweep_colored)
+for _k in (sweep_one_color, sweep_in_color_order):
+    instantiate(_k)

@@ -130,6 +130,20 @@ def test_failure_map(tmp_path):
     assert (tmp_path / "fm.png").exists()
 
 
+def test_failure_cases(tmp_path):
+    """Painleve: the tilted rod's contact is ill-posed at mu 2 and the engine said so; the
+    mass-ratio tower comes out right at ratio 1 and 100 with Gauss-Seidel."""
+    fc = studies.load("failure_cases")
+    out = studies.run("failure_cases", ["--cases", "painleve", "--values", "0.5,2", "--methods", "jacobi",
+                                        "--out", str(tmp_path / "fc")])
+    calm, steep = sorted(out["cells"], key=lambda c: c["value"])
+    assert calm["status"] == "converged" and calm["ill_posed_steps"] == 0
+    assert steep["status"] == "ill-posed" and "ill-posed" in steep["warned"]
+    assert (tmp_path / "fc.png").exists()
+    out = studies.run("failure_cases", ["--cases", "mass_ratio", "--values", "1,100", "--methods", "gauss_seidel"])
+    assert all(c["status"] in fc.CLASSES and c["impulse_error"] < 1e-2 for c in out["cells"]), out["cells"]
+
+
 def test_rotation():
     out = studies.run("rotation", ["--dts", "1e-3", "--time", "0.3", "--spin", "20"])
     r = out["rows"][0]

@@ -17,6 +17,7 @@ STUDIES = {
     "bench_plot": "charts and BENCHMARKS.md tables of a `grainwarp bench` JSON",
     "column_solvers": "global solvers (Jacobi variants, Gauss-Seidel) on a settled column's assembled problem",
     "dim_compare": "a 2D column collapse against a one-grain-thick 3D slab of the same rods",
+    "failure_cases": "each solver method over restitution, mass ratio, tower height and Painleve-prone contacts",
     "failure_map": "each solver method over time step and friction: converged, unconverged, overlap, energy, diverged",
     "fclib_bench": "Gauss-Seidel and Jacobi variants on the fclib problems of other codes",
     "grid_cells": "hash-grid cell width against detection time, 2D and 3D",

@@ -12,14 +12,16 @@ cell is classified, the first that applies:
   or the largest normal impulse of a step exceeded 100 times the weight of all grains
   times dt (impulses growing without bound);
 - energy gained: the total energy (kinetic + gravitational, float64 on the host, every
-  0.01 s) rose by more than 1 % of the initial potential energy above the grains' lowest
-  point: inelastic frictional contacts never add energy;
+  0.01 s) rose by more than 1 % of the initial energy scale (potential energy above the
+  grains' lowest point, at least the weight of all grains times the grain size, plus the
+  initial kinetic energy): inelastic frictional contacts never add energy;
 - overlap: the deepest overlap of a pushing contact exceeded 1 % of the rod diameter;
 - unconverged: more than 10 % of the steps ended at the sweep cap;
 - converged otherwise.
 
-Each cell also records whether the engine itself warned of a deep overlap at run time
-(`overlap_warned`, the RuntimeWarning of `Simulation.OVERLAP_WARN`).
+Each cell also records which run-time warnings the engine itself gave (`warned`: overlap,
+ill-posed, energy; `overlap_warned`) and the steps with ill-posed contacts. The other
+axes (restitution, mass ratio, tower height, Painleve) are `grainwarp study failure_cases`.
 
 Prints the map per method and writes OUT.json and OUT.png (one panel per method).
 """
@@ -46,20 +48,45 @@ def total_energy(sim: Simulation, g: float) -> float:
     return sim.kinetic_energy() + float(np.sum(sim.model.body_mass_host * g * x[:, -1]))
 
 
-def run_cell(a, method: str, factor: float, mu: float) -> dict:
+def run_cell(a, method: str, factor: float, mu: float, law: str = "quasi_inelastic", restitution: float = 0.0) -> dict:
+    """The rain of --grains rods at dt = factor x 2e-4 s and friction mu, classified."""
     setup = ColumnSetup(n_grains=a.grains, aspect_ratio=3.0, diameter=D, n_spheres=3,
                         L0=0.05 if a.dim == 3 else 0.08, width=0.032, mu=mu, mu_wall=mu, seed=a.seed, dim=a.dim)
     b, _ = column_collapse(setup)
     model = b.finalize(a.device)
     g = 9.81
     dt = DT0 * factor
-    sim = Simulation(model, dt=dt, gravity=(0, 0, -g) if a.dim == 3 else (0, -g), solver=SolverSettings(method=method))
+    sim = Simulation(model, dt=dt, gravity=(0, 0, -g) if a.dim == 3 else (0, -g), solver=SolverSettings(method=method),
+                     law=law, restitution=restitution)
+    out = run_classified(sim, a.time, D, g)
+    out.update(method=method, dt=dt, mu=mu)
+    return out
+
+
+def warning_kind(message: str) -> str:
+    """Which of the engine's run-time warnings a message is."""
+    if "total energy" in message:
+        return "energy"
+    if "ill-posed" in message:
+        return "ill-posed"
+    return "overlap" if message.startswith("overlap") else "other"
+
+
+def run_classified(sim: Simulation, duration: float, size: float, g: float = 9.81, impulse_limit: float | None = None,
+                   check=None) -> dict:
+    """Run sim for `duration` seconds and classify it (module docstring); size: the grain
+    size the overlap is measured in; impulse_limit: the normal impulse above which the
+    impulses count as growing without bound (default 100 x the weight of all grains x dt);
+    check(sim) -> True: the run's answer is wrong (counted as unconverged)."""
+    model, dt = sim.model, sim.dt
     weight_dt = float(np.sum(model.body_mass_host)) * g * dt
+    limit = 100.0 * weight_dt if impulse_limit is None else impulse_limit
     x0 = sim.state.numpy()["x"][:, -1].astype(np.float64)
-    pe_scale = float(np.sum(model.body_mass_host * g * (x0 - x0.min())))
+    pe_scale = max(float(np.sum(model.body_mass_host * g * (x0 - x0.min()))), weight_dt / dt * size)
+    pe_scale += sim.kinetic_energy()
     e0 = total_energy(sim, g)
     chunk = max(1, int(round(0.01 / dt)))
-    steps = int(round(a.time / dt))
+    steps = int(round(duration / dt))
     e_rise, p_max, status = 0.0, 0.0, None
     done = 0
     with warnings.catch_warnings(record=True) as heard:
@@ -71,24 +98,27 @@ def run_cell(a, method: str, factor: float, mu: float) -> dict:
                 done += k
                 e_rise = max(e_rise, total_energy(sim, g) - e0)
                 p_max = max(p_max, float(np.abs(sim.contact_arrays(("P",))["P"][:, 0]).max(initial=0.0)))
-                if p_max > 100.0 * weight_dt:
+                if p_max > limit:
                     status = "diverged"
                     break
         except FloatingPointError:
             status = "diverged"
     s = sim.stats.arrays()
-    out = dict(method=method, dt=dt, mu=mu, steps=len(s["iterations"]),
-               unconverged_fraction=float(np.mean(s["unconverged"])) if len(s["iterations"]) else 1.0,
-               max_overlap_over_d=float(np.max(s["max_overlap"], initial=0.0)) / D,
+    n = len(s["iterations"])
+    out = dict(steps=n, unconverged_fraction=float(np.mean(s["unconverged"])) if n else 1.0,
+               max_overlap_over_d=float(np.max(s["max_overlap"], initial=0.0)) / size,
                energy_rise_over_pe=e_rise / pe_scale, impulse_over_weight_dt=p_max / weight_dt,
-               law_residual_median=float(np.median(s["law_residual"])) if len(s["iterations"]) else float("nan"),
-               overlap_warned=any("overlap" in str(w.message) for w in heard))
+               law_residual_median=float(np.median(s["law_residual"])) if n else float("nan"),
+               ill_posed_steps=int(np.sum(s["ill_posed"] > 0)),
+               warned=sorted({warning_kind(str(w.message)) for w in heard}))
+    out["overlap_warned"] = "overlap" in out["warned"]
+    wrong = status is None and check is not None and check(sim)
     if status is None:
         if out["energy_rise_over_pe"] > 0.01:
             status = "energy gained"
         elif out["max_overlap_over_d"] > 0.01:
             status = "overlap"
-        elif out["unconverged_fraction"] > 0.1:
+        elif out["unconverged_fraction"] > 0.1 or wrong:
             status = "unconverged"
         else:
             status = "converged"

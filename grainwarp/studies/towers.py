@@ -19,21 +19,30 @@ from ..simulation import Simulation, SolverSettings
 G = 9.81
 
 
-def tower(dim: int, n: int, solver: SolverSettings, dt: float = 1e-4, r: float = 0.005, device="cpu"):
+def tower(dim: int, n: int, solver: SolverSettings, dt: float = 1e-4, r: float = 0.005, device="cpu",
+          mass_ratio: float = 1.0):
+    """n touching spheres (disks) of radius r on a floor, numbered from the bottom;
+    mass_ratio != 1: every second one (from the second) that many times denser."""
     b = ModelBuilder(dim=dim, mu=0.5)
-    t = b.add_shape(sphere(r) if dim == 3 else disk(r), 2500.0)
+    shape = sphere(r) if dim == 3 else disk(r)
+    light = b.add_shape(shape, 2500.0)
+    heavy = b.add_shape(shape, 2500.0 * mass_ratio) if mass_ratio != 1.0 else light
     up = np.eye(dim)[-1]
-    b.add_grains(t, np.array([(r + 2 * r * k) * up for k in range(n)]))
+    for k in range(n):
+        b.add_grain(heavy if k % 2 else light, (r + 2 * r * k) * up)
     (b.add_plane if dim == 3 else b.add_line)(up, np.zeros(dim), mu=0.5)
     return Simulation(b.finalize(device), dt=dt, solver=solver)
 
 
 def impulse_error(sim: Simulation, n: int) -> float:
-    """Worst |P_n - k m g dt| / (k m g dt) over the tower's contacts."""
+    """Worst |P_n - M g dt| / (M g dt) over the tower's contacts, M the mass above the
+    contact (k m for the k-th contact from the top of a uniform tower); bodies are
+    numbered from the bottom."""
     c = sim.contact_arrays()
-    lower = np.where(c["body_b"] < 0, c["body_a"], np.minimum(c["body_a"], c["body_b"]))
-    above = np.where(c["body_b"] < 0, n, n - 1 - lower)
-    expect = above * sim.model.body_mass_host[0] * G * sim.dt
+    lower = np.where(c["body_b"] < 0, -1, np.minimum(c["body_a"], c["body_b"]))
+    m = sim.model.body_mass_host[:n].astype(np.float64)
+    above = np.concatenate([np.cumsum(m[::-1])[::-1], [0.0]])  # above[k] = mass of bodies k .. n-1
+    expect = above[lower + 1] * G * sim.dt
     return float(np.max(np.abs(c["P"][:, 0] - expect) / expect))
 
 
