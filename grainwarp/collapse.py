@@ -50,7 +50,7 @@ def parse(argv=None):
                    help="solver tolerance: relative impulse change (--stop change) or law residual in g dt (--stop law)")
     p.add_argument("--stop", choices=("change", "law"), default="change",
                    help="stopping test (SolverSettings.stop); the main job keeps the quick change test by default")
-    p.add_argument("--method", choices=("jacobi", "nesterov"), default="jacobi", help="SolverSettings.method")
+    p.add_argument("--method", choices=("jacobi", "nesterov", "gauss_seidel"), default="jacobi", help="SolverSettings.method")
     p.add_argument("--max-iter", type=int, default=100, help="Jacobi sweeps per step at most")
     p.add_argument("--relaxation", type=float, default=1.0, help="Jacobi relaxation in (0, 1]")
     p.add_argument("--no-mass-split", action="store_true", help="plain Jacobi blocks W instead of mass-split ones")

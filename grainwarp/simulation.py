@@ -101,8 +101,10 @@ class Simulation:
 
     gravity: (dim,) acceleration, default (0, 0, -9.81) in 3D and (0, -9.81) in 2D.
     alert: gap below which a pair becomes a contact (default 0.1 r_min). capacity: initial
-    contact capacity (grows automatically). use_graph: capture each step as a CUDA graph
-    (default: on for CUDA devices).
+    contact capacity (grows automatically). use_graph (default on): after one eager step,
+    capture the step as a graph and replay it (a CUDA graph on a GPU; on the CPU Warp's
+    recorded graph, which replays the launches without Python: 4 to 6 times faster per
+    step on small scenes, BENCHMARKS.md); the same bits as the eager step (tests).
 
     Public containers: model, state, contacts, scratch (stages.Scratch), settings
     (stages.StepSettings); `stage_args` is the tuple every stage function takes.
@@ -134,7 +136,7 @@ class Simulation:
             raise ValueError(f"alert must be >= 0, got {alert}")
         self.model = model
         self.device = model.device
-        self.use_graph = self.device.is_cuda if use_graph is None else bool(use_graph and self.device.is_cuda)
+        self.use_graph = True if use_graph is None else bool(use_graph)
         self.stats = StepStats()
         self.steps_done = 0
         self.settings = StepSettings(
@@ -169,6 +171,11 @@ class Simulation:
     def stage_args(self) -> tuple:
         """(model, state, contacts, scratch, settings): the arguments of every stage."""
         return self.model, self.state, self.contacts, self.scratch, self.settings
+
+    @property
+    def graph_captured(self) -> bool:
+        """Whether the steps now replay a captured graph (use_graph, after the first step)."""
+        return self._graph is not None
 
     @property
     def dt(self) -> float:

@@ -2,6 +2,7 @@
 however the steps are batched; host snapshots are copies."""
 
 import numpy as np
+import pytest
 from conftest import DIMS, small_column
 
 import grainwarp as gw
@@ -84,3 +85,24 @@ def test_accelerated_jacobi_is_bit_identical_run_to_run(dim):
     for k in ("x", "q", "v", "w", "L"):
         np.testing.assert_array_equal(out[0][0][k], out[1][0][k])
     np.testing.assert_array_equal(out[0][1]["iterations"], out[1][1]["iterations"])
+
+
+@DIMS
+@pytest.mark.parametrize("method", ["jacobi", "nesterov", "gauss_seidel"])
+def test_the_cpu_graph_gives_the_eager_bits(dim, method):
+    """The step captured as Warp's CPU graph (the default) and replayed gives the bits of
+    the eager step, while contacts come and go and the sweeps per step vary (capture_while
+    on the CPU), through a gate opening and a contact-buffer regrowth."""
+    runs = []
+    for use_graph in (True, False):
+        sim, walls = small_column(dim, capacity=16)
+        sim = sim.fork(solver=gw.SolverSettings(method=method, max_iter=50), use_graph=use_graph, capacity=16)
+        sim.step(300)
+        sim.remove_wall(walls["gate"])
+        sim.step(150)
+        runs.append((sim.state.numpy(), sim.stats.arrays(), sim.graph_captured))
+    assert runs[0][2] and not runs[1][2]
+    for k in ("x", "q", "v", "w", "L"):
+        np.testing.assert_array_equal(runs[0][0][k], runs[1][0][k])
+    np.testing.assert_array_equal(runs[0][1]["iterations"], runs[1][1]["iterations"])
+    assert len(np.unique(runs[0][1]["iterations"])) > 3 and runs[0][1]["contacts"].max() > 16

@@ -144,6 +144,17 @@ def test_failure_cases(tmp_path):
     assert all(c["status"] in fc.CLASSES and c["impulse_error"] < 1e-2 for c in out["cells"]), out["cells"]
 
 
+def test_migflow_compare():
+    """Against MigFlow (skipped without it): a 10-disk tower, both codes' worst impulse
+    error and time per step reported; grainwarp's error at its default law tolerance."""
+    pytest.importorskip("migflow")
+    out = studies.run("migflow_compare", ["--scenes", "tower", "--dims", "2", "--tower", "10",
+                                          "--gw", "gauss_seidel:1e-3", "--mf", "1e-4"])
+    rows = out["tower2d"]
+    assert [r["code"] for r in rows] == ["grainwarp", "MigFlow"]
+    assert rows[0]["error"] < 1e-3 and all(r["settled_ms"] > 0 for r in rows)
+
+
 def test_rotation():
     out = studies.run("rotation", ["--dts", "1e-3", "--time", "0.3", "--spin", "20"])
     r = out["rows"][0]

@@ -23,6 +23,7 @@ STUDIES = {
     "grid_cells": "hash-grid cell width against detection time, 2D and 3D",
     "jacobi_variants": "plain relaxed Jacobi against mass-split Jacobi while a column settles",
     "local_solvers": "local-solver paths, Newton iterations and worst error against float64 enumeration",
+    "migflow_compare": "grainwarp against MigFlow's Gauss-Seidel NSCD on towers and a lattice column (needs migflow)",
     "million": "a million rods collapsing on one GPU: time per step, memory, front",
     "profile_stages": "share of a CPU step spent in each kernel",
     "rotation": "a free asymmetric clump: angular momentum, energy and its intermediate-axis flip against float64",

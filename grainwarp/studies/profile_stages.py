@@ -24,7 +24,8 @@ def main(argv=None):
     p.add_argument("--width", type=float, default=0.032)
     a = p.parse_args(argv)
     b, _ = column_collapse(ColumnSetup(n_grains=a.grains, diameter=0.005, L0=a.L0, width=a.width, dim=a.dim))
-    sim = Simulation(b.finalize("cpu"), dt=2e-4, solver=SolverSettings(tol=1e-3, max_iter=100, stop="change"))
+    sim = Simulation(b.finalize("cpu"), dt=2e-4, solver=SolverSettings(tol=1e-3, max_iter=100, stop="change"),
+                     use_graph=False)  # per-kernel times need eager launches
     sim.step(a.settle)
     spent, calls = collections.Counter(), collections.Counter()
     scratch = sim.scratch

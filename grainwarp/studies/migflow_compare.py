@@ -1,0 +1,239 @@
+"""grainwarp against MigFlow's NSCD solver (queue-driven Gauss-Seidel, one CPU thread) on
+the same scenes, in one run: time per step against accuracy.
+
+    pip install "grainwarp[compare]"      # migflow
+    grainwarp study migflow_compare [--scenes tower,column] [--dims 3,2] [--tower 40]
+        [--column 1000] [--out results/migflow_compare]
+
+Scenes (r = 5 mm spheres or disks of density 2500, mu 0.5, dt 1e-4 s, gravity 9.81):
+
+- tower: --tower touching spheres on a floor, 1000 steps from rest; accuracy: the worst
+  relative error of the contact impulses against (mass above) g dt at the end, time: the
+  first 200 steps (transient, impulses building up) and the last 200 (settled);
+- column: --column spheres on a square lattice with 2 % gaps in a box of 12 x 12 (2D: 40
+  wide), rained for 0.05 s (transient: the grains land and rearrange), then run to 0.3 s
+  (settled); accuracy: the floor's reaction over the last 50 steps against the grains'
+  weight (relative error of its mean), time: each phase.
+
+grainwarp runs its settings (`--gw`: METHOD:TOL, stop="law", 200 sweeps; the step
+captured as a CPU graph); MigFlow its tolerances (`--mf`: the interpenetration tolerance
+of `ParticleProblem.iterate`, in units of r). Prints one table per scene and dimension and
+writes OUT.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+
+import numpy as np
+
+from ..builder import ModelBuilder
+from ..shapes import sphere
+from ..shapes2d import disk
+from ..simulation import Simulation, SolverSettings
+from . import towers
+
+R, RHO, MU, DT, G = 0.005, 2500.0, 0.5, 1e-4, 9.81
+
+
+def _migflow():
+    try:
+        from migflow import scontact
+    except ImportError as e:  # an optional extra
+        raise RuntimeError("this study needs MigFlow: pip install 'grainwarp[compare]' (migflow)") from e
+    return scontact
+
+
+def mass(dim: int) -> float:
+    return RHO * (4.0 / 3.0 * np.pi * R**3 if dim == 3 else np.pi * R**2)
+
+
+def lattice(dim: int, n: int) -> tuple[np.ndarray, float]:
+    """n centres on a square lattice 12 (2D: 40) wide with 2 % gaps; returns them and the
+    box width."""
+    side = 12 if dim == 3 else 40
+    pitch = 2.04 * R
+    k = np.arange(n)
+    layer = side**2 if dim == 3 else side
+    pos = np.zeros((n, dim))
+    pos[:, 0] = (k % side + 0.5) * pitch
+    if dim == 3:
+        pos[:, 1] = ((k // side) % side + 0.5) * pitch
+    pos[:, -1] = (k // layer + 0.5) * pitch + 0.02 * R
+    return pos, side * pitch
+
+
+# ---------------------------------------------------------------------- grainwarp side
+def gw_scene(scene: str, dim: int, n: int, solver: SolverSettings) -> Simulation:
+    if scene == "tower":
+        return towers.tower(dim, n, solver, dt=DT, r=R)
+    pos, width = lattice(dim, n)
+    b = ModelBuilder(dim=dim, mu=MU)
+    t = b.add_shape(sphere(R) if dim == 3 else disk(R), RHO)
+    b.add_grains(t, pos)
+    up = np.eye(dim)[-1]
+    (b.add_plane if dim == 3 else b.add_line)(up, np.zeros(dim), mu=MU)
+    for axis in range(dim - 1):
+        e = np.eye(dim)[axis]
+        (b.add_plane if dim == 3 else b.add_line)(e, np.zeros(dim), mu=MU)
+        (b.add_plane if dim == 3 else b.add_line)(-e, width * e, mu=MU)
+    return Simulation(b.finalize("cpu"), dt=DT, solver=solver)
+
+
+def gw_floor_force(sim: Simulation) -> float:
+    c = sim.contact_arrays(("partner", "normal", "P"))
+    floor = c["partner"] == sim.model.n_spheres  # wall 0 is the floor
+    return float(np.sum(c["P"][floor, 0])) / sim.dt
+
+
+# ---------------------------------------------------------------------- MigFlow side
+class MigFlowScene:
+    def __init__(self, scene: str, dim: int, n: int, tol: float):
+        sc = _migflow()
+        self.p = p = sc.ParticleProblem(dim)
+        self.dim, self.tol, self.m = dim, tol, mass(dim)
+        up = np.eye(dim)[-1]
+        if scene == "tower":
+            pos, width = np.array([(R + 2 * R * k) * up for k in range(n)]), 0.1
+            lo = -width
+        else:
+            pos, width = lattice(dim, n)
+            lo = 0.0
+        for x in pos:
+            p.add_particle(x, R, self.m)
+        hi = width
+        top = pos[:, -1].max() + 4 * R
+        if dim == 3:
+            def rect(a, b, c, d, tag):
+                p.add_boundary_triangle(a, b, c, tag)
+                p.add_boundary_triangle(a, c, d, tag)
+            rect((lo, lo, 0), (hi, lo, 0), (hi, hi, 0), (lo, hi, 0), "floor")
+            if scene == "column":
+                rect((0, 0, 0), (0, 0, top), (0, hi, top), (0, hi, 0), "wall")
+                rect((hi, 0, 0), (hi, hi, 0), (hi, hi, top), (hi, 0, top), "wall")
+                rect((0, 0, 0), (hi, 0, 0), (hi, 0, top), (0, 0, top), "wall")
+                rect((0, hi, 0), (0, hi, top), (hi, hi, top), (hi, hi, 0), "wall")
+        else:
+            p.add_boundary_segment((lo, 0), (hi, 0), "floor")
+            if scene == "column":
+                p.add_boundary_segment((0, top), (0, 0), "wall")
+                p.add_boundary_segment((hi, 0), (hi, top), "wall")
+        p.set_friction_coefficient(MU)
+        self.g = np.zeros(dim)
+        self.g[-1] = -G
+
+    def step(self, k: int = 1):
+        p = self.p
+        for _ in range(k):
+            p.iterate(DT, self.m * np.tile(self.g, (p.n_particles(), 1)), tol=self.tol)
+
+    def floor_force(self) -> float:
+        return float(abs(np.asarray(self.p.get_boundary_forces("floor"))[-1]))
+
+    def tower_error(self, n: int) -> float:
+        """Worst relative error of the sphere-sphere reactions against (mass above) g and of
+        the floor's (summed over its triangles) against n m g."""
+        c = self.p.contacts()
+        reaction = np.abs(c["reaction"][:, -1])
+        pp = c["contact_type"] == 0
+        lower = np.min(c["o"][pp], axis=1)
+        above = (n - 1 - lower) * self.m * G
+        err = np.abs(reaction[pp] - above) / above
+        floor = abs(float(np.sum(reaction[~pp])) - n * self.m * G) / (n * self.m * G)
+        return float(max(err.max(), floor))
+
+
+# ---------------------------------------------------------------------- runs
+def timed(fn, steps: int) -> float:
+    t = time.perf_counter()
+    fn(steps)
+    return 1e3 * (time.perf_counter() - t) / steps
+
+
+def run_tower(dim: int, n: int, gw_settings, mf_tols) -> list:
+    rows = []
+    for text, solver in gw_settings:
+        sim = gw_scene("tower", dim, n, solver)
+        sim.step(2)  # the eager step and the capture, outside the timing
+        first = timed(sim.step, 198)
+        sim.step(600)
+        last = timed(sim.step, 200)
+        rows.append(dict(code="grainwarp", setting=text, transient_ms=first, settled_ms=last,
+                         error=towers.impulse_error(sim, n), sweeps=float(np.mean(sim.stats.iterations[-200:]))))
+    for tol in mf_tols:
+        mf = MigFlowScene("tower", dim, n, tol * R)
+        mf.step(2)
+        first = timed(mf.step, 198)
+        mf.step(600)
+        last = timed(mf.step, 200)
+        rows.append(dict(code="MigFlow", setting=f"tol {tol:g} r", transient_ms=first, settled_ms=last,
+                         error=mf.tower_error(n), sweeps=float("nan")))
+    return rows
+
+
+def run_column(dim: int, n: int, gw_settings, mf_tols) -> list:
+    weight = n * mass(dim) * G
+    n_rain, n_total = int(round(0.05 / DT)), int(round(0.3 / DT))
+    rows = []
+
+    def measure(code, setting, stepper, floor):
+        stepper(2)  # grainwarp: the eager step and the graph capture, outside the timing
+        rain = timed(stepper, n_rain - 2)
+        stepper(n_total - n_rain - 50)
+        forces = []
+        t = time.perf_counter()
+        for _ in range(50):
+            stepper(1)
+            forces.append(floor())
+        settled = 1e3 * (time.perf_counter() - t) / 50
+        rows.append(dict(code=code, setting=setting, transient_ms=rain, settled_ms=settled,
+                         error=abs(float(np.mean(forces)) - weight) / weight))
+
+    for text, solver in gw_settings:
+        sim = gw_scene("column", dim, n, solver)
+        measure("grainwarp", text, sim.step, lambda: gw_floor_force(sim))
+    for tol in mf_tols:
+        mf = MigFlowScene("column", dim, n, tol * R)
+        measure("MigFlow", f"tol {tol:g} r", mf.step, mf.floor_force)
+    return rows
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="grainwarp study migflow_compare", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--scenes", default="tower,column")
+    p.add_argument("--dims", default="3,2")
+    p.add_argument("--tower", type=int, default=40)
+    p.add_argument("--column", type=int, default=1000, help="spheres (disks) of the lattice column")
+    p.add_argument("--gw", default="jacobi:1e-3,gauss_seidel:1e-3,gauss_seidel:1e-4",
+                   help="grainwarp METHOD:TOL settings (stop='law', 200 sweeps)")
+    p.add_argument("--mf", default="1e-4,1e-5,1e-6", help="MigFlow tolerances, in r")
+    p.add_argument("--out", default=None)
+    a = p.parse_args(argv)
+    _migflow()
+    gw_settings = []
+    for item in a.gw.split(","):
+        method, tol = item.split(":")
+        gw_settings.append((item, SolverSettings(method=method, tol=float(tol))))
+    mf_tols = [float(x) for x in a.mf.split(",")]
+    results = {}
+    for scene in a.scenes.split(","):
+        for dim in (int(x) for x in a.dims.split(",")):
+            n = a.tower if scene == "tower" else a.column
+            rows = (run_tower if scene == "tower" else run_column)(dim, n, gw_settings, mf_tols)
+            results[f"{scene}{dim}d"] = rows
+            what = "worst impulse error" if scene == "tower" else "floor reaction error"
+            print(f"\n{scene} {dim}D, {n} spheres\n\n| code | setting | ms/step transient | ms/step settled | {what} |"
+                  "\n|---|---|---|---|---|")
+            for r in rows:
+                print(f"| {r['code']} | {r['setting']} | {r['transient_ms']:.3f} | {r['settled_ms']:.3f} | "
+                      f"{r['error']:.2e} |", flush=True)
+    if a.out:
+        os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
+        with open(a.out + ".json", "w") as f:
+            json.dump(dict(args=vars(a), results=results), f, indent=1)
+        print(f"\nwrote {a.out}.json")
+    return results
