@@ -318,11 +318,11 @@ def begin_solve(model, state, contacts, scratch, settings):
         s.launch(kj.begin_accelerated, c.capacity, [c.count, c.P, c.P_accepted, s.accel])
 
 
-def gather(model, state, contacts, scratch, settings, final: bool = False):
+def gather(model, state, contacts, scratch, settings, final: bool = False, every: int = 0):
     """u = u_free + M^-1 H^T P from each body's entries (fixed order); final: also once the
-    iterations are done."""
+    iterations are done; every > 0: only at the start of every every-th sweep."""
     m, c, s = model, contacts, scratch
-    s.launch(kj.body_gather, m.n_bodies, [s.no_stop if final else s.iter_state, m.body_inv_mass, s.inv_I_world, c.body_start, c.body_count,
+    s.launch(kj.body_gather, m.n_bodies, [every, s.no_stop if final else s.iter_state, m.body_inv_mass, s.inv_I_world, c.body_start, c.body_count,
              c.entry_f, c.entry_tau, s.v_free, s.w_free, state.body_v, state.body_w])
 
 
@@ -375,9 +375,12 @@ def color_contacts(model, state, contacts, scratch, settings, capturing: bool = 
 
 
 def sweep_colored(model, state, contacts, scratch, settings):
-    """One colour (per_color) or one whole Gauss-Seidel sweep, then the colour cursor."""
+    """One colour (per_color) or one whole Gauss-Seidel sweep, then the colour cursor; every
+    REGATHER-th sweep starts from velocities rebuilt from the impulses (the in-place float32
+    sums drift: a settled 80-tower's error stalls at 6.6e-6 without, 2.3e-7 with)."""
     m, c, s, sv = model, contacts, scratch, settings.solver
     pc = per_color(model, settings)
+    gather(model, state, contacts, scratch, settings, every=kj.REGATHER)
     lists = [m.body_inv_mass, s.inv_I_world, c.body_a, c.body_b, c.normal, c.tangent, c.r_a, c.r_b, c.W, c.mu, c.bias,
              state.body_v, state.body_w, c.P, c.code, s.iter_max, c.slot_a, c.slot_b, c.entry_f, c.entry_tau]
     law = int(sv.stop == "law")

@@ -25,6 +25,7 @@ from .dim import along_normal, finite, frame, ill_posed, instantiate, moment, ze
 from .enums import Code, EngineMethod, FStat, Stat, Stop
 from .local_solver import contact_update, law_residual
 
+REGATHER = 10  # gauss_seidel: sweeps between rebuilds of the velocities from the impulses
 PATIENCE = wp.constant(10)  # sweeps without a new best measure before a restart (nesterov) or a back-off (gauss_seidel)
 BACKOFF = wp.constant(0.7)  # gauss_seidel: relaxation factor of each back-off
 MIN_RELAXATION = wp.constant(0.2)
@@ -321,6 +322,7 @@ def contact_entries(
 
 @wp.kernel
 def body_gather(
+    every: int,
     iter_state: wp.array(dtype=int),
     # Model:
     body_inv_mass: wp.array(dtype=float),
@@ -342,6 +344,10 @@ def body_gather(
     of gathering normal, tangent, lever arm and impulse from scattered contacts."""
     b = wp.tid()
     if iter_state[1] != 0:
+        return
+    # every > 0 (Gauss-Seidel): only at the start of every every-th sweep, to clear the
+    # drift of the sweep's in-place float32 sums
+    if every > 0 and (iter_state[3] == 0 or iter_state[0] % every != 0):
         return
     f = zero(entry_f)
     tau = zero(entry_tau)

@@ -155,6 +155,18 @@ def test_migflow_compare():
     assert rows[0]["error"] < 1e-3 and all(r["settled_ms"] > 0 for r in rows)
 
 
+def test_sweeps_to_error():
+    """The error of one tower step falls with the sweeps for every method, and the sweeps
+    to a target are read off the curve."""
+    st = studies.load("sweeps_to_error")
+    assert st.sweeps_to(1e-4, [1, 10, 100], [1e-2, 1e-3, 1e-5]) == pytest.approx(10 + 0.5 * 90)
+    assert st.sweeps_to(1e-6, [1, 10], [1e-2, 1e-3]) == float("inf")
+    out = studies.run("sweeps_to_error", ["--scenes", "tower", "--tower", "10", "--sweeps", "1,5,50",
+                                          "--methods", "jacobi,gauss_seidel"])
+    for r in out["tower"].values():
+        assert r["errors"][-1] < r["errors"][0] and r["us_per_sweep"] > 0
+
+
 def test_rotation():
     out = studies.run("rotation", ["--dts", "1e-3", "--time", "0.3", "--spin", "20"])
     r = out["rows"][0]
