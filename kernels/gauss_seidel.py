@@ -13,8 +13,9 @@ sweep (iter_state[3] = 1); on the CPU, where a launch runs its threads in order,
 `sweep_in_color_order` does the whole sweep in one launch, contacts in colour order.
 (Two kernels, not one with a branch on the mode: the branch cost the CPU sweep 40 %.)
 
-The sweep also writes each contact's body-list entries, so that the gather after the
-iterations rebuilds the velocities from the impulses (no drift from the in-place sums).
+The sweep also writes each contact's body-list entries, so that a gather rebuilds the
+velocities from the impulses: every `jacobi.REGATHER`-th sweep and after the iterations
+(the in-place float32 sums drift).
 """
 
 from typing import Any
