@@ -12,7 +12,7 @@ SETTINGS=change:1e-4:200,law:1e-3:200,law:1e-3:200:nesterov,law:1e-3:200:gauss_s
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv > "$OUT/gpu.txt" 2>&1
 if [ "${PART:-1}" = 1 ]; then
   timeout 150 python3 -m pytest -q -p no:cacheprovider tests/test_cuda.py > "$OUT/test_cuda.txt" 2>&1
-  timeout 400 python3 -m grainwarp.cli study speed_accuracy --device cuda:0 --grains 10000 \
+  timeout 330 python3 -m grainwarp.cli study speed_accuracy --device cuda:0 --grains 10000 \
       --scenes settled,collapse,tower --steps 10 --every 5 --settings $SETTINGS \
       --out "$OUT/speed_accuracy_gpu_3d" > "$OUT/speed_accuracy_gpu_3d.txt" 2>&1
 elif [ "${PART}" = 3 ]; then

@@ -13,7 +13,9 @@ Scenes (r = 5 mm spheres or disks of density 2500, mu 0.5, dt 1e-4 s, gravity 9.
 - column: --column spheres on a square lattice with 2 % gaps in a box of 12 x 12 (2D: 40
   wide), rained for 0.05 s (transient: the grains land and rearrange), then run to 0.3 s
   (settled); accuracy: the floor's reaction over the last 50 steps against the grains'
-  weight (relative error of its mean), time: each phase.
+  weight (relative error of its mean), and for the rain the deepest interpenetration
+  (sphere-sphere, floor, walls, from the positions every 10 steps, in r: the quantity
+  MigFlow's tolerance bounds), time: each phase.
 
 grainwarp runs its settings (`--gw`: METHOD:TOL, stop="law", 200 sweeps; the step
 captured as a CPU graph); MigFlow its tolerances (`--mf`: the interpenetration tolerance
@@ -146,6 +148,22 @@ class MigFlowScene:
         return float(max(err.max(), floor))
 
 
+def max_overlap(x: np.ndarray, width: float) -> float:
+    """Deepest interpenetration of the lattice column's spheres (disks) with each other,
+    the floor and the side walls (0 .. width on every horizontal axis), from positions."""
+    from scipy.spatial import cKDTree
+
+    x = np.asarray(x, dtype=np.float64)
+    worst = float(np.max(R - x[:, -1]))
+    for axis in range(x.shape[1] - 1):
+        worst = max(worst, float(np.max(R - x[:, axis])), float(np.max(x[:, axis] + R - width)))
+    pairs = cKDTree(x).query_pairs(2 * R, output_type="ndarray")
+    if len(pairs):
+        d = np.linalg.norm(x[pairs[:, 0]] - x[pairs[:, 1]], axis=1)
+        worst = max(worst, float(np.max(2 * R - d)))
+    return max(worst, 0.0)
+
+
 # ---------------------------------------------------------------------- runs
 def timed(fn, steps: int) -> float:
     t = time.perf_counter()
@@ -179,9 +197,19 @@ def run_column(dim: int, n: int, gw_settings, mf_tols) -> list:
     n_rain, n_total = int(round(0.05 / DT)), int(round(0.3 / DT))
     rows = []
 
-    def measure(code, setting, stepper, floor):
+    _, width = lattice(dim, n)
+
+    def measure(code, setting, stepper, floor, positions):
         stepper(2)  # grainwarp: the eager step and the graph capture, outside the timing
-        rain = timed(stepper, n_rain - 2)
+        spent, worst, done = 0.0, 0.0, 2
+        while done < n_rain:  # the rain, timed in chunks; the overlap checked between them
+            k = min(10, n_rain - done)
+            t = time.perf_counter()
+            stepper(k)
+            spent += time.perf_counter() - t
+            done += k
+            worst = max(worst, max_overlap(positions(), width))
+        rain = 1e3 * spent / (n_rain - 2)
         stepper(n_total - n_rain - 50)
         forces = []
         t = time.perf_counter()
@@ -190,14 +218,14 @@ def run_column(dim: int, n: int, gw_settings, mf_tols) -> list:
             forces.append(floor())
         settled = 1e3 * (time.perf_counter() - t) / 50
         rows.append(dict(code=code, setting=setting, transient_ms=rain, settled_ms=settled,
-                         error=abs(float(np.mean(forces)) - weight) / weight))
+                         error=abs(float(np.mean(forces)) - weight) / weight, rain_overlap=worst / R))
 
     for text, solver in gw_settings:
         sim = gw_scene("column", dim, n, solver)
-        measure("grainwarp", text, sim.step, lambda: gw_floor_force(sim))
+        measure("grainwarp", text, sim.step, lambda: gw_floor_force(sim), lambda: sim.state.body_x.numpy())
     for tol in mf_tols:
         mf = MigFlowScene("column", dim, n, tol * R)
-        measure("MigFlow", f"tol {tol:g} r", mf.step, mf.floor_force)
+        measure("MigFlow", f"tol {tol:g} r", mf.step, mf.floor_force, lambda: np.asarray(mf.p.position()))
     return rows
 
 
@@ -225,12 +253,13 @@ def main(argv=None):
             n = a.tower if scene == "tower" else a.column
             rows = (run_tower if scene == "tower" else run_column)(dim, n, gw_settings, mf_tols)
             results[f"{scene}{dim}d"] = rows
-            what = "worst impulse error" if scene == "tower" else "floor reaction error"
+            what = "worst impulse error" if scene == "tower" else "floor reaction error | rain's deepest overlap / r"
             print(f"\n{scene} {dim}D, {n} spheres\n\n| code | setting | ms/step transient | ms/step settled | {what} |"
-                  "\n|---|---|---|---|---|")
+                  "\n|---|---|---|---|---|" + ("" if scene == "tower" else "---|"))
             for r in rows:
+                extra = f" {r['rain_overlap']:.2e} |" if "rain_overlap" in r else ""
                 print(f"| {r['code']} | {r['setting']} | {r['transient_ms']:.3f} | {r['settled_ms']:.3f} | "
-                      f"{r['error']:.2e} |", flush=True)
+                      f"{r['error']:.2e} |{extra}", flush=True)
     if a.out:
         os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
         with open(a.out + ".json", "w") as f:
