@@ -334,19 +334,33 @@ class Simulation:
     def energy(self) -> float:
         """Kinetic plus gravitational energy of the grains (float64 on the host; the
         potential's zero at the origin)."""
-        x = self.state.body_x.numpy().astype(np.float64)
+        kinetic, potential = self._energies()
+        return kinetic + potential
+
+    def _energies(self) -> tuple:
+        """(kinetic, gravitational) energy from one host snapshot of the state."""
+        s = self.state.numpy()
+        m = self.model.body_mass_host
+        inertia = self.model.body_inertia.numpy().astype(np.float64)
+        if self.model.dim == 2:
+            rot = np.sum(inertia * s["w"] ** 2)
+        else:
+            wb = quat_rotate_np(s["q"] * np.array([-1, -1, -1, 1.0]), s["w"])  # body-frame spin
+            rot = np.sum(inertia * wb**2)
+        kinetic = float(0.5 * np.sum(m * np.sum(s["v"] ** 2, 1)) + 0.5 * rot)
         g = np.asarray(self.settings.gravity, dtype=np.float64)
-        return self.kinetic_energy() - float(np.sum(self.model.body_mass_host * (x @ g)))
+        return kinetic, -float(np.sum(m * (s["x"].astype(np.float64) @ g)))
 
     def _energy_baseline(self):
         """Where the energy check starts from: the energy before the first step, and again
         whenever the state was changed between two calls of step() (new velocities)."""
         if self._energy_warned:
             return
-        e = self.energy()
+        kinetic, potential = self._energies()
+        e = kinetic + potential
         if self._energy_last is None or e != self._energy_last:
             self._energy_min = e
-            self._energy_scale = self.ENERGY_WARN * (self._weight() * 2.0 * self.model.r_min + self.kinetic_energy())
+            self._energy_scale = self.ENERGY_WARN * (self._weight() * 2.0 * self.model.r_min + kinetic)
 
     def _weight(self) -> float:
         return float(np.sum(self.model.body_mass_host)) * float(np.linalg.norm(np.asarray(self.settings.gravity)))
@@ -442,11 +456,4 @@ class Simulation:
 
     def kinetic_energy(self) -> float:
         """Translational + rotational kinetic energy (float64 on the host)."""
-        s = self.state.numpy()
-        m = self.model.body_mass_host
-        inertia = self.model.body_inertia.numpy().astype(np.float64)
-        if self.model.dim == 2:
-            return float(0.5 * np.sum(m * np.sum(s["v"] ** 2, 1)) + 0.5 * np.sum(inertia * s["w"] ** 2))
-        qi = s["q"] * np.array([-1, -1, -1, 1.0])
-        wb = quat_rotate_np(qi, s["w"])
-        return float(0.5 * np.sum(m * np.sum(s["v"] ** 2, 1)) + 0.5 * np.sum(inertia * wb**2))
+        return self._energies()[0]

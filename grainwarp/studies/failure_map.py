@@ -43,11 +43,6 @@ D = 0.005  # rod diameter, m
 DT0 = 2e-4
 
 
-def total_energy(sim: Simulation, g: float) -> float:
-    x = sim.state.numpy()["x"].astype(np.float64)
-    return sim.kinetic_energy() + float(np.sum(sim.model.body_mass_host * g * x[:, -1]))
-
-
 def run_cell(a, method: str, factor: float, mu: float, law: str = "quasi_inelastic", restitution: float = 0.0) -> dict:
     """The rain of --grains rods at dt = factor x 2e-4 s and friction mu, classified."""
     setup = ColumnSetup(n_grains=a.grains, aspect_ratio=3.0, diameter=D, n_spheres=3,
@@ -79,12 +74,13 @@ def run_classified(sim: Simulation, duration: float, size: float, g: float = 9.8
     impulses count as growing without bound (default 100 x the weight of all grains x dt);
     check(sim) -> True: the run's answer is wrong (counted as unconverged)."""
     model, dt = sim.model, sim.dt
-    weight_dt = float(np.sum(model.body_mass_host)) * g * dt
+    weight = float(np.sum(model.body_mass_host)) * g
+    weight_dt = weight * dt
     limit = 100.0 * weight_dt if impulse_limit is None else impulse_limit
     x0 = sim.state.numpy()["x"][:, -1].astype(np.float64)
-    pe_scale = max(float(np.sum(model.body_mass_host * g * (x0 - x0.min()))), weight_dt / dt * size)
+    pe_scale = max(float(np.sum(model.body_mass_host * g * (x0 - x0.min()))), weight * size)
     pe_scale += sim.kinetic_energy()
-    e0 = total_energy(sim, g)
+    e0 = sim.energy()
     chunk = max(1, int(round(0.01 / dt)))
     steps = int(round(duration / dt))
     e_rise, p_max, status = 0.0, 0.0, None
@@ -96,7 +92,7 @@ def run_classified(sim: Simulation, duration: float, size: float, g: float = 9.8
                 k = min(chunk, steps - done)
                 sim.step(k)
                 done += k
-                e_rise = max(e_rise, total_energy(sim, g) - e0)
+                e_rise = max(e_rise, sim.energy() - e0)
                 p_max = max(p_max, float(np.abs(sim.contact_arrays(("P",))["P"][:, 0]).max(initial=0.0)))
                 if p_max > limit:
                     status = "diverged"
