@@ -75,6 +75,20 @@ def begin_coloring(
 
 
 @wp.func
+def side_entries(side: int, ba: int, bb: int, body_start: wp.array(dtype=int), body_count: wp.array(dtype=int)):
+    """The body-list range of a contact's side (0: body ba, 1: body bb); empty for a wall."""
+    b = ba
+    if side == 1:
+        b = bb
+    lo = int(0)
+    hi = int(0)
+    if b >= 0:
+        lo = body_start[b]
+        hi = lo + body_count[b]
+    return lo, hi
+
+
+@wp.func
 def free_color(
     c: int,
     ba: int,
@@ -92,17 +106,13 @@ def free_color(
     while True:
         m = int(0)
         for side in range(2):
-            b = ba
-            if side == 1:
-                b = bb
-            if b >= 0:
-                s = body_start[b]
-                for k in range(s, s + body_count[b]):
-                    d = body_list[k] >> 1
-                    if d != c:
-                        j = color[d] - base
-                        if j >= 0 and j < 31:
-                            m = m | (1 << j)
+            lo, hi = side_entries(side, ba, bb, body_start, body_count)
+            for k in range(lo, hi):
+                d = body_list[k] >> 1
+                if d != c:
+                    j = color[d] - base
+                    if j >= 0 and j < 31:
+                        m = m | (1 << j)
         for j in range(31):
             if (m & (1 << j)) == 0:
                 if left == 0:
@@ -135,15 +145,11 @@ def propose(
     bb = c_body_b[c]
     above = int(0)  # uncoloured neighbours that rank above c
     for side in range(2):
-        b = ba
-        if side == 1:
-            b = bb
-        if b >= 0:
-            s = body_start[b]
-            for k in range(s, s + body_count[b]):
-                d = body_list[k] >> 1
-                if d != c and color[d] < 0 and beats(d, c):
-                    above = above + 1
+        lo, hi = side_entries(side, ba, bb, body_start, body_count)
+        for k in range(lo, hi):
+            d = body_list[k] >> 1
+            if d != c and color[d] < 0 and beats(d, c):
+                above = above + 1
     color_proposal[c] = free_color(c, ba, bb, above, body_start, body_count, body_list, color)
 
 
@@ -168,15 +174,11 @@ def resolve(
     if mine >= 0:
         keep = int(1)
         for side in range(2):
-            b = c_body_a[c]
-            if side == 1:
-                b = c_body_b[c]
-            if b >= 0 and keep == 1:
-                s = body_start[b]
-                for k in range(s, s + body_count[b]):
-                    d = body_list[k] >> 1
-                    if d != c and color_proposal[d] == mine and beats(d, c):
-                        keep = int(0)
+            lo, hi = side_entries(side, c_body_a[c], c_body_b[c], body_start, body_count)
+            for k in range(lo, hi):
+                d = body_list[k] >> 1
+                if d != c and color_proposal[d] == mine and beats(d, c):
+                    keep = int(0)
     color_keep[c] = keep
 
 

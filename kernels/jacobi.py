@@ -347,8 +347,8 @@ def body_gather(
         return
     # every > 0 (Gauss-Seidel): only at the start of every every-th sweep, to clear the
     # drift of the sweep's in-place float32 sums
-    if every > 0 and (iter_state[3] == 0 or iter_state[0] % every != 0):
-        return
+    if every > 0 and (iter_state[3] == 0 or iter_state[0] == 0 or iter_state[0] % every != 0):
+        return  # (sweep 0 starts from the solve's own first gather)
     f = zero(entry_f)
     tau = zero(entry_tau)
     s = body_start[b]
