@@ -3,6 +3,11 @@ each launch on the host measures it).
 
     grainwarp study profile_stages [--settle 2500] [--steps 300]
     grainwarp study profile_stages --dim 2 --L0 0.12 --settle 4000
+    grainwarp study profile_stages --method gauss_seidel    # the colouring kernels' cost
+
+The column runs the main job's settings (stop="change", tol 1e-3, 100 sweeps) with the
+chosen SolverSettings.method; each kernel's line gives its share of the wall time, its
+calls and its time per step.
 """
 
 import argparse
@@ -22,9 +27,11 @@ def main(argv=None):
     p.add_argument("--dim", type=int, default=3, choices=(2, 3))
     p.add_argument("--L0", type=float, default=0.05)
     p.add_argument("--width", type=float, default=0.032)
+    p.add_argument("--method", default="jacobi", help="SolverSettings.method")
     a = p.parse_args(argv)
     b, _ = column_collapse(ColumnSetup(n_grains=a.grains, diameter=0.005, L0=a.L0, width=a.width, dim=a.dim))
-    sim = Simulation(b.finalize("cpu"), dt=2e-4, solver=SolverSettings(tol=1e-3, max_iter=100, stop="change"),
+    sim = Simulation(b.finalize("cpu"), dt=2e-4, solver=SolverSettings(tol=1e-3, max_iter=100, stop="change",
+                                                                  method=a.method),
                      use_graph=False)  # per-kernel times need eager launches
     sim.step(a.settle)
     spent, calls = collections.Counter(), collections.Counter()
@@ -56,5 +63,5 @@ def main(argv=None):
     print(f"{a.steps / wall:.1f} steps/s, {s['iterations'][-a.steps:].mean():.1f} sweeps/step, "
           f"{s['contacts'][-1]} contacts")
     for k, v in spent.most_common():
-        print(f"{k:28s} {100 * v / wall:5.1f} %  ({calls[k]} calls)")
+        print(f"{k:28s} {100 * v / wall:5.1f} %  ({calls[k]} calls, {1e3 * v / a.steps:.3f} ms/step)")
     return dict(steps_per_second=a.steps / wall, share={k: v / wall for k, v in spent.items()}, calls=dict(calls))
