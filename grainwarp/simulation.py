@@ -13,6 +13,7 @@ import numpy as np
 import warp as wp
 
 from . import stages
+from .checks import F32_TINY, InputError, choice, count as _count, flag, real, vector
 from .kernels.coloring import MAX_COLORS
 from .kernels.enums import PATH_NAMES, Code, FStat, Law, Stat
 from .model import Contacts, Model, quat_rotate_np
@@ -45,26 +46,36 @@ class StepStats:
     FLOAT_FIELDS = ("residual", "max_overlap", "time", "law_residual", "relaxation")
 
     def __init__(self):
-        self._chunks_i = []
-        self._chunks_f = []
+        self._chunks = []  # (int columns, float columns) per batch: one list append commits a batch
         self._cache = None
 
     def append(self, si: np.ndarray, sf: np.ndarray):
-        self._chunks_i.append(si[:, list(self.INT_COLUMNS)].copy())
-        self._chunks_f.append(sf.copy())
+        self._chunks.append((si[:, list(self.INT_COLUMNS)].copy(), sf.copy()))
+        self._cache = None
+
+    def raw(self) -> tuple:
+        """(int columns, float columns) of every step so far (what a checkpoint keeps)."""
+        return self._concatenate_raw()
+
+    def set_raw(self, si: np.ndarray, sf: np.ndarray):
+        self._chunks = [(np.asarray(si, np.int32), np.asarray(sf, np.float32))] if len(si) else []
         self._cache = None
 
     def __len__(self):
-        return int(sum(len(c) for c in self._chunks_i))
+        return int(sum(len(c[0]) for c in self._chunks))
 
     def arrays(self) -> dict:
         if self._cache is None:
             self._cache = self._concatenate()
         return self._cache
 
+    def _concatenate_raw(self) -> tuple:
+        if not self._chunks:
+            return np.zeros((0, len(self.INT_COLUMNS)), np.int32), np.zeros((0, FStat.COUNT), np.float32)
+        return np.concatenate([c[0] for c in self._chunks]), np.concatenate([c[1] for c in self._chunks])
+
     def _concatenate(self) -> dict:
-        si = np.concatenate(self._chunks_i) if self._chunks_i else np.zeros((0, len(self.INT_COLUMNS)), np.int32)
-        sf = np.concatenate(self._chunks_f) if self._chunks_f else np.zeros((0, FStat.COUNT), np.float32)
+        si, sf = self._concatenate_raw()
         out = {name: si[:, k] for k, name in enumerate(self.INT_FIELDS)}
         out.update({name: sf[:, k] for k, name in enumerate(self.FLOAT_FIELDS)})
         return out
@@ -115,30 +126,35 @@ class Simulation:
     def __init__(self, model: Model, dt: float, gravity=None, law: str = "quasi_inelastic",
                  restitution: float = 0.0, alert: float | None = None, solver: SolverSettings | None = None,
                  capacity: int | None = None, use_graph: bool | None = None):
-        dt = float(dt)
-        if not (np.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be > 0, got {dt}")
+        if not isinstance(model, Model):
+            raise InputError(f"model must be a grainwarp Model (ModelBuilder.finalize), got {type(model).__name__}")
+        dt = real("dt", dt, lo=0.0, lo_open=True)
+        if float(np.float32(dt)) < F32_TINY:
+            raise InputError(f"dt = {dt:g} underflows float32 (the device clock's precision; dt >= {F32_TINY:.3g}): "
+                             "choose a time unit that keeps dt within range")
         dim = model.dim
         if gravity is None:
             gravity = (0.0, 0.0, -9.81) if dim == 3 else (0.0, -9.81)
-        g = np.asarray(gravity, dtype=np.float64)
-        if g.shape != (dim,):
-            raise ValueError(f"gravity must have {dim} components for a {dim}D model, got shape {g.shape}")
-        if not np.all(np.isfinite(g)):
-            raise ValueError("gravity must be finite")
-        law_code = Law.from_name(law)
-        if not (0.0 <= restitution <= 1.0):
-            raise ValueError(f"restitution must be in [0, 1], got {restitution}")
-        solver = solver or SolverSettings()
+        g = vector("gravity", gravity, dim)
+        law_code = Law.from_name(choice("law", law, [x.name.lower() for x in Law]))
+        restitution = real("restitution", restitution, 0.0, 1.0)
+        if restitution != 0.0 and law_code != Law.RESTITUTION:
+            raise InputError(f"restitution = {restitution:g} is used only with law='restitution' (law={law!r} "
+                             "ignores it): pass law='restitution' or leave restitution at 0")
+        if solver is None:
+            solver = SolverSettings()
+        elif not isinstance(solver, SolverSettings):
+            raise InputError(f"solver must be a SolverSettings, got {type(solver).__name__} ({solver!r:.60})")
         solver.check()
-        alert = 0.1 * model.r_min if alert is None else float(alert)
-        if not (np.isfinite(alert) and alert >= 0):
-            raise ValueError(f"alert must be >= 0, got {alert}")
+        alert = 0.1 * model.r_min if alert is None else real("alert", alert, lo=0.0)
+        if capacity is not None:
+            capacity = _count("capacity", capacity, 1)
+        if use_graph is not None:
+            use_graph = flag("use_graph", use_graph)
         self.model = model
         self.device = model.device
         self.use_graph = True if use_graph is None else bool(use_graph)
         self.stats = StepStats()
-        self.steps_done = 0
         self.settings = StepSettings(
             dt=dt, gravity=(wp.vec3 if dim == 3 else wp.vec2)(*g.astype(np.float32)), law=law_code,
             restitution=float(restitution), alert=alert, query_radius=2.0 * model.r_max + alert, solver=solver,
@@ -243,13 +259,20 @@ class Simulation:
         return int(total)
 
     # ------------------------------------------------------------------ public
+    @property
+    def steps_done(self) -> int:
+        """Steps completed (those in `stats`: a batch counts once it is committed)."""
+        return len(self.stats)
+
     def step(self, n: int = 1, progress=None):
-        """Advance n steps. Contact-capacity overflow is detected after the batch: the
-        buffers grow and the batch is redone from its start, so no contact is dropped.
-        Raises FloatingPointError if a velocity or impulse becomes NaN/inf."""
-        n = int(n)
-        if n < 1:
-            raise ValueError(f"n must be >= 1, got {n}")
+        """Advance n steps, in batches of at most HISTORY steps. Contact-capacity overflow
+        is detected after a batch: the buffers grow and the batch is redone from its start,
+        so no contact is dropped. Raises FloatingPointError if a velocity or impulse
+        becomes NaN/inf. Whatever a batch raises (that, KeyboardInterrupt, a device error),
+        the simulation is left as it was before that batch: state, clock, warm start, step
+        counters and statistics agree, the earlier batches of this call stay done, and the
+        run can go on (with a smaller dt, say)."""
+        n = _count("n", n, 1)
         self._energy_baseline()
         done = 0
         while done < n:
@@ -260,8 +283,26 @@ class Simulation:
                 progress(k)
 
     def _run_batch(self, k: int):
+        committed = len(self.stats)
+        self._snapshot()
+        try:
+            self._launch_batch(k)
+            si = self.scratch.stats_int.numpy()
+            sf = self.scratch.stats_float.numpy()
+            slots = (committed + np.arange(k)) % self.HISTORY
+            self._check_batch(si[slots], sf[slots], committed)
+            self.stats.append(si[slots], sf[slots])  # the commit: steps_done follows from it
+        except BaseException:
+            if len(self.stats) == committed:
+                self._rollback()
+            raise
+        self._check_overlap(sf[slots, FStat.MAX_OVERLAP], committed)
+        self._check_ill_posed(si[slots, Stat.ILL_POSED], committed)
+        self._check_energy()
+
+    def _launch_batch(self, k: int):
+        """k steps from the snapshot; redone from it with larger buffers on overflow."""
         while True:
-            self._snapshot()
             for _ in range(k):
                 if self.use_graph and self._graph is None and self._eager_done:
                     # capture after one eager step, once every buffer has its size
@@ -275,32 +316,37 @@ class Simulation:
                     self._eager_done = True
             needed = int(self.contacts.needed.numpy()[0])
             if needed <= self.contacts.capacity:
-                break
+                return
             self._restore()
             self._allocate_contacts(int(needed * 1.5) + 16, keep=self.contacts)
             self.contacts.needed.zero_()
-        si = self.scratch.stats_int.numpy()
-        sf = self.scratch.stats_float.numpy()
-        slots = (self.steps_done + np.arange(k)) % self.HISTORY
-        bad = si[slots, Stat.NONFINITE]
+            self._snapshot()
+
+    def _rollback(self):
+        """Back to the batch's snapshot after an exception, once the device is idle (a
+        KeyboardInterrupt can leave launches in flight)."""
+        try:
+            wp.synchronize_device(self.device)
+        finally:
+            self._restore()
+            self.contacts.needed.zero_()
+            wp.synchronize_device(self.device)
+
+    def _check_batch(self, si: np.ndarray, sf: np.ndarray, start: int):
+        bad = si[:, Stat.NONFINITE]
         if np.any(bad):
             first = int(np.argmax(bad > 0))
             raise FloatingPointError(
-                f"non-finite velocity or impulse at step {self.steps_done + first} "
-                f"(t = {sf[slots[first], FStat.TIME]:.6g}): the solver diverged; reduce dt, raise max_iter or "
-                "lower relaxation"
-            )
-        over = si[slots, Stat.COLOR_OVERFLOW]
+                f"non-finite velocity or impulse at step {start + first} "
+                f"(t = {sf[first, FStat.TIME]:.6g}): the solver diverged; reduce dt, raise max_iter or "
+                f"lower relaxation (the simulation is back at the start of this batch: step {start}, "
+                f"t = {float(self._backup.time.numpy()[0]):.6g})")
+        over = si[:, Stat.COLOR_OVERFLOW]
         if np.any(over):
             first = int(np.argmax(over > 0))
             raise RuntimeError(
-                f"step {self.steps_done + first}: {int(over[first])} contacts need more than {int(MAX_COLORS)} colours "
+                f"step {start + first}: {int(over[first])} contacts need more than {int(MAX_COLORS)} colours "
                 "(a body pair with that many contacts); method='gauss_seidel' cannot sweep them, use 'jacobi'")
-        self.stats.append(si[slots], sf[slots])
-        self.steps_done += k
-        self._check_overlap(sf[slots, FStat.MAX_OVERLAP], self.steps_done - k)
-        self._check_ill_posed(si[slots, Stat.ILL_POSED], self.steps_done - k)
-        self._check_energy()
 
     OVERLAP_WARN = 0.01  # of the smallest sphere diameter
     ENERGY_WARN = 0.01  # of the grains' weight times the smallest sphere diameter
@@ -448,8 +494,10 @@ class Simulation:
         """Remove a wall from now on (e.g. open the gate of a column). Takes effect at the
         next step; works with a captured graph (the removal time is device data). Only this
         Simulation sees it: the Model's planned removal times are left as they were."""
-        if not 0 <= wall < len(self.model.wall_host):
-            raise ValueError(f"wall must be in [0, {len(self.model.wall_host)}), got {wall}")
+        n = len(self.model.wall_host)
+        if n == 0:
+            raise InputError("wall: the model has no walls to remove")
+        wall = _count("wall", wall, 0, n - 1)
         t = self.scratch.wall_remove_at.numpy()
         t[wall] = min(t[wall], self.time)
         self.scratch.wall_remove_at.assign(t)

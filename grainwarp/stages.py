@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import warp as wp
 
+from .checks import InputError, choice, count, flag, real
 from .kernels import bodies as kb
 from .kernels import body_contacts as kbc
 from .kernels import coloring as kcol
@@ -89,23 +90,22 @@ class SolverSettings:
     method: str = "jacobi"
 
     def check(self):
-        if not (0.0 < self.relaxation <= 1.0):
-            raise ValueError(f"relaxation must be in (0, 1], got {self.relaxation}")
-        if not (self.tol >= 0):
-            raise ValueError(f"tol must be >= 0 (0: a fixed max_iter sweeps per step), got {self.tol}")
-        if not (int(self.max_iter) >= 1):
-            raise ValueError(f"max_iter must be >= 1, got {self.max_iter}")
-        if self.accumulate not in ACCUMULATE:
-            raise ValueError(f"accumulate must be one of {ACCUMULATE}, got {self.accumulate!r}")
-        EngineMethod.from_name(self.method)
+        """Refuse bad values (InputError naming the field, its value and the range);
+        integral floats (max_iter=200.0) become ints, 2.7 is refused."""
+        self.tol = real("SolverSettings.tol", self.tol, lo=0.0)
+        self.max_iter = count("SolverSettings.max_iter", self.max_iter, 1, 10**7)
+        self.relaxation = real("SolverSettings.relaxation", self.relaxation, 0.0, 1.0, lo_open=True)
+        self.mass_split = flag("SolverSettings.mass_split", self.mass_split)
+        self.warm_start = flag("SolverSettings.warm_start", self.warm_start)
+        choice("SolverSettings.accumulate", self.accumulate, ACCUMULATE)
+        choice("SolverSettings.method", self.method, [m.name.lower() for m in EngineMethod])
         if self.method != "jacobi" and self.accumulate != "gather":
-            raise ValueError(f"method={self.method!r} needs accumulate='gather', got {self.accumulate!r}")
-        stops = [s.name.lower() for s in Stop]
-        if self.stop not in stops:
-            raise ValueError(f"stop must be one of {stops}, got {self.stop!r}")
-        v = self.reference_velocity
-        if v is not None and not (np.isfinite(v) and v > 0):
-            raise ValueError(f"reference_velocity must be > 0 (L/T), got {v}")
+            raise InputError(f"SolverSettings: method={self.method!r} needs accumulate='gather', "
+                             f"got {self.accumulate!r}")
+        choice("SolverSettings.stop", self.stop, [x.name.lower() for x in Stop])
+        if self.reference_velocity is not None:
+            self.reference_velocity = real("SolverSettings.reference_velocity", self.reference_velocity, lo=0.0,
+                                           lo_open=True)
 
 
 @dataclass
