@@ -15,6 +15,22 @@ def same_state(a, b):
         np.testing.assert_array_equal(a[k], b[k])
 
 
+def interrupt_launch(monkeypatch, at):
+    """Make the at-th graph launch from now on raise KeyboardInterrupt (a Ctrl-C between
+    two steps of a batch); returns the list of calls and the undo."""
+    real_launch = wp.capture_launch
+    calls = []
+
+    def interrupted(graph, *a, **kw):
+        calls.append(1)
+        if len(calls) == at:
+            raise KeyboardInterrupt
+        return real_launch(graph, *a, **kw)
+
+    monkeypatch.setattr(wp, "capture_launch", interrupted)
+    return calls, lambda: monkeypatch.setattr(wp, "capture_launch", real_launch)
+
+
 @DIMS
 def test_keyboard_interrupt_mid_batch_rolls_back_and_the_run_goes_on_bit_for_bit(dim, monkeypatch):
     ref, _ = small_column(dim, n=30)
@@ -22,19 +38,10 @@ def test_keyboard_interrupt_mid_batch_rolls_back_and_the_run_goes_on_bit_for_bit
     sim, _ = small_column(dim, n=30)
     sim.step(20)
     before = sim.state.numpy()
-    real_launch = wp.capture_launch
-    calls = []
-
-    def interrupted(graph, *a, **kw):
-        calls.append(1)
-        if len(calls) == 7:
-            raise KeyboardInterrupt
-        return real_launch(graph, *a, **kw)
-
-    monkeypatch.setattr(wp, "capture_launch", interrupted)
+    calls, undo = interrupt_launch(monkeypatch, 7)
     with pytest.raises(KeyboardInterrupt):
         sim.step(20)
-    monkeypatch.setattr(wp, "capture_launch", real_launch)
+    undo()
     assert len(calls) == 7  # six steps of the batch ran before the interrupt
     same_state(sim.state.numpy(), before)
     assert sim.steps_done == 20 and len(sim.stats.iterations) == 20
@@ -71,19 +78,10 @@ def test_after_an_interrupt_the_non_finite_guard_still_sees_new_steps(monkeypatc
     (the guard read stale statistics slots)."""
     sim, _ = small_column(3, n=20)
     sim.step(5)
-    real_launch = wp.capture_launch
-    calls = []
-
-    def interrupted(graph, *a, **kw):
-        calls.append(1)
-        if len(calls) == 3:
-            raise KeyboardInterrupt
-        return real_launch(graph, *a, **kw)
-
-    monkeypatch.setattr(wp, "capture_launch", interrupted)
+    _, undo = interrupt_launch(monkeypatch, 3)
     with pytest.raises(KeyboardInterrupt):
         sim.step(10)
-    monkeypatch.setattr(wp, "capture_launch", real_launch)
+    undo()
     v = sim.state.body_v.numpy()
     v[0] = np.inf
     sim.state.body_v.assign(v)
