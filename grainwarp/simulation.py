@@ -174,6 +174,7 @@ class Simulation:
         self._energy_last = None
         self._energy_scale = 0.0
         self._eager_done = False
+        self.checkpoint_extra = {}  # the caller's data of the checkpoint this run was loaded from
 
     @staticmethod
     def _reference_velocity(solver: SolverSettings, g: np.ndarray, dt: float) -> float:
@@ -204,6 +205,10 @@ class Simulation:
     @property
     def alert(self) -> float:
         return self.settings.alert
+
+    @property
+    def law_name(self) -> str:
+        return Law(self.settings.law).name.lower()
 
     @property
     def time(self) -> float:
@@ -489,6 +494,37 @@ class Simulation:
         wp.copy(new.scratch.wall_remove_at, self.scratch.wall_remove_at)
         new.settings.t0 = self.time  # the clock goes on from here (t = t0 + k dt)
         return new
+
+    # ------------------------------------------------------------------ checkpoints
+    RUN_STATE = ("_overlap_warned", "_ill_posed_warned", "_energy_warned", "_energy_min", "_energy_last",
+                 "_energy_scale")
+
+    def _run_state(self) -> dict:
+        return {k: getattr(self, k) for k in self.RUN_STATE}
+
+    def _set_run_state(self, d: dict):
+        for k in self.RUN_STATE:
+            v = d[k]
+            setattr(self, k, float(v) if isinstance(v, str) else v)
+
+    def save_checkpoint(self, path, extra: dict | None = None):
+        """Write everything the next step needs (model, state, warm start, wall removal
+        times, device step counter, clock, statistics, warning state) to an HDF5 file,
+        atomically (`grainwarp.checkpoint`). extra: the caller's own data (scalars,
+        strings, arrays, dicts of arrays), given back as `checkpoint_extra` on load."""
+        from . import checkpoint
+
+        checkpoint.save(self, path, extra)
+
+    @classmethod
+    def load_checkpoint(cls, path, device=None, model: Model | None = None) -> "Simulation":
+        """The Simulation a checkpoint holds, on `device` (any: the arrays are stored bit
+        for bit); its next steps are those the saved run would have taken. `model`: reuse
+        an already built Model (checked to be the same). A truncated, damaged or foreign
+        file raises `grainwarp.checkpoint.CheckpointError`."""
+        from . import checkpoint
+
+        return checkpoint.load(path, device=device, model=model)
 
     def remove_wall(self, wall: int):
         """Remove a wall from now on (e.g. open the gate of a column). Takes effect at the
