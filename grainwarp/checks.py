@@ -104,3 +104,86 @@ def flag(name: str, value) -> bool:
     if not isinstance(value, (bool, np.bool_, int)) or (isinstance(value, int) and value not in (0, 1)):
         raise InputError(f"{name} must be True or False, got {value!r}")
     return bool(value)
+
+
+# ---------------------------------------------------------------------- command lines
+class Parser(__import__("argparse").ArgumentParser):
+    """argparse with a one-line error (no usage block): `prog: error: message`, exit 2."""
+
+    def error(self, message):
+        import sys
+
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        sys.exit(2)
+
+
+def cli_real(lo=None, hi=None, lo_open=False, hi_open=False, allow_inf=False):
+    """argparse type: a real number in the range (the message names the range)."""
+    import argparse
+
+    def parse(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        try:
+            return real("value", v, lo, hi, lo_open, hi_open, allow_inf=allow_inf)
+        except InputError as e:
+            raise argparse.ArgumentTypeError(str(e).replace("value must be ", "must be ")) from None
+
+    parse.__name__ = "number"
+    return parse
+
+
+def cli_int(lo=0, hi=None):
+    """argparse type: an integer in [lo, hi] ("1e4" accepted when integral)."""
+    import argparse
+
+    def parse(text):
+        try:
+            v = float(text) if any(c in text for c in ".eE") else int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        try:
+            return count("value", v, lo, hi)
+        except InputError as e:
+            raise argparse.ArgumentTypeError(str(e).replace("value must be ", "must be ")) from None
+
+    parse.__name__ = "integer"
+    return parse
+
+
+def cli_int_list(lo=1):
+    """argparse type: comma-separated integers, each >= lo (e.g. 1e3,1e4)."""
+    import argparse
+
+    one = cli_int(lo)
+
+    def parse(text):
+        items = [x for x in text.split(",") if x.strip()]
+        if not items:
+            raise argparse.ArgumentTypeError(f"{text!r}: give at least one integer")
+        return [one(x.strip()) for x in items]
+
+    parse.__name__ = "list of integers"
+    return parse
+
+
+def cli_device(text):
+    """argparse type: a Warp device present on this machine (cpu, cuda, cuda:N)."""
+    import argparse
+    import re
+
+    import warp as wp
+
+    if not re.fullmatch(r"cpu|cuda(:\d+)?", text):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a Warp device (cpu, cuda or cuda:N)")
+    if text.startswith("cuda"):
+        n = wp.get_cuda_device_count()
+        k = int(text.split(":")[1]) if ":" in text else 0
+        if k >= n:
+            raise argparse.ArgumentTypeError(f"{text!r}: this machine has {n} CUDA device(s)")
+    return text
+
+
+cli_device.__name__ = "device"

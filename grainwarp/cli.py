@@ -12,6 +12,8 @@ import argparse
 import os
 import sys
 
+from .io import check_output
+from .checks import InputError, Parser, cli_device, cli_int, cli_int_list, cli_real
 from .kernels.enums import Method
 
 
@@ -48,10 +50,27 @@ def _study(a):
 
 
 def main(argv=None):
+    """Run a command; returns its exit status. Bad input: one line on stderr, status 2, no
+    traceback, before any work; a run that fails (diverged, out of memory): one line,
+    status 1; SIGINT / SIGTERM: 130 / 143 (the main job first closes its output)."""
+    try:
+        return _main(argv)
+    except InputError as e:
+        print(f"grainwarp: error: {e}", file=sys.stderr)
+        return 2
+    except (FloatingPointError, RuntimeError, MemoryError, OSError) as e:
+        print(f"grainwarp: {type(e).__name__}: {e}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("grainwarp: interrupted", file=sys.stderr)
+        return 130
+
+
+def _main(argv=None):
     from . import studies
 
     argv = sys.argv[1:] if argv is None else list(argv)
-    ap = argparse.ArgumentParser(prog="grainwarp")
+    ap = Parser(prog="grainwarp")
     sub = ap.add_subparsers(dest="command", required=True)
     sub.add_parser("collapse", help="the main job: a column of grains rained, settled, released (grainwarp collapse "
                                     "--help)", add_help=False)
@@ -63,28 +82,30 @@ def main(argv=None):
     f = sub.add_parser("fclib", help="solve Siconos .dat / FCLIB .hdf5 frictional-contact problems")
     f.add_argument("files", nargs="+")
     f.add_argument("--method", default="all", choices=["all", *Method.names()])
-    f.add_argument("--tol", type=float, default=1e-6)
-    f.add_argument("--max-iter", type=int, default=2000)
-    f.add_argument("--relaxation", type=float, default=1.0)
-    f.add_argument("--check-every", type=int, default=10)
-    f.add_argument("--device", default="cpu")
+    f.add_argument("--tol", type=cli_real(0.0), default=1e-6)
+    f.add_argument("--max-iter", type=cli_int(1, 10**8), default=2000)
+    f.add_argument("--relaxation", type=cli_real(0.0, 1.0, lo_open=True), default=1.0)
+    f.add_argument("--check-every", type=cli_int(1), default=10)
+    f.add_argument("--device", type=cli_device, default="cpu")
     bn = sub.add_parser("bench", help="per-stage and whole-step benchmarks of packed rod columns (grainwarp.bench)")
-    bn.add_argument("--device", default="cpu")
-    bn.add_argument("--sizes", default="1e3,1e4", help="comma-separated grain counts")
-    bn.add_argument("--sweeps", type=int, default=50, help="Jacobi sweeps per step (fixed)")
-    bn.add_argument("--steps", type=int, default=20, help="timed whole steps per phase")
-    bn.add_argument("--reps", type=int, default=10, help="repeats per stage timing (median)")
-    bn.add_argument("--shuffle-at", default="", help="sizes also run with grains numbered in random order")
-    bn.add_argument("--repro", type=int, default=0, help="grains of the gather-vs-atomic rerun comparison (0: skip)")
+    bn.add_argument("--device", type=cli_device, default="cpu")
+    bn.add_argument("--sizes", type=cli_int_list(1), default="1e3,1e4", help="comma-separated grain counts")
+    bn.add_argument("--sweeps", type=cli_int(1), default=50, help="Jacobi sweeps per step (fixed)")
+    bn.add_argument("--steps", type=cli_int(1), default=20, help="timed whole steps per phase")
+    bn.add_argument("--reps", type=cli_int(1), default=10, help="repeats per stage timing (median)")
+    bn.add_argument("--shuffle-at", type=lambda t: cli_int_list(1)(t) if t.strip() else [], default="", help="sizes also run with grains numbered in random order")
+    bn.add_argument("--repro", type=cli_int(0), default=0, help="grains of the gather-vs-atomic rerun comparison (0: skip)")
     bn.add_argument("--kernel-cache", default=None,
                     help="Warp kernel cache folder for this run (an empty one measures cold compilation)")
     bn.add_argument("--out", default="results/bench.json")
     if argv[:1] == ["collapse"]:  # the main job parses its own options
         from . import collapse
 
-        collapse.main(argv[1:])
-        return 0
+        res = collapse.main(argv[1:])
+        return int(res.get("exit_code", 0))
     a = ap.parse_args(argv)
+    if a.command == "bench":
+        check_output(a.out)
     if a.command == "fclib":
         return _fclib(a)
     if a.command == "study":
@@ -97,9 +118,7 @@ def main(argv=None):
         from . import bench
 
         os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
-        sizes = [int(float(x)) for x in a.sizes.split(",") if x]
-        shuffle_at = [int(float(x)) for x in a.shuffle_at.split(",") if x]
-        bench.main(a.device, sizes, a.sweeps, a.steps, a.reps, a.out, shuffle_at, repro_n=a.repro)
+        bench.main(a.device, a.sizes, a.sweeps, a.steps, a.reps, a.out, a.shuffle_at, repro_n=a.repro)
         print(f"wrote {a.out}")
         return 0
     return 2

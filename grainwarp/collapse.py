@@ -19,51 +19,64 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 
 import numpy as np
 
 from . import analysis
-from .io import RunWriter
+from .checks import InputError, Parser, cli_device, cli_int, cli_real
+from .io import RunWriter, check_output
+from .signals import Interrupts
 from .scenes import ColumnSetup, column_collapse
 from .simulation import Simulation, SolverSettings
 
 
 def parse(argv=None):
-    p = argparse.ArgumentParser(prog="grainwarp collapse", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = Parser(prog="grainwarp collapse", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--dim", type=int, default=3, choices=(2, 3), help="3: rods of spheres in a channel; 2: planar rods of disks")
-    p.add_argument("--grains", type=int, default=300, help="number of grains (default 300)")
+    p.add_argument("--grains", type=cli_int(1, 10**9), default=300, help="number of grains (default 300)")
     p.add_argument("--shape", default="rod", choices=("rod", "spheroid", "sh"),
                    help="rod: spheres in a row; spheroid: ellipsoid-like clump (2D: ellipse); sh: a set of random "
                         "spherical-harmonic grains (3D) fitted with --spheres spheres each, equivalent diameter "
                         "that of the rod")
-    p.add_argument("--sh-set", type=int, default=8, help="distinct grains in the sh set (used in turn)")
-    p.add_argument("--aspect", type=float, default=3.0, help="rod aspect ratio length/diameter (1: spheres)")
-    p.add_argument("--spheres", type=int, default=3, help="spheres (2D: disks) per grain")
-    p.add_argument("--diameter", type=float, default=0.005, help="rod diameter, m")
-    p.add_argument("--L0", type=float, default=None, help="column length behind the gate, m (default 0.05; 2D: 0.12)")
-    p.add_argument("--width", type=float, default=0.032, help="channel width, m")
-    p.add_argument("--mu", type=float, default=0.4, help="grain-grain friction")
-    p.add_argument("--mu-wall", type=float, default=0.4, help="grain-wall friction")
-    p.add_argument("--dt", type=float, default=2e-4, help="time step, s")
-    p.add_argument("--tol", type=float, default=1e-3,
+    p.add_argument("--sh-set", type=cli_int(1, 1000), default=8, help="distinct grains in the sh set (used in turn)")
+    p.add_argument("--aspect", type=cli_real(1.0, 100.0), default=3.0, help="rod aspect ratio length/diameter (1: spheres)")
+    p.add_argument("--spheres", type=cli_int(1, 200), default=3, help="spheres (2D: disks) per grain")
+    p.add_argument("--diameter", type=cli_real(0.0, lo_open=True), default=0.005, help="rod diameter, m")
+    p.add_argument("--L0", type=cli_real(0.0, lo_open=True), default=None, help="column length behind the gate, m (default 0.05; 2D: 0.12)")
+    p.add_argument("--width", type=cli_real(0.0, lo_open=True), default=0.032, help="channel width, m")
+    p.add_argument("--mu", type=cli_real(0.0, 10.0), default=0.4, help="grain-grain friction")
+    p.add_argument("--mu-wall", type=cli_real(0.0, 10.0), default=0.4, help="grain-wall friction")
+    p.add_argument("--dt", type=cli_real(0.0, lo_open=True), default=2e-4, help="time step, s")
+    p.add_argument("--tol", type=cli_real(0.0), default=1e-3,
                    help="solver tolerance: relative impulse change (--stop change) or law residual in g dt (--stop law)")
     p.add_argument("--stop", choices=("change", "law"), default="change",
                    help="stopping test (SolverSettings.stop); the main job keeps the quick change test by default")
     p.add_argument("--method", choices=("jacobi", "nesterov", "gauss_seidel"), default="jacobi", help="SolverSettings.method")
-    p.add_argument("--max-iter", type=int, default=100, help="Jacobi sweeps per step at most")
-    p.add_argument("--relaxation", type=float, default=1.0, help="Jacobi relaxation in (0, 1]")
+    p.add_argument("--max-iter", type=cli_int(1, 10**7), default=100, help="Jacobi sweeps per step at most")
+    p.add_argument("--relaxation", type=cli_real(0.0, 1.0, lo_open=True), default=1.0, help="Jacobi relaxation in (0, 1]")
     p.add_argument("--no-mass-split", action="store_true", help="plain Jacobi blocks W instead of mass-split ones")
-    p.add_argument("--settle-max", type=float, default=0.8, help="longest settling time, s")
-    p.add_argument("--run-max", type=float, default=1.2, help="longest run after the gate opens, s")
-    p.add_argument("--rest", type=float, default=1e-4, help="rest: mean kinetic energy per grain below rest * m g d")
-    p.add_argument("--frame-every", type=float, default=0.02, help="simulated seconds between frames")
+    p.add_argument("--settle-max", type=cli_real(0.0, lo_open=True), default=0.8, help="longest settling time, s")
+    p.add_argument("--run-max", type=cli_real(0.0, lo_open=True), default=1.2, help="longest run after the gate opens, s")
+    p.add_argument("--rest", type=cli_real(0.0), default=1e-4, help="rest: mean kinetic energy per grain below rest * m g d")
+    p.add_argument("--frame-every", type=cli_real(0.0, lo_open=True), default=0.02, help="simulated seconds between frames")
     p.add_argument("--settle-only", action="store_true", help="stop once the column has settled (no collapse)")
-    p.add_argument("--device", default="cpu", help="warp device, e.g. cpu or cuda:0")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", type=cli_device, default="cpu", help="warp device, e.g. cpu or cuda:0")
+    p.add_argument("--seed", type=cli_int(0, 2**32 - 1), default=0)
     p.add_argument("--out", default="results/column_collapse.h5", help="HDF5 output file")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--checkpoint-every", type=cli_int(0), default=10,
+                   help="frames between checkpoints (OUT.ckpt.h5; 0: only when interrupted)")
+    p.add_argument("--resume", action="store_true",
+                   help="go on with the interrupted or killed run at --out from its checkpoint (the same options)")
     a = p.parse_args(argv)
+    try:
+        check_output(a.out)
+    except InputError as e:
+        p.error(str(e))
+    if a.frame_every < a.dt:
+        p.error(f"argument --frame-every: must be >= --dt = {a.dt:g}, got {a.frame_every:g}")
     if a.L0 is None:
         a.L0 = 0.05 if a.dim == 3 else 0.12
     if a.shape == "sh" and a.dim == 2:
@@ -152,20 +165,16 @@ def plot_summary(path, model, st0, st, a, H0, ext, orient0, orient):
     plt.close(fig)
 
 
-def run_until_rest(sim, t_max, rest_energy, chunk, on_chunk, min_time=0.0):
-    """Step in chunks until the kinetic energy falls below rest_energy (after min_time)
-    or t_max simulated seconds have passed. Returns the time spent."""
-    t_start = sim.time
-    while sim.time - t_start < t_max - 0.5 * sim.dt:
-        sim.step(chunk)
-        on_chunk()
-        if sim.time - t_start >= min_time and sim.kinetic_energy() < rest_energy:
-            break
-    return sim.time - t_start
+def checkpoint_path(out: str) -> str:
+    return os.path.splitext(out)[0] + ".ckpt.h5"
 
 
-def main(argv=None):
-    a = parse(argv)
+# the options a resumed run must share with the one it continues
+RUN_KEYS_FREE = ("out", "quiet", "device", "resume", "checkpoint_every")
+
+
+def build(a):
+    """(simulation, gate wall id) of a fresh run."""
     setup = ColumnSetup(n_grains=a.grains, aspect_ratio=a.aspect, diameter=a.diameter, n_spheres=a.spheres,
                         L0=a.L0, width=a.width, mu=a.mu, mu_wall=a.mu_wall, seed=a.seed, dim=a.dim,
                         shape=grain_shapes(a))
@@ -174,6 +183,68 @@ def main(argv=None):
     solver = SolverSettings(tol=a.tol, max_iter=a.max_iter, relaxation=a.relaxation, mass_split=not a.no_mass_split,
                             stop=a.stop, method=a.method)
     sim = Simulation(model, dt=a.dt, gravity=(0, 0, -9.81) if a.dim == 3 else (0, -9.81), solver=solver)
+    return sim, walls["gate"]
+
+
+def resume(a, ckpt):
+    """(simulation, run record) from the checkpoint of an earlier run with the same options."""
+    from .checkpoint import CheckpointError
+
+    if not os.path.exists(ckpt):
+        raise InputError(f"--resume: no checkpoint {ckpt!r} beside --out {a.out!r} (nothing to resume)")
+    try:
+        sim = Simulation.load_checkpoint(ckpt, device=a.device)
+    except CheckpointError as e:
+        raise InputError(f"--resume: {e}") from None
+    extra = sim.checkpoint_extra
+    stored = json.loads(extra["args"])
+    for k, v in vars(a).items():
+        if k not in RUN_KEYS_FREE and stored.get(k) != v:
+            raise InputError(f"--resume: --{k.replace('_', '-')} is {v!r} here but {stored.get(k)!r} in the run "
+                             "being resumed (give the same options)")
+    run = json.loads(extra["run"])
+    if "settled" in extra:
+        run["settled_state"] = {k: (v if k != "time" else float(v)) for k, v in extra["settled"].items()}
+    return sim, run
+
+
+def save_checkpoint(sim, path, a, run):
+    extra = {"args": json.dumps(vars(a)), "run": json.dumps({k: v for k, v in run.items() if k != "settled_state"})}
+    if run.get("settled_state") is not None:
+        extra["settled"] = {k: np.asarray(v) for k, v in run["settled_state"].items()}
+    sim.save_checkpoint(path, extra=extra)
+
+
+def advance(sim, run, a, chunk, rest_energy, gate):
+    """One chunk of steps, then the phase's end test: rest (kinetic energy below
+    rest_energy after 0.1 s) or the phase's time limit. Settling ends by opening the gate
+    (or the run, with --settle-only)."""
+    sim.step(chunk)
+    elapsed = sim.time - run["phase_start"]
+    t_max = a.settle_max if run["phase"] == "settle" else a.run_max
+    at_rest = elapsed >= 0.1 and sim.kinetic_energy() < rest_energy
+    if not (at_rest or elapsed >= t_max - 0.5 * sim.dt):
+        return
+    if run["phase"] == "settle":
+        run.update(phase="collapse" if not a.settle_only else "done", t_settle=elapsed, phase_start=sim.time,
+                   settle_steps=sim.steps_done, settled_stats=sim.stats.summary(last=chunk),
+                   settled_state=sim.state.numpy())
+        if not a.settle_only:
+            sim.remove_wall(gate)
+    else:
+        run.update(phase="done", t_run=elapsed)
+
+
+def main(argv=None):
+    a = parse(argv)
+    ckpt = checkpoint_path(a.out)
+    if a.resume:
+        sim, run = resume(a, ckpt)
+        gate = run["gate"]
+    else:
+        sim, gate = build(a)
+        run = dict(phase="settle", phase_start=0.0, frames=0, wall=0.0, gate=gate, t_settle=0.0, t_run=0.0)
+    model = sim.model
     m_grain = float(np.mean([model.templates[t].mass for t in model.body_template]))
     rest_energy = a.rest * model.n_bodies * m_grain * 9.81 * a.diameter
     chunk = max(1, int(round(a.frame_every / a.dt)))
@@ -184,98 +255,126 @@ def main(argv=None):
     try:
         from tqdm import tqdm
 
-        bar = tqdm(total=None, unit="step", disable=a.quiet, desc="settle")
+        bar = tqdm(total=None, unit="step", disable=a.quiet, desc=run["phase"], initial=sim.steps_done)
     except ImportError:  # pragma: no cover
         bar = None
 
-    with RunWriter(a.out, model, params) as out:
+    with Interrupts() as stop, RunWriter(a.out, model, params, resume=run["frames"] if a.resume else None) as out:
         def frame():
-            st = sim.state.numpy()
-            out.frame(st)
-            if bar is not None:
-                bar.update(chunk)
-                bar.set_postfix(t=f"{sim.time:.3f}", contacts=int(sim.stats.contacts[-1]), iters=int(sim.stats.iterations[-1]))
+            with stop.critical():
+                out.frame(sim.state.numpy(), sim.steps_done)
+                run["frames"] = out.frames
+                if a.checkpoint_every and out.frames % a.checkpoint_every == 0:
+                    save_checkpoint(sim, ckpt, a, run)
 
-        out.frame(sim.state.numpy())
-        wall0 = time.perf_counter()
-        t_settle = run_until_rest(sim, a.settle_max, rest_energy, chunk, frame, min_time=0.1)
-        st0 = sim.state.numpy()
-        sx0 = sphere_world(model, st0)
-        r = model.sphere_radius.numpy()
-        H0 = analysis.deposit_extent(sx0, r)["height"]
-        orient0 = orientation(model, st0)
-        settle_steps = sim.steps_done
-        settled_stats = sim.stats.summary(last=chunk)
-
-        t_run = 0.0
-        if not a.settle_only:
-            sim.remove_wall(walls["gate"])
+        wall0 = time.perf_counter() - run["wall"]
+        try:
+            if not a.resume:
+                frame()
+            while run["phase"] != "done":
+                advance(sim, run, a, chunk, rest_energy, gate)
+                run["wall"] = time.perf_counter() - wall0
+                frame()
+                if bar is not None:
+                    bar.set_description(run["phase"])
+                    bar.update(chunk)
+                    bar.set_postfix(t=f"{sim.time:.3f}", contacts=int(sim.stats.contacts[-1]),
+                                    iters=int(sim.stats.iterations[-1]))
+        except KeyboardInterrupt:
             if bar is not None:
-                bar.set_description("collapse")
-            t_run = run_until_rest(sim, a.run_max, rest_energy, chunk, frame, min_time=0.1)
-        wall = time.perf_counter() - wall0
+                bar.close()
+            with stop.critical():
+                run["wall"] = time.perf_counter() - wall0
+                save_checkpoint(sim, ckpt, a, run)
+                st = sim.state.numpy()
+                out.finish(st, sim.stats.arrays(), dict(status="interrupted", phase=run["phase"],
+                           steps=sim.steps_done, time=st["time"], frames=out.frames), status="interrupted")
+            print(f"grainwarp collapse: stopped by {stop.name} at t = {st['time']:.4f} s ({sim.steps_done} steps, "
+                  f"{out.frames} frames in {out.tmp}); go on with the same command and --resume", file=sys.stderr)
+            return {"status": "interrupted", "exit_code": stop.exit_code}
         if bar is not None:
             bar.close()
-        st = sim.state.numpy()
-        ext = analysis.deposit_extent(sphere_world(model, st), r)
-        orient = orientation(model, st)
-        stats = sim.stats.arrays()
-        contact_iters = float(np.sum(stats["contacts"].astype(np.float64) * stats["iterations"]))
-        results = {
-            "H0": H0,
-            "L0": a.L0,
-            "column_aspect_H0_over_L0": H0 / a.L0,
-            "L_inf": ext["front"],
-            "L_inf_max": ext["front_max"],
-            "detached_spheres": ext["detached"],
-            "H_inf": ext["height"],
-            "runout": (ext["front"] - a.L0) / a.L0,
-            "H_inf_over_L0": ext["height"] / a.L0,
-            "orientation_a_initial": orient0["a"],
-            "orientation_theta_star_initial": orient0["theta_star"],
-            "orientation_a_final": orient["a"],
-            "orientation_theta_star_final": orient["theta_star"],
-            "orientation_n": orient["n"],
-            "settle_time": t_settle,
-            "run_time": t_run,
-            "steps": sim.steps_done,
-            "settle_steps": settle_steps,
-            "wall_seconds": wall,
-            "steps_per_second": sim.steps_done / wall,
-            "contact_iterations_per_second": contact_iters / wall,
-            "settled_iterations_mean": settled_stats["iterations_mean"],
-            "settled_residual_max": settled_stats["residual_max"],
-            "at_rest": bool(sim.kinetic_energy() < rest_energy),
-            "n_grains": model.n_bodies,
-            "n_spheres_total": model.n_spheres,
-            "simulated_seconds": t_settle + t_run,
-        }
-        for k, v in sim.stats.summary().items():
-            results[f"stats_{k}"] = v
-        out.final(st, stats, results)
-
-    part = "spheres" if a.dim == 3 else "disks"
-    print(f"{a.dim}D column: {model.n_bodies} {describe(a)} ({a.spheres} {part} each), L0 = {a.L0:g} m, "
-          f"H0 = {H0:.4g} m (H0/L0 = {H0 / a.L0:.3f}) on {model.device}")
-    print(f"runout (L_inf - L0)/L0 = {results['runout']:.3f}   H_inf/L0 = {results['H_inf_over_L0']:.3f}   "
-          f"(farthest grain at (x - L0)/L0 = {(ext['front_max'] - a.L0) / a.L0:.3f}, {ext['detached']} spheres detached)")
-    plane = "x-z" if a.dim == 3 else "x-y"
-    print(f"orientation P(theta) fit ({plane} plane): settled a = {orient0['a']:.3f}, theta* = {np.degrees(orient0['theta_star']):.1f} deg;"
-          f" final a = {orient['a']:.3f}, theta* = {np.degrees(orient['theta_star']):.1f} deg (n = {orient['n']}, "
-          f"stderr of a ~ {orient['a_stderr']:.2f})")
-    print(f"settled column: {settled_stats['iterations_mean']:.1f} Jacobi iterations/step, residual <= {settled_stats['residual_max']:.2e}")
-    summ = sim.stats.summary()
-    law = stats["law_residual"]
-    print(f"steps ending at the {a.max_iter}-sweep cap without meeting tol: {summ['unconverged_steps']} of "
-          f"{summ['steps']}; contact-law residual of the steps' results: median {np.median(law):.2e}, "
-          f"max {law.max():.2e} (units of g dt)")
-    print(f"{sim.steps_done} steps in {wall:.1f} s: {results['steps_per_second']:.1f} steps/s, "
-          f"{results['contact_iterations_per_second']:.3g} contact-iterations/s; at rest: {results['at_rest']}")
-    print("local-solver paths:", {k[5:]: v for k, v in sim.stats.summary().items() if k.startswith("path_")},
-          "ill-posed:", sim.stats.summary()["ill_posed_total"])
+        wall = time.perf_counter() - wall0
+        with stop.critical():
+            results, fits, text = summarize(sim, run, a, chunk, rest_energy, wall)
+            out.finish(sim.state.numpy(), sim.stats.arrays(), results)
+            if os.path.exists(ckpt):
+                os.remove(ckpt)
+    print(text)
     png = os.path.splitext(a.out)[0] + ".png"
-    plot_summary(png, model, st0, st, a, H0, ext, orient0, orient)
+    st0 = run["settled_state"]
+    plot_summary(png, model, st0, sim.state.numpy(), a, results["H0"], fits["ext"], fits["orient0"], fits["orient"])
     print(f"wrote {a.out} and {png}")
     print(json.dumps({k: results[k] for k in ("runout", "H_inf_over_L0", "orientation_a_final", "steps_per_second")}))
     return results
 
+
+def summarize(sim, run, a, chunk, rest_energy, wall):
+    """(results dictionary, the deposit's extent and orientation fits, printed summary) of
+    a finished run."""
+    model = sim.model
+    st0 = run["settled_state"]
+    r = model.sphere_radius.numpy()
+    H0 = analysis.deposit_extent(sphere_world(model, st0), r)["height"]
+    orient0 = orientation(model, st0)
+    settled_stats = run["settled_stats"]
+    st = sim.state.numpy()
+    ext = analysis.deposit_extent(sphere_world(model, st), r)
+    orient = orientation(model, st)
+    stats = sim.stats.arrays()
+    contact_iters = float(np.sum(stats["contacts"].astype(np.float64) * stats["iterations"]))
+    results = {
+        "H0": H0,
+        "L0": a.L0,
+        "column_aspect_H0_over_L0": H0 / a.L0,
+        "L_inf": ext["front"],
+        "L_inf_max": ext["front_max"],
+        "detached_spheres": ext["detached"],
+        "H_inf": ext["height"],
+        "runout": (ext["front"] - a.L0) / a.L0,
+        "H_inf_over_L0": ext["height"] / a.L0,
+        "orientation_a_initial": orient0["a"],
+        "orientation_theta_star_initial": orient0["theta_star"],
+        "orientation_a_final": orient["a"],
+        "orientation_theta_star_final": orient["theta_star"],
+        "orientation_n": orient["n"],
+        "settle_time": run["t_settle"],
+        "run_time": run["t_run"],
+        "steps": sim.steps_done,
+        "settle_steps": run["settle_steps"],
+        "wall_seconds": wall,
+        "steps_per_second": sim.steps_done / wall,
+        "contact_iterations_per_second": contact_iters / wall,
+        "settled_iterations_mean": settled_stats["iterations_mean"],
+        "settled_residual_max": settled_stats["residual_max"],
+        "at_rest": bool(sim.kinetic_energy() < rest_energy),
+        "n_grains": model.n_bodies,
+        "n_spheres_total": model.n_spheres,
+        "simulated_seconds": run["t_settle"] + run["t_run"],
+        "status": "complete",
+    }
+    for k, v in sim.stats.summary().items():
+        results[f"stats_{k}"] = v
+    part = "spheres" if a.dim == 3 else "disks"
+    summ = sim.stats.summary()
+    law = stats["law_residual"]
+    plane = "x-z" if a.dim == 3 else "x-y"
+    text = "\n".join([
+        f"{a.dim}D column: {model.n_bodies} {describe(a)} ({a.spheres} {part} each), L0 = {a.L0:g} m, "
+        f"H0 = {H0:.4g} m (H0/L0 = {H0 / a.L0:.3f}) on {model.device}",
+        f"runout (L_inf - L0)/L0 = {results['runout']:.3f}   H_inf/L0 = {results['H_inf_over_L0']:.3f}   "
+        f"(farthest grain at (x - L0)/L0 = {(ext['front_max'] - a.L0) / a.L0:.3f}, {ext['detached']} spheres detached)",
+        f"orientation P(theta) fit ({plane} plane): settled a = {orient0['a']:.3f}, theta* = "
+        f"{np.degrees(orient0['theta_star']):.1f} deg; final a = {orient['a']:.3f}, theta* = "
+        f"{np.degrees(orient['theta_star']):.1f} deg (n = {orient['n']}, stderr of a ~ {orient['a_stderr']:.2f})",
+        f"settled column: {settled_stats['iterations_mean']:.1f} Jacobi iterations/step, residual <= "
+        f"{settled_stats['residual_max']:.2e}",
+        f"steps ending at the {a.max_iter}-sweep cap without meeting tol: {summ['unconverged_steps']} of "
+        f"{summ['steps']}; contact-law residual of the steps' results: median {np.median(law):.2e}, "
+        f"max {law.max():.2e} (units of g dt)",
+        f"{sim.steps_done} steps in {wall:.1f} s: {results['steps_per_second']:.1f} steps/s, "
+        f"{results['contact_iterations_per_second']:.3g} contact-iterations/s; at rest: {results['at_rest']}",
+        "local-solver paths: " + str({k[5:]: v for k, v in summ.items() if k.startswith("path_")})
+        + f" ill-posed: {summ['ill_posed_total']}",
+    ])
+    return results, dict(ext=ext, orient0=orient0, orient=orient), text

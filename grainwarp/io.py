@@ -1,24 +1,35 @@
-"""HDF5 output through h5py.
+"""HDF5 output through h5py, safe against crashes.
 
 Layout (all arrays float32 unless said, one file per run):
 
-    /                        attrs: every run parameter (scalars and strings)
+    /                        attrs: every run parameter (scalars and strings), status
+                             ("running" while the run goes; "complete" or "interrupted")
     /model/template          (n_bodies,) int32     template of each body
     /model/sphere_body       (n_spheres,) int32
     /model                   attrs: dim (2 or 3), templates
     /model/sphere_offset     (n_spheres, dim)      body (principal) frame
     /model/sphere_radius     (n_spheres,)
     /model/body_mass         (n_bodies,) float64
-    /frames/time             (n_frames,)
+    /progress                (3,) float64: frames written, steps done, simulated time
+    /frames/time             (n_frames,) float64
+    /frames/step             (n_frames,) int64
     /frames/x                (n_frames, n_bodies, dim)   centre of mass
     /frames/q                (n_frames, n_bodies, 4)     quaternion xyzw (2D: (n_frames, n_bodies) angle, rad)
     /frames/sphere_x         (n_frames, n_spheres, 3)    sphere centres for ParaView (2D: z = 0)
-    /final/x, q, v, w        (n_bodies, ...)             (2D: w is (n_bodies,))
+    /final/x, q, v, w        (n_bodies, ...)             (2D: w is (n_bodies,)), at the end or the interruption
     /stats/<field>           (n_steps,)   per-step solver statistics
-    /results                 attrs: runout, final height, orientation fit, ...
+    /results                 attrs: runout, final height, orientation fit, ... (an interrupted run:
+                             what exists: status, phase, steps, time)
 
-The file is written under a temporary name and renamed on close, so an interrupted run
-never leaves a half-written file in place of a good one.
+Crash safety. A run is written to `NAME.partial` in HDF5's single-writer mode (SWMR),
+each frame appended and flushed as it is produced: h5py guarantees that such a file is
+valid whatever happens to the writer, so after a SIGKILL or a power cut every frame
+flushed before it opens, and /progress says how far the run got. Such a file is still
+marked as open for writing: open it with `open_run(path)` (or `h5py.File(path, "r",
+swmr=True)`). A run that ends, or is interrupted by SIGINT / SIGTERM (the main job
+finishes the frame in progress), closes the file cleanly and writes /final, /stats and
+/results; only a complete run replaces `NAME`, so an older result of the same name is kept
+until the new one is complete. Output paths are checked before any work (`check_output`).
 """
 
 from __future__ import annotations
@@ -28,6 +39,9 @@ import os
 import h5py
 import numpy as np
 
+from .checks import InputError
+
+FRAME_FIELDS = ("time", "step", "x", "q", "sphere_x")
 
 
 def _attr(v):
@@ -38,24 +52,65 @@ def _attr(v):
     return str(v)
 
 
-class RunWriter:
-    """Context manager writing one run. `path` appears only when the run closed cleanly."""
+def check_output(path: str, what: str = "--out"):
+    """Refuse an output path before any simulation time is spent: a directory, an
+    unwritable folder, a name without a file part."""
+    path = os.fspath(path)
+    if not path or path.endswith(os.sep):
+        raise InputError(f"{what} must name a file, got {path!r}")
+    if os.path.isdir(path):
+        raise InputError(f"{what} {path!r} is a directory; give a file name such as {os.path.join(path, 'run.h5')!r}")
+    d = os.path.dirname(os.path.abspath(path))
+    probe = d
+    while not os.path.exists(probe):  # the nearest existing folder must let us create the rest
+        probe = os.path.dirname(probe)
+    if not os.path.isdir(probe):
+        raise InputError(f"{what} {path!r}: {probe!r} is a file, not a folder")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise InputError(f"{what} {path!r}: the folder {probe!r} is not writable")
+    if os.path.exists(path) and not os.access(path, os.W_OK):
+        raise InputError(f"{what} {path!r} exists and is not writable")
 
-    def __init__(self, path: str, model, params: dict):
-        self.path = path
-        self.tmp = f"{path}.partial"
+
+def partial_path(path: str) -> str:
+    return f"{os.fspath(path)}.partial"
+
+
+def open_run(path: str) -> h5py.File:
+    """Open a run's file for reading: a complete or interrupted one, or the partial file
+    of a run that was killed (still marked as open for writing: read in SWMR mode)."""
+    try:
+        return h5py.File(path, "r")
+    except OSError:
+        return h5py.File(path, "r", swmr=True, locking=False)
+
+
+class RunWriter:
+    """Context manager writing one run to `path` (through `path.partial`, see the module
+    docstring). `frame(state)` appends and flushes a frame; `finish(state, stats, results,
+    status)` closes it with its summary; only status "complete" moves it to `path`.
+    An exception inside the block leaves the partial file as the last flush left it.
+
+    resume=k: go on with the partial file of an earlier run of the same model, keeping its
+    first k frames (those its checkpoint knows of)."""
+
+    def __init__(self, path: str, model, params: dict, resume: int | None = None):
+        self.path = os.fspath(path)
+        self.tmp = partial_path(self.path)
         self.model = model
         self.params = params
+        self.resume = resume
         self.f = None
+        self.frames = 0
 
-    def __enter__(self):
-        d = os.path.dirname(os.path.abspath(self.path))
-        os.makedirs(d, exist_ok=True)
-        self.f = h5py.File(self.tmp, "w")
+    # ------------------------------------------------------------------ setup
+    def _create(self, path):
+        f = h5py.File(path, "w", libver="latest")
         for k, v in self.params.items():
-            self.f.attrs[k] = _attr(v)
+            f.attrs[k] = _attr(v)
+        f.attrs["status"] = "running"
         m = self.model
-        g = self.f.create_group("model")
+        g = f.create_group("model")
         g["template"] = m.body_template.astype(np.int32)
         g["sphere_body"] = m.sphere_body.numpy().astype(np.int32)
         g["sphere_offset"] = m.sphere_offset.numpy()
@@ -63,44 +118,91 @@ class RunWriter:
         g["body_mass"] = m.body_mass_host
         g.attrs["templates"] = ",".join(t.name for t in m.templates)
         g.attrs["dim"] = int(m.dim)
-        fr = self.f.create_group("frames")
+        f.create_dataset("progress", data=np.zeros(3))
+        fr = f.create_group("frames")
         nb, ns, d = m.n_bodies, m.n_spheres, m.dim
         q_shape = (nb, 4) if d == 3 else (nb,)
-        fr.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8")
+        fr.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(256,))
+        fr.create_dataset("step", shape=(0,), maxshape=(None,), dtype="i8", chunks=(256,))
         fr.create_dataset("x", shape=(0, nb, d), maxshape=(None, nb, d), dtype="f4", chunks=(1, nb, d))
         fr.create_dataset("q", shape=(0,) + q_shape, maxshape=(None,) + q_shape, dtype="f4", chunks=(1,) + q_shape)
         fr.create_dataset("sphere_x", shape=(0, ns, 3), maxshape=(None, ns, 3), dtype="f4", chunks=(1, ns, 3))
+        return f
+
+    def __enter__(self):
+        os.makedirs(os.path.dirname(os.path.abspath(self.path)), exist_ok=True)
+        if self.resume is None:
+            self.f = self._create(self.tmp)
+        else:
+            self.f = self._continue(self.resume)
+        self.f.swmr_mode = True
+        self.f.flush()
         return self
 
-    def frame(self, state: dict):
+    def _continue(self, keep: int):
+        """A fresh partial file holding the old one's first `keep` frames."""
+        if not os.path.exists(self.tmp):
+            raise InputError(f"cannot resume: {self.tmp!r} (the interrupted run's frames) is missing")
+        new = f"{self.tmp}.resume"
+        f = self._create(new)
+        with open_run(self.tmp) as old:
+            have = old["frames/time"].shape[0]
+            if have < keep:
+                f.close()
+                os.remove(new)
+                raise InputError(f"cannot resume: {self.tmp!r} holds {have} frames, the checkpoint knows of {keep}")
+            for name in FRAME_FIELDS:
+                src, dst = old["frames"][name], f["frames"][name]
+                dst.resize(keep, axis=0)
+                for k in range(0, keep, 64):
+                    dst[k:min(keep, k + 64)] = src[k:min(keep, k + 64)]
+            f["progress"][...] = [keep, old["frames/step"][keep - 1] if keep else 0, old["frames/time"][keep - 1] if keep else 0]
+        f.flush()
+        os.replace(new, self.tmp)
+        self.frames = keep
+        return f
+
+    # ------------------------------------------------------------------ frames
+    def frame(self, state: dict, step: int = 0):
+        """Append one frame and flush it to disk; /progress moves last."""
         fr = self.f["frames"]
-        k = fr["time"].shape[0]
-        for name in ("time", "x", "q", "sphere_x"):
-            fr[name].resize(k + 1, axis=0)
-        fr["time"][k] = state["time"]
-        fr["x"][k] = state["x"]
-        fr["q"][k] = state["q"]
+        k = self.frames
         sx = self.model.sphere_world(state["x"], state["q"])
         if sx.shape[1] == 2:
             sx = np.concatenate([sx, np.zeros((len(sx), 1))], 1)
-        fr["sphere_x"][k] = sx
+        values = {"time": state["time"], "step": step, "x": state["x"], "q": state["q"], "sphere_x": sx}
+        for name in FRAME_FIELDS:
+            fr[name].resize(k + 1, axis=0)
+            fr[name][k] = values[name]
+        self.f["progress"][...] = [k + 1, step, state["time"]]
+        self.f.flush()
+        self.frames = k + 1
 
-    def final(self, state: dict, stats: dict, results: dict):
-        g = self.f.create_group("final")
-        for k in ("x", "q", "v", "w"):
-            g[k] = state[k]
-        g.attrs["time"] = state["time"]
-        s = self.f.create_group("stats")
-        for k, v in stats.items():
-            s[k] = v
-        r = self.f.create_group("results")
-        for k, v in results.items():
-            r.attrs[k] = _attr(v)
+    # ------------------------------------------------------------------ the end
+    def finish(self, state: dict, stats: dict, results: dict, status: str = "complete"):
+        """Close the single-writer file, add the summary, close cleanly; a complete run
+        then replaces `path`."""
+        self.f.close()
+        self.f = None
+        with h5py.File(self.tmp, "r+") as f:
+            f.attrs["status"] = status
+            g = f.create_group("final")
+            for k in ("x", "q", "v", "w"):
+                g[k] = state[k]
+            g.attrs["time"] = state["time"]
+            s = f.create_group("stats")
+            for k, v in stats.items():
+                s[k] = v
+            r = f.create_group("results")
+            for k, v in results.items():
+                r.attrs[k] = _attr(v)
+        if status == "complete":
+            os.replace(self.tmp, self.path)
 
     def __exit__(self, exc_type, exc, tb):
-        self.f.close()
-        if exc_type is None:
-            os.replace(self.tmp, self.path)
-        else:
-            os.remove(self.tmp)
+        if self.f is not None:  # an exception: the partial file stays, valid to its last flush
+            try:
+                self.f.close()
+            finally:
+                self.f = None
         return False

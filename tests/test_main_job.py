@@ -52,8 +52,10 @@ def test_grainwarp_collapse_command_line(tmp_path, capsys):
         cli(["collapse", "--help"])
 
 
-def test_failed_run_leaves_no_file(tmp_path):
-    from grainwarp.io import RunWriter
+def test_a_failed_run_keeps_the_older_result_and_its_own_frames(tmp_path):
+    """An exception inside the writer leaves the older result of the same name as it was
+    and the new run's partial file valid up to its last frame."""
+    from grainwarp.io import RunWriter, open_run
 
     b = gw.ModelBuilder()
     t = b.add_shape(gw.shapes.sphere(0.01), 1000.0)
@@ -62,15 +64,99 @@ def test_failed_run_leaves_no_file(tmp_path):
     path = str(tmp_path / "run.h5")
     with RunWriter(path, model, {"a": 1}) as w:
         w.frame(model.state().numpy())
-    assert os.path.exists(path)
+        w.finish(model.state().numpy(), {}, {"x": 1.0})
     size = os.path.getsize(path)
     with pytest.raises(RuntimeError):
         with RunWriter(path, model, {"a": 2}) as w:
-            w.frame(model.state().numpy())
+            for k in range(3):
+                w.frame(model.state().numpy(), step=k)
             raise RuntimeError("interrupted")
-    assert os.path.getsize(path) == size and not os.path.exists(path + ".partial")
+    assert os.path.getsize(path) == size
     with h5py.File(path) as f:
-        assert f.attrs["a"] == 1
+        assert f.attrs["a"] == 1 and f.attrs["status"] == "complete"
+    with open_run(path + ".partial") as f:
+        assert f.attrs["a"] == 2 and f["frames/x"].shape[0] == 3 and list(f["frames/step"]) == [0, 1, 2]
+        assert f["progress"][0] == 3
+
+
+KILL_ARGS = ["--grains", "30", "--settle-max", "0.15", "--run-max", "0.1", "--frame-every", "0.01",
+             "--checkpoint-every", "3", "--quiet"]
+
+
+def run_main_job(out, extra=(), wait_frames=None, sig=None):
+    """The main job in a child process; with wait_frames, send it sig once its partial
+    file reports that many frames. Returns the exit status."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from grainwarp.io import open_run
+
+    cmd = [sys.executable, "-m", "grainwarp.cli", "collapse", *KILL_ARGS, "--out", out, *extra]
+    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    if wait_frames is not None:
+        deadline = time.time() + 240
+        while time.time() < deadline and p.poll() is None:
+            try:
+                with open_run(out + ".partial") as f:
+                    if f["progress"][0] >= wait_frames:
+                        break
+            except (OSError, KeyError):
+                pass
+            time.sleep(0.05)
+        assert p.poll() is None, "the run ended before it could be interrupted"
+        p.send_signal(sig or signal.SIGKILL)
+    _, err = p.communicate(timeout=300)
+    return p.returncode, err.decode()
+
+
+@pytest.mark.parametrize("how", ["SIGKILL", "SIGTERM"])
+def test_a_killed_or_stopped_main_job_resumes_to_the_same_bits(how, tmp_path):
+    """After SIGKILL every flushed frame opens and /progress says how far the run got;
+    after SIGTERM the partial file is closed cleanly with its summary. Either way the older
+    result stays until the resumed run completes, and the resumed run's result equals an
+    uninterrupted run's, bit for bit."""
+    import signal
+
+    from grainwarp.io import open_run
+
+    ref = str(tmp_path / "ref.h5")
+    assert run_main_job(ref)[0] == 0
+    out = str(tmp_path / "run.h5")
+    with open(out, "wb") as f:
+        f.write(b"an older result")
+    sig = getattr(signal, how)
+    code, err = run_main_job(out, wait_frames=8, sig=sig)
+    assert code == (-9 if how == "SIGKILL" else 143)
+    assert open(out, "rb").read() == b"an older result"
+    with open_run(out + ".partial") as f:
+        frames, steps, t = f["progress"][()]
+        assert frames >= 8 and f["frames/x"].shape[0] >= frames and f["frames/step"][int(frames) - 1] == steps
+        assert f.attrs["status"] == ("running" if how == "SIGKILL" else "interrupted")
+        assert np.all(np.isfinite(f["frames/x"][: int(frames)]))
+    if how == "SIGTERM":
+        assert "stopped by SIGTERM" in err and "--resume" in err and "Traceback" not in err
+        with h5py.File(out + ".partial") as f:  # closed cleanly: plain h5py opens it
+            assert f["results"].attrs["steps"] == steps and f["final/x"].shape == (30, 3)
+    code, err = run_main_job(out, extra=["--resume"])
+    assert code == 0, err
+    assert not os.path.exists(out + ".partial") and not os.path.exists(str(tmp_path / "run.ckpt.h5"))
+    with h5py.File(ref) as a, h5py.File(out) as b:
+        for name in ("final/x", "final/q", "final/v", "final/w", "frames/x", "frames/time", "stats/iterations",
+                     "stats/law_residual"):
+            np.testing.assert_array_equal(a[name][()], b[name][()], err_msg=name)
+        assert b.attrs["status"] == "complete" and a["results"].attrs["runout"] == b["results"].attrs["runout"]
+
+
+def test_resume_refuses_other_options_and_a_missing_checkpoint(tmp_path, capsys):
+    out = str(tmp_path / "run.h5")
+    assert cli(["collapse", *KILL_ARGS, "--out", out, "--resume"]) == 2
+    assert "no checkpoint" in capsys.readouterr().err
+    code, _ = run_main_job(out, wait_frames=4)
+    assert cli(["collapse", *KILL_ARGS, "--mu", "0.3", "--out", out, "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert "--mu is 0.3 here but 0.4" in err and len(err.strip().splitlines()) == 1
 
 
 def example_code(name):
