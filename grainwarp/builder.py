@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from . import checks
+from .checks import InputError
 from .kernels.enums import Wall
 from .model import Model, Template, matrix_to_quat_np, quat_mul_np, quat_rotate_np, rotate_2d_np
 from .shapes import Shape
@@ -12,17 +14,18 @@ from .shapes2d import Shape2D
 
 
 def _finite(name, a):
-    a = np.asarray(a, dtype=np.float64)
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be finite (no NaN or inf)")
-    return a
+    """A real, finite array (any shape; the callers check it): complex, strings, NaN, inf
+    and float32 overflow are refused by name."""
+    arr = np.asarray(a) if not isinstance(a, (list, tuple)) else a
+    try:
+        shape = np.shape(arr)
+    except ValueError as e:
+        raise InputError(f"{name} must be a real array, got {a!r:.80} ({e})") from None
+    return checks.points(name, arr, tuple(-1 for _ in shape))
 
 
 def _mu(name, mu):
-    mu = float(mu)
-    if not np.isfinite(mu) or mu < 0:
-        raise ValueError(f"{name} must be a finite friction coefficient >= 0, got {mu}")
-    return mu
+    return checks.real(name, mu, 0.0, 100.0)
 
 
 class ModelBuilder:
@@ -39,9 +42,7 @@ class ModelBuilder:
     """
 
     def __init__(self, dim: int = 3, mu: float = 0.5):
-        if dim not in (2, 3):
-            raise ValueError(f"dim must be 2 or 3, got {dim}")
-        self.dim = dim
+        self.dim = checks.count("dim", dim, 2, 3)
         self.mu = _mu("mu", mu)
         self.templates: list[Template] = []
         self._grain_template: list[np.ndarray] = []
@@ -58,9 +59,7 @@ class ModelBuilder:
         if not isinstance(shape, want):
             raise TypeError(f"shape must be a grainwarp.{'shapes.Shape' if self.dim == 3 else 'shapes2d.Shape2D'} "
                             f"for a {self.dim}D builder, got {type(shape).__name__}")
-        density = float(density)
-        if not np.isfinite(density) or density <= 0:
-            raise ValueError(f"density must be > 0, got {density}")
+        density = checks.real("density", density, 0.0, lo_open=True)
         if self.dim == 2:
             return self._add_shape_2d(shape, density)
         moments, R = shape.principal_frame()
@@ -119,8 +118,12 @@ class ModelBuilder:
         """Add n grains of one template from arrays. 3D: pos (n, 3), quat (n, 4) xyzw,
         vel (n, 3), omega (n, 3) world frame. 2D: pos (n, 2), angle (n,) rad, vel (n, 2),
         omega (n,). Returns their body indices."""
-        if not (isinstance(template, (int, np.integer)) and 0 <= template < len(self.templates)):
-            raise ValueError(f"template must be an id from add_shape in [0, {len(self.templates)}), got {template}")
+        if not self.templates:
+            raise InputError("template: no shapes yet; add_shape() first returns the id to use")
+        if not isinstance(template, (int, np.integer)) or isinstance(template, (bool, np.bool_)):
+            raise InputError(f"template must be an id from add_shape (an int in [0, {len(self.templates) - 1}]), "
+                             f"got {template!r}")
+        template = checks.count("template", template, 0, len(self.templates) - 1)
         if self.dim == 2:
             if quat is not None:
                 raise ValueError("a 2D grain takes angle (rad), not quat")
@@ -229,10 +232,7 @@ class ModelBuilder:
 
     @staticmethod
     def _remove_at(t):
-        t = float(t)
-        if np.isnan(t):
-            raise ValueError("remove_at must be a time or inf, got NaN")
-        return t
+        return checks.real("remove_at", t, allow_inf=True)
 
     # ------------------------------------------------------------------ finalize
     def finalize(self, device=None, overlap_tol: float = 0.05) -> Model:

@@ -182,7 +182,7 @@ def save(sim, path: str, extra: dict | None = None):
                         restitution=st.restitution, alert=st.alert, solver=dataclasses.asdict(st.solver), t0=st.t0,
                         per_color=st.per_color, cell_order=st.cell_order, use_graph=sim.use_graph)
         f.attrs["settings"] = json.dumps(settings)
-        f.attrs["run"] = json.dumps(sim._run_state(), default=_jsonable)
+        f.attrs["run"] = json.dumps(sim.warning_state(), default=_jsonable)
         write_model(f.create_group("model"), sim.model)
         s = f.create_group("state")
         for name in STATE_FIELDS:
@@ -239,12 +239,11 @@ def read_extra(path: str) -> dict:
         return _read_extra(f["extra"])
 
 
-def load(path: str, device=None, model=None):
-    """A Simulation that goes on where the checkpoint's left off, on `device` (default: the
-    model's device when a model is given, else the current Warp device). `model`: reuse a
-    Model already built (it must be the checkpoint's, bit for bit); by default the model
-    is rebuilt from the file."""
-    from .simulation import Simulation
+def load(simulation_class, path: str, device=None, model=None):
+    """A Simulation (of `simulation_class`) that goes on where the checkpoint's left off,
+    on `device` (default: the model's device when a model is given, else the current Warp
+    device). `model`: reuse a Model already built (it must be the checkpoint's, bit for
+    bit); by default the model is rebuilt from the file."""
     from .stages import SolverSettings
 
     with _open(path) as f:
@@ -257,7 +256,7 @@ def load(path: str, device=None, model=None):
         else:
             model = read_model(f["model"], device if device is not None else wp.get_device())
         s = json.loads(f.attrs["settings"])
-        sim = Simulation(model, dt=s["dt"], gravity=s["gravity"], law=s["law"], restitution=s["restitution"],
+        sim = simulation_class(model, dt=s["dt"], gravity=s["gravity"], law=s["law"], restitution=s["restitution"],
                          alert=s["alert"], solver=SolverSettings(**s["solver"]), capacity=int(f["warm"].attrs["capacity"]),
                          use_graph=s["use_graph"])
         sim.settings.t0 = s["t0"]
@@ -270,6 +269,6 @@ def load(path: str, device=None, model=None):
         sim.scratch.step_counter.assign(f["clock"]["step_counter"][()])
         sim.scratch.wall_remove_at.assign(f["clock"]["wall_remove_at"][()])
         sim.stats.set_raw(f["stats"]["int"][()], f["stats"]["float"][()])
-        sim._set_run_state(json.loads(f.attrs["run"]))
+        sim.set_warning_state(json.loads(f.attrs["run"]))
         sim.checkpoint_extra = _read_extra(f["extra"])
     return sim

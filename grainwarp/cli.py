@@ -58,12 +58,14 @@ def main(argv=None):
     except InputError as e:
         print(f"grainwarp: error: {e}", file=sys.stderr)
         return 2
-    except (FloatingPointError, RuntimeError, MemoryError, OSError) as e:
-        print(f"grainwarp: {type(e).__name__}: {e}", file=sys.stderr)
-        return 1
     except KeyboardInterrupt:
         print("grainwarp: interrupted", file=sys.stderr)
         return 130
+    except Exception as e:  # a run that failed (diverged, out of memory, a bad file): one line
+        if os.environ.get("GRAINWARP_TRACEBACK"):
+            raise
+        print(f"grainwarp: {type(e).__name__}: {e} (GRAINWARP_TRACEBACK=1 shows where)", file=sys.stderr)
+        return 1
 
 
 def _main(argv=None):

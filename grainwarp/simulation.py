@@ -37,17 +37,19 @@ class StepStats:
     units of the reference velocity, |g| dt by default: `SolverSettings`), unconverged (1
     where the iterations reached max_iter without meeting tol; never with tol = 0),
     relaxation (what the step's iterations ended with: method="gauss_seidel" lowers it
-    when a step stalls) and colors (contacts' colours, method="gauss_seidel"; else 0).
+    when a step stalls), colors (contacts' colours, method="gauss_seidel"; else 0),
+    max_speed and max_spin (the fastest body's |v| and |w| at the end of the step).
     """
 
     INT_FIELDS = ("iterations", "contacts") + PATH_NAMES + ("ill_posed", "unconverged", "colors")
     INT_COLUMNS = (Stat.ITERATIONS, Stat.CONTACTS) + tuple(Stat.PATH0 + k for k in range(len(PATH_NAMES))) + (
         Stat.ILL_POSED, Stat.UNCONVERGED, Stat.COLORS)
-    FLOAT_FIELDS = ("residual", "max_overlap", "time", "law_residual", "relaxation")
+    FLOAT_FIELDS = ("residual", "max_overlap", "time", "law_residual", "relaxation", "max_speed", "max_spin")
 
-    def __init__(self):
+    def __init__(self, guards: dict | None = None):
         self._chunks = []  # (int columns, float columns) per batch: one list append commits a batch
         self._cache = None
+        self.guards = guards or {}  # overlap limit, dt, alert gap, body reach: for summary()'s counts
 
     def append(self, si: np.ndarray, sf: np.ndarray):
         self._chunks.append((si[:, list(self.INT_COLUMNS)].copy(), sf.copy()))
@@ -101,6 +103,11 @@ class StepStats:
         }
         for p in PATH_NAMES:
             out[f"path_{p}"] = int(a[p][sl].sum())
+        g = self.guards
+        if g:  # the run-time guards' counts (Simulation.GUARDS)
+            out["overlap_steps"] = int(np.sum(a["max_overlap"][sl] > g["overlap"]))
+            travel = (a["max_speed"][sl] + a["max_spin"][sl] * g["reach"]) * g["dt"]
+            out["fast_steps"] = int(np.sum(travel > g["alert"]))
         return out
 
 
@@ -155,6 +162,7 @@ class Simulation:
         self.device = model.device
         self.use_graph = True if use_graph is None else bool(use_graph)
         self.stats = StepStats()
+        self._warned = set()
         self.settings = StepSettings(
             dt=dt, gravity=(wp.vec3 if dim == 3 else wp.vec2)(*g.astype(np.float32)), law=law_code,
             restitution=float(restitution), alert=alert, query_radius=2.0 * model.r_max + alert, solver=solver,
@@ -163,6 +171,9 @@ class Simulation:
             self.state = model.state()
             self._backup = model.state()
             self._backup_counter = wp.zeros(1, dtype=int)
+        self.reach = max(float(np.max(np.linalg.norm(t.offsets, axis=1) + t.radii)) for t in model.templates)
+        self.stats.guards = dict(overlap=self.OVERLAP_WARN * 2.0 * model.r_min, dt=dt, alert=alert, reach=self.reach)
+        self._check_scales(g, dt)
         self.scratch = Scratch.allocate(model, self.settings)
         cap = capacity if capacity is not None else max(64, 8 * model.n_spheres)
         self._allocate_contacts(int(cap))
@@ -301,8 +312,10 @@ class Simulation:
             if len(self.stats) == committed:
                 self._rollback()
             raise
-        self._check_overlap(sf[slots, FStat.MAX_OVERLAP], committed)
+        travel = self.travel(sf[slots])
+        self._check_overlap(sf[slots, FStat.MAX_OVERLAP], committed, travel)
         self._check_ill_posed(si[slots, Stat.ILL_POSED], committed)
+        self._check_guards(si[slots], sf[slots], committed)
         self._check_energy()
 
     def _launch_batch(self, k: int):
@@ -346,6 +359,14 @@ class Simulation:
                 f"(t = {sf[first, FStat.TIME]:.6g}): the solver diverged; reduce dt, raise max_iter or "
                 f"lower relaxation (the simulation is back at the start of this batch: step {start}, "
                 f"t = {float(self._backup.time.numpy()[0]):.6g})")
+        deep = sf[:, FStat.MAX_OVERLAP] > self.OVERLAP_ERROR * 2.0 * self.model.r_min
+        if np.any(deep):
+            first = int(np.argmax(deep))
+            raise FloatingPointError(
+                f"step {start + first}: an overlap of {sf[first, FStat.MAX_OVERLAP]:.3g} (more than "
+                f"{self.OVERLAP_ERROR:.0%} of the smallest sphere diameter): grains pass through each other, the "
+                f"results would be meaningless; lower dt (now {self.dt:g}) or raise max_iter (the simulation is back "
+                f"at the start of this batch: step {start})")
         over = si[:, Stat.COLOR_OVERFLOW]
         if np.any(over):
             first = int(np.argmax(over > 0))
@@ -354,21 +375,102 @@ class Simulation:
                 "(a body pair with that many contacts); method='gauss_seidel' cannot sweep them, use 'jacobi'")
 
     OVERLAP_WARN = 0.01  # of the smallest sphere diameter
+    OVERLAP_ERROR = 0.5  # of the smallest sphere diameter: an error (the batch is rolled back)
+    CAP_WARN = 0.1  # fraction of a batch's steps ending at max_iter
+    EXTENT_WARN = 1e-3  # float32 spacing of the largest coordinate, in smallest radii
+    IMPULSE_WARN = 1e-31  # (m_min v_ref)^2: the local solver's squared impulses near float32's normal range
+    IMPULSE_ERROR = 1e-37
+
+    def travel(self, sf: np.ndarray) -> np.ndarray:
+        """The time-step rule's measure, per step: (max |v| + max |w| R) dt, R the largest
+        body reach (centre of mass to the farthest sphere surface). Contacts are found
+        within the alert gap, so a grain that moves more than the gap in one step can reach
+        a contact no step has seen: the rule is travel <= alert. It is a bound (the fastest
+        translation and spin may belong to different grains): the main job's rain breaks
+        it with overlaps below 1 % of a diameter, so breaking it is counted
+        (`stats.summary()["fast_steps"]`) and named in the overlap warning, not warned
+        about alone."""
+        return (sf[:, FStat.MAX_SPEED] + sf[:, FStat.MAX_SPIN] * self.reach) * self.dt
+
+    def _warn_once(self, key: str, text: str):
+        if key not in self._warned:
+            self._warned.add(key)
+            warnings.warn(text, RuntimeWarning, stacklevel=5)  # the caller of step()
+
+    def _check_scales(self, g: np.ndarray, dt: float):
+        """At construction: float32 resolution of the scene's extent and of its impulses.
+
+        Positions are float32: at a coordinate X their spacing is about 1.2e-7 X; gaps
+        and overlaps are resolved no better, so when that spacing is more than EXTENT_WARN
+        (0.1 %) of the smallest sphere radius the scene is too far from the origin (or
+        too large) for its grains: a warning. Impulses: the local solver forms squares of
+        impulses, whose scale is P0 = m_min v_ref (smallest body mass times the reference
+        velocity |g| dt): P0^2 below IMPULSE_WARN (1e-31) leaves its relative tests within
+        a few decades of float32's smallest normal number 1.2e-38 (unresolved local
+        solves appear), a warning; below IMPULSE_ERROR (1e-37) the solves underflow and
+        the grains sink into each other, an error. Both depend on the units only: lengths
+        in mm and masses in mg scale P0 by 1e9."""
+        m = self.model
+        pts = [np.abs(m.x0).max()]
+        for w in m.wall_host:
+            pts += [abs(float(w["offset"])), float(np.abs(w["lo"]).max()), float(np.abs(w["hi"]).max())]
+        extent = float(max(pts))
+        spacing = float(np.spacing(np.float32(extent)))
+        if spacing > self.EXTENT_WARN * m.r_min:
+            warnings.warn(f"the scene reaches |x| = {extent:.4g}, where float32 positions are {spacing:.3g} apart: "
+                          f"{spacing / m.r_min:.2%} of the smallest sphere radius {m.r_min:.3g} (the rule: at most "
+                          f"{self.EXTENT_WARN:.1%}); gaps and overlaps are resolved no better. Recentre the scene "
+                          "near the origin or use a smaller length unit", RuntimeWarning, stacklevel=3)
+        p0 = float(np.min(m.body_mass_host)) * self.settings.v_ref
+        if p0 * p0 < self.IMPULSE_ERROR:
+            raise InputError(
+                f"impulse scale m_min v_ref = {p0:.3g} (smallest body mass x |g| dt): its square {p0 * p0:.3g} is below "
+                f"{self.IMPULSE_ERROR:g}, where the float32 local solves underflow (grains would sink into each "
+                "other); use smaller units, e.g. lengths in mm and masses in mg (P0 x 1e9)")
+        if p0 * p0 < self.IMPULSE_WARN:
+            warnings.warn(f"impulse scale m_min v_ref = {p0:.3g}: its square {p0 * p0:.3g} is below "
+                          f"{self.IMPULSE_WARN:g}, near float32's smallest normal number; the local solves will "
+                          "report unresolved contacts. Use smaller units, e.g. lengths in mm and masses in mg",
+                          RuntimeWarning, stacklevel=3)
+
+    def _check_guards(self, si: np.ndarray, sf: np.ndarray, start: int):
+        """After each batch (each warning once per simulation; `stats.summary()` counts
+        them): steps at the sweep cap, unresolved local solves."""
+        capped = si[:, Stat.UNCONVERGED]
+        if len(capped) >= 10 and capped.mean() > self.CAP_WARN:
+            self._warn_once("cap", f"{capped.mean():.0%} of steps {start}..{start + len(capped) - 1} ended at the "
+                            f"{self.solver.max_iter}-sweep cap without meeting tol = {self.solver.tol:g}: their "
+                            "impulses carry the error sim.stats.law_residual reports; raise max_iter, lower dt or use "
+                            "method='gauss_seidel'")
+        unresolved = si[:, Stat.PATH0 + PATH_NAMES.index("unresolved")]
+        if np.any(unresolved):
+            k = int(np.argmax(unresolved > 0))
+            self._warn_once("unresolved", f"step {start + k}: {int(unresolved[k])} local contact problems were not "
+                            "resolved (no valid sliding root; the contact kept its last impulse); "
+                            "sim.stats.unresolved counts them")
+
     ENERGY_WARN = 0.01  # of the grains' weight times the smallest sphere diameter
 
-    def _check_overlap(self, overlaps: np.ndarray, start: int):
+    def _check_overlap(self, overlaps: np.ndarray, start: int, travel: np.ndarray):
         """Warn (once per simulation) when a pushing contact overlaps by more than
         OVERLAP_WARN of the smallest sphere diameter: the time step is too large for the
-        impacts, or the steps end unconverged (`grainwarp study failure_map`)."""
+        impacts, or the steps end unconverged (`grainwarp study failure_map`). When the
+        batch also broke the time-step rule (`_check_guards`), the warning says so and
+        gives the dt the rule asks for."""
         limit = self.OVERLAP_WARN * 2.0 * self.model.r_min
         worst = float(np.max(overlaps, initial=0.0))
         if worst > limit and not self._overlap_warned:
             self._overlap_warned = True
             first = start + int(np.argmax(overlaps > limit))
+            cause = (f"dt = {self.dt:g} is too large for these impacts or the steps end unconverged "
+                     f"({int(self.stats.unconverged.sum())} so far at the cap)")
+            k = int(np.argmax(travel))
+            if travel[k] > self.alert:
+                cause += (f"; the fastest grain moved {travel[k]:.3g} in one step, more than the alert gap "
+                          f"{self.alert:.3g} within which contacts are found (the rule (|v| + |w| R) dt <= alert asks "
+                          f"for dt <= {self.dt * self.alert / travel[k]:.3g}, or a larger alert)")
             warnings.warn(f"overlap {worst:.3g} (= {worst / (2.0 * self.model.r_min):.1%} of the smallest sphere "
-                          f"diameter) by step {first}: dt = {self.dt:g} is too large for these impacts or the steps "
-                          f"end unconverged ({int(self.stats.unconverged.sum())} so far at the cap)", RuntimeWarning,
-                          stacklevel=4)  # the caller of step()
+                          f"diameter) by step {first}: {cause}", RuntimeWarning, stacklevel=4)  # the caller of step()
 
     def _check_ill_posed(self, counts: np.ndarray, start: int):
         """Warn (once per simulation) at the first step with a contact whose block is
@@ -499,13 +601,18 @@ class Simulation:
     RUN_STATE = ("_overlap_warned", "_ill_posed_warned", "_energy_warned", "_energy_min", "_energy_last",
                  "_energy_scale")
 
-    def _run_state(self) -> dict:
-        return {k: getattr(self, k) for k in self.RUN_STATE}
+    def warning_state(self) -> dict:
+        """Which run-time warnings were given and the energy check's reference (what a
+        checkpoint keeps, so that a resumed run warns as the uninterrupted one would)."""
+        out = {k: getattr(self, k) for k in self.RUN_STATE}
+        out["warned"] = sorted(self._warned)
+        return out
 
-    def _set_run_state(self, d: dict):
+    def set_warning_state(self, d: dict):
         for k in self.RUN_STATE:
             v = d[k]
             setattr(self, k, float(v) if isinstance(v, str) else v)
+        self._warned = set(d.get("warned", ()))
 
     def save_checkpoint(self, path, extra: dict | None = None):
         """Write everything the next step needs (model, state, warm start, wall removal
@@ -524,7 +631,7 @@ class Simulation:
         file raises `grainwarp.checkpoint.CheckpointError`."""
         from . import checkpoint
 
-        return checkpoint.load(path, device=device, model=model)
+        return checkpoint.load(cls, path, device=device, model=model)
 
     def remove_wall(self, wall: int):
         """Remove a wall from now on (e.g. open the gate of a column). Takes effect at the

@@ -115,6 +115,21 @@ def finite(x: float):  # noqa: F811
     return wp.isfinite(x)
 
 
+@wp.func
+def magnitude(x: wp.vec3):
+    return wp.length(x)
+
+
+@wp.func
+def magnitude(x: wp.vec2):  # noqa: F811
+    return wp.length(x)
+
+
+@wp.func
+def magnitude(x: float):  # noqa: F811
+    return wp.abs(x)
+
+
 # ---------------------------------------------------------------------- bodies
 @wp.func
 def rotate(q: wp.quat, p: wp.vec3):

@@ -80,7 +80,9 @@ class FStat(IntEnum):
     TIME = 2
     LAW_RESIDUAL = 3  # contact-law residual of the step's final iterate / reference velocity
     RELAXATION = 4  # the relaxation the step's iterations ended with (gauss_seidel lowers it when stalled)
-    COUNT = 5
+    MAX_SPEED = 5  # max over bodies of |v| at the end of the step, L/T
+    MAX_SPIN = 6  # max over bodies of |w|, 1/T
+    COUNT = 7
 
 
 class Stop(IntEnum):

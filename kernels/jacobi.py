@@ -21,7 +21,7 @@ from typing import Any
 import warp as wp
 
 from .contact_frame import relative_velocity
-from .dim import along_normal, finite, frame, ill_posed, instantiate, moment, zero
+from .dim import along_normal, finite, frame, ill_posed, instantiate, magnitude, moment, zero
 from .enums import Code, EngineMethod, FStat, Stat, Stop
 from .local_solver import contact_update, law_residual
 
@@ -588,6 +588,9 @@ def body_stats(
         stats_float[slot, FStat.TIME] = t0 + float(step_counter[0] + 1) * dt  # time at the end of the step
     if not (finite(body_v[b]) and finite(body_w[b])):
         wp.atomic_add(stats_int, slot, Stat.NONFINITE, 1)
+    else:  # the fastest body: what the time-step guard compares with the alert gap
+        wp.atomic_max(stats_float, slot, FStat.MAX_SPEED, magnitude(body_v[b]))
+        wp.atomic_max(stats_float, slot, FStat.MAX_SPIN, magnitude(body_w[b]))
 
 
 for _k in (contact_sweep, contact_sweep_accelerated, begin_accelerated, accept_accelerated, contact_entries, body_gather,

@@ -335,7 +335,7 @@ def test_deep_overlaps_are_reported(dim):
     with pytest.warns(RuntimeWarning, match="overlap .* dt = 0.002"):
         coarse.step(60)
     with warnings.catch_warnings():
-        warnings.simplefilter("error")
+        warnings.filterwarnings("error", message="overlap")
         coarse.step(10)  # once per simulation
         sim.step(600)
     assert np.max(sim.stats.max_overlap) < 0.01 * 0.005
