@@ -13,8 +13,7 @@ from grainwarp.scenes import ColumnSetup, column_collapse
 
 G = 9.81
 DIMS = pytest.mark.parametrize("dim", [3, 2], ids=["3d", "2d"])
-FCLIB = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data", "fclib")
-have_fclib = pytest.mark.skipif(not os.path.isdir(FCLIB), reason="../shared/data/fclib not present")
+FCLIB = os.path.join(os.path.dirname(__file__), "data", "fclib")  # shipped: tests/data/README.md
 
 
 @pytest.fixture

@@ -8,13 +8,13 @@ import os
 import numpy as np
 import pytest
 import scipy.sparse as sp
-from conftest import DIMS, FCLIB, have_fclib, settling_pile
+from conftest import DIMS, FCLIB, settling_pile
 
 import grainwarp as gw
 from grainwarp import assemble, fclib, stages
 
 DATA = FCLIB
-ROVER = os.path.join(os.path.dirname(__file__), "data", "Rover4396.dat")
+ROVER = os.path.join(FCLIB, "Rover4396.dat")
 
 # file: (dim, contacts, form, error at r = 0 from INDEX.md)
 EXPECTED = {
@@ -29,7 +29,6 @@ EXPECTED = {
 }
 
 
-@have_fclib
 @pytest.mark.parametrize("name", sorted(EXPECTED))
 def test_every_shared_problem_loads(name):
     d, nc, form, err0 = EXPECTED[name]
@@ -39,7 +38,6 @@ def test_every_shared_problem_loads(name):
     assert np.all(p.W.diagonal() > 0)
 
 
-@have_fclib
 @pytest.mark.parametrize("name", ["Rover4396.dat", "FrictionContactProblem00071.dat", "Box_Stacks-i0122-82-5.hdf5",
                                   "gfc2d_granularflowonwall_00069_00350.dat", "Capsules-i101-404.dat"])
 def test_gauss_seidel_reaches_1e6(name):
@@ -52,7 +50,6 @@ def test_gauss_seidel_reaches_1e6(name):
     assert np.all(np.linalg.norm(R[:, 1:], axis=1) <= p.mu * R[:, 0] * (1 + 1e-5) + 1e-12)
 
 
-@have_fclib
 def test_scaled_jacobi_converges_where_plain_jacobi_diverges():
     p = fclib.load(os.path.join(DATA, "Capsules-i101-404.dat"))
     plain = fclib.solve(p, method="jacobi", tol=1e-4, max_iter=1000, check_every=10, safeguard=False)
@@ -62,7 +59,6 @@ def test_scaled_jacobi_converges_where_plain_jacobi_diverges():
     assert scaled.error <= 1e-4
 
 
-@have_fclib
 @pytest.mark.parametrize("name", sorted(set(EXPECTED) - {"Rover4396.dat"}))
 def test_nesterov_reaches_1e4_in_fewer_sweeps_than_scaled_jacobi(name):
     """The accelerated Jacobi (same scaled blocks) on every shared problem but the
@@ -77,7 +73,6 @@ def test_nesterov_reaches_1e4_in_fewer_sweeps_than_scaled_jacobi(name):
     assert np.all(np.linalg.norm(R[:, 1:], axis=1) <= p.mu * R[:, 0] * (1 + 1e-5) + 1e-12)
 
 
-@have_fclib
 def test_safeguard_never_ends_worse_than_it_passed_through():
     """Plain Jacobi at relaxation 1 diverges on this problem; with the safeguard it backs
     off, and whatever it reaches, it returns the best iterate of its history."""
@@ -119,7 +114,7 @@ def test_error_is_zero_at_a_solution_and_condense():
 def test_bad_problem_files(tmp_path):
     bad = tmp_path / "bad.dat"
     bad.write_text("3\n2\n0\n6\n6\n6 6\n1 2 3\n")
-    with pytest.raises(ValueError, match="end of file"):
+    with pytest.raises(ValueError, match="declares 36 values but holds only 10"):
         fclib.load(str(bad))
     bad.write_text("7\n2\n")
     with pytest.raises(ValueError, match="dimension"):
@@ -128,7 +123,97 @@ def test_bad_problem_files(tmp_path):
         fclib.solve(fclib.Problem(3, sp.identity(3, format="csr"), np.zeros(3), np.array([0.1])), method="sor")
 
 
-@have_fclib
+def dense_dat(W, q, mu, d=3):
+    """A local Siconos dump with a dense W (column-major)."""
+    m = len(q)
+    vals = " ".join(repr(float(x)) for x in np.asarray(W, float).T.ravel())
+    return (f"{d}\n{len(mu)}\n0\n{m}\n{m}\n{m} {m}\n{vals}\n" + " ".join(map(repr, map(float, q))) + "\n"
+            + " ".join(map(repr, map(float, mu))) + "\n")
+
+
+def test_bad_problem_files_are_refused_by_name(tmp_path, capsys):
+    """Non-finite W, q or mu, indices out of range, a dimension of 5, sizes the file cannot
+    hold (checked before allocating), missing datasets: each a ValueError naming it; the
+    command line reports it and exits 1."""
+    import h5py
+
+    from grainwarp.cli import main
+
+    f = tmp_path / "p.dat"
+    W = np.eye(6)
+    cases = {
+        "W has non-finite": dense_dat(np.where(W == 1, np.nan, 0), -np.ones(6), [0.5, 0.5]),
+        "q has non-finite": dense_dat(W, [-1, 0, 0, np.inf, 0, 0], [0.5, 0.5]),
+        "mu has non-finite": dense_dat(W, -np.ones(6), [0.5, np.nan]),
+        "mu must be >= 0": dense_dat(W, -np.ones(6), [0.5, -0.1]),
+        "space dimension 5": "5\n2\n",
+        "outside \\[0, ": "3\n1000000000\n1 3 3 1000000000 1 1\n",  # 10^9 declared in a tiny file
+    }
+    for match, text in cases.items():
+        f.write_text(text)
+        with pytest.raises(ValueError, match=match):
+            fclib.load(str(f))
+    assert os.path.getsize(f) < 100
+    # CSparse triplets with a row index past the matrix
+    f.write_text("2\n1\n2 2 2 1\nCSparse Version 1\n2-by-2, nzmax: 1 nnz: 1\n5 0 : 1.0\n-1 0\n0.5\n")
+    with pytest.raises(ValueError, match="indices out of range"):
+        fclib.load(str(f))
+    h = tmp_path / "p.hdf5"
+    with h5py.File(h, "w") as g:
+        g["fclib_local/spacedim"] = [3]
+        g["fclib_local/vectors/q"] = np.zeros(3)
+        g["fclib_local/vectors/mu"] = [0.5]
+    with pytest.raises(ValueError, match="fclib_local/W is missing"):
+        fclib.load(str(h))
+    with h5py.File(h, "a") as g:
+        for k, v in dict(m=[3], n=[3], nz=[-2], p=[0, 1, 2, 3], i=[0, 1, 7], x=[1.0, 1, 1]).items():
+            g[f"fclib_local/W/{k}"] = v
+    with pytest.raises(ValueError, match="compressed indices out of range"):
+        fclib.load(str(h))
+    f.write_text(cases["W has non-finite"])
+    assert main(["fclib", str(f), "--method", "jacobi"]) == 1
+    err = capsys.readouterr().err
+    assert "non-finite" in err and "Traceback" not in err
+
+
+def test_reading_a_long_line_dump_is_linear(tmp_path):
+    """The reader keeps a read position in a line's tokens (it popped them from the front:
+    quadratic in the line length). One line, 3 x 20,000 blocks, read in a fraction of a
+    second is checked by its result; BENCHMARKS.md has the timings."""
+    nc = 20000
+    toks = ["3", str(nc), "1", str(3 * nc), str(3 * nc), str(nc), str(nc), str(nc)]
+    toks += [str(3 * (k + 1)) for k in range(nc)] * 2
+    toks += [str(nc + 1), str(nc)] + [str(k) for k in range(nc + 1)] + [str(k) for k in range(nc)]
+    for k in range(nc):
+        toks += [str(k), "2", "0.1", "0", "0.2", "1", "0", "0", "0", "1"]
+    toks += ["-1"] * (3 * nc) + ["0.5"] * nc
+    f = tmp_path / "long.dat"
+    f.write_text(" ".join(toks))
+    p = fclib.load(str(f))
+    np.testing.assert_array_equal(p.W[3:6, 3:6].toarray(), [[2, 0.2, 0], [0.1, 1, 0], [0, 0, 1]])
+    assert p.W.nnz == 9 * nc and p.n_contacts == nc  # zeros stored as written
+
+
+def test_condensation_keeps_W_sparse():
+    """W = H^T M^-1 H of a block-diagonal M is as sparse as the contacts' couplings, and
+    equals the dense product."""
+    rng = np.random.default_rng(0)
+    nb, nc = 400, 300
+    M = sp.block_diag([sp.diags(rng.uniform(1, 2, 6)) for _ in range(nb)], format="csc")
+    rows, cols, vals = [], [], []
+    for c in range(nc):
+        for b in rng.choice(nb, 2, replace=False):
+            for k in range(3):
+                rows += list(6 * b + np.arange(6))
+                cols += [3 * c + k] * 6
+                vals += list(rng.normal(size=6))
+    H = sp.csr_matrix((vals, (rows, cols)), shape=(6 * nb, 3 * nc))
+    W, q = fclib.condense(M, H, rng.normal(size=6 * nb), rng.normal(size=3 * nc))
+    assert sp.issparse(W) and W.nnz < 0.05 * W.shape[0] ** 2
+    dense = H.T.toarray() @ np.linalg.solve(M.toarray(), H.toarray())
+    np.testing.assert_allclose(W.toarray(), dense, rtol=1e-10, atol=1e-12)
+
+
 def test_cli_prints_a_row_per_problem_and_method(capsys):
     from grainwarp.cli import main
 
@@ -137,10 +222,9 @@ def test_cli_prints_a_row_per_problem_and_method(capsys):
     assert status == 0
     rows = [line for line in out.splitlines() if line.startswith("Rover4396.dat")]
     assert len(rows) == 5 and all("e-0" in r for r in rows)
-    assert main(["fclib", os.path.join(DATA, "INDEX.md")]) == 1  # not a problem file: reported, not a crash
+    assert main(["fclib", os.path.join(DATA, "..", "README.md")]) == 1  # not a problem file: reported, not a crash
 
 
-@have_fclib
 def test_colored_gauss_seidel_matches_sequential():
     from grainwarp.fclib_solvers import block_csr, greedy_colors
 
@@ -187,7 +271,6 @@ def test_delassus_blocks_match_the_assembled_h_m_h(dim, rng):
 
 
 # ---------------------------------------------------------------------- 2D problems through the engine
-@have_fclib
 def test_global_2d_fclib_problem_through_the_engine_stages():
     from grainwarp import fclib, fclib_engine
 
@@ -207,7 +290,6 @@ def test_global_2d_fclib_problem_through_the_engine_stages():
     assert relaxed["error"] < 1e-6 and relaxed["iterations"] < 5000
 
 
-@have_fclib
 @pytest.mark.parametrize("name", ["FrictionContactProblem00071.dat", "fc2d_granularflowonwall_02020_00213.dat"])
 def test_local_2d_fclib_problems_with_the_engine_local_solver(name):
     """Local problems carry no bodies: they go through the assembled Jacobi sweep, which

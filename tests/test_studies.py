@@ -9,7 +9,7 @@ import pytest
 
 from grainwarp import bench, studies
 
-DATA = os.path.join(os.path.dirname(__file__), "data")
+DATA = os.path.join(os.path.dirname(__file__), "data", "fclib")
 
 
 @pytest.fixture(scope="module")

@@ -29,6 +29,7 @@ STUDIES = {
     "rotation": "a free asymmetric clump: angular momentum, energy and its intermediate-axis flip against float64",
     "shape_cost": "cost per grain-step of columns of shaped grains against spheres",
     "shape_fit": "shape error against sphere count: families, mesh and polygon fits, SH sets",
+    "soak": "a settled pile for 10^5 steps: energy, overlaps, drift through walls, host and device memory",
     "speed_accuracy": "solver settings: wall time per step against the FCLIB error of the steps' own problems",
     "sweeps_to_error": "sweeps and time each engine method needs to bring a step's FCLIB error to 1e-4 and 1e-6",
     "towers": "towers of touching spheres against k m g dt: impulse error and sweeps per stopping setting",

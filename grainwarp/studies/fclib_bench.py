@@ -5,8 +5,8 @@ the engine's local solvers: Gauss-Seidel (reference) and the Jacobi variants.
 
 Prints per problem and method: contacts, iterations, error reached, time; writes
 OUT.json, OUT.png (error against sweeps and against time) and OUT.md (the table).
-Without FILE arguments it runs every problem in ../shared/data/fclib (beside the
-checkout; GRAINWARP_FCLIB names another folder).
+Without FILE arguments it runs every problem in tests/data/fclib (the eight Siconos
+problems the repository ships; GRAINWARP_FCLIB names another folder).
 """
 
 import argparse
@@ -19,7 +19,7 @@ import numpy as np
 from .. import fclib
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-DEFAULT_DIR = os.environ.get("GRAINWARP_FCLIB", os.path.join(REPO, "..", "shared", "data", "fclib"))
+DEFAULT_DIR = os.environ.get("GRAINWARP_FCLIB", os.path.join(REPO, "tests", "data", "fclib"))
 # (label, method, relaxation, tolerance)
 METHODS = [
     ("Gauss-Seidel", "gauss_seidel", 1.0, 1e-6),
