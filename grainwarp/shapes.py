@@ -24,6 +24,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .checks import InputError
+
 
 def _as_spheres(centers, radii, dim: int = 3, part: str = "sphere"):
     """Validated float64 copies of sphere (2D: disk) centres (k, dim) and radii (k,)."""
@@ -60,47 +62,86 @@ def cluster_mass_properties(centers, radii):
     return vol, com, J
 
 
+MAX_SPHERES = 100_000  # spheres in one shape: refused above
+WARN_SPHERES = 2_000  # warned above: a grain of N spheres costs about what N one-sphere grains cost
+MAX_UNION_SPHERES = 5_000  # overlapping spheres whose union's mass properties are computed here
+
+
+def check_sphere_count(n: int, part: str = "spheres"):
+    """Refuse a shape of more than MAX_SPHERES spheres, warn above WARN_SPHERES."""
+    if n > MAX_SPHERES:
+        raise InputError(f"a shape of {n} {part}: at most {MAX_SPHERES} per shape (each {part[:-1]} is a contact "
+                         "body: a grain of N of them costs what N grains cost)")
+    if n > WARN_SPHERES:
+        import warnings
+
+        warnings.warn(f"a shape of {n} {part}: a grain of N {part} costs about what N one-{part[:-1]} grains cost "
+                      "in detection and in the solve", RuntimeWarning, stacklevel=4)
+
+
 def max_overlap(centers, radii) -> float:
-    """Largest overlap depth r_i + r_j - |c_i - c_j| over sphere pairs (<= 0: none)."""
-    c, r = _as_spheres(centers, radii)
+    """Largest overlap depth r_i + r_j - |c_i - c_j| over sphere pairs (<= 0: none; -inf
+    when no two spheres touch). A k-d tree finds the touching pairs: O(N log N)."""
+    from scipy.spatial import cKDTree
+
+    c, r = _as_spheres(centers, radii, dim=np.shape(centers)[-1] if np.ndim(centers) == 2 else 3)
     if len(c) < 2:
         return -np.inf
-    d = np.linalg.norm(c[:, None] - c[None], axis=2)
-    ov = r[:, None] + r[None] - d
-    np.fill_diagonal(ov, -np.inf)
-    return float(ov.max())
+    pairs = cKDTree(c).query_pairs(2.0 * float(r.max()), output_type="ndarray")
+    if not len(pairs):
+        return -np.inf
+    i, j = pairs[:, 0], pairs[:, 1]
+    return float(np.max(r[i] + r[j] - np.linalg.norm(c[i] - c[j], axis=1)))
+
+
+def _profile_envelope(x: np.ndarray, r: np.ndarray):
+    """The pieces of the union's profile rho(s)^2 = max_i r_i^2 - (s - x_i)^2 along x, as
+    (a, b, k): on [a_j, b_j] the profile is sphere k_j's. All the parabolas share the
+    -s^2 term, so their upper envelope is that of the lines 2 x_i s + r_i^2 - x_i^2: a
+    convex-hull pass over the spheres sorted by x, O(N log N) (all pairs' crossings: O(N^2))."""
+    order = np.lexsort((-r, x))  # by x; of equal centres the largest radius first
+    xs, rs = x[order], r[order]
+    keep = np.concatenate([[True], np.diff(xs) > 0])
+    xs, rs, idx = xs[keep], rs[keep], order[keep]
+    m, c = 2.0 * xs, rs**2 - xs**2
+    hull: list[int] = []
+
+    def cross(a, b):  # s where lines a and b meet (slopes increasing)
+        return (c[a] - c[b]) / (m[b] - m[a])
+
+    for k in range(len(xs)):
+        while len(hull) >= 2 and cross(hull[-2], k) <= cross(hull[-2], hull[-1]):
+            hull.pop()
+        hull.append(k)
+    h = np.asarray(hull)
+    meet = np.array([cross(a, b) for a, b in zip(h[:-1], h[1:])])
+    lo = np.concatenate([[-np.inf], meet])
+    hi = np.concatenate([meet, [np.inf]])
+    a = np.maximum(lo, xs[h] - rs[h])  # where the piece's sphere has material
+    b = np.minimum(hi, xs[h] + rs[h])
+    ok = b > a
+    return a[ok], b[ok], idx[h[ok]]
 
 
 def revolution_mass_properties(x, radii, n_gauss: int = 16):
     """Exact-to-quadrature mass properties of the union of spheres centred on the x axis.
 
-    Between consecutive breakpoints (sphere ends and the crossing points of neighbouring
-    profiles) the profile is one smooth sphere cap, so Gauss-Legendre with `n_gauss`
-    points per piece integrates rho^2 and rho^4 (polynomials in x of degree 2 and 4)
-    exactly. Returns (volume, centroid, inertia tensor) for unit density.
+    The profile is one sphere cap between consecutive breakpoints (`_profile_envelope`:
+    O(N log N) in the number of spheres), so Gauss-Legendre with `n_gauss` points per
+    piece integrates rho^2 and rho^4 (polynomials in x of degree 2 and 4) exactly. Returns
+    (volume, centroid, inertia tensor) for unit density.
     """
     x = np.asarray(x, dtype=np.float64)
     r = np.asarray(radii, dtype=np.float64)
-    # breakpoints: sphere ends and crossing points of profile pairs,
-    # r_i^2 - (s - x_i)^2 = r_j^2 - (s - x_j)^2
-    i, j = np.triu_indices(len(x), 1)
-    i, j = i[x[i] != x[j]], j[x[i] != x[j]]
-    cross = (r[i] ** 2 - r[j] ** 2 - x[i] ** 2 + x[j] ** 2) / (2 * (x[j] - x[i]))
-    pts = np.unique(np.concatenate([x - r, x + r, cross]))
-    lo, hi = float((x - r).min()), float((x + r).max())
-    bps = pts[(pts >= lo) & (pts <= hi)]
+    a, b, k = _profile_envelope(x, r)
     gx, gw = np.polynomial.legendre.leggauss(n_gauss)
-    vol = m1 = i_ax = i_perp = 0.0
-    for a, b in zip(bps[:-1], bps[1:]):
-        if b - a <= 0:
-            continue
-        s = 0.5 * (b - a) * gx + 0.5 * (a + b)
-        w = 0.5 * (b - a) * gw
-        rho2 = np.max(np.clip(r[None] ** 2 - (s[:, None] - x[None]) ** 2, 0, None), axis=1)
-        vol += np.sum(w * np.pi * rho2)
-        m1 += np.sum(w * np.pi * rho2 * s)
-        i_ax += np.sum(w * np.pi * rho2**2 / 2)
-        i_perp += np.sum(w * (np.pi * rho2**2 / 4 + np.pi * rho2 * s**2))
+    s = 0.5 * (b - a)[:, None] * gx[None] + 0.5 * (a + b)[:, None]  # (pieces, n_gauss)
+    w = 0.5 * (b - a)[:, None] * gw[None]
+    rho2 = np.clip(r[k, None] ** 2 - (s - x[k, None]) ** 2, 0, None)
+    vol = np.sum(w * np.pi * rho2)
+    m1 = np.sum(w * np.pi * rho2 * s)
+    i_ax = np.sum(w * np.pi * rho2**2 / 2)
+    i_perp = np.sum(w * (np.pi * rho2**2 / 4 + np.pi * rho2 * s**2))
     xc = m1 / vol
     i_perp -= vol * xc**2
     return vol, np.array([xc, 0.0, 0.0]), np.diag([i_ax, i_perp, i_perp])
@@ -123,11 +164,16 @@ class Shape:
 
     def __post_init__(self):
         self.centers, self.radii = _as_spheres(self.centers, self.radii)
+        check_sphere_count(len(self.radii))
         given = [self.volume is not None, self.centroid is not None, self.inertia is not None]
         if any(given) and not all(given):
             raise ValueError("give all of volume, centroid and inertia, or none of them")
         if not any(given):
             if max_overlap(self.centers, self.radii) > 1e-9 * self.radii.min():
+                if len(self.radii) > MAX_UNION_SPHERES:
+                    raise InputError(f"{len(self.radii)} overlapping spheres: the union's mass properties cost "
+                                     f"O(N^2) above {MAX_UNION_SPHERES} spheres; give volume, centroid and inertia "
+                                     "computed elsewhere (or use fewer spheres)")
                 # overlapping spheres: the union, overlap counted once
                 from .union import union_mass_properties
 

@@ -66,6 +66,12 @@ class StepStats:
     def __len__(self):
         return int(sum(len(c[0]) for c in self._chunks))
 
+    def nbytes(self) -> int:
+        """Host bytes the statistics hold (about 80 per step, twice that once `arrays()`
+        has cached their concatenation): what a long run's memory grows by."""
+        n = sum(a.nbytes + b.nbytes for a, b in self._chunks)
+        return int(n + (sum(v.nbytes for v in self._cache.values()) if self._cache else 0))
+
     def arrays(self) -> dict:
         if self._cache is None:
             self._cache = self._concatenate()

@@ -8,8 +8,9 @@ settled for --settle seconds, then run --steps more steps with the gate closed. 
 --every steps it records the total energy against the settled one (in units of the
 grains' weight times the smallest sphere diameter), the deepest overlap (in smallest
 diameters), how far any sphere reaches behind a plane wall (floor, sides, back, gate:
-drift through walls), the host process's resident memory and, on a GPU, the device
-memory in use. It fails (exit 1) on a non-finite value; the
+drift through walls), the host process's resident memory (and, apart, what the per-step
+statistics hold: about 160 bytes a step, by design) and, on a GPU, the device memory in
+use. It fails (exit 1) on a non-finite value; the
 JSON holds every sample and the drifts from the first sample to the last.
 """
 
@@ -61,6 +62,7 @@ def sample(sim, setup, e_ref, scale, t_wall):
         "max_overlap": float(sim.stats.max_overlap[-1]) / (2 * m.r_min),
         "wall_depth": depth / (2 * m.r_min),
         "host_mb": rss_mb(),
+        "stats_mb": sim.stats.nbytes() / 2**20,
         "device_mb": device_mb(sim.device),
         "wall_s": time.perf_counter() - t_wall,
         "finite": bool(np.all(np.isfinite(st["x"])) and np.all(np.isfinite(st["v"]))),
@@ -109,6 +111,7 @@ def main(argv=None):
         "max_overlap_max": max(s["max_overlap"] for s in samples),
         "wall_depth_max": max(s["wall_depth"] for s in samples),
         "host_mb_first_last": [first["host_mb"], last["host_mb"]],
+        "host_mb_less_stats_first_last": [first["host_mb"] - first["stats_mb"], last["host_mb"] - last["stats_mb"]],
         "device_mb_first_last": [first["device_mb"], last["device_mb"]],
         "steps_per_second": done / max(last["wall_s"] - samples[0]["wall_s"], 1e-9),
         "unconverged_steps": summ["unconverged_steps"], "unresolved": summ["path_unresolved"],
