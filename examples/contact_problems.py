@@ -8,7 +8,7 @@ import numpy as np
 import grainwarp as gw
 from grainwarp import assemble, fclib, stages
 
-p = fclib.load("tests/data/Rover4396.dat")           # .dat or FCLIB .hdf5, local or global
+p = fclib.load("tests/data/fclib/Rover4396.dat")           # .dat or FCLIB .hdf5, local or global
 res = fclib.solve(p, method="gauss_seidel", tol=1e-6, max_iter=2000)   # or "jacobi", "jacobi_scaled"
 print(res.error, res.iterations, fclib.error(p, res.r))
 

@@ -107,11 +107,12 @@ class ModelBuilder:
     def add_grain(self, template: int, pos, quat=None, vel=None, omega=None, angle=None) -> int:
         """Add one grain; returns its body index. 3D: pos (3,), quat (4,) xyzw, vel (3,),
         omega (3,). 2D: pos (2,), angle (rad), vel (2,), omega (scalar)."""
-        def row(a):
-            return None if a is None else np.reshape(np.asarray(a, dtype=np.float64), (1, -1))
+        def row(name, a):
+            return None if a is None else np.reshape(_finite(name, a), (1, -1))
 
         start = self.n_bodies
-        self.add_grains(template, row(pos), row(quat), row(vel), row(omega), None if angle is None else row(angle)[0])
+        self.add_grains(template, row("pos", pos), row("quat", quat), row("vel", vel), row("omega", omega),
+                        None if angle is None else row("angle", angle)[0])
         return start
 
     def add_grains(self, template: int, pos, quat=None, vel=None, omega=None, angle=None) -> np.ndarray:
@@ -241,8 +242,7 @@ class ModelBuilder:
         than overlap_tol times the smaller sphere radius."""
         if self.n_bodies == 0:
             raise ValueError("the scene is empty: add at least one grain before finalize()")
-        if not overlap_tol >= 0:
-            raise ValueError(f"overlap_tol must be >= 0 (inf skips the check), got {overlap_tol}")
+        overlap_tol = checks.real("overlap_tol", overlap_tol, lo=0.0, allow_inf=True)
         device = wp.get_device(device)
         tmpl = np.concatenate(self._grain_template)
         x = np.concatenate(self._x)
@@ -259,6 +259,12 @@ class ModelBuilder:
         local = np.arange(len(sph_body)) - np.repeat(starts, counts)
         src = np.repeat(t_first[tmpl], counts) + local
         offsets, radii = t_off[src], t_rad[src]
+        for t in T:  # float32 on the device: masses, moments and their inverses must fit
+            for what, v in (("mass", t.mass), ("principal moments", np.min(t.inertia)), ("principal moments", np.max(t.inertia))):
+                if not (checks.F32_TINY * 1e3 < v < checks.F32_MAX * 1e-3 and checks.F32_TINY * 1e3 < 1.0 / v):
+                    raise InputError(f"template {t.name!r} (density {t.density:g}): its {what} {v:.3g} or the "
+                                     f"inverse leaves float32's range ({checks.F32_TINY:.2g} .. {checks.F32_MAX:.2g}, "
+                                     "with a margin of 1e3); choose units that keep masses near 1")
         mass = np.array([t.mass for t in T])[tmpl]
         inertia = np.stack([t.inertia for t in T])[tmpl]
         d = self.dim

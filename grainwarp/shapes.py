@@ -28,9 +28,12 @@ from .checks import InputError
 
 
 def _as_spheres(centers, radii, dim: int = 3, part: str = "sphere"):
-    """Validated float64 copies of sphere (2D: disk) centres (k, dim) and radii (k,)."""
-    c = np.asarray(centers, dtype=np.float64)
-    r = np.asarray(radii, dtype=np.float64)
+    """Validated float64 copies of sphere (2D: disk) centres (k, dim) and radii (k,):
+    complex, strings, NaN and inf refused by name."""
+    from . import checks
+
+    c = checks.points("centers", centers, tuple(-1 for _ in np.shape(centers)))
+    r = checks.points("radii", radii, tuple(-1 for _ in np.shape(radii)))
     if c.ndim == 1:
         c = c.reshape(1, -1)
     if r.ndim == 0:
@@ -41,8 +44,6 @@ def _as_spheres(centers, radii, dim: int = 3, part: str = "sphere"):
         raise ValueError(f"a shape needs at least one {part} (centers is empty)")
     if r.shape != (len(c),):
         raise ValueError(f"radii must have shape ({len(c)},) to match centers, got {r.shape}")
-    if not (np.all(np.isfinite(c)) and np.all(np.isfinite(r))):
-        raise ValueError("centers and radii must be finite")
     if np.any(r <= 0):
         raise ValueError(f"radii must be > 0, got min {r.min()}")
     return c, r
