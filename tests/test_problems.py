@@ -225,6 +225,17 @@ def test_cli_prints_a_row_per_problem_and_method(capsys):
     assert main(["fclib", os.path.join(DATA, "..", "README.md")]) == 1  # not a problem file: reported, not a crash
 
 
+def test_cli_table_carries_no_warp_banner():
+    """A fresh process: Warp's start-up banner and module-load lines stay out of the table."""
+    import subprocess
+    import sys
+
+    p = subprocess.run([sys.executable, "-m", "grainwarp.cli", "fclib", os.path.join(DATA, "Rover4396.dat"),
+                        "--method", "jacobi", "--max-iter", "50"], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0 and "Rover4396.dat" in p.stdout
+    assert "initialized" not in p.stdout and "Module " not in p.stdout and len(p.stdout.strip().splitlines()) == 2
+
+
 def test_colored_gauss_seidel_matches_sequential():
     from grainwarp.fclib_solvers import block_csr, greedy_colors
 
