@@ -130,6 +130,35 @@ def test_failure_map(tmp_path):
     assert (tmp_path / "fm.png").exists()
 
 
+def test_an_interrupted_study_resumes_where_it_stopped(tmp_path, monkeypatch):
+    """failure_map saves each finished cell; after an interruption in the third cell,
+    --resume runs only the cells left and gives the uninterrupted study's cells."""
+    fm = studies.load("failure_map")
+    args = ["--grains", "12", "--dt-factors", "1,4", "--mu", "0,0.5", "--time", "0.01", "--methods", "jacobi"]
+    ref = studies.run("failure_map", args + ["--out", str(tmp_path / "ref")])["cells"]
+    real, calls = fm.run_cell, []
+
+    def interrupted(*a, **k):
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(*a, **k)
+
+    monkeypatch.setattr(fm, "run_cell", interrupted)
+    out = str(tmp_path / "run")
+    with pytest.raises(KeyboardInterrupt):
+        studies.run("failure_map", args + ["--out", out])
+    assert os.path.exists(out + ".journal.json") and not os.path.exists(out + ".json")
+    with pytest.raises(ValueError, match="--grains is 13 here but 12"):
+        studies.run("failure_map", ["--grains", "13"] + args[2:] + ["--out", out, "--resume"])
+    calls.clear()
+    res = studies.run("failure_map", args + ["--out", out, "--resume"])["cells"]
+    assert len(calls) == 2  # the two cells left
+    keys = ("status", "max_overlap_over_d", "energy_rise_over_pe", "unconverged_fraction", "dt", "mu")
+    assert [{k: c[k] for k in keys} for c in res] == [{k: c[k] for k in keys} for c in ref]
+    assert not os.path.exists(out + ".journal.json")
+
+
 def test_failure_cases(tmp_path):
     """Painleve: the tilted rod's contact is ill-posed at mu 2 and the engine said so; the
     mass-ratio tower comes out right at ratio 1 and 100 with Gauss-Seidel."""

@@ -36,6 +36,7 @@ from ..builder import ModelBuilder
 from ..shapes import rod
 from ..shapes2d import rod_2d
 from ..simulation import Simulation, SolverSettings
+from .journal import Journal
 from . import failure_map, towers
 
 CLASSES = ("converged", "ill-posed", "unconverged", "overlap", "energy gained", "diverged")
@@ -128,8 +129,10 @@ def main(argv=None):
     p.add_argument("--dim", type=int, default=3, choices=(2, 3))
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu")
-    p.add_argument("--out", default=None)
+    p.add_argument("--out", default=None, help="OUT.json and OUT.png; each finished cell goes to OUT.journal.json")
+    p.add_argument("--resume", action="store_true", help="skip the cells an interrupted run with this --out finished")
     a = p.parse_args(argv)
+    journal = Journal(a.out, vars(a), resume=a.resume)
     methods = a.methods.split(",")
     cases = a.cases.split(",")
     bad = sorted(set(cases) - set(CASES))
@@ -151,7 +154,7 @@ def main(argv=None):
         for method in methods:
             row = []
             for v in values:
-                c = run_case(a, case, v, method)
+                c = journal.run((case, v, method), lambda: run_case(a, case, v, method))
                 cells.append(c)
                 extra = ""
                 if "impulse_error" in c:
@@ -167,4 +170,5 @@ def main(argv=None):
             json.dump(dict(args=vars(a), cells=cells), f, indent=1)
         plot(a.out + ".png", cells, methods, {c: table[c] for c in cases})
         print(f"\nwrote {a.out}.json and {a.out}.png")
+        journal.done()
     return dict(cells=cells)

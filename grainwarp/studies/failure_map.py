@@ -37,6 +37,7 @@ import numpy as np
 
 from ..scenes import ColumnSetup, column_collapse
 from ..simulation import Simulation, SolverSettings
+from .journal import Journal
 
 CLASSES = ("converged", "unconverged", "overlap", "energy gained", "diverged")
 D = 0.005  # rod diameter, m
@@ -163,8 +164,10 @@ def main(argv=None):
     p.add_argument("--time", type=float, default=0.15, help="simulated seconds per cell")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu")
-    p.add_argument("--out", default=None)
+    p.add_argument("--out", default=None, help="OUT.json and OUT.png; each finished cell goes to OUT.journal.json")
+    p.add_argument("--resume", action="store_true", help="skip the cells an interrupted run with this --out finished")
     a = p.parse_args(argv)
+    journal = Journal(a.out, vars(a), resume=a.resume)
     methods = a.methods.split(",")
     factors = [float(x) for x in a.dt_factors.split(",")]
     mus = [float(x) for x in a.mu.split(",")]
@@ -177,7 +180,7 @@ def main(argv=None):
         for mu in mus:
             row = []
             for f in factors:
-                c = run_cell(a, method, f, mu)
+                c = journal.run((method, f, mu), lambda: run_cell(a, method, f, mu))
                 cells.append(c)
                 row.append(f"{c['status']} ({c['unconverged_fraction']:.0%}, {c['max_overlap_over_d']:.1e}, "
                            f"{c['energy_rise_over_pe']:.0e})")
@@ -188,4 +191,5 @@ def main(argv=None):
             json.dump(dict(args=vars(a), cells=cells), f, indent=1)
         plot(a.out + ".png", cells, methods, factors, mus)
         print(f"\nwrote {a.out}.json and {a.out}.png")
+        journal.done()
     return dict(cells=cells)
