@@ -36,7 +36,7 @@ from ..builder import ModelBuilder
 from ..shapes import rod
 from ..shapes2d import rod_2d
 from ..simulation import Simulation, SolverSettings
-from .journal import Journal
+from ..journal import Journal
 from . import failure_map, towers
 
 CLASSES = ("converged", "ill-posed", "unconverged", "overlap", "energy gained", "diverged")

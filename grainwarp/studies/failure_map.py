@@ -37,7 +37,7 @@ import numpy as np
 
 from ..scenes import ColumnSetup, column_collapse
 from ..simulation import Simulation, SolverSettings
-from .journal import Journal
+from ..journal import Journal
 
 CLASSES = ("converged", "unconverged", "overlap", "energy gained", "diverged")
 D = 0.005  # rod diameter, m

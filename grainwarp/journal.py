@@ -1,4 +1,4 @@
-"""Resumable studies: each finished case is saved as it ends, so `--resume` skips it.
+"""Resumable studies (grainwarp.studies): each finished case is saved as it ends, so `--resume` skips it.
 
     journal = Journal(a.out, vars(a), resume=a.resume)
     cell = journal.run(("jacobi", 2.0, 0.5), lambda: run_cell(...))   # cached or computed
@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import os
 
-from ..checks import InputError
+from .checks import InputError
 
 FREE = ("resume", "out", "device")  # options a resumed study may change
 
