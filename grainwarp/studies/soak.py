@@ -69,6 +69,31 @@ def sample(sim, setup, e_ref, scale, t_wall):
     }
 
 
+def write(a, model, done, samples, sim) -> dict:
+    """The figures so far, written to a.out (atomically: after every sample, so a run cut
+    short keeps what it measured)."""
+    first, last = samples[1] if len(samples) > 1 else samples[0], samples[-1]
+    summ = sim.stats.summary(last=max(done, 1))
+    out = {
+        "grains": a.grains, "device": str(model.device), "soak_steps": done, "settle_s": a.settle,
+        "nonfinite": not all(s["finite"] for s in samples),
+        "energy_rise_max": max(s["energy_rise"] for s in samples),
+        "max_overlap_max": max(s["max_overlap"] for s in samples),
+        "wall_depth_max": max(s["wall_depth"] for s in samples),
+        "host_mb_first_last": [first["host_mb"], last["host_mb"]],
+        "host_mb_less_stats_first_last": [first["host_mb"] - first["stats_mb"], last["host_mb"] - last["stats_mb"]],
+        "device_mb_first_last": [first["device_mb"], last["device_mb"]],
+        "steps_per_second": done / max(last["wall_s"] - samples[0]["wall_s"], 1e-9),
+        "unconverged_steps": summ["unconverged_steps"], "unresolved": summ["path_unresolved"],
+        "samples": samples,
+    }
+    os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
+    with open(a.out + ".tmp", "w") as f:
+        json.dump(out, f, indent=1)
+    os.replace(a.out + ".tmp", a.out)
+    return out
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(prog="grainwarp study soak", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -102,24 +127,8 @@ def main(argv=None):
               f"device {s['device_mb']:.0f} MB  {s['wall_s']:.0f} s", flush=True)
         if not s["finite"]:
             break
-    first, last = samples[1] if len(samples) > 1 else samples[0], samples[-1]
-    summ = sim.stats.summary(last=a.steps)
-    out = {
-        "grains": a.grains, "device": str(model.device), "soak_steps": done, "settle_s": a.settle,
-        "nonfinite": not all(s["finite"] for s in samples),
-        "energy_rise_max": max(s["energy_rise"] for s in samples),
-        "max_overlap_max": max(s["max_overlap"] for s in samples),
-        "wall_depth_max": max(s["wall_depth"] for s in samples),
-        "host_mb_first_last": [first["host_mb"], last["host_mb"]],
-        "host_mb_less_stats_first_last": [first["host_mb"] - first["stats_mb"], last["host_mb"] - last["stats_mb"]],
-        "device_mb_first_last": [first["device_mb"], last["device_mb"]],
-        "steps_per_second": done / max(last["wall_s"] - samples[0]["wall_s"], 1e-9),
-        "unconverged_steps": summ["unconverged_steps"], "unresolved": summ["path_unresolved"],
-        "samples": samples,
-    }
-    os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
-    with open(a.out, "w") as f:
-        json.dump(out, f, indent=1)
+        write(a, model, done, samples, sim)
+    out = write(a, model, done, samples, sim)
     print(json.dumps({k: v for k, v in out.items() if k != "samples"}))
     print(f"wrote {a.out}")
     if out["nonfinite"]:
