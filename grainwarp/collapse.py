@@ -169,8 +169,11 @@ def checkpoint_path(out: str) -> str:
     return os.path.splitext(out)[0] + ".ckpt.h5"
 
 
-# the options a resumed run must share with the one it continues
+# the options a resumed run must share with the one it continues; the time step and the
+# solver's may change (after a failure, say: the run goes on from its last checkpoint with
+# the new ones, so it is no longer the same bits as an uninterrupted run)
 RUN_KEYS_FREE = ("out", "quiet", "device", "resume", "checkpoint_every")
+RUN_KEYS_CHANGEABLE = ("dt", "tol", "stop", "method", "max_iter", "relaxation", "no_mass_split")
 
 
 def build(a):
@@ -199,9 +202,18 @@ def resume(a, ckpt):
     extra = sim.checkpoint_extra
     stored = json.loads(extra["args"])
     for k, v in vars(a).items():
-        if k not in RUN_KEYS_FREE and stored.get(k) != v:
+        if k not in RUN_KEYS_FREE + RUN_KEYS_CHANGEABLE and stored.get(k) != v:
             raise InputError(f"--resume: --{k.replace('_', '-')} is {v!r} here but {stored.get(k)!r} in the run "
-                             "being resumed (give the same options)")
+                             f"being resumed (give the same options; only {', '.join(RUN_KEYS_CHANGEABLE)} may change)")
+    changed = {k: (stored.get(k), getattr(a, k)) for k in RUN_KEYS_CHANGEABLE if stored.get(k) != getattr(a, k)}
+    if changed:
+        solver = SolverSettings(tol=a.tol, max_iter=a.max_iter, relaxation=a.relaxation,
+                                mass_split=not a.no_mass_split, stop=a.stop, method=a.method)
+        extra = sim.checkpoint_extra
+        sim = sim.fork(history=True, dt=a.dt, solver=solver)
+        sim.checkpoint_extra = extra
+        print("grainwarp collapse: resuming with " + ", ".join(f"--{k.replace('_', '-')} {new} (was {old})"
+              for k, (old, new) in changed.items()), file=sys.stderr)
     run = json.loads(extra["run"])
     if "settled" in extra:
         run["settled_state"] = {k: (v if k != "time" else float(v)) for k, v in extra["settled"].items()}

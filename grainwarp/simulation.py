@@ -578,13 +578,14 @@ class Simulation:
         stages.free_velocities(*self.stage_args)
         stages.prepare_contacts(*self.stage_args)
 
-    def fork(self, **changes) -> "Simulation":
+    def fork(self, history: bool = False, **changes) -> "Simulation":
         """A new Simulation of the same model that starts where this one stands: the state,
         the clock, the warm-start impulses and the walls removed so far, with any of the
         constructor's arguments changed (solver=..., dt=..., law=..., capacity=... at least
         the current one).
         For comparing settings from one prepared packing; the two runs share nothing
-        afterwards (the model is shared, and read only)."""
+        afterwards (the model is shared, and read only). history=True: the fork also keeps
+        the statistics and the step count (a run that goes on with another dt or solver)."""
         st = self.settings
         kw = dict(dt=st.dt, gravity=tuple(float(x) for x in st.gravity), law=Law(st.law).name.lower(),
                   restitution=st.restitution, alert=st.alert, solver=st.solver, capacity=self.contacts.capacity,
@@ -601,6 +602,12 @@ class Simulation:
             wp.copy(dst, src, count=min(src.shape[0], dst.shape[0]))
         wp.copy(new.scratch.wall_remove_at, self.scratch.wall_remove_at)
         new.settings.t0 = self.time  # the clock goes on from here (t = t0 + k dt)
+        if history:  # the same step count on the host and the device: t = t0 + k dt with k counted on
+            n = self.steps_done
+            new.stats.set_raw(*self.stats.raw())
+            new.scratch.step_counter.assign(np.array([n], dtype=np.int32))
+            new.settings.t0 = self.time - n * new.settings.dt
+            new.set_warning_state(self.warning_state())
         return new
 
     # ------------------------------------------------------------------ checkpoints

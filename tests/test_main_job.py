@@ -149,6 +149,26 @@ def test_a_killed_or_stopped_main_job_resumes_to_the_same_bits(how, tmp_path):
         assert b.attrs["status"] == "complete" and a["results"].attrs["runout"] == b["results"].attrs["runout"]
 
 
+def test_a_stopped_main_job_resumes_with_a_smaller_time_step(tmp_path):
+    """After a stop (a failure, say) the run can go on from its checkpoint with another dt
+    or solver: said on stderr, the clock and step count go on, the result is complete."""
+    import signal
+
+    out = str(tmp_path / "run.h5")
+    code, _ = run_main_job(out, wait_frames=6, sig=signal.SIGTERM)
+    assert code == 143
+    with h5py.File(out + ".partial") as f:
+        steps_before, t_before = int(f["results"].attrs["steps"]), float(f["results"].attrs["time"])
+    code, err = run_main_job(out, extra=["--resume", "--dt", "1e-4", "--max-iter", "150"])
+    assert code == 0 and "resuming with --dt 0.0001 (was 0.0002), --max-iter 150 (was 100)" in err
+    with h5py.File(out) as f:
+        t = f["frames/time"][()]
+        assert np.all(np.diff(t) > 0) and f["stats/iterations"].shape[0] > steps_before
+        k = int(np.searchsorted(t, t_before + 1e-7))
+        np.testing.assert_allclose(np.diff(t[k - 1:]), 0.01, rtol=1e-3)  # frames every 0.01 s at either step
+        assert f.attrs["status"] == "complete"
+
+
 def test_resume_refuses_other_options_and_a_missing_checkpoint(tmp_path, capsys):
     out = str(tmp_path / "run.h5")
     assert cli(["collapse", *KILL_ARGS, "--out", out, "--resume"]) == 2
