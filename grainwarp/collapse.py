@@ -292,18 +292,24 @@ def main(argv=None):
                     bar.update(chunk)
                     bar.set_postfix(t=f"{sim.time:.3f}", contacts=int(sim.stats.contacts[-1]),
                                     iters=int(sim.stats.iterations[-1]))
-        except KeyboardInterrupt:
+        except (KeyboardInterrupt, FloatingPointError) as e:
+            # stopped (Ctrl-C, SIGTERM) or failed (diverged, grains through each other): the
+            # simulation is back at the start of its last batch; keep everything so far
             if bar is not None:
                 bar.close()
+            failed = isinstance(e, FloatingPointError)
+            status = "failed" if failed else "interrupted"
             with stop.critical():
                 run["wall"] = time.perf_counter() - wall0
                 save_checkpoint(sim, ckpt, a, run)
                 st = sim.state.numpy()
-                out.finish(st, sim.stats.arrays(), dict(status="interrupted", phase=run["phase"],
-                           steps=sim.steps_done, time=st["time"], frames=out.frames), status="interrupted")
-            print(f"grainwarp collapse: stopped by {stop.name} at t = {st['time']:.4f} s ({sim.steps_done} steps, "
-                  f"{out.frames} frames in {out.tmp}); go on with the same command and --resume", file=sys.stderr)
-            return {"status": "interrupted", "exit_code": stop.exit_code}
+                out.finish(st, sim.stats.arrays(), dict(status=status, phase=run["phase"], steps=sim.steps_done,
+                           time=st["time"], frames=out.frames, error=str(e) if failed else ""), status=status)
+            why = f"failed ({e})" if failed else f"stopped by {stop.name}"
+            hint = "go on with --resume and a smaller --dt" if failed else "go on with the same command and --resume"
+            print(f"grainwarp collapse: {why} at t = {st['time']:.4f} s ({sim.steps_done} steps, {out.frames} frames "
+                  f"in {out.tmp}); {hint}", file=sys.stderr)
+            return {"status": status, "exit_code": 1 if failed else stop.exit_code}
         if bar is not None:
             bar.close()
         wall = time.perf_counter() - wall0

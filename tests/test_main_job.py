@@ -169,6 +169,34 @@ def test_a_stopped_main_job_resumes_with_a_smaller_time_step(tmp_path):
         assert f.attrs["status"] == "complete"
 
 
+def test_a_failed_main_job_keeps_its_frames_and_can_go_on(tmp_path, capsys, monkeypatch):
+    """A step that fails (here: a FloatingPointError from the tenth batch) ends the main job
+    with one line, status 1, the partial file closed with its summary and a checkpoint of
+    the last good state to resume from."""
+    from grainwarp import simulation
+
+    real, calls = simulation.Simulation._check_batch, []
+
+    def failing(self, si, sf, start):
+        calls.append(1)
+        if len(calls) == 10:
+            raise FloatingPointError("non-finite velocity (injected)")
+        return real(self, si, sf, start)
+
+    monkeypatch.setattr(simulation.Simulation, "_check_batch", failing)
+    out = str(tmp_path / "run.h5")
+    assert cli(["collapse", *KILL_ARGS, "--out", out]) == 1
+    err = capsys.readouterr().err
+    assert "failed (non-finite velocity (injected))" in err and "--resume and a smaller --dt" in err
+    with h5py.File(out + ".partial") as f:
+        assert f.attrs["status"] == "failed" and f["results"].attrs["steps"] == 9 * 50 and f["progress"][0] == 10
+    assert os.path.exists(str(tmp_path / "run.ckpt.h5")) and not os.path.exists(out)
+    monkeypatch.setattr(simulation.Simulation, "_check_batch", real)
+    assert cli(["collapse", *KILL_ARGS, "--out", out, "--resume", "--dt", "1e-4"]) == 0
+    with h5py.File(out) as f:
+        assert f.attrs["status"] == "complete"
+
+
 def test_resume_refuses_other_options_and_a_missing_checkpoint(tmp_path, capsys):
     out = str(tmp_path / "run.h5")
     assert cli(["collapse", *KILL_ARGS, "--out", out, "--resume"]) == 2
