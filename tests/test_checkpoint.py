@@ -9,7 +9,7 @@ import textwrap
 import h5py
 import numpy as np
 import pytest
-from conftest import DIMS, requires_cuda, small_column
+from conftest import requires_cuda, small_column
 
 import grainwarp as gw
 from grainwarp.checkpoint import CheckpointError

@@ -15,6 +15,8 @@ import json
 
 import numpy as np
 
+from ..checks import Parser
+
 
 def _quantities(run: dict) -> dict:
     """(grains, quantity) -> value for one bench JSON (unshuffled sizes)."""
@@ -47,7 +49,7 @@ def compare(befores: list, afters: list) -> list:
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="grainwarp study bench_compare", description=__doc__,
+    p = Parser(prog="grainwarp study bench_compare", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("before", help="the baseline's JSON (or comma-separated JSONs of repeats)")
     p.add_argument("after", help="the change's JSON (or comma-separated JSONs of repeats)")

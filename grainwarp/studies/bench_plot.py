@@ -9,9 +9,11 @@ import json
 
 import numpy as np
 
+from ..checks import Parser
+
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="grainwarp study bench_plot", description=__doc__,
+    p = Parser(prog="grainwarp study bench_plot", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("src", help="a JSON written by `grainwarp bench --out`")
     p.add_argument("dst", help="the PNG to write")

@@ -20,6 +20,7 @@ import time
 
 import numpy as np
 
+from ..checks import Parser
 from .. import assemble, fclib
 from ..scenes import ColumnSetup, column_collapse
 from ..simulation import Simulation, SolverSettings
@@ -43,7 +44,7 @@ def settled_column(a):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="grainwarp study column_solvers", description=__doc__,
+    p = Parser(prog="grainwarp study column_solvers", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--grains", type=int, default=300)
     p.add_argument("--aspect", type=float, default=3.0)

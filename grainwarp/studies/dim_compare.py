@@ -19,11 +19,12 @@ import os
 import platform
 import time
 
+from ..checks import Parser
 from .. import collapse
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="grainwarp study dim_compare", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = Parser(prog="grainwarp study dim_compare", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--grains", type=int, default=300)
     p.add_argument("--L0", type=float, default=0.12)
     p.add_argument("--device", default="cpu")

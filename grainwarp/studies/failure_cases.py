@@ -32,6 +32,7 @@ import os
 
 import numpy as np
 
+from ..checks import Parser
 from ..builder import ModelBuilder
 from ..shapes import rod
 from ..shapes2d import rod_2d
@@ -119,7 +120,7 @@ def plot(path: str, cells: list, methods, cases: dict):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="grainwarp study failure_cases", description=__doc__,
+    p = Parser(prog="grainwarp study failure_cases", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--methods", default="jacobi,nesterov,gauss_seidel")
     p.add_argument("--cases", default=",".join(CASES))

@@ -35,6 +35,7 @@ import warnings
 
 import numpy as np
 
+from ..checks import Parser
 from ..scenes import ColumnSetup, column_collapse
 from ..simulation import Simulation, SolverSettings
 from ..journal import Journal
@@ -154,7 +155,7 @@ def plot(path: str, cells: list, methods, factors, mus):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="grainwarp study failure_map", description=__doc__,
+    p = Parser(prog="grainwarp study failure_map", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--methods", default="jacobi,nesterov")
     p.add_argument("--dt-factors", default="1,2,4,7,10", help="time steps in units of 2e-4 s")

@@ -16,6 +16,7 @@ import os
 
 import numpy as np
 
+from ..checks import Parser
 from .. import fclib
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -31,7 +32,7 @@ METHODS = [
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="grainwarp study fclib_bench", description=__doc__,
+    p = Parser(prog="grainwarp study fclib_bench", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("files", nargs="*")
     p.add_argument("--max-iter", type=int, default=10000)

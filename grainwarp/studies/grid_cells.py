@@ -12,6 +12,7 @@ from dataclasses import replace
 import numpy as np
 import warp as wp
 
+from ..checks import Parser
 from .. import stages
 from ..scenes import ColumnSetup, column_collapse
 from ..simulation import Simulation, SolverSettings
@@ -26,7 +27,7 @@ def per_call(fn, repeats):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="grainwarp study grid_cells", description=__doc__,
+    p = Parser(prog="grainwarp study grid_cells", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--grains", type=int, default=300)
     p.add_argument("--repeats", type=int, default=300)

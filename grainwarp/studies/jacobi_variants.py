@@ -13,6 +13,7 @@ of the first 2000 steps.
 import argparse
 import time
 
+from ..checks import Parser
 from ..scenes import ColumnSetup, column_collapse
 from ..simulation import Simulation, SolverSettings
 
@@ -38,7 +39,7 @@ def run(n, steps, mass_split, relaxation, tol, max_iter, device, aspect=3.0, L0=
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="grainwarp study jacobi_variants", description=__doc__,
+    p = Parser(prog="grainwarp study jacobi_variants", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--grains", type=int, default=300)
     p.add_argument("--steps", type=int, default=2000)

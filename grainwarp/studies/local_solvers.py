@@ -8,12 +8,13 @@ import argparse
 
 import numpy as np
 
+from ..checks import Parser
 from .. import local, reference
 from ..kernels.enums import LocalPath
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="grainwarp study local_solvers", description=__doc__,
+    p = Parser(prog="grainwarp study local_solvers", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--n", type=int, default=100000, help="problems per family")
     p.add_argument("--seed", type=int, default=0)

@@ -32,6 +32,7 @@ import time
 
 import numpy as np
 
+from ..checks import Parser
 from ..builder import ModelBuilder
 from ..shapes import sphere
 from ..shapes2d import disk
@@ -230,7 +231,7 @@ def run_column(dim: int, n: int, gw_settings, mf_tols) -> list:
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="grainwarp study migflow_compare", description=__doc__,
+    p = Parser(prog="grainwarp study migflow_compare", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scenes", default="tower,column")
     p.add_argument("--dims", default="3,2")

@@ -20,12 +20,13 @@ import time
 import numpy as np
 import warp as wp
 
+from ..checks import Parser
 from ..scenes import packed_column
 from ..simulation import Simulation, SolverSettings
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="grainwarp study million", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = Parser(prog="grainwarp study million", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--grains", type=int, default=1_000_000)
     p.add_argument("--steps", type=int, default=500)
     p.add_argument("--chunk", type=int, default=100)

@@ -14,12 +14,13 @@ import argparse
 import collections
 import time
 
+from ..checks import Parser
 from ..scenes import ColumnSetup, column_collapse
 from ..simulation import Simulation, SolverSettings
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="grainwarp study profile_stages", description=__doc__,
+    p = Parser(prog="grainwarp study profile_stages", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--grains", type=int, default=300)
     p.add_argument("--settle", type=int, default=2500, help="steps before the timed window")

@@ -17,6 +17,7 @@ import time
 
 import numpy as np
 
+from ..checks import Parser
 from ..builder import ModelBuilder
 from ..model import quat_rotate_np
 from ..shapes import Shape
@@ -72,7 +73,7 @@ def run(dt: float, T: float, spin: float, tilt: float) -> dict:
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="grainwarp study rotation", description=__doc__,
+    p = Parser(prog="grainwarp study rotation", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--dts", default="4e-4,2e-4,1e-4")
     p.add_argument("--time", type=float, default=1.0)

@@ -22,11 +22,12 @@ import time
 
 import numpy as np
 
+from ..checks import Parser
 from .. import collapse, shapes
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="grainwarp study shape_cost", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = Parser(prog="grainwarp study shape_cost", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--grains", type=int, default=300)
     p.add_argument("--device", default="cpu")
     p.add_argument("--out", default="results/shape_cost.json")

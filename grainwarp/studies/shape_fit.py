@@ -19,6 +19,7 @@ import time
 import numpy as np
 import trimesh
 
+from ..checks import Parser
 from .. import fitting, harmonics, shapes, shapes2d, targets
 
 FAMILY_COUNTS = (1, 2, 3, 5, 9, 17, 33)
@@ -142,7 +143,7 @@ def chart(path, fam, fits):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="grainwarp study shape_fit", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = Parser(prog="grainwarp study shape_fit", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--aspect", type=float, default=3.0, help="aspect ratio of the rod and spheroid families")
     p.add_argument("--samples", type=int, default=30000, help="interior grid points for the 3D fits")
     p.add_argument("--samples-2d", type=int, default=100000, help="interior grid points for the 2D fits")

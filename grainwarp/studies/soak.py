@@ -25,7 +25,7 @@ import time
 import numpy as np
 import warp as wp
 
-from ..checks import cli_device, cli_int, cli_real
+from ..checks import Parser, cli_device, cli_int, cli_real
 from ..scenes import ColumnSetup, column_collapse
 from ..kernels.enums import Wall
 from ..simulation import Simulation, SolverSettings
@@ -95,7 +95,7 @@ def write(a, model, done, samples, sim) -> dict:
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="grainwarp study soak", description=__doc__,
+    p = Parser(prog="grainwarp study soak", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--grains", type=cli_int(1), default=300)
     p.add_argument("--steps", type=cli_int(1), default=100000)

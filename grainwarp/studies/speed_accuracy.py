@@ -32,6 +32,7 @@ import time
 import numpy as np
 import warp as wp
 
+from ..checks import Parser
 from .. import assemble
 from ..kernels.enums import EngineMethod
 from ..problems import error
@@ -191,7 +192,7 @@ def replot(json_path: str):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="grainwarp study speed_accuracy", description=__doc__,
+    p = Parser(prog="grainwarp study speed_accuracy", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scenes", default=",".join(SCENES), help=f"comma-separated, among {SCENES}")
     p.add_argument("--settings", default=DEFAULT_SETTINGS, help="comma-separated STOP:TOL:MAX_ITER[:RELAX][:plain]")

@@ -20,6 +20,7 @@ import os
 
 import numpy as np
 
+from ..checks import Parser
 from ..simulation import SolverSettings
 from . import speed_accuracy
 
@@ -62,7 +63,7 @@ def plot(path: str, results: dict):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="grainwarp study sweeps_to_error", description=__doc__,
+    p = Parser(prog="grainwarp study sweeps_to_error", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scenes", default=",".join(speed_accuracy.SCENES))
     p.add_argument("--methods", default="jacobi,nesterov,gauss_seidel")

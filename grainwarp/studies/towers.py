@@ -11,6 +11,7 @@ import time
 
 import numpy as np
 
+from ..checks import Parser
 from ..builder import ModelBuilder
 from ..shapes import sphere
 from ..shapes2d import disk
@@ -47,7 +48,7 @@ def impulse_error(sim: Simulation, n: int) -> float:
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="grainwarp study towers", description=__doc__,
+    p = Parser(prog="grainwarp study towers", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--sizes", default="40,80", help="tower heights (spheres)")
     p.add_argument("--dims", default="3,2")

@@ -18,6 +18,7 @@ import time
 import numpy as np
 import trimesh
 
+from ..checks import Parser
 from .. import fitting, shapes
 from ..union import union_mass_properties
 
@@ -37,7 +38,7 @@ def monte_carlo_volume(c, r, n, rng, chunk=1_000_000):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="grainwarp study union_accuracy", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = Parser(prog="grainwarp study union_accuracy", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--old", default=None, help="path of an older grainwarp/union.py to time against")
     p.add_argument("--mc", type=int, default=20_000_000)
     p.add_argument("--fit-samples", type=int, default=20000, help="interior points of the 100-ball fit")
