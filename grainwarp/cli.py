@@ -4,6 +4,8 @@
     grainwarp study NAME [options]         a study (grainwarp study --help lists them)
     grainwarp bench [--device D] [--sizes 1e3,1e4] [--out results/bench.json]
     grainwarp fclib FILE... [--method M] [--tol T] [--max-iter N]
+    grainwarp xdmf FILE.h5 [--out FILE.xmf]  the ParaView sidecar of a run
+    grainwarp recover FILE.partial           a killed run's frames as a clean file (and sidecar)
 """
 
 from __future__ import annotations
@@ -100,6 +102,12 @@ def _main(argv=None):
     bn.add_argument("--kernel-cache", default=None,
                     help="Warp kernel cache folder for this run (an empty one measures cold compilation)")
     bn.add_argument("--out", default="results/bench.json")
+    xd = sub.add_parser("xdmf", help="write the XDMF sidecar of a run's HDF5 file, for ParaView (grainwarp.xdmf)")
+    xd.add_argument("file")
+    xd.add_argument("--out", default=None, help="the sidecar's path (default: FILE with .xmf)")
+    rc = sub.add_parser("recover", help="a killed run's partial file as a cleanly closed copy with its XDMF sidecar")
+    rc.add_argument("file")
+    rc.add_argument("--out", default=None, help="default: NAME.recovered.h5")
     if argv[:1] == ["collapse"]:  # the main job parses its own options
         from . import collapse
 
@@ -110,6 +118,20 @@ def _main(argv=None):
         check_output(a.out)
     if a.command == "fclib":
         return _fclib(a)
+    if a.command == "xdmf":
+        from . import xdmf
+
+        if not os.path.isfile(a.file):
+            raise InputError(f"xdmf: no file {a.file!r}")
+        print(f"wrote {xdmf.write(a.file, a.out)}")
+        return 0
+    if a.command == "recover":
+        from .io import recover
+
+        if not os.path.isfile(a.file):
+            raise InputError(f"recover: no file {a.file!r}")
+        print(f"wrote {recover(a.file, a.out)}")
+        return 0
     if a.command == "study":
         return _study(a)
     if a.command == "bench":

@@ -16,6 +16,13 @@ Layout (all arrays float32 unless said, one file per run):
     /frames/x                (n_frames, n_bodies, dim)   centre of mass
     /frames/q                (n_frames, n_bodies, 4)     quaternion xyzw (2D: (n_frames, n_bodies) angle, rad)
     /frames/sphere_x         (n_frames, n_spheres, 3)    sphere centres for ParaView (2D: z = 0)
+    /frames/sphere_v         (n_frames, n_spheres, 3)    velocity of each sphere's centre, v + w x r
+    /frames/centre3, velocity3, spin3, axis3 (n_frames, n_bodies, 3)   centre of mass, velocity,
+                             angular velocity and long axis of each grain, three components
+                             (2D: z = 0; the spin about z) for ParaView's glyphs
+    /frames/wall_active      (n_frames, n_walls) uint8   1 where the wall is present at the frame
+    /model/wall_kind, wall_normal, wall_offset, wall_lo, wall_hi   (n_walls, ...) the walls, 3
+                             components (2D: z = 0)
     /final/x, q, v, w        (n_bodies, ...)             (2D: w is (n_bodies,)), at the end or the interruption
     /stats/<field>           (n_steps,)   per-step solver statistics
     /results                 attrs: runout, final height, orientation fit, ... (an interrupted run:
@@ -40,8 +47,10 @@ import h5py
 import numpy as np
 
 from .checks import InputError
+from .runfile import open_run  # noqa: F401 (re-exported: grainwarp.io.open_run)
 
-FRAME_FIELDS = ("time", "step", "x", "q", "sphere_x")
+FRAME_FIELDS = ("time", "step", "x", "q", "sphere_x", "centre3", "velocity3", "spin3", "axis3", "sphere_v",
+                "wall_active")
 
 
 def _attr(v):
@@ -50,6 +59,28 @@ def _attr(v):
     if v is None:
         return "None"
     return str(v)
+
+
+def pad3(a: np.ndarray) -> np.ndarray:
+    """(n, 2) -> (n, 3) with z = 0; (n,) spins -> (n, 3) about z; (n, 3) unchanged."""
+    a = np.asarray(a, dtype=np.float32)
+    if a.ndim == 1:
+        return np.stack([np.zeros_like(a), np.zeros_like(a), a], 1)
+    if a.shape[1] == 2:
+        return np.concatenate([a, np.zeros((len(a), 1), np.float32)], 1)
+    return a
+
+
+def paraview_fields(model, state: dict) -> dict:
+    """A frame's per-sphere and per-grain arrays for ParaView, three components each: sphere
+    centres and their velocities v + w x r, grain centres, velocities, spins, long axes."""
+    sb = model.sphere_body.numpy()
+    sx = model.sphere_world(state["x"], state["q"])
+    r = sx - state["x"][sb]
+    w3 = pad3(state["w"]).astype(np.float64)
+    sv = pad3(state["v"])[sb] + np.cross(w3[sb], pad3(r))
+    return {"sphere_x": pad3(sx), "sphere_v": sv.astype(np.float32), "centre3": pad3(state["x"]),
+            "velocity3": pad3(state["v"]), "spin3": pad3(state["w"]), "axis3": pad3(model.body_axes(state["q"]))}
 
 
 def check_output(path: str, what: str = "--out"):
@@ -76,13 +107,34 @@ def partial_path(path: str) -> str:
     return f"{os.fspath(path)}.partial"
 
 
-def open_run(path: str) -> h5py.File:
-    """Open a run's file for reading: a complete or interrupted one, or the partial file
-    of a run that was killed (still marked as open for writing: read in SWMR mode)."""
-    try:
-        return h5py.File(path, "r")
-    except OSError:
-        return h5py.File(path, "r", swmr=True, locking=False)
+def recover(path: str, out: str | None = None) -> str:
+    """A cleanly closed copy of a killed run's partial file (`NAME.partial` ->
+    `NAME.recovered.h5`), holding its first /progress frames, for readers that refuse a
+    file still marked as open for writing (ParaView, plain h5py); returns its path. The
+    XDMF sidecar is written beside it."""
+    from . import xdmf
+
+    path = os.fspath(path)
+    if out is None:
+        base = path[:-len(".partial")] if path.endswith(".partial") else path
+        out = os.path.splitext(base)[0] + ".recovered.h5"
+    check_output(out, "the recovered file")
+    tmp = out + ".tmp"
+    with open_run(path) as src, h5py.File(tmp, "w") as dst:
+        for k, v in src.attrs.items():
+            dst.attrs[k] = v
+        n = int(src["progress"][0])
+        for name, obj in src.items():
+            if name == "frames":
+                fr = dst.create_group("frames")
+                for field, d in obj.items():
+                    fr.create_dataset(field, data=d[:n], maxshape=(None,) + d.shape[1:], chunks=d.chunks)
+            else:
+                src.copy(obj, dst, name=name)
+        dst.attrs["status"] = "recovered"
+    os.replace(tmp, out)
+    xdmf.write(out)
+    return out
 
 
 class RunWriter:
@@ -102,6 +154,7 @@ class RunWriter:
         self.resume = resume
         self.f = None
         self.frames = 0
+        self.sidecar = None  # the XDMF file written by finish()
 
     # ------------------------------------------------------------------ setup
     def _create(self, path):
@@ -127,6 +180,15 @@ class RunWriter:
         fr.create_dataset("x", shape=(0, nb, d), maxshape=(None, nb, d), dtype="f4", chunks=(1, nb, d))
         fr.create_dataset("q", shape=(0,) + q_shape, maxshape=(None,) + q_shape, dtype="f4", chunks=(1,) + q_shape)
         fr.create_dataset("sphere_x", shape=(0, ns, 3), maxshape=(None, ns, 3), dtype="f4", chunks=(1, ns, 3))
+        fr.create_dataset("sphere_v", shape=(0, ns, 3), maxshape=(None, ns, 3), dtype="f4", chunks=(1, ns, 3))
+        for name in ("centre3", "velocity3", "spin3", "axis3"):
+            fr.create_dataset(name, shape=(0, nb, 3), maxshape=(None, nb, 3), dtype="f4", chunks=(1, nb, 3))
+        nw = m.n_walls
+        fr.create_dataset("wall_active", shape=(0, nw), maxshape=(None, nw), dtype="u1", chunks=(64, nw))
+        w3 = lambda a: pad3(a.numpy().reshape(nw, -1))  # noqa: E731
+        g["wall_kind"] = m.wall_kind.numpy().astype(np.int32)
+        g["wall_normal"], g["wall_lo"], g["wall_hi"] = w3(m.wall_normal), w3(m.wall_lo), w3(m.wall_hi)
+        g["wall_offset"] = m.wall_offset.numpy()
         return f
 
     def __enter__(self):
@@ -163,14 +225,16 @@ class RunWriter:
         return f
 
     # ------------------------------------------------------------------ frames
-    def frame(self, state: dict, step: int = 0):
-        """Append one frame and flush it to disk; /progress moves last."""
+    def frame(self, state: dict, step: int = 0, wall_remove_at=None):
+        """Append one frame and flush it to disk; /progress moves last. wall_remove_at: the
+        run's wall removal times (Simulation.scratch.wall_remove_at), else the model's."""
         fr = self.f["frames"]
         k = self.frames
-        sx = self.model.sphere_world(state["x"], state["q"])
-        if sx.shape[1] == 2:
-            sx = np.concatenate([sx, np.zeros((len(sx), 1))], 1)
-        values = {"time": state["time"], "step": step, "x": state["x"], "q": state["q"], "sphere_x": sx}
+        m = self.model
+        values = {"time": state["time"], "step": step, "x": state["x"], "q": state["q"]}
+        values.update(paraview_fields(m, state))
+        remove_at = m.wall_remove_at.numpy() if wall_remove_at is None else np.asarray(wall_remove_at)
+        values["wall_active"] = (remove_at > state["time"]).astype(np.uint8)
         for name in FRAME_FIELDS:
             fr[name].resize(k + 1, axis=0)
             fr[name][k] = values[name]
@@ -198,6 +262,9 @@ class RunWriter:
                 r.attrs[k] = _attr(v)
         if status == "complete":
             os.replace(self.tmp, self.path)
+        from . import xdmf
+
+        self.sidecar = xdmf.write(self.path if status == "complete" else self.tmp)
 
     def __exit__(self, exc_type, exc, tb):
         if self.f is not None:  # an exception: the partial file stays, valid to its last flush

@@ -135,6 +135,13 @@ def test_a_killed_or_stopped_main_job_resumes_to_the_same_bits(how, tmp_path):
         assert frames >= 8 and f["frames/x"].shape[0] >= frames and f["frames/step"][int(frames) - 1] == steps
         assert f.attrs["status"] == ("running" if how == "SIGKILL" else "interrupted")
         assert np.all(np.isfinite(f["frames/x"][: int(frames)]))
+    if how == "SIGKILL":  # a clean copy of what the killed run flushed, with its ParaView sidecar
+        from grainwarp.cli import main as grainwarp_cli
+
+        assert grainwarp_cli(["recover", out + ".partial"]) == 0
+        with h5py.File(str(tmp_path / "run.recovered.h5")) as f:
+            assert f["frames/x"].shape[0] == frames and f.attrs["status"] == "recovered"
+        assert os.path.exists(str(tmp_path / "run.recovered.xmf"))
     if how == "SIGTERM":
         assert "stopped by SIGTERM" in err and "--resume" in err and "Traceback" not in err
         with h5py.File(out + ".partial") as f:  # closed cleanly: plain h5py opens it
@@ -170,20 +177,20 @@ def test_a_stopped_main_job_resumes_with_a_smaller_time_step(tmp_path):
 
 
 def test_a_failed_main_job_keeps_its_frames_and_can_go_on(tmp_path, capsys, monkeypatch):
-    """A step that fails (here: a FloatingPointError from the tenth batch) ends the main job
+    """A step that fails (here: a FloatingPointError in the tenth batch) ends the main job
     with one line, status 1, the partial file closed with its summary and a checkpoint of
     the last good state to resume from."""
-    from grainwarp import simulation
+    import warp as wp
 
-    real, calls = simulation.Simulation._check_batch, []
+    real, calls = wp.capture_launch, []
 
-    def failing(self, si, sf, start):
+    def failing(*a, **k):  # the 460th graph launch: inside the tenth 50-step batch
         calls.append(1)
-        if len(calls) == 10:
+        if len(calls) == 460:
             raise FloatingPointError("non-finite velocity (injected)")
-        return real(self, si, sf, start)
+        return real(*a, **k)
 
-    monkeypatch.setattr(simulation.Simulation, "_check_batch", failing)
+    monkeypatch.setattr(wp, "capture_launch", failing)
     out = str(tmp_path / "run.h5")
     assert cli(["collapse", *KILL_ARGS, "--out", out]) == 1
     err = capsys.readouterr().err
@@ -191,7 +198,7 @@ def test_a_failed_main_job_keeps_its_frames_and_can_go_on(tmp_path, capsys, monk
     with h5py.File(out + ".partial") as f:
         assert f.attrs["status"] == "failed" and f["results"].attrs["steps"] == 9 * 50 and f["progress"][0] == 10
     assert os.path.exists(str(tmp_path / "run.ckpt.h5")) and not os.path.exists(out)
-    monkeypatch.setattr(simulation.Simulation, "_check_batch", real)
+    monkeypatch.setattr(wp, "capture_launch", real)
     assert cli(["collapse", *KILL_ARGS, "--out", out, "--resume", "--dt", "1e-4"]) == 0
     with h5py.File(out) as f:
         assert f.attrs["status"] == "complete"
