@@ -1,4 +1,4 @@
-"""Answers from states: runout, deposit height, orientation statistics."""
+"""Answers from states: runout, deposit height, orientation statistics, contact networks."""
 
 from __future__ import annotations
 
@@ -75,3 +75,132 @@ def solid_fraction_field(model, state, lo, hi, cells, sub: int = 4) -> np.ndarra
     st = state if isinstance(state, dict) else state.numpy()
     sx = model.sphere_world(st["x"], st["q"])
     return solid_fraction(sx, model.sphere_radius.numpy().copy(), lo, hi, cells, sub)
+
+
+# ---------------------------------------------------------------------- contact network
+def _force_bearing(c: dict, tol: float) -> np.ndarray:
+    pn = np.asarray(c["P"])[:, 0].astype(np.float64)
+    return pn > tol * max(float(pn.max(initial=0.0)), 1e-300)
+
+
+def _neighbours(c: dict, keep: np.ndarray, n_bodies: int):
+    """Distinct grain-grain neighbour pairs (a, b), a < b, and each grain's count of
+    distinct wall contacts (a wall is one neighbour however many spheres touch it)."""
+    a, b = np.asarray(c["body_a"])[keep], np.asarray(c["body_b"])[keep]
+    grain = b >= 0
+    pairs = np.unique(np.stack([np.minimum(a[grain], b[grain]), np.maximum(a[grain], b[grain])], 1), axis=0)
+    wall_id = np.asarray(c["partner"])[keep][~grain]
+    walls = np.unique(np.stack([a[~grain], wall_id], 1), axis=0) if (~grain).any() else np.zeros((0, 2), int)
+    wall_count = np.bincount(walls[:, 0], minlength=n_bodies) if len(walls) else np.zeros(n_bodies, int)
+    return pairs.reshape(-1, 2), wall_count
+
+
+def coordination(c: dict, n_bodies: int, dim: int, tol: float = 1e-6, min_neighbours: int = 2) -> dict:
+    """Coordination numbers of the force-bearing network of one step's contacts
+    (`Simulation.contact_arrays()`): neighbours are distinct grains (a pair of clumps
+    touching at two points is one neighbour) and walls; contacts with P_n <= tol max P_n
+    carry no force and do not count.
+
+    z: 2 N_gg / N_grains (grain-grain neighbour pairs per grain, walls excluded);
+    z_with_walls: (2 N_gg + N_gw) / N_grains. Rattlers are grains with fewer than
+    min_neighbours neighbours (walls included), removed repeatedly (removing one lowers its
+    neighbours' counts) until none is left: z_no_rattlers is 2 N_gg / N over the rest, and
+    rattler_fraction the share of grains removed. The default, 2, is the frictional
+    convention (a grain with one force-bearing neighbour is on no load path);
+    min_neighbours = dim + 1 is the frictionless one (a settled frictional rod pile loses
+    every grain to it: its mean coordination is below dim + 1)."""
+    keep = _force_bearing(c, tol)
+    pairs, wall_count = _neighbours(c, keep, n_bodies)
+    deg = np.bincount(pairs.ravel(), minlength=n_bodies) + wall_count
+    alive = np.ones(n_bodies, bool)
+    live_pairs = pairs
+    while True:
+        low = alive & (deg < min_neighbours)
+        if not low.any():
+            break
+        alive &= ~low
+        gone = ~(alive[live_pairs[:, 0]] & alive[live_pairs[:, 1]]) if len(live_pairs) else np.zeros(0, bool)
+        for side in (0, 1):  # the survivors of a removed pair lose that neighbour
+            np.subtract.at(deg, live_pairs[gone, side], 1)
+        live_pairs = live_pairs[~gone]
+    n_alive = int(alive.sum())
+    return {
+        "z": 2.0 * len(pairs) / n_bodies,
+        "z_with_walls": (2.0 * len(pairs) + float(wall_count.sum())) / n_bodies,
+        "z_no_rattlers": 2.0 * len(live_pairs) / n_alive if n_alive else 0.0,
+        "rattler_fraction": 1.0 - n_alive / n_bodies,
+        "force_bearing_contacts": int(keep.sum()),
+    }
+
+
+def fabric(normals: np.ndarray) -> dict:
+    """Fabric tensor F = <n n> of contact normals (dim x dim), its eigenvalues (largest
+    first) and the anisotropy a of the second-order fit of the normals' density along the
+    principal directions: E(n) = (1 + a cos 2 (theta - theta_c)) / 2pi in 2D gives
+    a = 2 (l1 - l2); E(n) = (1 + a_ij n_i n_j) / 4pi in 3D gives a_ij = 15/2 (F - I/3),
+    a = 15/2 (l1 - l3). Zero for isotropic normals; all normals along one axis: 2 (2D),
+    7.5 (3D)."""
+    n = np.asarray(normals, dtype=np.float64)
+    d = n.shape[1]
+    if len(n) == 0:
+        return {"F": np.full((d, d), np.nan), "eigenvalues": np.full(d, np.nan), "anisotropy": float("nan")}
+    F = n.T @ n / len(n)
+    lam = np.sort(np.linalg.eigvalsh(F))[::-1]
+    a = 2.0 * (lam[0] - lam[1]) if d == 2 else 7.5 * (lam[0] - lam[2])
+    return {"F": F, "eigenvalues": lam, "anisotropy": float(a)}
+
+
+def force_distribution(c: dict, dt: float, bins: int = 40, f_max: float = 5.0, tol: float = 1e-6) -> dict:
+    """Normal forces f = P_n / dt of the force-bearing contacts: their mean, the histogram
+    of P(f / <f>) on [0, f_max] (a density: it integrates to the share of forces below
+    f_max <f>), and the share of contacts above the mean (the strong network)."""
+    keep = _force_bearing(c, tol)
+    f = np.asarray(c["P"])[keep, 0].astype(np.float64) / dt
+    if len(f) == 0:
+        return {"mean": 0.0, "edges": np.linspace(0, f_max, bins + 1), "density": np.zeros(bins), "strong": 0.0}
+    x = f / f.mean()
+    hist, edges = np.histogram(x, bins=bins, range=(0.0, f_max))
+    return {"mean": float(f.mean()), "edges": edges, "density": hist / (len(x) * np.diff(edges)),
+            "strong": float(np.mean(x > 1.0))}
+
+
+def sliding_fraction(c: dict, rel: float = 1e-3, tol: float = 1e-6) -> float:
+    """Share of the force-bearing contacts at the Coulomb limit: |P_T| >= (1 - rel) mu P_n."""
+    keep = _force_bearing(c, tol)
+    P = np.asarray(c["P"])[keep].astype(np.float64)
+    if len(P) == 0:
+        return 0.0
+    mu = np.asarray(c["mu"])[keep].astype(np.float64)
+    pt = np.linalg.norm(P[:, 1:], axis=1)
+    return float(np.mean(pt >= (1.0 - rel) * mu * P[:, 0]))
+
+
+def nematic(axes: np.ndarray) -> dict:
+    """Nematic order tensor of grain axes u (unit, head and tail alike): Q = (d <u u> - I)
+    / (d - 1), traceless, its eigenvalues (largest first) and the order parameter S, the
+    largest: 1 when all axes are parallel, about 0 for random axes, 1/4 in 3D for axes
+    random within one plane."""
+    u = np.asarray(axes, dtype=np.float64)
+    u = u / np.linalg.norm(u, axis=1, keepdims=True)
+    d = u.shape[1]
+    Q = (d * (u.T @ u) / len(u) - np.eye(d)) / (d - 1)
+    lam = np.sort(np.linalg.eigvalsh(Q))[::-1]
+    return {"Q": Q, "eigenvalues": lam, "S": float(lam[0])}
+
+
+def network_measures(model, state: dict, contacts: dict, dt: float) -> dict:
+    """The per-frame contact-network and orientation measures of one state and the
+    contacts of its last step: coordination (`coordination`), fabric of the grain-grain
+    force-bearing normals, sliding fraction, mean normal force, nematic order of the
+    grain axes and the P(theta) fit in the flow plane."""
+    dim = model.dim
+    out = coordination(contacts, model.n_bodies, dim)
+    keep = _force_bearing(contacts, 1e-6) & (np.asarray(contacts["body_b"]) >= 0)
+    fab = fabric(np.asarray(contacts["normal"])[keep])
+    axes = model.body_axes(state["q"])
+    nem = nematic(axes)
+    fit = fit_orientation(orientation_angles(axes))
+    out.update(fabric=fab["F"], fabric_anisotropy=fab["anisotropy"], sliding_fraction=sliding_fraction(contacts),
+               mean_force=force_distribution(contacts, dt)["mean"], nematic_Q=nem["Q"], nematic_S=nem["S"],
+               orientation_a=fit["a"], orientation_theta_star=fit["theta_star"])
+    return out

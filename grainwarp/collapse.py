@@ -274,7 +274,9 @@ def main(argv=None):
     with Interrupts() as stop, RunWriter(a.out, model, params, resume=run["frames"] if a.resume else None) as out:
         def frame():
             with stop.critical():
-                out.frame(sim.state.numpy(), sim.steps_done, sim.scratch.wall_remove_at.numpy())
+                st = sim.state.numpy()
+                net = analysis.network_measures(model, st, sim.contact_arrays(), sim.dt) if sim.steps_done else None
+                out.frame(st, sim.steps_done, sim.scratch.wall_remove_at.numpy(), net)
                 run["frames"] = out.frames
                 if a.checkpoint_every and out.frames % a.checkpoint_every == 0:
                     save_checkpoint(sim, ckpt, a, run)

@@ -21,6 +21,11 @@ Layout (all arrays float32 unless said, one file per run):
                              angular velocity and long axis of each grain, three components
                              (2D: z = 0; the spin about z) for ParaView's glyphs
     /frames/wall_active      (n_frames, n_walls) uint8   1 where the wall is present at the frame
+    /frames/net_<measure>    (n_frames,) float64: the contact network of the frame's last step and
+                             the grains' orientation (`analysis.network_measures`): z,
+                             z_with_walls, z_no_rattlers, rattler_fraction, fabric_anisotropy,
+                             sliding_fraction, mean_force, nematic_S, orientation_a,
+                             orientation_theta_star; net_fabric, net_nematic_Q (n_frames, dim, dim)
     /model/wall_kind, wall_normal, wall_offset, wall_lo, wall_hi   (n_walls, ...) the walls, 3
                              components (2D: z = 0)
     /final/x, q, v, w        (n_bodies, ...)             (2D: w is (n_bodies,)), at the end or the interruption
@@ -49,8 +54,11 @@ import numpy as np
 from .checks import InputError
 from .runfile import open_run  # noqa: F401 (re-exported: grainwarp.io.open_run)
 
+NET_SCALARS = ("z", "z_with_walls", "z_no_rattlers", "rattler_fraction", "fabric_anisotropy", "sliding_fraction",
+               "mean_force", "nematic_S", "orientation_a", "orientation_theta_star")
+NET_TENSORS = ("fabric", "nematic_Q")
 FRAME_FIELDS = ("time", "step", "x", "q", "sphere_x", "centre3", "velocity3", "spin3", "axis3", "sphere_v",
-                "wall_active")
+                "wall_active") + tuple(f"net_{k}" for k in NET_SCALARS + NET_TENSORS)
 
 
 def _attr(v):
@@ -183,6 +191,10 @@ class RunWriter:
         fr.create_dataset("sphere_v", shape=(0, ns, 3), maxshape=(None, ns, 3), dtype="f4", chunks=(1, ns, 3))
         for name in ("centre3", "velocity3", "spin3", "axis3"):
             fr.create_dataset(name, shape=(0, nb, 3), maxshape=(None, nb, 3), dtype="f4", chunks=(1, nb, 3))
+        for name in NET_SCALARS:
+            fr.create_dataset(f"net_{name}", shape=(0,), maxshape=(None,), dtype="f8", chunks=(256,))
+        for name in NET_TENSORS:
+            fr.create_dataset(f"net_{name}", shape=(0, d, d), maxshape=(None, d, d), dtype="f8", chunks=(64, d, d))
         nw = m.n_walls
         fr.create_dataset("wall_active", shape=(0, nw), maxshape=(None, nw), dtype="u1", chunks=(64, nw))
         w3 = lambda a: pad3(a.numpy().reshape(nw, -1))  # noqa: E731
@@ -225,9 +237,10 @@ class RunWriter:
         return f
 
     # ------------------------------------------------------------------ frames
-    def frame(self, state: dict, step: int = 0, wall_remove_at=None):
+    def frame(self, state: dict, step: int = 0, wall_remove_at=None, network: dict | None = None):
         """Append one frame and flush it to disk; /progress moves last. wall_remove_at: the
-        run's wall removal times (Simulation.scratch.wall_remove_at), else the model's."""
+        run's wall removal times (Simulation.scratch.wall_remove_at), else the model's;
+        network: `analysis.network_measures` of the frame (NaN where not given)."""
         fr = self.f["frames"]
         k = self.frames
         m = self.model
@@ -235,6 +248,12 @@ class RunWriter:
         values.update(paraview_fields(m, state))
         remove_at = m.wall_remove_at.numpy() if wall_remove_at is None else np.asarray(wall_remove_at)
         values["wall_active"] = (remove_at > state["time"]).astype(np.uint8)
+        net = network or {}
+        d = m.dim
+        for name in NET_SCALARS:
+            values[f"net_{name}"] = float(net.get(name, np.nan))
+        for name in NET_TENSORS:
+            values[f"net_{name}"] = np.asarray(net.get(name, np.full((d, d), np.nan)), dtype=np.float64)
         for name in FRAME_FIELDS:
             fr[name].resize(k + 1, axis=0)
             fr[name][k] = values[name]

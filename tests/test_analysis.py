@@ -1,0 +1,102 @@
+"""Contact-network and orientation measures against brute-force loops, analytic limits
+and hand-built networks."""
+
+import numpy as np
+import pytest
+from conftest import DIMS, small_column
+
+from grainwarp import analysis
+
+
+def brute_coordination(c, n, dim, tol=1e-6, least=2):
+    """Loops over contacts and grains: the definitions of `analysis.coordination`."""
+    pn = c["P"][:, 0]
+    keep = pn > tol * pn.max()
+    nb = [set() for _ in range(n)]
+    walls = [set() for _ in range(n)]
+    for k in np.flatnonzero(keep):
+        a, b = int(c["body_a"][k]), int(c["body_b"][k])
+        if b >= 0:
+            nb[a].add(b)
+            nb[b].add(a)
+        else:
+            walls[a].add(int(c["partner"][k]))
+    pairs = sum(len(s) for s in nb) // 2
+    alive = set(range(n))
+    changed = True
+    while changed:
+        changed = False
+        for g in sorted(alive):
+            if len(nb[g] & alive) + len(walls[g]) < least:
+                alive.discard(g)
+                changed = True
+    live = sum(len(nb[g] & alive) for g in alive) // 2
+    return 2 * pairs / n, 2 * live / max(len(alive), 1), 1 - len(alive) / n
+
+
+@DIMS
+def test_coordination_of_a_settled_column_matches_the_loops(dim):
+    sim, _ = small_column(dim, n=60)
+    sim.step(1500)
+    c = sim.contact_arrays()
+    got = analysis.coordination(c, sim.model.n_bodies, dim)
+    z, z_nr, rattlers = brute_coordination(c, sim.model.n_bodies, dim)
+    assert got["z"] == pytest.approx(z) and got["z_no_rattlers"] == pytest.approx(z_nr)
+    assert got["rattler_fraction"] == pytest.approx(rattlers)
+    assert 2.0 < got["z"] < 8 and got["z_no_rattlers"] >= got["z"] and got["rattler_fraction"] < 0.5
+    strict = analysis.coordination(c, sim.model.n_bodies, dim, min_neighbours=dim + 1)
+    assert strict["z_no_rattlers"] == pytest.approx(brute_coordination(c, sim.model.n_bodies, dim, least=dim + 1)[1])
+    m = analysis.network_measures(sim.model, sim.state.numpy(), c, sim.dt)
+    assert 0 <= m["sliding_fraction"] <= 1 and m["mean_force"] > 0 and 0 <= m["nematic_S"] <= 1
+    # the mean normal force carries the weight: sum of floor forces = total weight
+    floor = (c["body_b"] < 0) & (c["normal"][:, -1] < -0.99)  # n points from the grain to the wall
+    weight = float(np.sum(sim.model.body_mass_host)) * 9.81
+    assert np.sum(c["P"][floor, 0]) / sim.dt == pytest.approx(weight, rel=0.05)
+
+
+def test_rattlers_are_removed_repeatedly():
+    """A chain 0-1-2-3 in 2D hanging from a wall at 0: grain 3 has one neighbour, and once
+    it goes so does each next one; a triangle on walls keeps its grains."""
+    P = np.array([[1.0, 0]] * 4)
+    chain = dict(P=P, body_a=np.array([0, 1, 2, 0]), body_b=np.array([1, 2, 3, -1]), partner=np.array([0, 0, 0, 100]))
+    got = analysis.coordination(chain, 4, 2)
+    assert got["z"] == pytest.approx(1.5) and got["rattler_fraction"] == 1.0 and got["z_no_rattlers"] == 0.0
+    tri = dict(P=np.array([[1.0, 0]] * 6), body_a=np.array([0, 1, 0, 0, 1, 2]), body_b=np.array([1, 2, 2, -1, -1, -1]),
+               partner=np.array([0, 0, 0, 50, 50, 50]))
+    got = analysis.coordination(tri, 3, 2)
+    assert got["z"] == 2.0 and got["z_with_walls"] == 3.0 and got["rattler_fraction"] == 0.0
+
+
+def test_two_contacts_between_one_pair_are_one_neighbour_and_idle_contacts_do_not_count():
+    c = dict(P=np.array([[1.0, 0, 0], [2.0, 0, 0], [0.0, 0, 0]]), body_a=np.array([0, 0, 1]),
+             body_b=np.array([1, 1, 2]), partner=np.array([0, 0, 0]))
+    got = analysis.coordination(c, 3, 3)
+    assert got["z"] == pytest.approx(2 / 3) and got["force_bearing_contacts"] == 2
+
+
+@pytest.mark.parametrize("d,aligned", [(2, 2.0), (3, 7.5)])
+def test_fabric_and_nematic_limits(d, aligned):
+    rng = np.random.default_rng(1)
+    u = rng.normal(size=(40000, d))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    iso = analysis.fabric(u)
+    np.testing.assert_allclose(iso["F"], np.eye(d) / d, atol=0.01)
+    assert iso["anisotropy"] < 0.1 and abs(analysis.nematic(u)["S"]) < 0.02
+    one = np.tile(np.eye(d)[-1], (10, 1))
+    assert analysis.fabric(one)["anisotropy"] == pytest.approx(aligned)
+    assert analysis.nematic(one)["S"] == pytest.approx(1.0)
+    # the 2D fabric fit: normals drawn from (1 + a cos 2 theta) / 2 pi give back a
+    if d == 2:
+        a = 0.6
+        th = rng.uniform(0, 2 * np.pi, 400000)
+        th = th[rng.uniform(0, 1 + a, len(th)) < 1 + a * np.cos(2 * th)]
+        assert analysis.fabric(np.stack([np.cos(th), np.sin(th)], 1))["anisotropy"] == pytest.approx(a, abs=0.01)
+
+
+def test_force_distribution_and_sliding_fraction():
+    P = np.array([[1.0, 0.5, 0.0], [3.0, 0.3, 0.0], [2.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    c = dict(P=P, mu=np.array([0.5, 0.5, 0.5, 0.5]))
+    f = analysis.force_distribution(c, dt=0.5, bins=10, f_max=5.0)
+    assert f["mean"] == pytest.approx(4.0) and f["strong"] == pytest.approx(1 / 3)
+    assert np.sum(f["density"] * np.diff(f["edges"])) == pytest.approx(1.0)
+    assert analysis.sliding_fraction(c) == pytest.approx(1 / 3)  # only the first is at |P_T| = mu P_n
