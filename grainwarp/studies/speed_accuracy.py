@@ -37,6 +37,7 @@ from .. import assemble
 from ..kernels.enums import EngineMethod
 from ..problems import error
 from ..scenes import ColumnSetup, column_collapse
+from ..journal import Journal
 from ..simulation import Simulation, SolverSettings
 from . import towers
 
@@ -202,8 +203,10 @@ def main(argv=None):
     p.add_argument("--every", type=int, default=4, help="score every k-th step")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu")
-    p.add_argument("--out", default=None, help="OUT.json and OUT.png")
+    p.add_argument("--out", default=None, help="OUT.json and OUT.png; each finished setting goes to OUT.journal.json")
+    p.add_argument("--resume", action="store_true", help="skip the settings an interrupted run with this --out measured")
     a = p.parse_args(argv)
+    journal = Journal(a.out, vars(a), resume=a.resume)
     bad = sorted(set(a.scenes.split(",")) - set(SCENES))
     if bad:
         raise ValueError(f"--scenes must be among {SCENES}, got {bad}")
@@ -216,12 +219,13 @@ def main(argv=None):
         print("|---|---|---|---|---|---|---|")
         results[name] = {}
         pairs = sorted({(v.stop, v.method) for v in settings.values()})
-        cost = {f"{stop}/{method}": sweep_cost(base, stop, method) for stop, method in pairs}
+        cost = journal.run((name, "_sweep_us"), lambda: {f"{stop}/{method}": sweep_cost(base, stop, method)
+                                                         for stop, method in pairs})
         print("cost per sweep (100 sweeps a step, tolerance never met): "
               + ", ".join(f"{k} {v:.0f} us" for k, v in cost.items()) + "\n")
         results[name]["_sweep_us"] = cost
         for text, solver in settings.items():
-            r = measure(base, solver, a.steps, a.every)
+            r = journal.run((name, text), lambda: measure(base, solver, a.steps, a.every))
             results[name][text] = r
             print(f"| {text} | {r['ms_per_step']:.2f} | {r['sweeps']:.1f} ({r['sweeps_max']}) | {r['at_cap']} | "
                   f"{r['error_median']:.2e} | {r['error_max']:.2e} | {r['law_residual_max']:.2e} |", flush=True)
@@ -231,4 +235,5 @@ def main(argv=None):
             json.dump(dict(args=vars(a), results=results), f, indent=1)
         plot(a.out + ".png", results)
         print(f"\nwrote {a.out}.json and {a.out}.png")
+        journal.done()
     return dict(results=results)
