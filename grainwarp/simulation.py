@@ -7,17 +7,18 @@ regrowth with a redo of the batch, snapshots, CUDA-graph capture, statistics.
 
 from __future__ import annotations
 
-import warnings
 
 import numpy as np
 import warp as wp
 
 from . import stages
 from .checks import F32_TINY, InputError, choice, count as _count, flag, real, vector
+from .guards import RunChecks
 from .kernels.coloring import MAX_COLORS
-from .kernels.enums import PATH_NAMES, Code, FStat, Law, Stat
-from .model import Contacts, Model, quat_rotate_np
+from .kernels.enums import Code, FStat, Law, Stat
+from .model import Contacts, Model
 from .stages import Scratch, SolverSettings, StepSettings
+from .stats import StepStats
 
 __all__ = ["Simulation", "SolverSettings", "StepStats"]
 
@@ -27,97 +28,7 @@ DETECTION_FIELDS = ("sphere_a", "partner", "body_a", "body_b", "normal", "point"
 STEP_FIELDS = DETECTION_FIELDS + ("tangent", "W", "P")
 
 
-class StepStats:
-    """Per-step statistics gathered on the host after each `Simulation.step(n)`.
-
-    Arrays (one entry per step): time, iterations, residual, contacts, one count per
-    local-solver path (separate, stick, newton, fallback, unresolved), ill_posed (contacts
-    with mu |W_nT| >= W_nn), max_overlap (deepest overlap among pushing contacts, L) and
-    law_residual (the contact law's residual of the step's result, max over contacts, in
-    units of the reference velocity, |g| dt by default: `SolverSettings`), unconverged (1
-    where the iterations reached max_iter without meeting tol; never with tol = 0),
-    relaxation (what the step's iterations ended with: method="gauss_seidel" lowers it
-    when a step stalls), colors (contacts' colours, method="gauss_seidel"; else 0),
-    max_speed and max_spin (the fastest body's |v| and |w| at the end of the step).
-    """
-
-    INT_FIELDS = ("iterations", "contacts") + PATH_NAMES + ("ill_posed", "unconverged", "colors")
-    INT_COLUMNS = (Stat.ITERATIONS, Stat.CONTACTS) + tuple(Stat.PATH0 + k for k in range(len(PATH_NAMES))) + (
-        Stat.ILL_POSED, Stat.UNCONVERGED, Stat.COLORS)
-    FLOAT_FIELDS = ("residual", "max_overlap", "time", "law_residual", "relaxation", "max_speed", "max_spin")
-
-    def __init__(self, guards: dict | None = None):
-        self._chunks = []  # (int columns, float columns) per batch: one list append commits a batch
-        self._cache = None
-        self.guards = guards or {}  # overlap limit, dt, alert gap, body reach: for summary()'s counts
-
-    def append(self, si: np.ndarray, sf: np.ndarray):
-        self._chunks.append((si[:, list(self.INT_COLUMNS)].copy(), sf.copy()))
-        self._cache = None
-
-    def raw(self) -> tuple:
-        """(int columns, float columns) of every step so far (what a checkpoint keeps)."""
-        return self._concatenate_raw()
-
-    def set_raw(self, si: np.ndarray, sf: np.ndarray):
-        self._chunks = [(np.asarray(si, np.int32), np.asarray(sf, np.float32))] if len(si) else []
-        self._cache = None
-
-    def __len__(self):
-        return int(sum(len(c[0]) for c in self._chunks))
-
-    def nbytes(self) -> int:
-        """Host bytes the statistics hold (about 80 per step, twice that once `arrays()`
-        has cached their concatenation): what a long run's memory grows by."""
-        n = sum(a.nbytes + b.nbytes for a, b in self._chunks)
-        return int(n + (sum(v.nbytes for v in self._cache.values()) if self._cache else 0))
-
-    def arrays(self) -> dict:
-        if self._cache is None:
-            self._cache = self._concatenate()
-        return self._cache
-
-    def _concatenate_raw(self) -> tuple:
-        if not self._chunks:
-            return np.zeros((0, len(self.INT_COLUMNS)), np.int32), np.zeros((0, FStat.COUNT), np.float32)
-        return np.concatenate([c[0] for c in self._chunks]), np.concatenate([c[1] for c in self._chunks])
-
-    def _concatenate(self) -> dict:
-        si, sf = self._concatenate_raw()
-        out = {name: si[:, k] for k, name in enumerate(self.INT_FIELDS)}
-        out.update({name: sf[:, k] for k, name in enumerate(self.FLOAT_FIELDS)})
-        return out
-
-    def __getattr__(self, name):
-        if name in self.INT_FIELDS or name in self.FLOAT_FIELDS:
-            return self.arrays()[name]
-        raise AttributeError(name)
-
-    def summary(self, last: int | None = None) -> dict:
-        a = self.arrays()
-        sl = slice(-last, None) if last else slice(None)
-        it = a["iterations"][sl]
-        out = {
-            "steps": int(len(it)),
-            "iterations_mean": float(it.mean()) if len(it) else 0.0,
-            "iterations_max": int(it.max()) if len(it) else 0,
-            "residual_max": float(a["residual"][sl].max()) if len(it) else 0.0,
-            "law_residual_max": float(a["law_residual"][sl].max()) if len(it) else 0.0,
-            "contacts_mean": float(a["contacts"][sl].mean()) if len(it) else 0.0,
-            "ill_posed_total": int(a["ill_posed"][sl].sum()),
-            "unconverged_steps": int(a["unconverged"][sl].sum()),
-        }
-        for p in PATH_NAMES:
-            out[f"path_{p}"] = int(a[p][sl].sum())
-        g = self.guards
-        if g:  # the run-time guards' counts (Simulation.GUARDS)
-            out["overlap_steps"] = int(np.sum(a["max_overlap"][sl] > g["overlap"]))
-            travel = (a["max_speed"][sl] + a["max_spin"][sl] * g["reach"]) * g["dt"]
-            out["fast_steps"] = int(np.sum(travel > g["alert"]))
-        return out
-
-
-class Simulation:
+class Simulation(RunChecks):
     """Moreau-Jean NSCD of a Model.
 
     Simulation(model, dt, gravity=None, law='quasi_inelastic', restitution=0.0,
@@ -380,169 +291,6 @@ class Simulation:
                 f"step {start + first}: {int(over[first])} contacts need more than {int(MAX_COLORS)} colours "
                 "(a body pair with that many contacts); method='gauss_seidel' cannot sweep them, use 'jacobi'")
 
-    OVERLAP_WARN = 0.01  # of the smallest sphere diameter
-    OVERLAP_ERROR = 0.5  # of the smallest sphere diameter: an error (the batch is rolled back)
-    CAP_WARN = 0.1  # fraction of a batch's steps ending at max_iter
-    EXTENT_WARN = 1e-3  # float32 spacing of the largest coordinate, in smallest radii
-    IMPULSE_WARN = 1e-31  # (m_min v_ref)^2: the local solver's squared impulses near float32's normal range
-    IMPULSE_ERROR = 1e-37
-
-    def travel(self, sf: np.ndarray) -> np.ndarray:
-        """The time-step rule's measure, per step: (max |v| + max |w| R) dt, R the largest
-        body reach (centre of mass to the farthest sphere surface). Contacts are found
-        within the alert gap, so a grain that moves more than the gap in one step can reach
-        a contact no step has seen: the rule is travel <= alert. It is a bound (the fastest
-        translation and spin may belong to different grains): the main job's rain breaks
-        it with overlaps below 1 % of a diameter, so breaking it is counted
-        (`stats.summary()["fast_steps"]`) and named in the overlap warning, not warned
-        about alone."""
-        return (sf[:, FStat.MAX_SPEED] + sf[:, FStat.MAX_SPIN] * self.reach) * self.dt
-
-    def _warn_once(self, key: str, text: str):
-        if key not in self._warned:
-            self._warned.add(key)
-            warnings.warn(text, RuntimeWarning, stacklevel=5)  # the caller of step()
-
-    def _check_scales(self, g: np.ndarray, dt: float):
-        """At construction: float32 resolution of the scene's extent and of its impulses.
-
-        Positions are float32: at a coordinate X their spacing is about 1.2e-7 X; gaps
-        and overlaps are resolved no better, so when that spacing is more than EXTENT_WARN
-        (0.1 %) of the smallest sphere radius the scene is too far from the origin (or
-        too large) for its grains: a warning. Impulses: the local solver forms squares of
-        impulses, whose scale is P0 = m_min v_ref (smallest body mass times the reference
-        velocity |g| dt): P0^2 below IMPULSE_WARN (1e-31) leaves its relative tests within
-        a few decades of float32's smallest normal number 1.2e-38 (unresolved local
-        solves appear), a warning; below IMPULSE_ERROR (1e-37) the solves underflow and
-        the grains sink into each other, an error. Both depend on the units only: lengths
-        in mm and masses in mg scale P0 by 1e9."""
-        m = self.model
-        pts = [np.abs(m.x0).max()]
-        for w in m.wall_host:
-            pts += [abs(float(w["offset"])), float(np.abs(w["lo"]).max()), float(np.abs(w["hi"]).max())]
-        extent = float(max(pts))
-        spacing = float(np.spacing(np.float32(extent)))
-        if spacing > self.EXTENT_WARN * m.r_min:
-            warnings.warn(f"the scene reaches |x| = {extent:.4g}, where float32 positions are {spacing:.3g} apart: "
-                          f"{spacing / m.r_min:.2%} of the smallest sphere radius {m.r_min:.3g} (the rule: at most "
-                          f"{self.EXTENT_WARN:.1%}); gaps and overlaps are resolved no better. Recentre the scene "
-                          "near the origin or use a smaller length unit", RuntimeWarning, stacklevel=3)
-        p0 = float(np.min(m.body_mass_host)) * self.settings.v_ref
-        if p0 * p0 < self.IMPULSE_ERROR:
-            raise InputError(
-                f"impulse scale m_min v_ref = {p0:.3g} (smallest body mass x |g| dt): its square {p0 * p0:.3g} is below "
-                f"{self.IMPULSE_ERROR:g}, where the float32 local solves underflow (grains would sink into each "
-                "other); use smaller units, e.g. lengths in mm and masses in mg (P0 x 1e9)")
-        if p0 * p0 < self.IMPULSE_WARN:
-            warnings.warn(f"impulse scale m_min v_ref = {p0:.3g}: its square {p0 * p0:.3g} is below "
-                          f"{self.IMPULSE_WARN:g}, near float32's smallest normal number; the local solves will "
-                          "report unresolved contacts. Use smaller units, e.g. lengths in mm and masses in mg",
-                          RuntimeWarning, stacklevel=3)
-
-    def _check_guards(self, si: np.ndarray, sf: np.ndarray, start: int):
-        """After each batch (each warning once per simulation; `stats.summary()` counts
-        them): steps at the sweep cap, unresolved local solves."""
-        capped = si[:, Stat.UNCONVERGED]
-        if len(capped) >= 10 and capped.mean() > self.CAP_WARN:
-            self._warn_once("cap", f"{capped.mean():.0%} of steps {start}..{start + len(capped) - 1} ended at the "
-                            f"{self.solver.max_iter}-sweep cap without meeting tol = {self.solver.tol:g}: their "
-                            "impulses carry the error sim.stats.law_residual reports; raise max_iter, lower dt or use "
-                            "method='gauss_seidel'")
-        unresolved = si[:, Stat.PATH0 + PATH_NAMES.index("unresolved")]
-        if np.any(unresolved):
-            k = int(np.argmax(unresolved > 0))
-            self._warn_once("unresolved", f"step {start + k}: {int(unresolved[k])} local contact problems were not "
-                            "resolved (no valid sliding root; the contact kept its last impulse); "
-                            "sim.stats.unresolved counts them")
-
-    ENERGY_WARN = 0.01  # of the grains' weight times the smallest sphere diameter
-
-    def _check_overlap(self, overlaps: np.ndarray, start: int, travel: np.ndarray):
-        """Warn (once per simulation) when a pushing contact overlaps by more than
-        OVERLAP_WARN of the smallest sphere diameter: the time step is too large for the
-        impacts, or the steps end unconverged (`grainwarp study failure_map`). When the
-        batch also broke the time-step rule (`_check_guards`), the warning says so and
-        gives the dt the rule asks for."""
-        limit = self.OVERLAP_WARN * 2.0 * self.model.r_min
-        worst = float(np.max(overlaps, initial=0.0))
-        if worst > limit and not self._overlap_warned:
-            self._overlap_warned = True
-            first = start + int(np.argmax(overlaps > limit))
-            cause = (f"dt = {self.dt:g} is too large for these impacts or the steps end unconverged "
-                     f"({int(self.stats.unconverged.sum())} so far at the cap)")
-            k = int(np.argmax(travel))
-            if travel[k] > self.alert:
-                cause += (f"; the fastest grain moved {travel[k]:.3g} in one step, more than the alert gap "
-                          f"{self.alert:.3g} within which contacts are found (the rule (|v| + |w| R) dt <= alert asks "
-                          f"for dt <= {self.dt * self.alert / travel[k]:.3g}, or a larger alert)")
-            warnings.warn(f"overlap {worst:.3g} (= {worst / (2.0 * self.model.r_min):.1%} of the smallest sphere "
-                          f"diameter) by step {first}: {cause}", RuntimeWarning, stacklevel=4)  # the caller of step()
-
-    def _check_ill_posed(self, counts: np.ndarray, start: int):
-        """Warn (once per simulation) at the first step with a contact whose block is
-        ill-posed (mu |W_nT| >= W_nn: friction strong enough for Painleve's paradox; the
-        local solver then takes the jam or lift-off solution, `grainwarp study
-        failure_cases`). `sim.stats.ill_posed` counts them per step."""
-        if np.any(counts) and not self._ill_posed_warned:
-            self._ill_posed_warned = True
-            first = int(np.argmax(counts > 0))
-            warnings.warn(f"{int(counts[first])} ill-posed contacts (mu |W_nT| >= W_nn, Painleve) at step "
-                          f"{start + first}: the friction allows no sliding solution there, the step takes an "
-                          "impulsive one (sim.stats.ill_posed counts them)", RuntimeWarning, stacklevel=4)
-
-    def energy(self) -> float:
-        """Kinetic plus gravitational energy of the grains (float64 on the host; the
-        potential's zero at the origin)."""
-        kinetic, potential = self._energies()
-        return kinetic + potential
-
-    def _energies(self) -> tuple:
-        """(kinetic, gravitational) energy from one host snapshot of the state."""
-        s = self.state.numpy()
-        m = self.model.body_mass_host
-        inertia = self.model.body_inertia.numpy().astype(np.float64)
-        if self.model.dim == 2:
-            rot = np.sum(inertia * s["w"] ** 2)
-        else:
-            wb = quat_rotate_np(s["q"] * np.array([-1, -1, -1, 1.0]), s["w"])  # body-frame spin
-            rot = np.sum(inertia * wb**2)
-        kinetic = float(0.5 * np.sum(m * np.sum(s["v"] ** 2, 1)) + 0.5 * rot)
-        g = np.asarray(self.settings.gravity, dtype=np.float64)
-        return kinetic, -float(np.sum(m * (s["x"].astype(np.float64) @ g)))
-
-    def _energy_baseline(self):
-        """Where the energy check starts from: the energy before the first step, and again
-        whenever the state was changed between two calls of step() (new velocities)."""
-        if self._energy_warned:
-            return
-        kinetic, potential = self._energies()
-        e = kinetic + potential
-        if self._energy_last is None or e != self._energy_last:
-            self._energy_min = e
-            self._energy_scale = self.ENERGY_WARN * (self._weight() * 2.0 * self.model.r_min + kinetic)
-
-    def _weight(self) -> float:
-        return float(np.sum(self.model.body_mass_host)) * float(np.linalg.norm(np.asarray(self.settings.gravity)))
-
-    def _check_energy(self):
-        """Warn (once per simulation) when the total energy rises above its lowest value
-        since the baseline by more than ENERGY_WARN times (the grains' weight times the
-        smallest sphere diameter plus the kinetic energy of the baseline): the contact
-        laws dissipate (or, at restitution 1, keep) energy, so a rise is a solver or
-        time-step failure. Checked after every batch of steps."""
-        if self._energy_warned:
-            return
-        e = self.energy()
-        self._energy_last = e
-        self._energy_min = min(self._energy_min, e)
-        rise = e - self._energy_min
-        if self._energy_scale > 0 and rise > self._energy_scale:
-            self._energy_warned = True
-            warnings.warn(f"the total energy rose by {rise:.3g} J by step {self.steps_done}, more than "
-                          f"{self.ENERGY_WARN:.0%} of (weight x smallest diameter + initial kinetic energy): the steps "
-                          f"gain energy (dt = {self.dt:g}, {int(self.stats.unconverged.sum())} steps at the cap so far)",
-                          RuntimeWarning, stacklevel=4)
-
     def contact_arrays(self, fields=STEP_FIELDS) -> dict:
         """The contacts of the last step as NumPy arrays: sphere_a, partner (sphere index,
         or n_spheres + wall id), body_a, body_b (-1: wall), normal, point, gap, mu (what
@@ -657,7 +405,3 @@ class Simulation:
         t = self.scratch.wall_remove_at.numpy()
         t[wall] = min(t[wall], self.time)
         self.scratch.wall_remove_at.assign(t)
-
-    def kinetic_energy(self) -> float:
-        """Translational + rotational kinetic energy (float64 on the host)."""
-        return self._energies()[0]

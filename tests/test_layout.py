@@ -67,7 +67,7 @@ def test_no_module_outside_simulation_names_a_private_simulation_member():
     private = simulation_private_members()
     assert {"_run_batch", "_snapshot", "_backup"} <= private
     for f in python_files("grainwarp", "kernels", "tests", "examples"):
-        if os.path.basename(f) in ("simulation.py", "test_layout.py"):
+        if os.path.basename(f) in ("simulation.py", "guards.py", "test_layout.py"):  # guards: Simulation's mixin
             continue
         text = open(f).read()
         for name in private:

@@ -1,0 +1,99 @@
+"""Per-step statistics of a Simulation, gathered on the host after each batch."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .kernels.enums import PATH_NAMES, FStat, Stat
+
+__all__ = ["StepStats"]
+
+
+class StepStats:
+    """Per-step statistics gathered on the host after each `Simulation.step(n)`.
+
+    Arrays (one entry per step): time, iterations, residual, contacts, one count per
+    local-solver path (separate, stick, newton, fallback, unresolved), ill_posed (contacts
+    with mu |W_nT| >= W_nn), max_overlap (deepest overlap among pushing contacts, L) and
+    law_residual (the contact law's residual of the step's result, max over contacts, in
+    units of the reference velocity, |g| dt by default: `SolverSettings`), unconverged (1
+    where the iterations reached max_iter without meeting tol; never with tol = 0),
+    relaxation (what the step's iterations ended with: method="gauss_seidel" lowers it
+    when a step stalls), colors (contacts' colours, method="gauss_seidel"; else 0),
+    max_speed and max_spin (the fastest body's |v| and |w| at the end of the step).
+    """
+
+    INT_FIELDS = ("iterations", "contacts") + PATH_NAMES + ("ill_posed", "unconverged", "colors")
+    INT_COLUMNS = (Stat.ITERATIONS, Stat.CONTACTS) + tuple(Stat.PATH0 + k for k in range(len(PATH_NAMES))) + (
+        Stat.ILL_POSED, Stat.UNCONVERGED, Stat.COLORS)
+    FLOAT_FIELDS = ("residual", "max_overlap", "time", "law_residual", "relaxation", "max_speed", "max_spin")
+
+    def __init__(self, guards: dict | None = None):
+        self._chunks = []  # (int columns, float columns) per batch: one list append commits a batch
+        self._cache = None
+        self.guards = guards or {}  # overlap limit, dt, alert gap, body reach: for summary()'s counts
+
+    def append(self, si: np.ndarray, sf: np.ndarray):
+        self._chunks.append((si[:, list(self.INT_COLUMNS)].copy(), sf.copy()))
+        self._cache = None
+
+    def raw(self) -> tuple:
+        """(int columns, float columns) of every step so far (what a checkpoint keeps)."""
+        return self._concatenate_raw()
+
+    def set_raw(self, si: np.ndarray, sf: np.ndarray):
+        self._chunks = [(np.asarray(si, np.int32), np.asarray(sf, np.float32))] if len(si) else []
+        self._cache = None
+
+    def __len__(self):
+        return int(sum(len(c[0]) for c in self._chunks))
+
+    def nbytes(self) -> int:
+        """Host bytes the statistics hold (about 80 per step, twice that once `arrays()`
+        has cached their concatenation): what a long run's memory grows by."""
+        n = sum(a.nbytes + b.nbytes for a, b in self._chunks)
+        return int(n + (sum(v.nbytes for v in self._cache.values()) if self._cache else 0))
+
+    def arrays(self) -> dict:
+        if self._cache is None:
+            self._cache = self._concatenate()
+        return self._cache
+
+    def _concatenate_raw(self) -> tuple:
+        if not self._chunks:
+            return np.zeros((0, len(self.INT_COLUMNS)), np.int32), np.zeros((0, FStat.COUNT), np.float32)
+        return np.concatenate([c[0] for c in self._chunks]), np.concatenate([c[1] for c in self._chunks])
+
+    def _concatenate(self) -> dict:
+        si, sf = self._concatenate_raw()
+        out = {name: si[:, k] for k, name in enumerate(self.INT_FIELDS)}
+        out.update({name: sf[:, k] for k, name in enumerate(self.FLOAT_FIELDS)})
+        return out
+
+    def __getattr__(self, name):
+        if name in self.INT_FIELDS or name in self.FLOAT_FIELDS:
+            return self.arrays()[name]
+        raise AttributeError(name)
+
+    def summary(self, last: int | None = None) -> dict:
+        a = self.arrays()
+        sl = slice(-last, None) if last else slice(None)
+        it = a["iterations"][sl]
+        out = {
+            "steps": int(len(it)),
+            "iterations_mean": float(it.mean()) if len(it) else 0.0,
+            "iterations_max": int(it.max()) if len(it) else 0,
+            "residual_max": float(a["residual"][sl].max()) if len(it) else 0.0,
+            "law_residual_max": float(a["law_residual"][sl].max()) if len(it) else 0.0,
+            "contacts_mean": float(a["contacts"][sl].mean()) if len(it) else 0.0,
+            "ill_posed_total": int(a["ill_posed"][sl].sum()),
+            "unconverged_steps": int(a["unconverged"][sl].sum()),
+        }
+        for p in PATH_NAMES:
+            out[f"path_{p}"] = int(a[p][sl].sum())
+        g = self.guards
+        if g:  # the run-time guards' counts (Simulation.GUARDS)
+            out["overlap_steps"] = int(np.sum(a["max_overlap"][sl] > g["overlap"]))
+            travel = (a["max_speed"][sl] + a["max_spin"][sl] * g["reach"]) * g["dt"]
+            out["fast_steps"] = int(np.sum(travel > g["alert"]))
+        return out
