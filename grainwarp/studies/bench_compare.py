@@ -50,7 +50,7 @@ def compare(befores: list, afters: list) -> list:
 
 def main(argv=None):
     p = Parser(prog="grainwarp study bench_compare", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("before", help="the baseline's JSON (or comma-separated JSONs of repeats)")
     p.add_argument("after", help="the change's JSON (or comma-separated JSONs of repeats)")
     p.add_argument("--markdown", action="store_true", help="print a Markdown table")

@@ -14,7 +14,7 @@ from ..checks import Parser
 
 def main(argv=None):
     p = Parser(prog="grainwarp study bench_plot", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("src", help="a JSON written by `grainwarp bench --out`")
     p.add_argument("dst", help="the PNG to write")
     p.add_argument("--markdown", action="store_true", help="also print the BENCHMARKS.md tables")

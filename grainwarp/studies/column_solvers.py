@@ -45,7 +45,7 @@ def settled_column(a):
 
 def main(argv=None):
     p = Parser(prog="grainwarp study column_solvers", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--grains", type=int, default=300)
     p.add_argument("--aspect", type=float, default=3.0)
     p.add_argument("--spheres", type=int, default=3)

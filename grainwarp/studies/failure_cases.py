@@ -121,7 +121,7 @@ def plot(path: str, cells: list, methods, cases: dict):
 
 def main(argv=None):
     p = Parser(prog="grainwarp study failure_cases", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--methods", default="jacobi,nesterov,gauss_seidel")
     p.add_argument("--cases", default=",".join(CASES))
     p.add_argument("--grains", type=int, default=60, help="rods of the restitution rain")

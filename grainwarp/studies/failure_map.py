@@ -156,7 +156,7 @@ def plot(path: str, cells: list, methods, factors, mus):
 
 def main(argv=None):
     p = Parser(prog="grainwarp study failure_map", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--methods", default="jacobi,nesterov")
     p.add_argument("--dt-factors", default="1,2,4,7,10", help="time steps in units of 2e-4 s")
     p.add_argument("--mu", default="0,0.5,1,2", help="friction coefficients")

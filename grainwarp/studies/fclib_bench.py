@@ -33,7 +33,7 @@ METHODS = [
 
 def main(argv=None):
     p = Parser(prog="grainwarp study fclib_bench", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("files", nargs="*")
     p.add_argument("--max-iter", type=int, default=10000)
     p.add_argument("--out", default="results/fclib")

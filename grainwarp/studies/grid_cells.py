@@ -28,7 +28,7 @@ def per_call(fn, repeats):
 
 def main(argv=None):
     p = Parser(prog="grainwarp study grid_cells", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--grains", type=int, default=300)
     p.add_argument("--repeats", type=int, default=300)
     p.add_argument("--settle-3d", type=int, default=2500, help="steps before timing, 3D column")

@@ -40,7 +40,7 @@ def run(n, steps, mass_split, relaxation, tol, max_iter, device, aspect=3.0, L0=
 
 def main(argv=None):
     p = Parser(prog="grainwarp study jacobi_variants", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--grains", type=int, default=300)
     p.add_argument("--steps", type=int, default=2000)
     p.add_argument("--tol", type=float, default=1e-3)

@@ -15,7 +15,7 @@ from ..kernels.enums import LocalPath
 
 def main(argv=None):
     p = Parser(prog="grainwarp study local_solvers", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--n", type=int, default=100000, help="problems per family")
     p.add_argument("--seed", type=int, default=0)
     a = p.parse_args(argv)

@@ -232,7 +232,7 @@ def run_column(dim: int, n: int, gw_settings, mf_tols) -> list:
 
 def main(argv=None):
     p = Parser(prog="grainwarp study migflow_compare", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scenes", default="tower,column")
     p.add_argument("--dims", default="3,2")
     p.add_argument("--tower", type=int, default=40)

@@ -21,7 +21,7 @@ from ..simulation import Simulation, SolverSettings
 
 def main(argv=None):
     p = Parser(prog="grainwarp study profile_stages", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--grains", type=int, default=300)
     p.add_argument("--settle", type=int, default=2500, help="steps before the timed window")
     p.add_argument("--steps", type=int, default=300, help="timed steps")

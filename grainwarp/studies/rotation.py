@@ -74,7 +74,7 @@ def run(dt: float, T: float, spin: float, tilt: float) -> dict:
 
 def main(argv=None):
     p = Parser(prog="grainwarp study rotation", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--dts", default="4e-4,2e-4,1e-4")
     p.add_argument("--time", type=float, default=1.0)
     p.add_argument("--spin", type=float, default=20.0)

@@ -96,7 +96,7 @@ def write(a, model, done, samples, sim) -> dict:
 
 def main(argv=None):
     p = Parser(prog="grainwarp study soak", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--grains", type=cli_int(1), default=300)
     p.add_argument("--steps", type=cli_int(1), default=100000)
     p.add_argument("--every", type=cli_int(1), default=1000)

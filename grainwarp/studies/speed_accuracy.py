@@ -194,7 +194,7 @@ def replot(json_path: str):
 
 def main(argv=None):
     p = Parser(prog="grainwarp study speed_accuracy", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scenes", default=",".join(SCENES), help=f"comma-separated, among {SCENES}")
     p.add_argument("--settings", default=DEFAULT_SETTINGS, help="comma-separated STOP:TOL:MAX_ITER[:RELAX][:plain]")
     p.add_argument("--grains", type=int, default=300, help="rods in the 3D and 2D columns")

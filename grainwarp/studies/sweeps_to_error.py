@@ -21,6 +21,7 @@ import os
 import numpy as np
 
 from ..checks import Parser
+from ..journal import Journal
 from ..simulation import SolverSettings
 from . import speed_accuracy
 
@@ -62,9 +63,25 @@ def plot(path: str, results: dict):
     plt.close(fig)
 
 
+def measure(base, method: str, ks: list) -> dict:
+    """One method on one prepared scene: the FCLIB error after each sweep count of ks,
+    the cost of a sweep, and the sweeps and time to each target error."""
+    errs = []
+    for k in ks:
+        f = base.fork(solver=SolverSettings(stop="law", tol=0.0, max_iter=k, method=method), use_graph=False)
+        errs.append(speed_accuracy.step_error(f))
+    us = speed_accuracy.sweep_cost(base, "law", method)
+    r = dict(sweeps=ks, errors=errs, us_per_sweep=us)
+    for t in TARGETS:
+        n = sweeps_to(t, ks, errs)
+        r[f"sweeps_to_{t:g}"] = n
+        r[f"ms_to_{t:g}"] = n * us * 1e-3
+    return r
+
+
 def main(argv=None):
     p = Parser(prog="grainwarp study sweeps_to_error", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scenes", default=",".join(speed_accuracy.SCENES))
     p.add_argument("--methods", default="jacobi,nesterov,gauss_seidel")
     p.add_argument("--sweeps", default="1,2,5,10,20,50,100,200,500,1000,2000")
@@ -72,8 +89,10 @@ def main(argv=None):
     p.add_argument("--tower", type=int, default=80)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu")
-    p.add_argument("--out", default=None)
+    p.add_argument("--out", default=None, help="OUT.json and OUT.png; each finished method goes to OUT.journal.json")
+    p.add_argument("--resume", action="store_true", help="skip what an interrupted run with this --out measured")
     a = p.parse_args(argv)
+    journal = Journal(a.out, vars(a), resume=a.resume)
     ks = [int(k) for k in a.sweeps.split(",")]
     methods = a.methods.split(",")
     results = {}
@@ -81,16 +100,8 @@ def main(argv=None):
     for scene, base in speed_accuracy.prepare(a).items():
         results[scene] = {}
         for method in methods:
-            errs = []
-            for k in ks:
-                f = base.fork(solver=SolverSettings(stop="law", tol=0.0, max_iter=k, method=method), use_graph=False)
-                errs.append(speed_accuracy.step_error(f))
-            us = speed_accuracy.sweep_cost(base, "law", method)
-            r = dict(sweeps=ks, errors=errs, us_per_sweep=us)
-            for t in TARGETS:
-                n = sweeps_to(t, ks, errs)
-                r[f"sweeps_to_{t:g}"] = n
-                r[f"ms_to_{t:g}"] = n * us * 1e-3
+            r = journal.run((scene, method), lambda: measure(base, method, ks))
+            errs = r["errors"]
             results[scene][method] = r
             rows.append((scene, method, r))
             print(f"{scene} {method}: " + ", ".join(f"{k}: {e:.1e}" for k, e in zip(ks, errs)), flush=True)
@@ -108,4 +119,5 @@ def main(argv=None):
             json.dump(dict(args=vars(a), results=results), f, indent=1)
         plot(a.out + ".png", results)
         print(f"\nwrote {a.out}.json and {a.out}.png")
+        journal.done()
     return results

@@ -49,7 +49,7 @@ def impulse_error(sim: Simulation, n: int) -> float:
 
 def main(argv=None):
     p = Parser(prog="grainwarp study towers", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--sizes", default="40,80", help="tower heights (spheres)")
     p.add_argument("--dims", default="3,2")
     p.add_argument("--steps", type=int, default=2000, help="steps of dt = 1e-4 s")
