@@ -297,20 +297,21 @@ def _check_global(path, M, H, f, w):
 
 
 def condense(M, H, f, w):
-    """W = H^T M^-1 H, q = H^T M^-1 f + w, all sparse: M factorised once, M^-1 H solved
-    with a sparse right-hand side (no dense n x m array: memory follows nnz(M^-1 H),
-    which for the usual block-diagonal M is nnz(H))."""
-    from scipy.sparse.linalg import spsolve, splu
+    """W = H^T M^-1 H, q = H^T M^-1 f + w, all sparse: one factorisation of M solves for
+    [H f] at once as a sparse right-hand side (no dense n x m array: memory follows
+    nnz(M^-1 H), which for the usual block-diagonal M is nnz(H))."""
+    from scipy.sparse.linalg import spsolve
 
-    M = sp.csc_matrix(M)
+    f = np.asarray(f, dtype=np.float64).reshape(-1, 1)
+    rhs = sp.hstack([sp.csc_matrix(H), sp.csc_matrix(f)], format="csc")
     try:
-        lu = splu(M)
-    except RuntimeError as e:
+        X = sp.csc_matrix(spsolve(sp.csc_matrix(M), rhs))
+    except RuntimeError as e:  # SuperLU: "Factor is exactly singular"
         raise ValueError(f"the global problem's M is singular ({e})") from None
-    MiH = sp.csc_matrix(spsolve(M, sp.csc_matrix(H)))
+    MiH, Mif = X[:, :-1], X[:, -1].toarray().ravel()
     W = sp.csr_matrix(H.T @ MiH)
     W.eliminate_zeros()
-    q = H.T @ lu.solve(np.asarray(f, dtype=np.float64)) + w
+    q = H.T @ Mif + w
     return W, np.asarray(q).ravel()
 
 
