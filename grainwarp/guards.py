@@ -12,6 +12,7 @@ import numpy as np
 from .checks import InputError
 from .kernels.enums import PATH_NAMES, FStat, Stat
 from .model import quat_rotate_np
+from .stats import travel
 
 
 class RunChecks:
@@ -33,7 +34,7 @@ class RunChecks:
         it with overlaps below 1 % of a diameter, so breaking it is counted
         (`stats.summary()["fast_steps"]`) and named in the overlap warning, not warned
         about alone."""
-        return (sf[:, FStat.MAX_SPEED] + sf[:, FStat.MAX_SPIN] * self.reach) * self.dt
+        return travel(sf[:, FStat.MAX_SPEED], sf[:, FStat.MAX_SPIN], self.reach, self.dt)
 
     def _warn_once(self, key: str, text: str):
         if key not in self._warned:

@@ -6,7 +6,12 @@ import numpy as np
 
 from .kernels.enums import PATH_NAMES, FStat, Stat
 
-__all__ = ["StepStats"]
+__all__ = ["StepStats", "travel"]
+
+
+def travel(max_speed, max_spin, reach: float, dt: float):
+    """The time-step rule's measure per step, (max |v| + max |w| R) dt (guards.RunChecks.travel)."""
+    return (np.asarray(max_speed) + np.asarray(max_spin) * reach) * dt
 
 
 class StepStats:
@@ -94,6 +99,6 @@ class StepStats:
         g = self.guards
         if g:  # the run-time guards' counts (Simulation.GUARDS)
             out["overlap_steps"] = int(np.sum(a["max_overlap"][sl] > g["overlap"]))
-            travel = (a["max_speed"][sl] + a["max_spin"][sl] * g["reach"]) * g["dt"]
-            out["fast_steps"] = int(np.sum(travel > g["alert"]))
+            moved = travel(a["max_speed"][sl], a["max_spin"][sl], g["reach"], g["dt"])
+            out["fast_steps"] = int(np.sum(moved > g["alert"]))
         return out

@@ -56,9 +56,7 @@ def test_the_time_step_rule_is_counted_and_the_main_job_scene_gets_no_overlap_wa
     sim, walls = small_column(3, n=60, max_iter=200)
     _, msgs = caught(lambda: sim.step(400))
     s = sim.stats.summary()
-    travel = sim.travel(np.stack([sim.stats.max_speed * 0, sim.stats.max_overlap * 0, sim.stats.time * 0,
-                                  sim.stats.law_residual * 0, sim.stats.relaxation * 0, sim.stats.max_speed,
-                                  sim.stats.max_spin], 1))
+    travel = (sim.stats.max_speed + sim.stats.max_spin * sim.reach) * sim.dt  # the rule, as docs/method.md states it
     assert s["fast_steps"] == int(np.sum(travel > sim.alert)) and s["fast_steps"] > 0
     assert not any("overlap" in m or "alert" in m for m in msgs)
 
