@@ -16,12 +16,7 @@ from .shapes2d import Shape2D
 def _finite(name, a):
     """A real, finite array (any shape; the callers check it): complex, strings, NaN, inf
     and float32 overflow are refused by name."""
-    arr = np.asarray(a) if not isinstance(a, (list, tuple)) else a
-    try:
-        shape = np.shape(arr)
-    except ValueError as e:
-        raise InputError(f"{name} must be a real array, got {a!r:.80} ({e})") from None
-    return checks.points(name, arr, tuple(-1 for _ in shape))
+    return checks.points(name, a)
 
 
 def _mu(name, mu):

@@ -5,7 +5,10 @@ ValueError). The command lines turn it into one line on stderr and exit code 2.
 
 from __future__ import annotations
 
+import argparse
 import numbers
+import re
+import sys
 
 import numpy as np
 
@@ -66,13 +69,12 @@ def count(name: str, value, lo: int = 0, hi: int | None = None) -> int:
 
 def vector(name: str, value, n: int, finite: bool = True) -> np.ndarray:
     """A real vector of n components (float64)."""
-    a = points(name, value, (n,), finite=finite)
-    return a
+    return points(name, value, (n,), finite=finite)
 
 
-def points(name: str, value, shape: tuple, finite: bool = True) -> np.ndarray:
-    """A real array of the given shape (-1: any length), float64; refuses complex, strings,
-    objects, NaN and inf (when finite) and float32 overflow."""
+def points(name: str, value, shape: tuple | None = None, finite: bool = True) -> np.ndarray:
+    """A real array of the given shape (-1: any length; None: any shape), float64; refuses
+    complex, strings, objects, NaN and inf (when finite) and float32 overflow."""
     try:
         a = np.asarray(value)
     except Exception as e:  # ragged lists
@@ -82,7 +84,7 @@ def points(name: str, value, shape: tuple, finite: bool = True) -> np.ndarray:
     if a.dtype.kind == "b":
         raise InputError(f"{name} must be real numbers, got booleans")
     a = a.astype(np.float64)
-    if a.ndim != len(shape) or any(s not in (-1, t) for s, t in zip(shape, a.shape)):
+    if shape is not None and (a.ndim != len(shape) or any(s not in (-1, t) for s, t in zip(shape, a.shape))):
         want = "(" + ", ".join("N" if s == -1 else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
         raise InputError(f"{name} must have shape {want}, got {a.shape}")
     if finite and not np.all(np.isfinite(a)):
@@ -107,19 +109,16 @@ def flag(name: str, value) -> bool:
 
 
 # ---------------------------------------------------------------------- command lines
-class Parser(__import__("argparse").ArgumentParser):
+class Parser(argparse.ArgumentParser):
     """argparse with a one-line error (no usage block): `prog: error: message`, exit 2."""
 
     def error(self, message):
-        import sys
-
         sys.stderr.write(f"{self.prog}: error: {message}\n")
         sys.exit(2)
 
 
 def cli_real(lo=None, hi=None, lo_open=False, hi_open=False, allow_inf=False):
     """argparse type: a real number in the range (the message names the range)."""
-    import argparse
 
     def parse(text):
         try:
@@ -137,7 +136,6 @@ def cli_real(lo=None, hi=None, lo_open=False, hi_open=False, allow_inf=False):
 
 def cli_int(lo=0, hi=None):
     """argparse type: an integer in [lo, hi] ("1e4" accepted when integral)."""
-    import argparse
 
     def parse(text):
         try:
@@ -155,7 +153,6 @@ def cli_int(lo=0, hi=None):
 
 def cli_int_list(lo=1):
     """argparse type: comma-separated integers, each >= lo (e.g. 1e3,1e4)."""
-    import argparse
 
     one = cli_int(lo)
 
@@ -171,9 +168,6 @@ def cli_int_list(lo=1):
 
 def cli_device(text):
     """argparse type: a Warp device present on this machine (cpu, cuda, cuda:N)."""
-    import argparse
-    import re
-
     import warp as wp
 
     if not re.fullmatch(r"cpu|cuda(:\d+)?", text):

@@ -41,7 +41,7 @@ class RunChecks:
             self._warned.add(key)
             warnings.warn(text, RuntimeWarning, stacklevel=5)  # the caller of step()
 
-    def _check_scales(self, g: np.ndarray, dt: float):
+    def _check_scales(self):
         """At construction: float32 resolution of the scene's extent and of its impulses.
 
         Positions are float32: at a coordinate X their spacing is about 1.2e-7 X; gaps

@@ -32,8 +32,8 @@ def _as_spheres(centers, radii, dim: int = 3, part: str = "sphere"):
     complex, strings, NaN and inf refused by name."""
     from . import checks
 
-    c = checks.points("centers", centers, tuple(-1 for _ in np.shape(centers)))
-    r = checks.points("radii", radii, tuple(-1 for _ in np.shape(radii)))
+    c = checks.points("centers", centers)
+    r = checks.points("radii", radii)
     if c.ndim == 1:
         c = c.reshape(1, -1)
     if r.ndim == 0:
@@ -85,7 +85,7 @@ def max_overlap(centers, radii) -> float:
     when no two spheres touch). A k-d tree finds the touching pairs: O(N log N)."""
     from scipy.spatial import cKDTree
 
-    c, r = _as_spheres(centers, radii, dim=np.shape(centers)[-1] if np.ndim(centers) == 2 else 3)
+    c, r = _as_spheres(centers, radii)
     if len(c) < 2:
         return -np.inf
     pairs = cKDTree(c).query_pairs(2.0 * float(r.max()), output_type="ndarray")

@@ -90,7 +90,7 @@ class Simulation(RunChecks):
             self._backup_counter = wp.zeros(1, dtype=int)
         self.reach = max(float(np.max(np.linalg.norm(t.offsets, axis=1) + t.radii)) for t in model.templates)
         self.stats.guards = dict(overlap=self.OVERLAP_WARN * 2.0 * model.r_min, dt=dt, alert=alert, reach=self.reach)
-        self._check_scales(g, dt)
+        self._check_scales()
         self.scratch = Scratch.allocate(model, self.settings)
         cap = capacity if capacity is not None else max(64, 8 * model.n_spheres)
         self._allocate_contacts(int(cap))
