@@ -66,6 +66,8 @@ def parse(argv=None):
     p.add_argument("--seed", type=cli_int(0, 2**32 - 1), default=0)
     p.add_argument("--out", default="results/column_collapse.h5", help="HDF5 output file")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--no-network", action="store_true",
+                   help="skip the per-frame contact-network measures (they copy the contacts to the host each frame)")
     p.add_argument("--checkpoint-every", type=cli_int(0), default=10,
                    help="frames between checkpoints (OUT.ckpt.h5; 0: only when interrupted)")
     p.add_argument("--resume", action="store_true",
@@ -172,7 +174,7 @@ def checkpoint_path(out: str) -> str:
 # the options a resumed run must share with the one it continues; the time step and the
 # solver's may change (after a failure, say: the run goes on from its last checkpoint with
 # the new ones, so it is no longer the same bits as an uninterrupted run)
-RUN_KEYS_FREE = ("out", "quiet", "device", "resume", "checkpoint_every")
+RUN_KEYS_FREE = ("out", "quiet", "device", "resume", "checkpoint_every", "no_network")
 RUN_KEYS_CHANGEABLE = ("dt", "tol", "stop", "method", "max_iter", "relaxation", "no_mass_split")
 
 
@@ -275,7 +277,9 @@ def main(argv=None):
         def frame():
             with stop.critical():
                 st = sim.state.numpy()
-                net = analysis.network_measures(model, st, sim.contact_arrays(), sim.dt) if sim.steps_done else None
+                net = None
+                if sim.steps_done and not a.no_network:
+                    net = analysis.network_measures(model, st, sim.contact_arrays(), sim.dt)
                 out.frame(st, sim.steps_done, sim.scratch.wall_remove_at.numpy(), net)
                 run["frames"] = out.frames
                 if a.checkpoint_every and out.frames % a.checkpoint_every == 0:

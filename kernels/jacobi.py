@@ -588,9 +588,14 @@ def body_stats(
         stats_float[slot, FStat.TIME] = t0 + float(step_counter[0] + 1) * dt  # time at the end of the step
     if not (finite(body_v[b]) and finite(body_w[b])):
         wp.atomic_add(stats_int, slot, Stat.NONFINITE, 1)
-    else:  # the fastest body: what the time-step guard compares with the alert gap
-        wp.atomic_max(stats_float, slot, FStat.MAX_SPEED, magnitude(body_v[b]))
-        wp.atomic_max(stats_float, slot, FStat.MAX_SPIN, magnitude(body_w[b]))
+    else:  # the fastest body: what the time-step guard compares with the alert gap; read
+        # first, as contact_stats does: few threads issue the atomic on the one shared slot
+        sv = magnitude(body_v[b])
+        if sv > stats_float[slot, FStat.MAX_SPEED]:
+            wp.atomic_max(stats_float, slot, FStat.MAX_SPEED, sv)
+        sw = magnitude(body_w[b])
+        if sw > stats_float[slot, FStat.MAX_SPIN]:
+            wp.atomic_max(stats_float, slot, FStat.MAX_SPIN, sw)
 
 
 for _k in (contact_sweep, contact_sweep_accelerated, begin_accelerated, accept_accelerated, contact_entries, body_gather,

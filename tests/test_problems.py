@@ -176,10 +176,10 @@ def test_bad_problem_files_are_refused_by_name(tmp_path, capsys):
     assert "non-finite" in err and "Traceback" not in err
 
 
-def test_reading_a_long_line_dump_is_linear(tmp_path):
-    """The reader keeps a read position in a line's tokens (it popped them from the front:
-    quadratic in the line length). One line, 3 x 20,000 blocks, read in a fraction of a
-    second is checked by its result; BENCHMARKS.md has the timings."""
+def test_a_long_line_dump_reads_right(tmp_path):
+    """A dump with every token on one line (20,000 sparse blocks), the case the reader was
+    quadratic on: its blocks land where they belong (the timings, old against new, are a
+    benchmark: docs/bench/readers_old_new.sh, BENCHMARKS.md)."""
     nc = 20000
     toks = ["3", str(nc), "1", str(3 * nc), str(3 * nc), str(nc), str(nc), str(nc)]
     toks += [str(3 * (k + 1)) for k in range(nc)] * 2

@@ -30,3 +30,10 @@ for n in (300, 1000, 3000):
     t = time.perf_counter(); a = old_rev(x, r); to = time.perf_counter() - t
     t = time.perf_counter(); b = new_rev(x, r); tn = time.perf_counter() - t
     print(f"rod of {n} spheres (half-diameter overlap): old {to:.3f} s, new {tn:.4f} s, volume rel diff {abs(a[0]-b[0])/a[0]:.1e}, inertia {abs(a[2][1,1]-b[2][1,1])/a[2][1,1]:.1e}")
+for n in (10000, 100000):  # the new one alone (the old one: minutes)
+    import warnings
+    from grainwarp.shapes import rod
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        t = time.perf_counter(); rod(aspect_ratio=n / 2, diameter=0.005, n_spheres=n); tn = time.perf_counter() - t
+    print(f"rod(n_spheres={n}) (new only): {tn:.3f} s")
