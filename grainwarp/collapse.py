@@ -282,6 +282,7 @@ def main(argv=None):
                     net = analysis.network_measures(model, st, sim.contact_arrays(), sim.dt)
                 out.frame(st, sim.steps_done, sim.scratch.wall_remove_at.numpy(), net)
                 run["frames"] = out.frames
+                run["frame_step"] = sim.steps_done
                 if a.checkpoint_every and out.frames % a.checkpoint_every == 0:
                     save_checkpoint(sim, ckpt, a, run)
 
@@ -290,6 +291,7 @@ def main(argv=None):
             if not a.resume:
                 frame()
             while run["phase"] != "done":
+                stop.check()  # a first SIGINT / SIGTERM stops here, at a frame
                 advance(sim, run, a, chunk, rest_energy, gate)
                 run["wall"] = time.perf_counter() - wall0
                 frame()
@@ -307,12 +309,19 @@ def main(argv=None):
             status = "failed" if failed else "interrupted"
             with stop.critical():
                 run["wall"] = time.perf_counter() - wall0
-                save_checkpoint(sim, ckpt, a, run)
+                # a checkpoint only of a frame's state: a second signal or a failure may
+                # leave the simulation inside a frame's chunk (then the last checkpoint stays)
+                at_frame = sim.steps_done == run.get("frame_step", -1)
+                if at_frame:
+                    save_checkpoint(sim, ckpt, a, run)
                 st = sim.state.numpy()
                 out.finish(st, sim.stats.arrays(), dict(status=status, phase=run["phase"], steps=sim.steps_done,
                            time=st["time"], frames=out.frames, error=str(e) if failed else ""), status=status)
             why = f"failed ({e})" if failed else f"stopped by {stop.name}"
             hint = "go on with --resume and a smaller --dt" if failed else "go on with the same command and --resume"
+            if not at_frame:
+                hint = (hint + " (it starts from the checkpoint of an earlier frame)" if os.path.exists(ckpt) else
+                        "no checkpoint was written yet: run the command again without --resume")
             print(f"grainwarp collapse: {why} at t = {st['time']:.4f} s ({sim.steps_done} steps, {out.frames} frames "
                   f"in {out.tmp}); {hint}", file=sys.stderr)
             return {"status": status, "exit_code": 1 if failed else stop.exit_code}

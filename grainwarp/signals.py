@@ -1,7 +1,11 @@
-"""SIGINT and SIGTERM as a clean stop: inside `Interrupts()` both raise KeyboardInterrupt
-(a Simulation then rolls its batch back, `Simulation.step`), except within `critical()`,
-where the signal waits for the end of the block (a frame or a checkpoint being written is
-finished first)."""
+"""SIGINT and SIGTERM as a clean stop.
+
+Inside `Interrupts()` the first signal is only recorded: the run stops at its next
+`check()` (the main job checks between frames, so the state it checkpoints is the state of
+its last frame). A second signal raises KeyboardInterrupt at once (a Simulation then rolls
+its batch back, `Simulation.step`), except within `critical()`, where every signal waits
+for the end of the block (a frame or a checkpoint being written is finished first).
+"""
 
 from __future__ import annotations
 
@@ -15,15 +19,18 @@ EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
 class Interrupts:
     def __init__(self):
         self.signum = None  # the signal that stopped the run
+        self.count = 0  # signals received
         self._depth = 0
         self._pending = False
         self._old = {}
 
     def _handler(self, signum, frame):
         self.signum = signum
-        if self._depth:
+        self.count += 1
+        if self._depth or self.count == 1:
             self._pending = True
         else:
+            self._pending = False  # this one stops the run: nothing more to deliver
             raise KeyboardInterrupt
 
     def __enter__(self):
@@ -37,6 +44,12 @@ class Interrupts:
             signal.signal(s, h)
         return False
 
+    def check(self):
+        """Raise KeyboardInterrupt if a signal came since the last check."""
+        if self._pending and not self._depth:
+            self._pending = False
+            raise KeyboardInterrupt
+
     @contextlib.contextmanager
     def critical(self):
         self._depth += 1
@@ -44,7 +57,7 @@ class Interrupts:
             yield
         finally:
             self._depth -= 1
-            if not self._depth and self._pending:
+            if not self._depth and self._pending and self.count > 1:
                 self._pending = False
                 raise KeyboardInterrupt
 

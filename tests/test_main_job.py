@@ -204,6 +204,75 @@ def test_a_failed_main_job_keeps_its_frames_and_can_go_on(tmp_path, capsys, monk
         assert f.attrs["status"] == "complete"
 
 
+@pytest.fixture(scope="module")
+def reference_run(tmp_path_factory):
+    """An uninterrupted run with KILL_ARGS (in this process)."""
+    out = str(tmp_path_factory.mktemp("ref") / "ref.h5")
+    assert cli(["collapse", *KILL_ARGS, "--out", out]) == 0
+    return out
+
+
+@pytest.mark.parametrize("when", ["after_a_chunk", "twice_inside_a_chunk", "twice_inside_a_long_chunk"])
+def test_a_signal_at_any_moment_leaves_a_checkpoint_of_a_frame(when, reference_run, tmp_path, capsys,
+                                                              monkeypatch):
+    """A first SIGTERM that lands after a chunk's steps but before its frame is written
+    waits for that frame (the run stops at the next frame boundary); two signals inside a
+    chunk stop the run at once (the chunk's batch rolls back to its frame). Either way the
+    checkpoint is of a frame's state and the resumed run equals the uninterrupted one, bit
+    for bit. A chunk longer than one batch (256 steps) can stop between its batches: then
+    no checkpoint is written and the one of an earlier frame is kept."""
+    import signal
+
+    import warp as wp
+
+    calls = []
+    args = list(KILL_ARGS)
+    if when == "after_a_chunk":  # right after a chunk's steps, before its frame is written
+        from grainwarp import collapse
+
+        real_advance = collapse.advance
+
+        def advance(*a, **k):
+            real_advance(*a, **k)
+            calls.append(1)
+            if len(calls) == 7:
+                os.kill(os.getpid(), signal.SIGTERM)
+
+        monkeypatch.setattr(collapse, "advance", advance)
+    else:
+        real = wp.capture_launch
+        at = 390  # inside the eighth 50-step chunk
+        if when == "twice_inside_a_long_chunk":  # frames every 300 steps; inside the fourth batch
+            args = [*KILL_ARGS, "--frame-every", "0.06", "--checkpoint-every", "1"]
+            at = 300 + 256 + 15  # graph launches: the first step runs eagerly
+
+        def launch(*a, **k):
+            calls.append(1)
+            if len(calls) == at:
+                os.kill(os.getpid(), signal.SIGTERM)
+                os.kill(os.getpid(), signal.SIGTERM)
+            return real(*a, **k)
+
+        monkeypatch.setattr(wp, "capture_launch", launch)
+    out = str(tmp_path / "run.h5")
+    assert cli(["collapse", *args, "--out", out]) == 143
+    err = capsys.readouterr().err
+    with h5py.File(out + ".partial") as f:
+        frames, steps, _ = f["progress"][()]
+        assert f.attrs["status"] == "interrupted" and f["frames/step"][int(frames) - 1] == steps
+        if when == "twice_inside_a_long_chunk":  # stopped between the two batches of the third chunk
+            assert frames == 2 and f["results"].attrs["steps"] == 300 + 256
+            assert "checkpoint of an earlier frame" in err
+        else:  # the frame of the chunk in progress is written (after_a_chunk) or not (twice)
+            assert f["results"].attrs["steps"] == steps and frames == 8 and "earlier frame" not in err
+    monkeypatch.undo()
+    assert cli(["collapse", *args, "--out", out, "--resume"]) == 0
+    if when != "twice_inside_a_long_chunk":
+        with h5py.File(reference_run) as a, h5py.File(out) as b:
+            for name in ("final/x", "final/v", "frames/x", "frames/time", "stats/iterations"):
+                np.testing.assert_array_equal(a[name][()], b[name][()], err_msg=name)
+
+
 def test_resume_refuses_other_options_and_a_missing_checkpoint(tmp_path, capsys):
     out = str(tmp_path / "run.h5")
     assert cli(["collapse", *KILL_ARGS, "--out", out, "--resume"]) == 2
