@@ -26,7 +26,11 @@ def _mu(name, mu):
 class ModelBuilder:
     """Collects templates, grains and walls.
 
-    ModelBuilder(dim=3, mu=0.5): mu is the grain-grain Coulomb coefficient (>= 0).
+    ModelBuilder(dim=3, mu=0.5, mu_r=0.0): mu is the grain-grain Coulomb coefficient
+    (>= 0), mu_r the grain-grain rolling-resistance coefficient (>= 0; 0: none): a contact
+    carries a rolling moment impulse of at most mu_r R P_n, R = r_i r_j / (r_i + r_j) the
+    effective radius of its two spheres (a wall: the sphere's radius), opposing the
+    relative rolling velocity (docs/method.md, section 4). Walls take their own mu, mu_r.
     Grains are placed by the position of their shape-frame origin (`pos`) and the
     orientation of their shape frame (`quat`, xyzw; in 2D `angle`, rad); the model stores
     centres of mass and principal-frame orientations.
@@ -36,9 +40,10 @@ class ModelBuilder:
     scalars, densities are per unit area.
     """
 
-    def __init__(self, dim: int = 3, mu: float = 0.5):
+    def __init__(self, dim: int = 3, mu: float = 0.5, mu_r: float = 0.0):
         self.dim = checks.count("dim", dim, 2, 3)
         self.mu = _mu("mu", mu)
+        self.mu_r = _mu("mu_r", mu_r)
         self.templates: list[Template] = []
         self._grain_template: list[np.ndarray] = []
         self._x: list[np.ndarray] = []
@@ -188,7 +193,8 @@ class ModelBuilder:
         return int(sum(len(a) for a in self._x))
 
     # ------------------------------------------------------------------ walls
-    def add_plane(self, normal, point=None, mu: float = 0.5, remove_at: float = np.inf, name: str = "") -> int:
+    def add_plane(self, normal, point=None, mu: float = 0.5, remove_at: float = np.inf, name: str = "",
+                  mu_r: float = 0.0) -> int:
         """An infinite plane (2D: a line) through `point` with `normal` pointing to the side
         grains live on. `remove_at`: time at which the wall disappears (a gate). Returns
         the wall id."""
@@ -200,10 +206,11 @@ class ModelBuilder:
         n = n / ln
         p = self._vector("point", np.zeros(d) if point is None else point)
         self.walls.append(dict(kind=Wall.PLANE, normal=n, offset=float(n @ p), lo=np.zeros(d), hi=np.zeros(d),
-                               mu=_mu("mu", mu), remove_at=self._remove_at(remove_at), name=name or f"plane{len(self.walls)}"))
+                               mu=_mu("mu", mu), mu_r=_mu("mu_r", mu_r), remove_at=self._remove_at(remove_at),
+                               name=name or f"plane{len(self.walls)}"))
         return len(self.walls) - 1
 
-    def add_box(self, lo, hi, mu: float = 0.5, remove_at: float = np.inf, name: str = "") -> int:
+    def add_box(self, lo, hi, mu: float = 0.5, remove_at: float = np.inf, name: str = "", mu_r: float = 0.0) -> int:
         """A solid axis-aligned box [lo, hi] (2D: a rectangle) that grains stay out of.
         Returns the wall id."""
         lo = self._vector("lo", lo)
@@ -211,14 +218,16 @@ class ModelBuilder:
         if np.any(hi <= lo):
             raise ValueError(f"box needs hi > lo on every axis, got lo={lo}, hi={hi}")
         self.walls.append(dict(kind=Wall.BOX, normal=np.zeros(self.dim), offset=0.0, lo=lo, hi=hi, mu=_mu("mu", mu),
+                                mu_r=_mu("mu_r", mu_r),
                                remove_at=self._remove_at(remove_at), name=name or f"box{len(self.walls)}"))
         return len(self.walls) - 1
 
-    def add_line(self, normal, point=None, mu: float = 0.5, remove_at: float = np.inf, name: str = "") -> int:
+    def add_line(self, normal, point=None, mu: float = 0.5, remove_at: float = np.inf, name: str = "",
+                 mu_r: float = 0.0) -> int:
         """2D name of `add_plane`: the line through `point` with `normal` (2,)."""
         if self.dim != 2:
             raise ValueError("add_line is for 2D builders; use add_plane in 3D")
-        return self.add_plane(normal, point, mu=mu, remove_at=remove_at, name=name)
+        return self.add_plane(normal, point, mu=mu, remove_at=remove_at, name=name, mu_r=mu_r)
 
     def _vector(self, name, a):
         a = _finite(name, a)
@@ -270,7 +279,7 @@ class ModelBuilder:
             _check_overlaps(x[sph_body] + rot(q[sph_body], offsets), radii, sph_body, self.walls, overlap_tol)
 
         walls = self.walls or [dict(kind=Wall.PLANE, normal=np.eye(d)[-1], offset=0.0, lo=np.zeros(d),
-                                    hi=np.zeros(d), mu=0.0, remove_at=-np.inf, name="none")]
+                                    hi=np.zeros(d), mu=0.0, mu_r=0.0, remove_at=-np.inf, name="none")]
         # a placeholder wall (already removed) keeps arrays non-empty when there are no walls
         vec, ivec = (wp.vec3, wp.vec3) if d == 3 else (wp.vec2, float)
         with wp.ScopedDevice(device):
@@ -282,6 +291,7 @@ class ModelBuilder:
                 n_spheres=len(radii),
                 n_walls=len(walls),
                 mu=self.mu,
+                mu_r=self.mu_r,
                 templates=list(self.templates),
                 r_max=float(radii.max()),
                 r_min=float(radii.min()),
@@ -301,6 +311,7 @@ class ModelBuilder:
                 wall_lo=wp.array(np.array([w["lo"] for w in walls], dtype=f32), dtype=vec),
                 wall_hi=wp.array(np.array([w["hi"] for w in walls], dtype=f32), dtype=vec),
                 wall_mu=wp.array(np.array([w["mu"] for w in walls], dtype=f32), dtype=float),
+                wall_mu_r=wp.array(np.array([w.get("mu_r", 0.0) for w in walls], dtype=f32), dtype=float),
                 wall_remove_at=wp.array(np.array([w["remove_at"] for w in walls], dtype=f32), dtype=float),
                 wall_host=[dict(w) for w in self.walls],
                 x0=x,

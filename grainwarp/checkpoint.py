@@ -44,11 +44,12 @@ MODEL_ARRAYS = {
     "body_inv_mass": "float", "body_inertia": "ivec", "body_inv_inertia": "ivec", "body_sphere_start": "int",
     "body_sphere_count": "int", "sphere_body": "int", "sphere_offset": "vec", "sphere_radius": "float",
     "wall_kind": "int", "wall_normal": "vec", "wall_offset": "float", "wall_lo": "vec", "wall_hi": "vec",
-    "wall_mu": "float", "wall_remove_at": "float",
+    "wall_mu": "float", "wall_remove_at": "float", "wall_mu_r": "float",
 }
+OPTIONAL = {"wall_mu_r", "prev_M_world"}  # absent from files written before rolling resistance: zeros
 MODEL_HOST = ("body_template", "body_mass_host", "x0", "q0", "v0", "w0")
 STATE_FIELDS = ("body_x", "body_q", "body_v", "body_w", "body_L", "time")
-WARM_FIELDS = ("prev_sphere_start", "prev_sphere_count", "prev_partner", "prev_P_world")
+WARM_FIELDS = ("prev_sphere_start", "prev_sphere_count", "prev_partner", "prev_P_world", "prev_M_world")
 
 
 class CheckpointError(ValueError):
@@ -77,7 +78,7 @@ def _from_json_float(v):
 # ---------------------------------------------------------------------- model
 def write_model(g: h5py.Group, model):
     g.attrs.update(dim=model.dim, n_bodies=model.n_bodies, n_spheres=model.n_spheres, n_walls=model.n_walls,
-                   mu=model.mu, r_max=model.r_max, r_min=model.r_min)
+                   mu=model.mu, mu_r=model.mu_r, r_max=model.r_max, r_min=model.r_min)
     for name in MODEL_ARRAYS:
         g[name] = getattr(model, name).numpy()
     for name in MODEL_HOST:
@@ -110,13 +111,16 @@ def read_model(g: h5py.Group, device):
         for k, v in w.items():
             if isinstance(v, list):
                 w[k] = np.asarray(v, dtype=np.float64)
-            elif k in ("remove_at", "offset", "mu"):
+            elif k in ("remove_at", "offset", "mu", "mu_r"):
                 w[k] = float(_from_json_float(v))
     device = wp.get_device(device)
     with wp.ScopedDevice(device):
-        arrays = {name: wp.array(g[name][()], dtype=_dtype(kind, dim)) for name, kind in MODEL_ARRAYS.items()}
+        n_walls = int(g.attrs["n_walls"])
+        arrays = {name: wp.array(g[name][()] if name in g else np.zeros(n_walls, np.float32), dtype=_dtype(kind, dim))
+                  for name, kind in MODEL_ARRAYS.items()}
     return Model(device=device, dim=dim, n_bodies=int(g.attrs["n_bodies"]), n_spheres=int(g.attrs["n_spheres"]),
-                 n_walls=int(g.attrs["n_walls"]), mu=float(g.attrs["mu"]), templates=templates,
+                 n_walls=int(g.attrs["n_walls"]), mu=float(g.attrs["mu"]),
+                 mu_r=float(g.attrs.get("mu_r", 0.0)), templates=templates,
                  r_max=float(g.attrs["r_max"]), r_min=float(g.attrs["r_min"]), wall_host=walls,
                  **arrays, **{name: g[name][()] for name in MODEL_HOST})
 
@@ -126,10 +130,12 @@ def same_model(g: h5py.Group, model) -> str | None:
     the first difference."""
     if int(g.attrs["dim"]) != model.dim:
         return f"dim {int(g.attrs['dim'])} != {model.dim}"
+    if float(g.attrs.get("mu_r", 0.0)) != model.mu_r:
+        return f"mu_r {float(g.attrs.get('mu_r', 0.0))} != {model.mu_r}"
     for name in tuple(MODEL_ARRAYS) + ("body_mass_host",):
         a = getattr(model, name)
         a = a.numpy() if isinstance(a, wp.array) else np.asarray(a)
-        b = g[name][()]
+        b = g[name][()] if name in g or name not in OPTIONAL else np.zeros_like(a)
         if a.shape != b.shape or not np.array_equal(a, b):
             return f"{name} differs"
     return None
@@ -265,7 +271,8 @@ def load(simulation_class, path: str, device=None, model=None):
         for name in STATE_FIELDS:
             getattr(sim.state, name).assign(f["state"][name][()])
         for name in WARM_FIELDS:
-            getattr(sim.contacts, name).assign(f["warm"][name][()])
+            if name in f["warm"] or name not in OPTIONAL:
+                getattr(sim.contacts, name).assign(f["warm"][name][()])
         sim.scratch.step_counter.assign(f["clock"]["step_counter"][()])
         sim.scratch.wall_remove_at.assign(f["clock"]["wall_remove_at"][()])
         sim.stats.set_raw(f["stats"]["int"][()], f["stats"]["float"][()])

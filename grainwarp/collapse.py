@@ -48,6 +48,10 @@ def parse(argv=None):
     p.add_argument("--width", type=cli_real(0.0, lo_open=True), default=0.032, help="channel width, m")
     p.add_argument("--mu", type=cli_real(0.0, 10.0), default=0.4, help="grain-grain friction")
     p.add_argument("--mu-wall", type=cli_real(0.0, 10.0), default=0.4, help="grain-wall friction")
+    p.add_argument("--mu-r", type=cli_real(0.0, 10.0), default=0.0,
+                   help="grain-grain rolling resistance (0: none; needs --method jacobi or gauss_seidel)")
+    p.add_argument("--mu-r-wall", type=cli_real(0.0, 10.0), default=None,
+                   help="grain-wall rolling resistance (default: --mu-r)")
     p.add_argument("--dt", type=cli_real(0.0, lo_open=True), default=2e-4, help="time step, s")
     p.add_argument("--tol", type=cli_real(0.0), default=1e-3,
                    help="solver tolerance: relative impulse change (--stop change) or law residual in g dt (--stop law)")
@@ -175,13 +179,15 @@ def checkpoint_path(out: str) -> str:
 # solver's may change (after a failure, say: the run goes on from its last checkpoint with
 # the new ones, so it is no longer the same bits as an uninterrupted run)
 RUN_KEYS_FREE = ("out", "quiet", "device", "resume", "checkpoint_every", "no_network")
+DEFAULTS = {"mu_r": 0.0, "mu_r_wall": None}  # options added later: a checkpoint without them had these
 RUN_KEYS_CHANGEABLE = ("dt", "tol", "stop", "method", "max_iter", "relaxation", "no_mass_split")
 
 
 def build(a):
     """(simulation, gate wall id) of a fresh run."""
     setup = ColumnSetup(n_grains=a.grains, aspect_ratio=a.aspect, diameter=a.diameter, n_spheres=a.spheres,
-                        L0=a.L0, width=a.width, mu=a.mu, mu_wall=a.mu_wall, seed=a.seed, dim=a.dim,
+                        L0=a.L0, width=a.width, mu=a.mu, mu_wall=a.mu_wall, mu_r=a.mu_r,
+                        mu_r_wall=a.mu_r if a.mu_r_wall is None else a.mu_r_wall, seed=a.seed, dim=a.dim,
                         shape=grain_shapes(a))
     builder, walls = column_collapse(setup)
     model = builder.finalize(a.device)
@@ -204,7 +210,7 @@ def resume(a, ckpt):
     extra = sim.checkpoint_extra
     stored = json.loads(extra["args"])
     for k, v in vars(a).items():
-        if k not in RUN_KEYS_FREE + RUN_KEYS_CHANGEABLE and stored.get(k) != v:
+        if k not in RUN_KEYS_FREE + RUN_KEYS_CHANGEABLE and stored.get(k, DEFAULTS.get(k)) != v:
             raise InputError(f"--resume: --{k.replace('_', '-')} is {v!r} here but {stored.get(k)!r} in the run "
                              f"being resumed (give the same options; only {', '.join(RUN_KEYS_CHANGEABLE)} may change)")
     changed = {k: (stored.get(k), getattr(a, k)) for k in RUN_KEYS_CHANGEABLE if stored.get(k) != getattr(a, k)}
@@ -394,7 +400,7 @@ def summarize(sim, run, a, chunk, rest_energy, wall):
     plane = "x-z" if a.dim == 3 else "x-y"
     text = "\n".join([
         f"{a.dim}D column: {model.n_bodies} {describe(a)} ({a.spheres} {part} each), L0 = {a.L0:g} m, "
-        f"H0 = {H0:.4g} m (H0/L0 = {H0 / a.L0:.3f}) on {model.device}",
+        f"H0 = {H0:.4g} m (H0/L0 = {H0 / a.L0:.3f}) on {model.device}, mu = {a.mu:g}, mu_r = {a.mu_r:g}",
         f"runout (L_inf - L0)/L0 = {results['runout']:.3f}   H_inf/L0 = {results['H_inf_over_L0']:.3f}   "
         f"(farthest grain at (x - L0)/L0 = {(ext['front_max'] - a.L0) / a.L0:.3f}, {ext['detached']} spheres detached)",
         f"orientation P(theta) fit ({plane} plane): settled a = {orient0['a']:.3f}, theta* = "

@@ -47,6 +47,7 @@ class Model:
     n_spheres: int
     n_walls: int
     mu: float  # grain-grain Coulomb coefficient
+    mu_r: float  # grain-grain rolling-resistance coefficient (0: none)
     templates: list
     r_max: float  # largest sphere radius, L
     r_min: float
@@ -72,6 +73,7 @@ class Model:
     wall_lo: wp.array  # vec3 (2D: vec2): box lower corner
     wall_hi: wp.array  # vec3 (2D: vec2): box upper corner
     wall_mu: wp.array  # float: grain-wall Coulomb coefficient
+    wall_mu_r: wp.array  # float: grain-wall rolling-resistance coefficient
     wall_remove_at: wp.array  # float: the wall is gone for t >= remove_at (inf: never)
     wall_host: list  # host dicts describing the walls
 
@@ -80,6 +82,12 @@ class Model:
     q0: np.ndarray  # (n_bodies, 4) xyzw                (2D: (n_bodies,) angle, rad)
     v0: np.ndarray  # (n_bodies, 3) L/T                  (2D: (n_bodies, 2))
     w0: np.ndarray  # (n_bodies, 3) world angular velocity, 1/T   (2D: (n_bodies,))
+
+    @property
+    def rolling(self) -> bool:
+        """Whether any contact has rolling resistance (mu_r > 0 between grains or at a wall):
+        only then do the contacts carry moment impulses (`kernels/rolling.py`)."""
+        return self.mu_r > 0.0 or bool(np.any(self.wall_mu_r.numpy() > 0.0))
 
     def state(self) -> "State":
         """A fresh State holding the initial conditions."""
@@ -199,6 +207,11 @@ class Contacts:
     code: wp.array  # (C,) int, local-solver code of the last sweep
     P_accepted: wp.array  # (C,) vec3, the iterate X of method="nesterov" (P holds the extrapolated Y); else (0,)
 
+    # rolling resistance (model.rolling); else (0,) arrays
+    roll: wp.array  # (C,) vec2: (mu_r R, R), R the effective radius r_i r_j / (r_i + r_j) (wall: r_i), L
+    M: wp.array  # (C,) vec3 (2D: float), rolling moment impulse on side b (world, in the tangent plane), M L^2/T
+    prev_M_world: wp.array  # (C,) the previous step's M (warm start)
+
     # colouring of method="gauss_seidel" (kernels/coloring.py); else (0,) arrays
     color: wp.array  # (C,) int, each contact's colour
     color_proposal: wp.array  # (C,) int, a round's proposed colours (scratch)
@@ -228,15 +241,18 @@ class Contacts:
 
     @staticmethod
     def allocate(capacity: int, n_spheres: int, n_bodies: int, device, dim: int = 3,
-                 method: str = "jacobi") -> "Contacts":
+                 method: str = "jacobi", rolling: bool = False) -> "Contacts":
         """Buffers for `capacity` contacts; `method` (SolverSettings.method) adds what it
-        needs: nesterov the iterate X, gauss_seidel the colouring."""
+        needs: nesterov the iterate X, gauss_seidel the colouring; rolling (Model.rolling)
+        the moment impulses."""
         from .kernels.coloring import MAX_COLORS
 
         C = int(capacity)
         accelerated = method == "nesterov"
         K = int(MAX_COLORS) if method == "gauss_seidel" else 0
         Cc = C if K else 0
+        Cr = C if rolling else 0
+        ang = wp.vec3 if dim == 3 else float
         vec, mat = (wp.vec3, wp.mat33) if dim == 3 else (wp.vec2, wp.mat22)
         with wp.ScopedDevice(device):
             return Contacts(
@@ -262,6 +278,9 @@ class Contacts:
                 P=wp.zeros(C, dtype=vec),
                 code=wp.zeros(C, dtype=int),
                 P_accepted=wp.zeros(C if accelerated else 0, dtype=vec),
+                roll=wp.zeros(Cr, dtype=wp.vec2),
+                M=wp.zeros(Cr, dtype=ang),
+                prev_M_world=wp.zeros(Cr, dtype=ang),
                 color=wp.zeros(Cc, dtype=int),
                 color_proposal=wp.zeros(Cc, dtype=int),
                 color_keep=wp.zeros(Cc, dtype=int),

@@ -35,6 +35,8 @@ class ColumnSetup:
     density: float = 2500.0
     mu: float = 0.4
     mu_wall: float = 0.4
+    mu_r: float = 0.0  # grain-grain rolling resistance
+    mu_r_wall: float = 0.0  # grain-wall rolling resistance (every wall)
     seed: int = 0
     dim: int = 3
     shape: object = None
@@ -164,28 +166,30 @@ def column_collapse(setup: ColumnSetup):
         return _column_collapse_2d(setup, rng)
     if setup.width < room:
         raise ValueError(f"width must hold at least one grain length, got {setup.width}")
-    b = ModelBuilder(dim=3, mu=setup.mu)
+    b = ModelBuilder(dim=3, mu=setup.mu, mu_r=setup.mu_r)
+    wm = dict(mu=setup.mu_wall, mu_r=setup.mu_r_wall)
     rods = setup.shape is None and setup.aspect_ratio > 1
     pos, quat = rain_positions(setup, rng) if rods else rain_positions_shape(setup, rng)
     _add_cyclic(b, setup, pos, quat=quat)
     walls = {
-        "floor": b.add_plane((0, 0, 1), (0, 0, 0), mu=setup.mu_wall, name="floor"),
-        "back": b.add_plane((1, 0, 0), (0, 0, 0), mu=setup.mu_wall, name="back"),
-        "side0": b.add_plane((0, 1, 0), (0, 0, 0), mu=setup.mu_wall, name="side0"),
-        "side1": b.add_plane((0, -1, 0), (0, setup.width, 0), mu=setup.mu_wall, name="side1"),
-        "gate": b.add_plane((-1, 0, 0), (setup.L0, 0, 0), mu=setup.mu_wall, name="gate"),
+        "floor": b.add_plane((0, 0, 1), (0, 0, 0), name="floor", **wm),
+        "back": b.add_plane((1, 0, 0), (0, 0, 0), name="back", **wm),
+        "side0": b.add_plane((0, 1, 0), (0, 0, 0), name="side0", **wm),
+        "side1": b.add_plane((0, -1, 0), (0, setup.width, 0), name="side1", **wm),
+        "gate": b.add_plane((-1, 0, 0), (setup.L0, 0, 0), name="gate", **wm),
     }
     return b, walls
 
 
 def _column_collapse_2d(setup: ColumnSetup, rng):
-    b = ModelBuilder(dim=2, mu=setup.mu)
+    b = ModelBuilder(dim=2, mu=setup.mu, mu_r=setup.mu_r)
+    wm = dict(mu=setup.mu_wall, mu_r=setup.mu_r_wall)
     pos, angle = rain_positions_2d(setup, rng)
     _add_cyclic(b, setup, pos, angle=angle)
     walls = {
-        "floor": b.add_line((0, 1), (0, 0), mu=setup.mu_wall, name="floor"),
-        "back": b.add_line((1, 0), (0, 0), mu=setup.mu_wall, name="back"),
-        "gate": b.add_line((-1, 0), (setup.L0, 0), mu=setup.mu_wall, name="gate"),
+        "floor": b.add_line((0, 1), (0, 0), name="floor", **wm),
+        "back": b.add_line((1, 0), (0, 0), name="back", **wm),
+        "gate": b.add_line((-1, 0), (setup.L0, 0), name="gate", **wm),
     }
     return b, walls
 

@@ -22,10 +22,16 @@ from .stats import StepStats
 
 __all__ = ["Simulation", "SolverSettings", "StepStats"]
 
-WARM_FIELDS = ("prev_sphere_start", "prev_sphere_count", "prev_partner", "prev_P_world")
+WARM_FIELDS = ("prev_sphere_start", "prev_sphere_count", "prev_partner", "prev_P_world", "prev_M_world")
 # what detection alone computes, and what a step adds
 DETECTION_FIELDS = ("sphere_a", "partner", "body_a", "body_b", "normal", "point", "gap", "mu")
 STEP_FIELDS = DETECTION_FIELDS + ("tangent", "W", "P")
+
+
+def _copy(dst, src, count=None):
+    """wp.copy that accepts arrays without entries (a feature the model does not use)."""
+    if dst.shape[0] and src.shape[0]:
+        wp.copy(dst, src, count=count if count is not None else 0)
 
 
 class Simulation(RunChecks):
@@ -70,6 +76,11 @@ class Simulation(RunChecks):
         elif not isinstance(solver, SolverSettings):
             raise InputError(f"solver must be a SolverSettings, got {type(solver).__name__} ({solver!r:.60})")
         solver.check()
+        self.rolling = model.rolling
+        if self.rolling and (solver.method == "nesterov" or solver.accumulate != "gather"):
+            raise InputError(f"rolling resistance (mu_r > 0 in the model) is solved by method='jacobi' or "
+                             f"'gauss_seidel' with accumulate='gather'; got method={solver.method!r}, "
+                             f"accumulate={solver.accumulate!r}")
         alert = 0.1 * model.r_min if alert is None else real("alert", alert, lo=0.0)
         if capacity is not None:
             capacity = _count("capacity", capacity, 1)
@@ -146,11 +157,11 @@ class Simulation(RunChecks):
     def _allocate_contacts(self, capacity: int, keep: Contacts | None = None):
         m = self.model
         c = Contacts.allocate(capacity, m.n_spheres, m.n_bodies, self.device, m.dim,
-                              method=self.settings.solver.method)
+                              method=self.settings.solver.method, rolling=self.rolling)
         if keep is not None:  # carry the warm-start data into the larger buffers
             n = keep.capacity
-            for name in ("prev_partner", "prev_P_world"):
-                wp.copy(getattr(c, name), getattr(keep, name), count=n)
+            for name in ("prev_partner", "prev_P_world", "prev_M_world"):
+                _copy(getattr(c, name), getattr(keep, name), count=n)
             wp.copy(c.prev_sphere_start, keep.prev_sphere_start)
             wp.copy(c.prev_sphere_count, keep.prev_sphere_count)
         else:
@@ -166,14 +177,14 @@ class Simulation(RunChecks):
         self._backup.copy_from(self.state)
         c, b = self.contacts, self._backup_warm
         for name in WARM_FIELDS:
-            wp.copy(b[name], getattr(c, name))
+            _copy(b[name], getattr(c, name))
         wp.copy(self._backup_counter, self.scratch.step_counter)
 
     def _restore(self):
         self.state.copy_from(self._backup)
         c, b = self.contacts, self._backup_warm
         for name in WARM_FIELDS:
-            wp.copy(getattr(c, name), b[name])
+            _copy(getattr(c, name), b[name])
         wp.copy(self.scratch.step_counter, self._backup_counter)
 
     def allocated_bytes(self) -> int:
@@ -347,7 +358,7 @@ class Simulation(RunChecks):
         new.state.copy_from(self.state)
         for name in WARM_FIELDS:
             src, dst = getattr(self.contacts, name), getattr(new.contacts, name)
-            wp.copy(dst, src, count=min(src.shape[0], dst.shape[0]))
+            _copy(dst, src, count=min(src.shape[0], dst.shape[0]))
         wp.copy(new.scratch.wall_remove_at, self.scratch.wall_remove_at)
         new.settings.t0 = self.time  # the clock goes on from here (t = t0 + k dt)
         if history:  # the same step count on the host and the device: t = t0 + k dt with k counted on

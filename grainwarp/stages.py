@@ -261,12 +261,12 @@ def find_contacts(model, state, contacts, scratch, settings):
     walls, per sphere), `contacts.needed` raised when the capacity is too small."""
     m, c, s = model, contacts, scratch
     walls = [m.wall_kind, m.wall_normal, m.wall_offset, m.wall_lo, m.wall_hi]
-    out = [c.sphere_a, c.partner, c.body_a, c.body_b, c.normal, c.gap, c.point, c.mu]
+    out = [c.sphere_a, c.partner, c.body_a, c.body_b, c.normal, c.gap, c.point, c.mu, c.roll]
 
     def pairs(write):
         s.launch(kd.sphere_contacts, m.n_spheres,
                  [s.grid_id, settings.cell_order, settings.query_radius, settings.alert, write, c.capacity, m.n_spheres,
-                  m.mu, m.sphere_body, m.sphere_radius, *walls, m.wall_mu, s.wall_remove_at, m.n_walls, s.sphere_x,
+                  m.mu, m.mu_r, m.sphere_body, m.sphere_radius, *walls, m.wall_mu, m.wall_mu_r, s.wall_remove_at, m.n_walls, s.sphere_x,
                   c.sphere_start, state.time, c.sphere_count, *out])
 
     pairs(0)
@@ -303,9 +303,10 @@ def prepare_contacts(model, state, contacts, scratch, settings):
     s.launch(kcf.prepare_contacts, C, [settings.dt, int(settings.law), settings.restitution, m.body_inv_mass, c.count,
              state.body_x, state.body_v, state.body_w, s.inv_I_world, c.sphere_a, c.partner, c.body_a, c.body_b,
              c.normal, c.gap, c.point, c.prev_sphere_start, c.prev_sphere_count, c.prev_partner, c.prev_P_world,
-             int(sv.warm_start), int(sv.mass_split), c.body_count, c.tangent, c.r_a, c.r_b, c.W, c.Ws, c.bias, c.P])
+             int(sv.warm_start), int(sv.mass_split), c.body_count, c.tangent, c.r_a, c.r_b, c.W, c.Ws, c.bias, c.P,
+             c.prev_M_world, c.M])
     s.launch(kj.contact_entries, C, [c.count, c.body_b, c.normal, c.tangent, c.r_a, c.r_b, c.P, c.slot_a, c.slot_b,
-             c.entry_f, c.entry_tau])
+             c.entry_f, c.entry_tau, c.M])
 
 
 # ---------------------------------------------------------------------- solve
@@ -337,7 +338,7 @@ def sweep(model, state, contacts, scratch, settings):
         return
     s.launch(kj.contact_sweep, c.capacity, [sv.relaxation, law, s.iter_state, c.count, c.body_a, c.body_b, c.normal,
              c.tangent, c.r_a, c.r_b, c.Ws, c.mu, c.bias, state.body_v, state.body_w, c.P, c.code, s.iter_max,
-             c.slot_a, c.slot_b, c.entry_f, c.entry_tau])
+             c.slot_a, c.slot_b, c.entry_f, c.entry_tau, int(sv.mass_split), c.body_count, s.inv_I_world, c.roll, c.M])
 
 
 def per_color(model, settings) -> int:
@@ -382,7 +383,8 @@ def sweep_colored(model, state, contacts, scratch, settings):
     pc = per_color(model, settings)
     gather(model, state, contacts, scratch, settings, every=kj.REGATHER)
     lists = [m.body_inv_mass, s.inv_I_world, c.body_a, c.body_b, c.normal, c.tangent, c.r_a, c.r_b, c.W, c.mu, c.bias,
-             state.body_v, state.body_w, c.P, c.code, s.iter_max, c.slot_a, c.slot_b, c.entry_f, c.entry_tau]
+             state.body_v, state.body_w, c.P, c.code, s.iter_max, c.slot_a, c.slot_b, c.entry_f, c.entry_tau, c.roll,
+             c.M]
     law = int(sv.stop == "law")
     if pc:
         s.launch(kgs.sweep_one_color, c.capacity, [law, s.iter_state, s.accel, c.color_state, c.color_start,
@@ -407,7 +409,7 @@ def law_residual(model, state, contacts, scratch, settings):
     when the check has armed it (else the launch returns at once)."""
     c, s = contacts, scratch
     s.launch(kj.contact_law_residual, c.capacity, [s.iter_state, c.count, c.body_a, c.body_b, c.normal, c.tangent,
-             c.r_a, c.r_b, c.W, c.mu, c.bias, c.P, state.body_v, state.body_w, s.iter_max])
+             c.r_a, c.r_b, c.W, c.mu, c.bias, c.P, state.body_v, state.body_w, s.inv_I_world, c.roll, c.M, s.iter_max])
 
 
 def check_convergence(model, state, contacts, scratch, settings):
@@ -475,7 +477,7 @@ def contact_stats(model, state, contacts, scratch, settings):
     c, s = contacts, scratch
     s.launch(kj.contact_stats, c.capacity, [c.count, c.needed, s.step_counter, settings.history, settings.v_ref,
              c.gap, c.code, c.body_a, c.body_b, c.normal, c.tangent, c.r_a, c.r_b, c.W, c.mu, c.bias, c.P,
-             state.body_v, state.body_w, s.stats_int, s.stats_float])
+             state.body_v, state.body_w, s.inv_I_world, c.roll, c.M, s.stats_int, s.stats_float])
 
 
 def integrate(model, state, contacts, scratch, settings):
@@ -489,8 +491,8 @@ def integrate(model, state, contacts, scratch, settings):
 def save_warm_start(model, state, contacts, scratch, settings):
     m, c = model, contacts
     scratch.launch(kcf.save_warm_start, max(c.capacity, m.n_spheres), [c.capacity, c.count, c.sphere_start,
-                   c.sphere_count, c.partner, c.normal, c.tangent, c.P, c.prev_sphere_start, c.prev_sphere_count,
-                   c.prev_partner, c.prev_P_world])
+                   c.sphere_count, c.partner, c.normal, c.tangent, c.P, c.M, c.prev_sphere_start, c.prev_sphere_count,
+                   c.prev_partner, c.prev_P_world, c.prev_M_world])
 
 
 def body_stats(model, state, contacts, scratch, settings):

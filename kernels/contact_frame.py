@@ -18,7 +18,8 @@ from typing import Any
 
 import warp as wp
 
-from .dim import frame, instantiate, point_mobility, point_velocity, tangent
+from .dim import frame, instantiate, point_mobility, point_velocity, tangent, zero
+from .rolling import tangential
 from .enums import Law
 
 
@@ -79,6 +80,9 @@ def prepare_contacts(
     c_Ws: wp.array(dtype=Any),
     c_bias: wp.array(dtype=float),
     c_P: wp.array(dtype=Any),
+    # Rolling resistance (no entries: none): the warm start of the moment impulse
+    prev_M_world: wp.array(dtype=Any),
+    c_M: wp.array(dtype=Any),
 ):
     c = wp.tid()
     if c >= count[0]:
@@ -117,7 +121,10 @@ def prepare_contacts(
     un0 = wp.dot(n, relative_velocity(ba, bb, ra, rb, body_v, body_w))
     c_bias[c] = normal_bias(law, restitution, dt, c_gap[c], un0)
     # warm start: same sphere pair last step, impulse re-expressed in the new frame
+    # (the moment impulse: the part of last step's in the new tangent plane)
     P = type(n)(0.0)
+    rolling = c_M.shape[0] > 0
+    M = zero(c_M)
     if warm_start != 0:
         i = c_sphere_a[c]
         j = c_partner[c]
@@ -125,7 +132,11 @@ def prepare_contacts(
         for k in range(k0, k0 + prev_sphere_count[i]):
             if prev_partner[k] == j:
                 P = wp.transpose(F) * prev_P_world[k]
+                if rolling:
+                    M = tangential(prev_M_world[k], n)
     c_P[c] = P
+    if rolling:
+        c_M[c] = M
 
 
 @wp.kernel
@@ -138,11 +149,13 @@ def save_warm_start(
     c_normal: wp.array(dtype=Any),
     c_tangent: wp.array(dtype=Any),
     c_P: wp.array(dtype=Any),
+    c_M: wp.array(dtype=Any),
     # Out:
     prev_sphere_start: wp.array(dtype=int),
     prev_sphere_count: wp.array(dtype=int),
     prev_partner: wp.array(dtype=int),
     prev_P_world: wp.array(dtype=Any),
+    prev_M_world: wp.array(dtype=Any),
 ):
     """Thread k copies contact k (k < capacity) and, for k < n_spheres, sphere k's range."""
     k = wp.tid()
@@ -155,6 +168,8 @@ def save_warm_start(
         if k < count[0]:
             prev_partner[k] = c_partner[k]
             prev_P_world[k] = frame(c_normal[k], c_tangent[k]) * c_P[k]
+            if c_M.shape[0] > 0:
+                prev_M_world[k] = c_M[k]
         else:
             prev_partner[k] = -1
 

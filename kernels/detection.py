@@ -49,6 +49,7 @@ def sphere_contacts(
     capacity: int,
     n_spheres: int,
     mu_grain: float,
+    mu_r_grain: float,
     # Model:
     sphere_body: wp.array(dtype=int),
     sphere_radius: wp.array(dtype=float),
@@ -58,6 +59,7 @@ def sphere_contacts(
     wall_lo: wp.array(dtype=Any),
     wall_hi: wp.array(dtype=Any),
     wall_mu: wp.array(dtype=float),
+    wall_mu_r: wp.array(dtype=float),
     wall_remove_at: wp.array(dtype=float),
     n_walls: int,
     # Data in:
@@ -75,6 +77,7 @@ def sphere_contacts(
     c_gap: wp.array(dtype=float),
     c_point: wp.array(dtype=Any),
     c_mu: wp.array(dtype=float),
+    c_roll: wp.array(dtype=wp.vec2),  # (mu_r R, R), R = r_i r_j / (r_i + r_j) or r_i at a wall; no entries: no rolling resistance
 ):
     """Count pass (write = 0): sphere_count[i] = number of contacts sphere i owns.
     Write pass (write = 1): the same contacts, in the same order, from sphere_start[i]."""
@@ -110,6 +113,10 @@ def sphere_contacts(
                     c_gap[slot] = d
                     c_point[slot] = xi + (ri + 0.5 * d) * n
                     c_mu[slot] = mu_grain
+                    if c_roll.shape[0] > 0:
+                        rj = sphere_radius[j]
+                        R = ri * rj / (ri + rj)
+                        c_roll[slot] = wp.vec2(mu_r_grain * R, R)
                 slot += 1
     t = time[0]
     for w in range(n_walls):
@@ -125,6 +132,8 @@ def sphere_contacts(
                     c_gap[slot] = d
                     c_point[slot] = xi + (ri + 0.5 * d) * n
                     c_mu[slot] = wall_mu[w]
+                    if c_roll.shape[0] > 0:
+                        c_roll[slot] = wp.vec2(wall_mu_r[w] * ri, ri)
                 slot += 1
     if write == 0:
         sphere_count[i] = slot

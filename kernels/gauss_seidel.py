@@ -22,8 +22,55 @@ from typing import Any
 
 import warp as wp
 
-from .dim import instantiate, moment
-from .jacobi import solve_contact, store_entries
+from .dim import instantiate, magnitude, moment, zero
+from .jacobi import record_max, solve_contact, store_entries
+from .rolling import relative_spin, rolling_block, rolling_on, rolling_residual, rolling_solve
+
+
+@wp.func
+def rolling_in_place(
+    c: int,
+    relaxation: float,
+    law: int,
+    ba: int,
+    bb: int,
+    w_start: Any,
+    pn_start: float,
+    pn_new: float,
+    inv_I_world: wp.array(dtype=Any),
+    c_normal: wp.array(dtype=Any),
+    c_tangent: wp.array(dtype=Any),
+    c_roll: wp.array(dtype=wp.vec2),
+    c_M: wp.array(dtype=Any),
+    body_w: wp.array(dtype=Any),
+    iter_max: wp.array(dtype=float),
+):
+    """Contact c's rolling update after its force update (whose change the bodies already
+    hold): the exact rolling solve at the bodies' current spins and the new P_n, relaxed,
+    its change added into the spins at once; the law residual of the state the contact
+    started from (w_start, the old M and P_n). Returns the new moment impulse."""
+    roll = c_roll[c]
+    n = c_normal[c]
+    t = c_tangent[c]
+    Ia = inv_I_world[ba]
+    Ib = Ia
+    if bb >= 0:
+        Ib = inv_I_world[bb]
+    A = rolling_block(Ia, Ib, 1.0, 1.0, bb)
+    M_old = c_M[c]
+    if law != 0:
+        r = rolling_residual(A, n, t, w_start, M_old, roll[0] * pn_start, roll[1])
+        if r > iter_max[2]:
+            wp.atomic_max(iter_max, 2, r)
+    w0 = relative_spin(ba, bb, body_w) - A * M_old
+    M_new = M_old + relaxation * (rolling_solve(A, n, t, w0, roll[0] * pn_new) - M_old)
+    dM = M_new - M_old
+    c_M[c] = M_new
+    body_w[ba] = body_w[ba] - Ia * dM
+    if bb >= 0:
+        body_w[bb] = body_w[bb] + Ib * dM
+    record_max(iter_max, magnitude(dM) / roll[1], magnitude(M_new) / roll[1])
+    return M_new
 
 
 @wp.func
@@ -55,12 +102,18 @@ def solve_in_place(
     c_slot_b: wp.array(dtype=int),
     entry_f: wp.array(dtype=Any),
     entry_tau: wp.array(dtype=Any),
+    c_roll: wp.array(dtype=wp.vec2),
+    c_M: wp.array(dtype=Any),
 ):
     """Contact c's Gauss-Seidel step: the local solve at the bodies' current velocities
-    (`jacobi.solve_contact`), the change of its impulse added into them at once, its
-    body-list entries written."""
+    (`jacobi.solve_contact`), the change of its impulse added into them at once, then its
+    rolling update likewise (`rolling_in_place`), its body-list entries written."""
     ba = c_body_a[c]
     bb = c_body_b[c]
+    roll = rolling_on(c_roll)
+    w_start = zero(body_w)
+    if roll:
+        w_start = relative_spin(ba, bb, body_w)
     F, P_old, P_new = solve_contact(c, relaxation, law, ba, bb, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu, c_bias,
                                     body_v, body_w, c_P, c_code, iter_max)
     dp = F * (P_new - P_old)
@@ -70,7 +123,11 @@ def solve_in_place(
     if bb >= 0:
         body_v[bb] = body_v[bb] + body_inv_mass[bb] * dp
         body_w[bb] = body_w[bb] + inv_I_world[bb] * moment(c_rb[c], dp)
-    store_entries(c, bb, F * P_new, c_ra[c], c_rb[c], c_slot_a, c_slot_b, entry_f, entry_tau)
+    m = zero(entry_tau)
+    if roll:
+        m = rolling_in_place(c, relaxation, law, ba, bb, w_start, P_old[0], P_new[0], inv_I_world, c_normal, c_tangent,
+                             c_roll, c_M, body_w, iter_max)
+    store_entries(c, bb, F * P_new, c_ra[c], c_rb[c], c_slot_a, c_slot_b, entry_f, entry_tau, m)
 
 
 @wp.kernel
@@ -107,6 +164,9 @@ def sweep_one_color(
     c_slot_b: wp.array(dtype=int),
     entry_f: wp.array(dtype=Any),
     entry_tau: wp.array(dtype=Any),
+    # Rolling resistance (without entries: none):
+    c_roll: wp.array(dtype=wp.vec2),
+    c_M: wp.array(dtype=Any),
 ):
     """The contacts of colour color_state[3] (the cursor), in parallel."""
     i = wp.tid()
@@ -114,7 +174,7 @@ def sweep_one_color(
     if iter_state[1] != 0 or k >= color_state[0] or i >= color_count[k]:
         return
     solve_in_place(color_order[color_start[k] + i], accel[0], law, body_inv_mass, inv_I_world, c_body_a, c_body_b, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu,
-                   c_bias, body_v, body_w, c_P, c_code, iter_max, c_slot_a, c_slot_b, entry_f, entry_tau)
+                   c_bias, body_v, body_w, c_P, c_code, iter_max, c_slot_a, c_slot_b, entry_f, entry_tau, c_roll, c_M)
 
 
 @wp.kernel
@@ -148,6 +208,9 @@ def sweep_in_color_order(
     c_slot_b: wp.array(dtype=int),
     entry_f: wp.array(dtype=Any),
     entry_tau: wp.array(dtype=Any),
+    # Rolling resistance (without entries: none):
+    c_roll: wp.array(dtype=wp.vec2),
+    c_M: wp.array(dtype=Any),
 ):
     """The whole sweep in one launch, contacts in colour order (the CPU runs a launch's
     threads in order: the per-colour launches' result)."""
@@ -155,7 +218,7 @@ def sweep_in_color_order(
     if iter_state[1] != 0 or i >= count[0]:
         return
     solve_in_place(color_order[i], accel[0], law, body_inv_mass, inv_I_world, c_body_a, c_body_b, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu,
-                   c_bias, body_v, body_w, c_P, c_code, iter_max, c_slot_a, c_slot_b, entry_f, entry_tau)
+                   c_bias, body_v, body_w, c_P, c_code, iter_max, c_slot_a, c_slot_b, entry_f, entry_tau, c_roll, c_M)
 
 
 @wp.kernel

@@ -24,6 +24,8 @@ from .contact_frame import relative_velocity
 from .dim import along_normal, finite, frame, ill_posed, instantiate, magnitude, moment, zero
 from .enums import Code, EngineMethod, FStat, Stat, Stop
 from .local_solver import contact_update, law_residual
+from .rolling import (relative_spin, rolling_block, rolling_moment, rolling_on, rolling_residual, rolling_solve,
+                      spin_coupling)
 
 REGATHER = 10  # gauss_seidel: sweeps between rebuilds of the velocities from the impulses
 PATIENCE = wp.constant(10)  # sweeps without a new best measure before a restart (nesterov) or a back-off (gauss_seidel)
@@ -146,6 +148,100 @@ def solve_contact(
 
 
 @wp.func
+def rolling_scale(
+    ba: int,
+    bb: int,
+    mass_split: int,
+    body_count: wp.array(dtype=int),
+):
+    """The mass-splitting factors (sa, sb) of the rolling block: the bodies' contact counts
+    (as for W_s), or 1."""
+    sa = float(1.0)
+    sb = float(1.0)
+    if mass_split != 0:
+        sa = float(body_count[ba])
+        if bb >= 0:
+            sb = float(body_count[bb])
+    return sa, sb
+
+
+@wp.func
+def rolling_step(
+    c: int,
+    relaxation: float,
+    law: int,
+    ba: int,
+    bb: int,
+    n: Any,
+    t: Any,
+    ra: Any,
+    rb: Any,
+    dpw: Any,
+    pn_start: float,
+    pn_new: float,
+    mass_split: int,
+    body_count: wp.array(dtype=int),
+    inv_I_world: wp.array(dtype=Any),
+    body_w: wp.array(dtype=Any),
+    c_roll: wp.array(dtype=wp.vec2),
+    c_M: wp.array(dtype=Any),
+    iter_max: wp.array(dtype=float),
+):
+    """Contact c's rolling update in a Jacobi sweep, after its force update (the second
+    block of a Gauss-Seidel pass inside the contact): the iterate's relative spin, less
+    the contact's own rolling impulse, plus what the change dpw of its force impulse does
+    to it, gives omega_0; the exact rolling solve at the new P_n (`rolling.rolling_solve`),
+    relaxed. Also the law residual of the iterate (law != 0) and the change measure in
+    force-impulse units (M / R). Returns the new moment impulse, stored in c_M."""
+    roll = c_roll[c]
+    Ia = inv_I_world[ba]
+    Ib = Ia
+    if bb >= 0:
+        Ib = inv_I_world[bb]
+    sa, sb = rolling_scale(ba, bb, mass_split, body_count)
+    A = rolling_block(Ia, Ib, sa, sb, bb)
+    w = relative_spin(ba, bb, body_w)
+    M_old = c_M[c]
+    if law != 0:
+        r = rolling_residual(A, n, t, w, M_old, roll[0] * pn_start, roll[1])
+        if r > iter_max[2]:
+            wp.atomic_max(iter_max, 2, r)
+    w0 = w - A * M_old + spin_coupling(Ia, Ib, sa, sb, bb, ra, rb, dpw)
+    M_hat = rolling_solve(A, n, t, w0, roll[0] * pn_new)
+    M_new = M_old + relaxation * (M_hat - M_old)
+    c_M[c] = M_new
+    record_max(iter_max, magnitude(M_new - M_old) / roll[1], magnitude(M_new) / roll[1])
+    return M_new
+
+
+@wp.func
+def rolling_residual_at(
+    c: int,
+    ba: int,
+    bb: int,
+    n: Any,
+    t: Any,
+    pn: float,
+    inv_I_world: wp.array(dtype=Any),
+    body_w: wp.array(dtype=Any),
+    c_roll: wp.array(dtype=wp.vec2),
+    c_M: wp.array(dtype=Any),
+):
+    """Contact c's rolling-law residual (velocity units) at the current iterate, with the
+    true (unsplit) rolling block; 0 without rolling resistance."""
+    r = float(0.0)
+    if rolling_on(c_roll):
+        roll = c_roll[c]
+        Ia = inv_I_world[ba]
+        Ib = Ia
+        if bb >= 0:
+            Ib = inv_I_world[bb]
+        A = rolling_block(Ia, Ib, 1.0, 1.0, bb)
+        r = rolling_residual(A, n, t, relative_spin(ba, bb, body_w), c_M[c], roll[0] * pn, roll[1])
+    return r
+
+
+@wp.func
 def store_entries(
     c: int,
     bb: int,
@@ -156,16 +252,18 @@ def store_entries(
     c_slot_b: wp.array(dtype=int),
     entry_f: wp.array(dtype=Any),
     entry_tau: wp.array(dtype=Any),
+    m: Any,
 ):
-    """Write contact c's world impulse pw, with its sign and lever arm, into the
-    body-list entries of its two sides: side a takes (-pw, -ra x pw), side b (pw, rb x pw)."""
+    """Write contact c's world impulse pw, with its sign and lever arm, and its rolling
+    moment impulse m into the body-list entries of its two sides: side a takes
+    (-pw, -ra x pw - m), side b (pw, rb x pw + m)."""
     k = c_slot_a[c]
     entry_f[k] = -pw
-    entry_tau[k] = -moment(ra, pw)
+    entry_tau[k] = -moment(ra, pw) - m
     if bb >= 0:
         k = c_slot_b[c]
         entry_f[k] = pw
-        entry_tau[k] = moment(rb, pw)
+        entry_tau[k] = moment(rb, pw) + m
 
 
 @wp.kernel
@@ -196,14 +294,25 @@ def contact_sweep(
     c_slot_b: wp.array(dtype=int),
     entry_f: wp.array(dtype=Any),
     entry_tau: wp.array(dtype=Any),
+    # Rolling resistance (c_roll, c_M without entries: none):
+    mass_split: int,
+    body_count: wp.array(dtype=int),
+    inv_I_world: wp.array(dtype=Any),
+    c_roll: wp.array(dtype=wp.vec2),
+    c_M: wp.array(dtype=Any),
 ):
     c = wp.tid()
     if iter_state[1] != 0 or c >= count[0]:
         return
+    ba = c_body_a[c]
     bb = c_body_b[c]
-    F, P_old, P_new = solve_contact(c, relaxation, law, c_body_a[c], bb, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu, c_bias,
+    F, P_old, P_new = solve_contact(c, relaxation, law, ba, bb, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu, c_bias,
                                     body_v, body_w, c_P, c_code, iter_max)
-    store_entries(c, bb, F * P_new, c_ra[c], c_rb[c], c_slot_a, c_slot_b, entry_f, entry_tau)
+    m = zero(entry_tau)
+    if rolling_on(c_roll):
+        m = rolling_step(c, relaxation, law, ba, bb, c_normal[c], c_tangent[c], c_ra[c], c_rb[c], F * (P_new - P_old),
+                         P_old[0], P_new[0], mass_split, body_count, inv_I_world, body_w, c_roll, c_M, iter_max)
+    store_entries(c, bb, F * P_new, c_ra[c], c_rb[c], c_slot_a, c_slot_b, entry_f, entry_tau, m)
 
 
 @wp.kernel
@@ -253,7 +362,7 @@ def contact_sweep_accelerated(
     c_P[c] = Y_new
     c_code[c] = code
     record_max(iter_max, wp.length(X_new - X_old), wp.length(X_new))
-    store_entries(c, bb, F * Y_new, c_ra[c], c_rb[c], c_slot_a, c_slot_b, entry_f, entry_tau)
+    store_entries(c, bb, F * Y_new, c_ra[c], c_rb[c], c_slot_a, c_slot_b, entry_f, entry_tau, zero(entry_tau))
 
 
 @wp.kernel
@@ -294,7 +403,7 @@ def accept_accelerated(
     X = c_X[c]
     c_P[c] = X
     store_entries(c, c_body_b[c], frame(c_normal[c], c_tangent[c]) * X, c_ra[c], c_rb[c], c_slot_a, c_slot_b,
-                  entry_f, entry_tau)
+                  entry_f, entry_tau, zero(entry_tau))
 
 
 @wp.kernel
@@ -311,13 +420,16 @@ def contact_entries(
     # Out:
     entry_f: wp.array(dtype=Any),
     entry_tau: wp.array(dtype=Any),
+    c_M: wp.array(dtype=Any),
 ):
-    """The entries of the warm-start impulses (before the first gather of a step)."""
+    """The entries of the warm-start impulses and rolling moments (before the first gather
+    of a step)."""
     c = wp.tid()
     if c >= count[0]:
         return
     pw = frame(c_normal[c], c_tangent[c]) * c_P[c]
-    store_entries(c, c_body_b[c], pw, c_ra[c], c_rb[c], c_slot_a, c_slot_b, entry_f, entry_tau)
+    store_entries(c, c_body_b[c], pw, c_ra[c], c_rb[c], c_slot_a, c_slot_b, entry_f, entry_tau,
+                  rolling_moment(c, c_M, entry_tau))
 
 
 @wp.kernel
@@ -374,13 +486,22 @@ def contact_law_residual_at(
     c_P: wp.array(dtype=Any),
     body_v: wp.array(dtype=Any),
     body_w: wp.array(dtype=Any),
+    inv_I_world: wp.array(dtype=Any),
+    c_roll: wp.array(dtype=wp.vec2),
+    c_M: wp.array(dtype=Any),
 ):
     """Contact c's law residual (velocity units) at the current iterate: P and the body
-    velocities rebuilt from it, the true block W for the scale (`local_solver.law_residual`)."""
-    F = frame(c_normal[c], c_tangent[c])
+    velocities rebuilt from it, the true block W for the scale (`local_solver.law_residual`);
+    with rolling resistance the larger of it and the rolling law's (`rolling_residual_at`)."""
+    n = c_normal[c]
+    t = c_tangent[c]
+    F = frame(n, t)
     P = c_P[c]
-    u = wp.transpose(F) * relative_velocity(c_body_a[c], c_body_b[c], c_ra[c], c_rb[c], body_v, body_w)
-    return law_residual(c_W[c], u + along_normal(c_bias[c], P), P, c_mu[c])
+    ba = c_body_a[c]
+    bb = c_body_b[c]
+    u = wp.transpose(F) * relative_velocity(ba, bb, c_ra[c], c_rb[c], body_v, body_w)
+    r = law_residual(c_W[c], u + along_normal(c_bias[c], P), P, c_mu[c])
+    return wp.max(r, rolling_residual_at(c, ba, bb, n, t, P[0], inv_I_world, body_w, c_roll, c_M))
 
 
 @wp.kernel
@@ -399,6 +520,9 @@ def contact_law_residual(
     c_P: wp.array(dtype=Any),
     body_v: wp.array(dtype=Any),
     body_w: wp.array(dtype=Any),
+    inv_I_world: wp.array(dtype=Any),
+    c_roll: wp.array(dtype=wp.vec2),
+    c_M: wp.array(dtype=Any),
     # Out: iter_max[3] = max over contacts of the law residual (velocity units)
     iter_max: wp.array(dtype=float),
 ):
@@ -410,7 +534,7 @@ def contact_law_residual(
     if iter_state[1] != 0 or iter_state[2] == 0 or iter_state[3] == 0 or c >= count[0]:
         return
     r = contact_law_residual_at(c, c_body_a, c_body_b, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu, c_bias, c_P,
-                                body_v, body_w)
+                                body_v, body_w, inv_I_world, c_roll, c_M)
     if r > iter_max[3]:
         wp.atomic_max(iter_max, 3, r)
 
@@ -541,6 +665,9 @@ def contact_stats(
     c_P: wp.array(dtype=Any),
     body_v: wp.array(dtype=Any),
     body_w: wp.array(dtype=Any),
+    inv_I_world: wp.array(dtype=Any),
+    c_roll: wp.array(dtype=wp.vec2),
+    c_M: wp.array(dtype=Any),
     # Out:
     stats_int: wp.array2d(dtype=int),
     stats_float: wp.array2d(dtype=float),
@@ -564,7 +691,7 @@ def contact_stats(
     if p[0] > 0.0:
         wp.atomic_max(stats_float, slot, FStat.MAX_OVERLAP, -c_gap[c])
     r = contact_law_residual_at(c, c_body_a, c_body_b, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu, c_bias, c_P,
-                                body_v, body_w)
+                                body_v, body_w, inv_I_world, c_roll, c_M)
     rv = r / v_ref
     if rv > stats_float[slot, FStat.LAW_RESIDUAL]:  # read first: few threads issue the atomic (record_max)
         wp.atomic_max(stats_float, slot, FStat.LAW_RESIDUAL, rv)
