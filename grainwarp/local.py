@@ -154,3 +154,30 @@ def ill_posed_3d(W, mu) -> np.ndarray:
     """mu |W_nT| >= W_nn: the cone boundary is no ellipse and uniqueness is lost."""
     W = np.asarray(W, dtype=np.float64).reshape(-1, 3, 3)
     return np.broadcast_to(mu, W.shape[:1]) * np.hypot(W[:, 0, 1], W[:, 0, 2]) >= W[:, 0, 0]
+
+
+def solve_rolling(A, normal, w0, g):
+    """The engine's exact rolling-resistance solve (`kernels.rolling.rolling_solve`) on a
+    batch: M in the plane normal to `normal` with |M| <= g minimising
+    M.A M / 2 + w0.M (stick, or the circle where the rolling velocity opposes M).
+    3D: A (N, 3, 3) symmetric positive definite, normal (N, 3) unit, w0 (N, 3), g (N,);
+    2D: A (N,), normal (N, 2), w0 (N,), g (N,). Returns M, float64 (N, 3) or (N,)."""
+    from .kernels import rolling as _rl
+
+    A = np.asarray(A, dtype=np.float64)
+    normal = np.asarray(normal, dtype=np.float64)
+    dim = normal.shape[-1]
+    if dim == 3:
+        a = np.where(np.abs(normal[:, :1]) > 0.57735, np.array([[0.0, 1.0, 0.0]]), np.array([[1.0, 0.0, 0.0]]))
+        t = a - np.sum(a * normal, 1, keepdims=True) * normal
+        t /= np.linalg.norm(t, axis=1, keepdims=True)
+        types = (wp.mat33, wp.vec3, wp.vec3, wp.vec3)
+    else:
+        t = np.stack([-normal[:, 1], normal[:, 0]], 1)
+        types = (float, wp.vec2, wp.vec2, float)
+    f32 = np.float32
+    arrays = [wp.array(x.astype(f32), dtype=ty, device="cpu") for x, ty in zip((A, normal, t, np.asarray(w0)), types)]
+    g = wp.array(np.asarray(g, dtype=f32), dtype=float, device="cpu")
+    out = wp.zeros(len(normal), dtype=types[3], device="cpu")
+    wp.launch(_rl.solve_batch, dim=len(normal), inputs=[*arrays, g], outputs=[out], device="cpu")
+    return out.numpy().astype(np.float64)

@@ -336,7 +336,8 @@ def sweep(model, state, contacts, scratch, settings):
                  c.body_b, c.normal, c.tangent, c.r_a, c.r_b, c.Ws, c.mu, c.bias, state.body_v, state.body_w, c.P,
                  c.P_accepted, c.code, s.iter_max, c.slot_a, c.slot_b, c.entry_f, c.entry_tau])
         return
-    s.launch(kj.contact_sweep, c.capacity, [sv.relaxation, law, s.iter_state, c.count, c.body_a, c.body_b, c.normal,
+    kernel = kj.contact_sweep_rolling if c.roll.shape[0] else kj.contact_sweep
+    s.launch(kernel, c.capacity, [sv.relaxation, law, s.iter_state, c.count, c.body_a, c.body_b, c.normal,
              c.tangent, c.r_a, c.r_b, c.Ws, c.mu, c.bias, state.body_v, state.body_w, c.P, c.code, s.iter_max,
              c.slot_a, c.slot_b, c.entry_f, c.entry_tau, int(sv.mass_split), c.body_count, s.inv_I_world, c.roll, c.M])
 

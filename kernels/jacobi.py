@@ -266,53 +266,63 @@ def store_entries(
         entry_tau[k] = moment(rb, pw) + m
 
 
-@wp.kernel
-def contact_sweep(
-    relaxation: float,
-    law: int,
-    iter_state: wp.array(dtype=int),
-    count: wp.array(dtype=int),
-    # Contacts in:
-    c_body_a: wp.array(dtype=int),
-    c_body_b: wp.array(dtype=int),
-    c_normal: wp.array(dtype=Any),
-    c_tangent: wp.array(dtype=Any),
-    c_ra: wp.array(dtype=Any),
-    c_rb: wp.array(dtype=Any),
-    c_W: wp.array(dtype=Any),
-    c_mu: wp.array(dtype=float),
-    c_bias: wp.array(dtype=float),
-    # Iterate in:
-    body_v: wp.array(dtype=Any),
-    body_w: wp.array(dtype=Any),
-    # In/out:
-    c_P: wp.array(dtype=Any),
-    c_code: wp.array(dtype=int),
-    iter_max: wp.array(dtype=float),
-    # Body-list entries out:
-    c_slot_a: wp.array(dtype=int),
-    c_slot_b: wp.array(dtype=int),
-    entry_f: wp.array(dtype=Any),
-    entry_tau: wp.array(dtype=Any),
-    # Rolling resistance (c_roll, c_M without entries: none):
-    mass_split: int,
-    body_count: wp.array(dtype=int),
-    inv_I_world: wp.array(dtype=Any),
-    c_roll: wp.array(dtype=wp.vec2),
-    c_M: wp.array(dtype=Any),
-):
-    c = wp.tid()
-    if iter_state[1] != 0 or c >= count[0]:
-        return
-    ba = c_body_a[c]
-    bb = c_body_b[c]
-    F, P_old, P_new = solve_contact(c, relaxation, law, ba, bb, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu, c_bias,
-                                    body_v, body_w, c_P, c_code, iter_max)
-    m = zero(entry_tau)
-    if rolling_on(c_roll):
-        m = rolling_step(c, relaxation, law, ba, bb, c_normal[c], c_tangent[c], c_ra[c], c_rb[c], F * (P_new - P_old),
-                         P_old[0], P_new[0], mass_split, body_count, inv_I_world, body_w, c_roll, c_M, iter_max)
-    store_entries(c, bb, F * P_new, c_ra[c], c_rb[c], c_slot_a, c_slot_b, entry_f, entry_tau, m)
+def _contact_sweep(rolling: bool):
+    """The Jacobi sweep kernel, built with (rolling=True) or without the rolling block
+    (`wp.static`: a model without rolling resistance runs a sweep without its code)."""
+
+    def contact_sweep(
+        relaxation: float,
+        law: int,
+        iter_state: wp.array(dtype=int),
+        count: wp.array(dtype=int),
+        # Contacts in:
+        c_body_a: wp.array(dtype=int),
+        c_body_b: wp.array(dtype=int),
+        c_normal: wp.array(dtype=Any),
+        c_tangent: wp.array(dtype=Any),
+        c_ra: wp.array(dtype=Any),
+        c_rb: wp.array(dtype=Any),
+        c_W: wp.array(dtype=Any),
+        c_mu: wp.array(dtype=float),
+        c_bias: wp.array(dtype=float),
+        # Iterate in:
+        body_v: wp.array(dtype=Any),
+        body_w: wp.array(dtype=Any),
+        # In/out:
+        c_P: wp.array(dtype=Any),
+        c_code: wp.array(dtype=int),
+        iter_max: wp.array(dtype=float),
+        # Body-list entries out:
+        c_slot_a: wp.array(dtype=int),
+        c_slot_b: wp.array(dtype=int),
+        entry_f: wp.array(dtype=Any),
+        entry_tau: wp.array(dtype=Any),
+        # Rolling resistance (c_roll, c_M without entries: none):
+        mass_split: int,
+        body_count: wp.array(dtype=int),
+        inv_I_world: wp.array(dtype=Any),
+        c_roll: wp.array(dtype=wp.vec2),
+        c_M: wp.array(dtype=Any),
+    ):
+        c = wp.tid()
+        if iter_state[1] != 0 or c >= count[0]:
+            return
+        ba = c_body_a[c]
+        bb = c_body_b[c]
+        F, P_old, P_new = solve_contact(c, relaxation, law, ba, bb, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu, c_bias,
+                                        body_v, body_w, c_P, c_code, iter_max)
+        m = zero(entry_tau)
+        if wp.static(rolling):
+            m = rolling_step(c, relaxation, law, ba, bb, c_normal[c], c_tangent[c], c_ra[c], c_rb[c], F * (P_new - P_old),
+                             P_old[0], P_new[0], mass_split, body_count, inv_I_world, body_w, c_roll, c_M, iter_max)
+        store_entries(c, bb, F * P_new, c_ra[c], c_rb[c], c_slot_a, c_slot_b, entry_f, entry_tau, m)
+
+    contact_sweep.__qualname__ = "contact_sweep_rolling" if rolling else "contact_sweep"  # the kernel's key
+    return wp.kernel(contact_sweep, module="unique")
+
+
+contact_sweep = _contact_sweep(False)
+contact_sweep_rolling = _contact_sweep(True)
 
 
 @wp.kernel
@@ -725,6 +735,6 @@ def body_stats(
             wp.atomic_max(stats_float, slot, FStat.MAX_SPIN, sw)
 
 
-for _k in (contact_sweep, contact_sweep_accelerated, begin_accelerated, accept_accelerated, contact_entries, body_gather,
+for _k in (contact_sweep, contact_sweep_rolling, contact_sweep_accelerated, begin_accelerated, accept_accelerated, contact_entries, body_gather,
            contact_law_residual, contact_stats, body_stats):
     instantiate(_k)

@@ -25,7 +25,7 @@ from typing import Any
 
 import warp as wp
 
-from .dim import moment, zero
+from .dim import instantiate, moment, zero
 
 NEWTON_ITERATIONS = wp.constant(30)
 
@@ -93,36 +93,53 @@ def plane_block(A: wp.mat33, t: wp.vec3, s: wp.vec3):
 @wp.func
 def rolling_solve(A: wp.mat33, n: wp.vec3, t: wp.vec3, w0: wp.vec3, g: float):
     """The exact rolling impulse (world, in the tangent plane) for omega_r = P_T (w0 + A M),
-    |M| <= g (module docstring)."""
+    |M| <= g (module docstring). Computed on the tangent block normalised by its mean
+    diagonal (so that no product over- or underflows float32 for tiny or huge grains)."""
     zero = wp.vec3(0.0, 0.0, 0.0)
     if not (g > 0.0):
         return zero
     s = wp.cross(n, t)
     a = plane_block(A, t, s)
-    b0 = wp.dot(t, w0)
-    b1 = wp.dot(s, w0)
-    det = a[0] * a[2] - a[1] * a[1]
+    abar = 0.5 * (a[0] + a[2])
+    if not (abar > 0.0):
+        return zero
+    p0 = a[0] / abar  # the normalised block: trace 2, eigenvalues in (0, 2)
+    p1 = a[1] / abar
+    p2 = a[2] / abar
+    b0 = wp.dot(t, w0) / abar  # (impulse units)
+    b1 = wp.dot(s, w0) / abar
+    det = p0 * p2 - p1 * p1
     if not (det > 0.0):
         return zero
-    m0 = -(a[2] * b0 - a[1] * b1) / det
-    m1 = -(a[0] * b1 - a[1] * b0) / det
+    m0 = -(p2 * b0 - p1 * b1) / det  # stick
+    m1 = -(p0 * b1 - p1 * b0) / det
     nm = wp.sqrt(m0 * m0 + m1 * m1)
     if nm <= g:
         return m0 * t + m1 * s
-    lam = float(0.0)
+    nb = wp.sqrt(b0 * b0 + b1 * b1)
+    if nb > 1.0e6 * g:  # the bound is tiny against the stick moment: M = -g b / |b| to 1e-6
+        return (-g / nb) * (b0 * t + b1 * s)
+    # slide: M(lam) = -(P + lam I)^-1 b with |M| = g; the root lies in
+    # [|b|/g - p_max, |b|/g - p_min]: Newton from the lower end rises to it monotonically
+    p_max = 1.0 + wp.sqrt(0.25 * (p0 - p2) * (p0 - p2) + p1 * p1)
+    lam = wp.max(0.0, nb / g - p_max)
     for _ in range(NEWTON_ITERATIONS):
-        d0 = a[0] + lam
-        d2 = a[2] + lam
-        det = d0 * d2 - a[1] * a[1]
-        m0 = -(d2 * b0 - a[1] * b1) / det
-        m1 = -(d0 * b1 - a[1] * b0) / det
+        # (P + lam I)^-1 = c E^-1 with c = 1 / (1 + lam) and E = I + c (P - I), bounded
+        c = 1.0 / (1.0 + lam)
+        e00 = 1.0 + c * (p0 - 1.0)
+        e01 = c * p1
+        e11 = 1.0 + c * (p2 - 1.0)
+        de = e00 * e11 - e01 * e01
+        m0 = -c * (e11 * b0 - e01 * b1) / de
+        m1 = -c * (e00 * b1 - e01 * b0) / de
         nm = wp.sqrt(m0 * m0 + m1 * m1)
-        psi = 1.0 / nm - 1.0 / g
-        if wp.abs(psi) * g <= 1.0e-7:
+        if wp.abs(nm - g) <= 1.0e-7 * g:
             break
-        y0 = (d2 * m0 - a[1] * m1) / det  # (A + lam I)^-1 M
-        y1 = (d0 * m1 - a[1] * m0) / det
-        lam = lam - psi * nm * nm * nm / (m0 * y0 + m1 * y1)
+        # Newton on 1/|M| - 1/g, scale-free: step = (1 - |M| / g) / (u^T (P + lam I)^-1 u), u = M / |M|
+        u0 = m0 / nm
+        u1 = m1 / nm
+        curv = c * (u0 * (e11 * u0 - e01 * u1) + u1 * (e00 * u1 - e01 * u0)) / de
+        lam = lam - (1.0 - nm / g) / curv
     k = g / nm  # onto the circle exactly
     return (k * m0) * t + (k * m1) * s
 
@@ -161,3 +178,21 @@ def rolling_residual(A: float, n: wp.vec2, t: wp.vec2, w: float, M: float, g: fl
     gp = wp.max(g, 0.0)
     z = wp.clamp(M - w / A, -gp, gp)
     return R * A * wp.abs(M - z)
+
+
+@wp.kernel
+def solve_batch(
+    roll_A: wp.array(dtype=Any),
+    roll_n: wp.array(dtype=Any),
+    roll_t: wp.array(dtype=Any),
+    roll_w0: wp.array(dtype=Any),
+    g: wp.array(dtype=float),
+    # Out:
+    roll_M: wp.array(dtype=Any),
+):
+    """`rolling_solve` on a batch of independent problems (`grainwarp.local.solve_rolling`)."""
+    i = wp.tid()
+    roll_M[i] = rolling_solve(roll_A[i], roll_n[i], roll_t[i], roll_w0[i], g[i])
+
+
+instantiate(solve_batch)

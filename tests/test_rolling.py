@@ -115,3 +115,98 @@ def test_bad_rolling_coefficients_are_refused():
     for kw in (dict(method="nesterov"), dict(accumulate="atomic")):
         with pytest.raises(InputError, match="rolling resistance"):
             gw.Simulation(model, dt=1e-4, solver=gw.SolverSettings(**kw))
+
+
+def test_the_slope_of_a_collapsed_disk_heap_grows_with_mu_r(tmp_path):
+    """A 2D column of 50 disks collapses into a heap whose mean slope atan(H_inf / L_inf)
+    grows with the rolling resistance (one packing seed; the differences are several times
+    the spread between seeds: 6.9, 13.6 and 32 degrees when measured)."""
+    from grainwarp.collapse import main
+
+    def slope(mu_r):
+        r = main(["--dim", "2", "--aspect", "1", "--spheres", "1", "--grains", "50", "--L0", "0.02", "--mu-r",
+                  str(mu_r), "--settle-max", "0.3", "--run-max", "0.8", "--stop", "law", "--max-iter", "200",
+                  "--quiet", "--no-network", "--out", str(tmp_path / f"heap{mu_r}.h5")])
+        return np.degrees(np.arctan(r["H_inf_over_L0"] / (1.0 + r["runout"])))
+
+    a = [slope(m) for m in (0.0, 0.05, 0.15)]
+    assert a[0] + 3.0 < a[1] and a[1] + 5.0 < a[2], a
+
+
+@DIMS
+def test_a_run_with_rolling_resistance_resumes_from_its_checkpoint_bit_for_bit(dim, tmp_path):
+    def make():
+        b = gw.ModelBuilder(dim=dim, mu=0.5, mu_r=0.1)
+        t = b.add_shape(ball(dim, R), 2500.0)
+        rng = np.random.default_rng(1)
+        for k in range(6):  # a row on the floor, pushed at random: collisions, rolling
+            b.add_grain(t, vec(dim, 2.05 * R * k, R), vel=vec(dim, rng.normal(scale=0.1), 0.0))
+        add = b.add_plane if dim == 3 else b.add_line
+        add(vec(dim, 0.0, 1.0), np.zeros(dim), mu=0.5, mu_r=0.1)
+        return b.finalize("cpu")
+
+    ref = gw.Simulation(make(), dt=1e-4)
+    ref.step(300)
+    sim = gw.Simulation(make(), dt=1e-4)
+    sim.step(150)
+    assert np.abs(sim.contacts.M.numpy()).max() > 0  # moments carried in the warm start
+    path = str(tmp_path / "roll.ckpt.h5")
+    sim.save_checkpoint(path)
+    back = gw.Simulation.load_checkpoint(path)
+    back.step(150)
+    a, b = ref.state.numpy(), back.state.numpy()
+    for k in ("x", "q", "v", "w"):
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+def rolling_reference(A, n, w0, g):
+    """float64: minimise M.A M / 2 + w0.M over the disk |M| <= g of the plane normal to n
+    (bisection on the multiplier s of (A_T + s I) M = -w0_T)."""
+    T = np.linalg.svd(np.eye(3) - np.outer(n, n))[0][:, :2]  # a basis of the plane
+    At, b = T.T @ A @ T, T.T @ w0
+    m = -np.linalg.solve(At, b)
+    if np.linalg.norm(m) <= g:
+        return T @ m
+    lo, hi = 0.0, np.linalg.norm(b) / g + 1.0
+    for _ in range(200):
+        s = 0.5 * (lo + hi)
+        m = -np.linalg.solve(At + s * np.eye(2), b)
+        lo, hi = (s, hi) if np.linalg.norm(m) > g else (lo, s)
+    return T @ (m * g / np.linalg.norm(m))
+
+
+@pytest.mark.parametrize("scale", [1.0, 1e-12, 1e12])
+def test_the_rolling_solve_matches_a_float64_reference(rng, scale):
+    """Random SPD blocks (condition up to 1e3, as a rod's inverse inertia gives), spins and
+    bounds, stick and slide, at impulse scales far from 1 (tiny grains)."""
+    from grainwarp.local import solve_rolling
+
+    N = 300
+    Q = np.linalg.qr(rng.normal(size=(N, 3, 3)))[0]
+    lam = 10.0 ** rng.uniform(0, 3, size=(N, 3))
+    A = np.einsum("nij,nj,nkj->nik", Q, lam, Q)
+    n = rng.normal(size=(N, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    w0 = rng.normal(size=(N, 3)) * 2.0
+    g = np.abs(rng.normal(size=N)) * 0.02 * scale
+    g[::10] *= 1e-9  # bounds far below the stick moment (a contact just touching)
+    M = solve_rolling(A / scale, n, w0, g)  # M ~ scale
+    ref = np.array([rolling_reference(A[i] / scale, n[i], w0[i], g[i]) for i in range(N)])
+    assert np.all(np.isfinite(M))
+    err = np.linalg.norm(M - ref, axis=1) / np.maximum(np.linalg.norm(ref, axis=1), 1e-3 * g)
+    assert err.max() < 2e-4, err.max()
+    slid = np.linalg.norm(ref, axis=1) > g * (1 - 1e-9)
+    assert 0.2 < slid.mean() < 0.95  # both branches are exercised
+    np.testing.assert_allclose(np.linalg.norm(M[slid], axis=1), g[slid], rtol=1e-5)
+    np.testing.assert_allclose(np.sum(M * n, 1), 0.0, atol=1e-5 * g.max())
+
+
+def test_the_2d_rolling_solve_is_the_clamp(rng):
+    from grainwarp.local import solve_rolling
+
+    N = 200
+    A = 10.0 ** rng.uniform(-1, 3, size=N)
+    w0 = rng.normal(size=N)
+    g = np.abs(rng.normal(size=N)) * 0.01
+    n = np.tile([0.0, 1.0], (N, 1))
+    np.testing.assert_allclose(solve_rolling(A, n, w0, g), np.clip(-w0 / A, -g, g), rtol=1e-6, atol=1e-9 * g.max())
