@@ -311,7 +311,7 @@ class ModelBuilder:
                 wall_lo=wp.array(np.array([w["lo"] for w in walls], dtype=f32), dtype=vec),
                 wall_hi=wp.array(np.array([w["hi"] for w in walls], dtype=f32), dtype=vec),
                 wall_mu=wp.array(np.array([w["mu"] for w in walls], dtype=f32), dtype=float),
-                wall_mu_r=wp.array(np.array([w.get("mu_r", 0.0) for w in walls], dtype=f32), dtype=float),
+                wall_mu_r=wp.array(np.array([w["mu_r"] for w in walls], dtype=f32), dtype=float),
                 wall_remove_at=wp.array(np.array([w["remove_at"] for w in walls], dtype=f32), dtype=float),
                 wall_host=[dict(w) for w in self.walls],
                 x0=x,

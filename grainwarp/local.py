@@ -166,18 +166,10 @@ def solve_rolling(A, normal, w0, g):
 
     A = np.asarray(A, dtype=np.float64)
     normal = np.asarray(normal, dtype=np.float64)
-    dim = normal.shape[-1]
-    if dim == 3:
-        a = np.where(np.abs(normal[:, :1]) > 0.57735, np.array([[0.0, 1.0, 0.0]]), np.array([[1.0, 0.0, 0.0]]))
-        t = a - np.sum(a * normal, 1, keepdims=True) * normal
-        t /= np.linalg.norm(t, axis=1, keepdims=True)
-        types = (wp.mat33, wp.vec3, wp.vec3, wp.vec3)
-    else:
-        t = np.stack([-normal[:, 1], normal[:, 0]], 1)
-        types = (float, wp.vec2, wp.vec2, float)
+    types = (wp.mat33, wp.vec3, wp.vec3) if normal.shape[-1] == 3 else (float, wp.vec2, float)
     f32 = np.float32
-    arrays = [wp.array(x.astype(f32), dtype=ty, device="cpu") for x, ty in zip((A, normal, t, np.asarray(w0)), types)]
+    arrays = [wp.array(np.asarray(x).astype(f32), dtype=ty, device="cpu") for x, ty in zip((A, normal, w0), types)]
     g = wp.array(np.asarray(g, dtype=f32), dtype=float, device="cpu")
-    out = wp.zeros(len(normal), dtype=types[3], device="cpu")
+    out = wp.zeros(len(normal), dtype=types[2], device="cpu")
     wp.launch(_rl.solve_batch, dim=len(normal), inputs=[*arrays, g], outputs=[out], device="cpu")
     return out.numpy().astype(np.float64)

@@ -87,7 +87,7 @@ class Model:
     def rolling(self) -> bool:
         """Whether any contact has rolling resistance (mu_r > 0 between grains or at a wall):
         only then do the contacts carry moment impulses (`kernels/rolling.py`)."""
-        return self.mu_r > 0.0 or bool(np.any(self.wall_mu_r.numpy() > 0.0))
+        return self.mu_r > 0.0 or any(w.get("mu_r", 0.0) > 0.0 for w in self.wall_host)
 
     def state(self) -> "State":
         """A fresh State holding the initial conditions."""

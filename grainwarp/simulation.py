@@ -28,10 +28,11 @@ DETECTION_FIELDS = ("sphere_a", "partner", "body_a", "body_b", "normal", "point"
 STEP_FIELDS = DETECTION_FIELDS + ("tangent", "W", "P")
 
 
-def _copy(dst, src, count=None):
-    """wp.copy that accepts arrays without entries (a feature the model does not use)."""
+def _copy(dst, src, count=0):
+    """wp.copy (count 0: all) that accepts arrays without entries (a feature the model does
+    not use)."""
     if dst.shape[0] and src.shape[0]:
-        wp.copy(dst, src, count=count if count is not None else 0)
+        wp.copy(dst, src, count=count)
 
 
 class Simulation(RunChecks):

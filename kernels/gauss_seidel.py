@@ -23,8 +23,8 @@ from typing import Any
 import warp as wp
 
 from .dim import instantiate, magnitude, moment, zero
-from .jacobi import record_max, solve_contact, store_entries
-from .rolling import relative_spin, rolling_block, rolling_on, rolling_residual, rolling_solve
+from .jacobi import record_max, record_rolling_law, solve_contact, store_entries
+from .rolling import inverse_inertias, relative_spin, rolling_block, rolling_on, rolling_solve
 
 
 @wp.func
@@ -52,16 +52,11 @@ def rolling_in_place(
     roll = c_roll[c]
     n = c_normal[c]
     t = c_tangent[c]
-    Ia = inv_I_world[ba]
-    Ib = Ia
-    if bb >= 0:
-        Ib = inv_I_world[bb]
+    Ia, Ib = inverse_inertias(ba, bb, inv_I_world)
     A = rolling_block(Ia, Ib, 1.0, 1.0, bb)
     M_old = c_M[c]
     if law != 0:
-        r = rolling_residual(A, n, t, w_start, M_old, roll[0] * pn_start, roll[1])
-        if r > iter_max[2]:
-            wp.atomic_max(iter_max, 2, r)
+        record_rolling_law(iter_max, A, n, t, w_start, M_old, roll[0] * pn_start, roll[1])
     w0 = relative_spin(ba, bb, body_w) - A * M_old
     M_new = M_old + relaxation * (rolling_solve(A, n, t, w0, roll[0] * pn_new) - M_old)
     dM = M_new - M_old

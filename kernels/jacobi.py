@@ -24,8 +24,8 @@ from .contact_frame import relative_velocity
 from .dim import along_normal, finite, frame, ill_posed, instantiate, magnitude, moment, zero
 from .enums import Code, EngineMethod, FStat, Stat, Stop
 from .local_solver import contact_update, law_residual
-from .rolling import (relative_spin, rolling_block, rolling_moment, rolling_on, rolling_residual, rolling_solve,
-                      spin_coupling)
+from .rolling import (inverse_inertias, relative_spin, rolling_block, rolling_moment, rolling_on, rolling_residual,
+                      rolling_solve, spin_coupling)
 
 REGATHER = 10  # gauss_seidel: sweeps between rebuilds of the velocities from the impulses
 PATIENCE = wp.constant(10)  # sweeps without a new best measure before a restart (nesterov) or a back-off (gauss_seidel)
@@ -148,6 +148,15 @@ def solve_contact(
 
 
 @wp.func
+def record_rolling_law(iter_max: wp.array(dtype=float), A: Any, n: Any, t: Any, w: Any, M: Any, g: float, R: float):
+    """`record_law` for the rolling block: its law residual (`rolling.rolling_residual`)
+    into the running maximum iter_max[2]."""
+    r = rolling_residual(A, n, t, w, M, g, R)
+    if r > iter_max[2]:
+        wp.atomic_max(iter_max, 2, r)
+
+
+@wp.func
 def rolling_scale(
     ba: int,
     bb: int,
@@ -194,18 +203,13 @@ def rolling_step(
     relaxed. Also the law residual of the iterate (law != 0) and the change measure in
     force-impulse units (M / R). Returns the new moment impulse, stored in c_M."""
     roll = c_roll[c]
-    Ia = inv_I_world[ba]
-    Ib = Ia
-    if bb >= 0:
-        Ib = inv_I_world[bb]
+    Ia, Ib = inverse_inertias(ba, bb, inv_I_world)
     sa, sb = rolling_scale(ba, bb, mass_split, body_count)
     A = rolling_block(Ia, Ib, sa, sb, bb)
     w = relative_spin(ba, bb, body_w)
     M_old = c_M[c]
     if law != 0:
-        r = rolling_residual(A, n, t, w, M_old, roll[0] * pn_start, roll[1])
-        if r > iter_max[2]:
-            wp.atomic_max(iter_max, 2, r)
+        record_rolling_law(iter_max, A, n, t, w, M_old, roll[0] * pn_start, roll[1])
     w0 = w - A * M_old + spin_coupling(Ia, Ib, sa, sb, bb, ra, rb, dpw)
     M_hat = rolling_solve(A, n, t, w0, roll[0] * pn_new)
     M_new = M_old + relaxation * (M_hat - M_old)
@@ -232,10 +236,7 @@ def rolling_residual_at(
     r = float(0.0)
     if rolling_on(c_roll):
         roll = c_roll[c]
-        Ia = inv_I_world[ba]
-        Ib = Ia
-        if bb >= 0:
-            Ib = inv_I_world[bb]
+        Ia, Ib = inverse_inertias(ba, bb, inv_I_world)
         A = rolling_block(Ia, Ib, 1.0, 1.0, bb)
         r = rolling_residual(A, n, t, relative_spin(ba, bb, body_w), c_M[c], roll[0] * pn, roll[1])
     return r

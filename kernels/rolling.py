@@ -25,7 +25,7 @@ from typing import Any
 
 import warp as wp
 
-from .dim import instantiate, moment, zero
+from .dim import instantiate, moment, tangent, zero
 
 NEWTON_ITERATIONS = wp.constant(30)
 
@@ -54,6 +54,17 @@ def tangential(m: wp.vec3, n: wp.vec3):
 @wp.func
 def tangential(m: float, n: wp.vec2):  # noqa: F811
     return m
+
+
+@wp.func
+def inverse_inertias(ba: int, bb: int, inv_I_world: wp.array(dtype=Any)):
+    """The world inverse inertias of a contact's two bodies (a wall, bb < 0: I_a^-1 twice,
+    the second unused)."""
+    Ia = inv_I_world[ba]
+    Ib = Ia
+    if bb >= 0:
+        Ib = inv_I_world[bb]
+    return Ia, Ib
 
 
 @wp.func
@@ -184,7 +195,6 @@ def rolling_residual(A: float, n: wp.vec2, t: wp.vec2, w: float, M: float, g: fl
 def solve_batch(
     roll_A: wp.array(dtype=Any),
     roll_n: wp.array(dtype=Any),
-    roll_t: wp.array(dtype=Any),
     roll_w0: wp.array(dtype=Any),
     g: wp.array(dtype=float),
     # Out:
@@ -192,7 +202,8 @@ def solve_batch(
 ):
     """`rolling_solve` on a batch of independent problems (`grainwarp.local.solve_rolling`)."""
     i = wp.tid()
-    roll_M[i] = rolling_solve(roll_A[i], roll_n[i], roll_t[i], roll_w0[i], g[i])
+    n = roll_n[i]
+    roll_M[i] = rolling_solve(roll_A[i], n, tangent(n), roll_w0[i], g[i])
 
 
 instantiate(solve_batch)

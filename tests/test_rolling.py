@@ -119,8 +119,10 @@ def test_bad_rolling_coefficients_are_refused():
 
 def test_the_slope_of_a_collapsed_disk_heap_grows_with_mu_r(tmp_path):
     """A 2D column of 50 disks collapses into a heap whose mean slope atan(H_inf / L_inf)
-    grows with the rolling resistance (one packing seed; the differences are several times
-    the spread between seeds: 6.9, 13.6 and 32 degrees when measured)."""
+    grows with the rolling resistance (6.9, 13.6 and 32 degrees when measured). One seed
+    (the same rain for all three; the settled packings differ with mu_r): the margins (3
+    and 5 degrees) are not a measured spread between seeds; for that see the 16-seed
+    runouts in BENCHMARKS.md."""
     from grainwarp.collapse import main
 
     def slope(mu_r):
