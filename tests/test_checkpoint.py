@@ -122,14 +122,41 @@ def test_saving_over_a_checkpoint_is_atomic(tmp_path, monkeypatch):
     assert gw.Simulation.load_checkpoint(path).steps_done == 3
 
 
+SHIPPED = os.path.join(HERE, "data", "checkpoint")
+
+
+def shipped_reference():
+    """The 30-rod column's CPU checkpoint and its CPU states (tests/data/checkpoint/make.py
+    writes them; a GPU machine may have no CPU compiler for Warp)."""
+    return os.path.join(SHIPPED, "cpu_column.h5"), np.load(os.path.join(SHIPPED, "cpu_column_after.npz"))
+
+
+def test_the_shipped_cpu_checkpoint_loads_and_goes_on_the_cpu():
+    """The file the CUDA test loads still loads here and continues as it did when written
+    (a format change that breaks old checkpoints fails here; regenerate with make.py only
+    when the trajectory itself is meant to change)."""
+    path, ref = shipped_reference()
+    sim = gw.Simulation.load_checkpoint(path, device="cpu")
+    st = sim.state.numpy()
+    for k in "xqvwL":
+        np.testing.assert_array_equal(st[k], ref["at_" + k])
+    sim.step(20)
+    np.testing.assert_allclose(sim.state.numpy()["x"], ref["after_x"], atol=1e-6)
+
+
 @requires_cuda
-def test_a_cpu_checkpoint_loads_on_cuda_and_goes_on(tmp_path):
-    sim, _ = small_column(3, n=30)
-    sim.step(20)
-    sim.save_checkpoint(tmp_path / "c.h5")
-    gpu = gw.Simulation.load_checkpoint(tmp_path / "c.h5", device="cuda:0")
-    for k in KEYS:
-        np.testing.assert_array_equal(gpu.state.numpy()[k], sim.state.numpy()[k])
+def test_a_cpu_checkpoint_loads_on_cuda_and_goes_on():
+    """A checkpoint written on the CPU loads on CUDA with the same bits and goes on as the
+    CPU run went on (to float32 round-off over 20 steps)."""
+    path, ref = shipped_reference()
+    gpu = gw.Simulation.load_checkpoint(path, device="cuda:0")
+    assert gpu.device.is_cuda
+    st = gpu.state.numpy()
+    for k in "xqvwL":
+        np.testing.assert_array_equal(st[k], ref["at_" + k])
+    assert st["time"] == ref["at_time"]
     gpu.step(20)
-    sim.step(20)
-    np.testing.assert_allclose(gpu.state.numpy()["x"], sim.state.numpy()["x"], atol=1e-5)
+    after = gpu.state.numpy()
+    np.testing.assert_allclose(after["x"], ref["after_x"], atol=1e-5)
+    np.testing.assert_allclose(after["v"], ref["after_v"], atol=1e-3)
+    assert after["time"] == pytest.approx(float(ref["after_time"]), rel=1e-6)
