@@ -188,16 +188,20 @@ def nematic(axes: np.ndarray) -> dict:
     return {"Q": Q, "eigenvalues": lam, "S": float(lam[0])}
 
 
-def network_measures(model, state: dict, contacts: dict, dt: float) -> dict:
+def network_measures(model, state: dict, contacts: dict, dt: float, scene: int | None = None) -> dict:
     """The per-frame contact-network and orientation measures of one state and the
     contacts of its last step: coordination (`coordination`), fabric of the grain-grain
     force-bearing normals, sliding fraction, mean normal force, nematic order of the
-    grain axes and the P(theta) fit in the flow plane."""
+    grain axes and the P(theta) fit in the flow plane. scene: of an ensemble, with state
+    = `sim.scene_state(scene)` and contacts = `sim.contact_arrays(scene=scene)` (body ids
+    counted within the scene)."""
     dim = model.dim
-    out = coordination(contacts, model.n_bodies, dim)
+    bodies = slice(None) if scene is None else model.scene_bodies(scene)
+    n = model.n_bodies if scene is None else bodies.stop - bodies.start
+    out = coordination(contacts, n, dim)
     keep = _force_bearing(contacts, 1e-6) & (np.asarray(contacts["body_b"]) >= 0)
     fab = fabric(np.asarray(contacts["normal"])[keep])
-    axes = model.body_axes(state["q"])
+    axes = model.body_axes(state["q"], bodies)
     nem = nematic(axes)
     fit = fit_orientation(orientation_angles(axes))
     out.update(fabric=fab["F"], fabric_anisotropy=fab["anisotropy"], sliding_fraction=sliding_fraction(contacts),

@@ -51,6 +51,78 @@ class ModelBuilder:
         self._v: list[np.ndarray] = []
         self._w: list[np.ndarray] = []
         self.walls: list[dict] = []
+        self._scenes = None  # (bodies, walls) per scene of an ensemble (`combine`)
+
+    @classmethod
+    def combine(cls, builders) -> "ModelBuilder":
+        """One builder of an ensemble: scene k holds the grains and walls of builders[k]
+        (each its own; all of one dimension and one grain-grain mu and mu_r), in one model
+        whose steps advance every scene at once. Grains of different scenes never touch,
+        a wall acts on its own scene's grains only, each scene has its own convergence test
+        and statistics, and scene k gives the bits it gives alone (docs/method.md). Scenes
+        may overlap in space (the usual case: replicas of one description with other
+        seeds, `grainwarp.scenes.column_ensemble`). Wall w of scene k is wall
+        `walls_before(k) + w` of the ensemble (`Model.scene_walls`)."""
+        try:
+            builders = list(builders)
+        except TypeError:
+            raise InputError(f"builders must be a sequence of ModelBuilder, got {type(builders).__name__}") from None
+        if not builders:
+            raise InputError("builders: an ensemble needs at least one scene, got none")
+        for k, b in enumerate(builders):
+            if not isinstance(b, ModelBuilder):
+                raise InputError(f"builders[{k}] must be a ModelBuilder, got {type(b).__name__}")
+            if b._scenes is not None:
+                raise InputError(f"builders[{k}] is itself an ensemble; combine the scenes' own builders")
+            for name in ("dim", "mu", "mu_r"):
+                if getattr(b, name) != getattr(builders[0], name):
+                    raise InputError(f"builders[{k}].{name} = {getattr(b, name)!r} differs from builders[0].{name} = "
+                                     f"{getattr(builders[0], name)!r}: the scenes of an ensemble share it")
+            if b.n_bodies == 0:
+                raise InputError(f"builders[{k}] has no grains: every scene needs at least one")
+        out = cls(builders[0].dim, builders[0].mu, builders[0].mu_r)
+        for b in builders:
+            first = len(out.templates)
+            out.templates.extend(b.templates)
+            out._grain_template.extend(t + first for t in b._grain_template)
+            for name in ("_x", "_q", "_v", "_w"):
+                getattr(out, name).extend(getattr(b, name))
+            out.walls.extend(dict(w) for w in b.walls)
+        out._scenes = ([b.n_bodies for b in builders], [len(b.walls) for b in builders])
+        return out
+
+    @classmethod
+    def replicate(cls, scene, n: int, seeds=None) -> tuple:
+        """n scenes of one description: scene(seed) returns a ModelBuilder, or a tuple whose
+        first item is one (the rest, e.g. wall ids, is given back per scene); seeds
+        defaults to 0 .. n-1 and must have n integers. Returns (the ensemble's builder,
+        [what scene(seeds[k]) returned besides the builder, for each k], the first wall of
+        each scene in the ensemble)."""
+        from .checks import count
+
+        if not callable(scene):
+            raise InputError(f"scene must be a function seed -> ModelBuilder, got {type(scene).__name__}")
+        n = count("n", n, 1)
+        if seeds is None:
+            seeds = list(range(n))
+        if isinstance(seeds, (str, bytes)) or not hasattr(seeds, "__len__"):
+            raise InputError(f"seeds must be a sequence of {n} integers, got {seeds!r:.60}")
+        if len(seeds) != n:
+            raise InputError(f"seeds must hold n = {n} integers (one per scene), got {len(seeds)}")
+        seeds = [count(f"seeds[{k}]", v, 0) for k, v in enumerate(seeds)]
+        parts, extras = [], []
+        for v in seeds:
+            got = scene(v)
+            b, rest = (got[0], got[1:]) if isinstance(got, tuple) else (got, ())
+            parts.append(b)
+            extras.append(rest[0] if len(rest) == 1 else rest)
+        first = np.concatenate([[0], np.cumsum([len(b.walls) for b in parts])[:-1]]).astype(int).tolist()
+        return cls.combine(parts), extras, first
+
+    def _open(self, what: str):
+        if self._scenes is not None:
+            raise InputError(f"{what}: this builder is an ensemble (ModelBuilder.combine); add grains and walls to the "
+                             "scenes' own builders before combining them")
 
     # ------------------------------------------------------------------ templates
     def add_shape(self, shape: Shape, density: float) -> int:
@@ -119,6 +191,7 @@ class ModelBuilder:
         """Add n grains of one template from arrays. 3D: pos (n, 3), quat (n, 4) xyzw,
         vel (n, 3), omega (n, 3) world frame. 2D: pos (n, 2), angle (n,) rad, vel (n, 2),
         omega (n,). Returns their body indices."""
+        self._open("add_grains")
         if not self.templates:
             raise InputError("template: no shapes yet; add_shape() first returns the id to use")
         if not isinstance(template, (int, np.integer)) or isinstance(template, (bool, np.bool_)):
@@ -198,6 +271,7 @@ class ModelBuilder:
         """An infinite plane (2D: a line) through `point` with `normal` pointing to the side
         grains live on. `remove_at`: time at which the wall disappears (a gate). Returns
         the wall id."""
+        self._open("add_plane")
         d = self.dim
         n = self._vector("normal", normal)
         ln = np.linalg.norm(n)
@@ -213,6 +287,7 @@ class ModelBuilder:
     def add_box(self, lo, hi, mu: float = 0.5, remove_at: float = np.inf, name: str = "", mu_r: float = 0.0) -> int:
         """A solid axis-aligned box [lo, hi] (2D: a rectangle) that grains stay out of.
         Returns the wall id."""
+        self._open("add_box")
         lo = self._vector("lo", lo)
         hi = self._vector("hi", hi)
         if np.any(hi <= lo):
@@ -274,9 +349,16 @@ class ModelBuilder:
         d = self.dim
         if d == 2:
             inertia = inertia[:, 0]
+        bodies, n_walls = self._scenes or ([len(tmpl)], [len(self.walls)])
+        body_start = np.concatenate([[0], np.cumsum(bodies)])
+        wall_start = np.concatenate([[0], np.cumsum(n_walls)])
         if np.isfinite(overlap_tol):
             rot = rotate_2d_np if d == 2 else quat_rotate_np
-            _check_overlaps(x[sph_body] + rot(q[sph_body], offsets), radii, sph_body, self.walls, overlap_tol)
+            sph_x = x[sph_body] + rot(q[sph_body], offsets)
+            for k in range(len(bodies)):  # scene by scene: scenes may overlap in space
+                sl = slice(starts[body_start[k]], starts[body_start[k + 1]] if k + 1 < len(bodies) else len(radii))
+                _check_overlaps(sph_x[sl], radii[sl], sph_body[sl], self.walls[wall_start[k]:wall_start[k + 1]],
+                                overlap_tol)
 
         walls = self.walls or [dict(kind=Wall.PLANE, normal=np.eye(d)[-1], offset=0.0, lo=np.zeros(d),
                                     hi=np.zeros(d), mu=0.0, mu_r=0.0, remove_at=-np.inf, name="none")]
@@ -318,6 +400,8 @@ class ModelBuilder:
                 q0=q,
                 v0=np.concatenate(self._v),
                 w0=np.concatenate(self._w),
+                scene_body_start=body_start,
+                scene_wall_start=wall_start,
             )
         return model
 

@@ -15,6 +15,7 @@ Layout (format "grainwarp checkpoint", version 1):
                  prev_P_world (capacity entries), attrs capacity
     /clock       step_counter (1,), wall_remove_at (n_walls,)
     /stats       int (steps, columns), float (steps, columns): the per-step statistics
+                 (an ensemble: (steps, scenes, columns); /model holds its scene bounds)
     /extra/...   the caller's own data (arrays as datasets, the rest as JSON)
 
 The engine draws no random numbers while stepping (the random packing is made before the
@@ -48,6 +49,7 @@ MODEL_ARRAYS = {
 }
 OPTIONAL = {"wall_mu_r", "prev_M_world"}  # absent from files written before rolling resistance: zeros
 MODEL_HOST = ("body_template", "body_mass_host", "x0", "q0", "v0", "w0")
+SCENE_HOST = ("scene_body_start", "scene_wall_start")  # absent from files written before ensembles: one scene
 STATE_FIELDS = ("body_x", "body_q", "body_v", "body_w", "body_L", "time")
 WARM_FIELDS = ("prev_sphere_start", "prev_sphere_count", "prev_partner", "prev_P_world", "prev_M_world")
 
@@ -81,7 +83,7 @@ def write_model(g: h5py.Group, model):
                    mu=model.mu, mu_r=model.mu_r, r_max=model.r_max, r_min=model.r_min)
     for name in MODEL_ARRAYS:
         g[name] = getattr(model, name).numpy()
-    for name in MODEL_HOST:
+    for name in MODEL_HOST + SCENE_HOST:
         g[name] = np.asarray(getattr(model, name))
     walls = [{k: _jsonable(int(v) if k == "kind" else v) for k, v in w.items()} for w in model.wall_host]
     g.attrs["walls"] = json.dumps(walls)
@@ -122,7 +124,8 @@ def read_model(g: h5py.Group, device):
                  n_walls=int(g.attrs["n_walls"]), mu=float(g.attrs["mu"]),
                  mu_r=float(g.attrs.get("mu_r", 0.0)), templates=templates,
                  r_max=float(g.attrs["r_max"]), r_min=float(g.attrs["r_min"]), wall_host=walls,
-                 **arrays, **{name: g[name][()] for name in MODEL_HOST})
+                 **arrays, **{name: g[name][()] for name in MODEL_HOST},
+                 **{name: g[name][()] for name in SCENE_HOST if name in g})
 
 
 def same_model(g: h5py.Group, model) -> str | None:
@@ -132,6 +135,13 @@ def same_model(g: h5py.Group, model) -> str | None:
         return f"dim {int(g.attrs['dim'])} != {model.dim}"
     if float(g.attrs.get("mu_r", 0.0)) != model.mu_r:
         return f"mu_r {float(g.attrs.get('mu_r', 0.0))} != {model.mu_r}"
+    n = len(g["scene_body_start"]) - 1 if "scene_body_start" in g else 1
+    if n != model.n_scenes:
+        return f"scenes {n} != {model.n_scenes}"
+    if n > 1:
+        for name in SCENE_HOST:
+            if not np.array_equal(g[name][()], getattr(model, name)):
+                return f"{name} differs"
     for name in tuple(MODEL_ARRAYS) + ("body_mass_host",):
         a = getattr(model, name)
         a = a.numpy() if isinstance(a, wp.array) else np.asarray(a)

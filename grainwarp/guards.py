@@ -80,9 +80,10 @@ class RunChecks:
     def _check_guards(self, si: np.ndarray, sf: np.ndarray, start: int):
         """After each batch (each warning once per simulation; `stats.summary()` counts
         them): steps at the sweep cap, unresolved local solves."""
-        capped = si[:, Stat.UNCONVERGED]
+        capped = si[:, Stat.UNCONVERGED] / self.model.n_scenes  # an ensemble: the scenes' summed counts
+        steps = "steps" if self.model.n_scenes == 1 else f"the {self.model.n_scenes} scenes' steps"
         if len(capped) >= 10 and capped.mean() > self.CAP_WARN:
-            self._warn_once("cap", f"{capped.mean():.0%} of steps {start}..{start + len(capped) - 1} ended at the "
+            self._warn_once("cap", f"{capped.mean():.0%} of {steps} {start}..{start + len(capped) - 1} ended at the "
                             f"{self.solver.max_iter}-sweep cap without meeting tol = {self.solver.tol:g}: their "
                             "impulses carry the error sim.stats.law_residual reports; raise max_iter, lower dt or use "
                             "method='gauss_seidel'")
@@ -138,13 +139,7 @@ class RunChecks:
         """(kinetic, gravitational) energy from one host snapshot of the state."""
         s = self.state.numpy()
         m = self.model.body_mass_host
-        inertia = self.model.body_inertia.numpy().astype(np.float64)
-        if self.model.dim == 2:
-            rot = np.sum(inertia * s["w"] ** 2)
-        else:
-            wb = quat_rotate_np(s["q"] * np.array([-1, -1, -1, 1.0]), s["w"])  # body-frame spin
-            rot = np.sum(inertia * wb**2)
-        kinetic = float(0.5 * np.sum(m * np.sum(s["v"] ** 2, 1)) + 0.5 * rot)
+        kinetic = self._kinetic(s, slice(None))
         g = np.asarray(self.settings.gravity, dtype=np.float64)
         return kinetic, -float(np.sum(m * (s["x"].astype(np.float64) @ g)))
 
@@ -180,6 +175,23 @@ class RunChecks:
                           f"{self.ENERGY_WARN:.0%} of (weight x smallest diameter + initial kinetic energy): the steps "
                           f"gain energy (dt = {self.dt:g}, {int(self.stats.unconverged.sum())} steps at the cap so far)",
                           RuntimeWarning, stacklevel=4)
+
+    def _kinetic(self, s: dict, sl: slice) -> float:
+        """Kinetic energy of the bodies sl of the snapshot s (float64): a scene's is what the
+        same scene alone gives, bit for bit (the same sums over the same rows)."""
+        m = self.model.body_mass_host[sl]
+        inertia = self.model.body_inertia.numpy()[sl].astype(np.float64)
+        if self.model.dim == 2:
+            rot = np.sum(inertia * s["w"][sl] ** 2)
+        else:
+            wb = quat_rotate_np(s["q"][sl] * np.array([-1, -1, -1, 1.0]), s["w"][sl])  # body-frame spin
+            rot = np.sum(inertia * wb**2)
+        return float(0.5 * np.sum(m * np.sum(s["v"][sl] ** 2, 1)) + 0.5 * rot)
+
+    def scene_kinetic_energies(self) -> np.ndarray:
+        """(n_scenes,) kinetic energy of each scene of an ensemble (float64 on the host)."""
+        s = self.state.numpy()
+        return np.array([self._kinetic(s, self.model.scene_bodies(k)) for k in range(self.model.n_scenes)])
 
     def kinetic_energy(self) -> float:
         """Translational + rotational kinetic energy (float64 on the host)."""

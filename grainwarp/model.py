@@ -83,6 +83,58 @@ class Model:
     v0: np.ndarray  # (n_bodies, 3) L/T                  (2D: (n_bodies, 2))
     w0: np.ndarray  # (n_bodies, 3) world angular velocity, 1/T   (2D: (n_bodies,))
 
+    # Scenes of an ensemble (`ModelBuilder.combine`): scene s holds the bodies
+    # [scene_body_start[s], scene_body_start[s + 1]), their spheres and the walls
+    # [scene_wall_start[s], scene_wall_start[s + 1]); host (n_scenes + 1,) int64 bounds,
+    # default one scene of everything. The device lookups (`kernels/scenes.py`) have no
+    # entries for one scene: its kernels read nothing more than before.
+    scene_body_start: np.ndarray | None = None
+    scene_wall_start: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.scene_body_start is None:
+            self.scene_body_start = np.array([0, self.n_bodies], dtype=np.int64)
+        if self.scene_wall_start is None:
+            self.scene_wall_start = np.array([0, len(self.wall_host)], dtype=np.int64)
+        self.scene_body_start = np.asarray(self.scene_body_start, dtype=np.int64)
+        self.scene_wall_start = np.asarray(self.scene_wall_start, dtype=np.int64)
+        starts = self.body_sphere_start.numpy()
+        self.scene_sphere_start = np.append(starts[self.scene_body_start[:-1]], self.n_spheres).astype(np.int64)
+        k = self.n_scenes
+        body_scene = np.repeat(np.arange(k, dtype=np.int32), np.diff(self.scene_body_start))
+        sphere_scene = np.repeat(np.arange(k, dtype=np.int32), np.diff(self.scene_sphere_start))
+        many = k > 1
+        with wp.ScopedDevice(self.device):
+            def dev(a):
+                return wp.array(np.asarray(a, dtype=np.int32) if many else np.zeros(0, np.int32), dtype=int)
+            self.body_scene = dev(body_scene)  # (n_bodies,) int, or no entries
+            self.sphere_scene = dev(sphere_scene)  # (n_spheres,) int, or no entries
+            self.scene_sphere_start_dev = dev(self.scene_sphere_start)  # (n_scenes + 1,), or no entries
+            self.scene_wall_start_dev = dev(self.scene_wall_start)  # (n_scenes + 1,), or no entries
+
+    @property
+    def n_scenes(self) -> int:
+        return len(self.scene_body_start) - 1
+
+    def scene_bodies(self, scene: int) -> slice:
+        """The bodies of scene `scene` (a slice of every per-body array)."""
+        s = self._scene(scene)
+        return slice(int(self.scene_body_start[s]), int(self.scene_body_start[s + 1]))
+
+    def scene_spheres(self, scene: int) -> slice:
+        s = self._scene(scene)
+        return slice(int(self.scene_sphere_start[s]), int(self.scene_sphere_start[s + 1]))
+
+    def scene_walls(self, scene: int) -> slice:
+        """The wall ids of scene `scene` (indices into wall_host)."""
+        s = self._scene(scene)
+        return slice(int(self.scene_wall_start[s]), int(self.scene_wall_start[s + 1]))
+
+    def _scene(self, scene) -> int:
+        from .checks import count
+
+        return count("scene", scene, 0, self.n_scenes - 1)
+
     @property
     def rolling(self) -> bool:
         """Whether any contact has rolling resistance (mu_r > 0 between grains or at a wall):
@@ -114,10 +166,10 @@ class Model:
         q_inv = q * np.array([-1.0, -1.0, -1.0, 1.0])
         return quat_rotate_np(q, inertia * quat_rotate_np(q_inv, w))
 
-    def body_axes(self, q: np.ndarray) -> np.ndarray:
+    def body_axes(self, q: np.ndarray, bodies: slice = slice(None)) -> np.ndarray:
         """World long axis of each body (n_bodies, dim) from orientations q (quaternions
-        (n_bodies, 4), or angles (n_bodies,) in 2D)."""
-        ax = np.stack([self.templates[t].axis for t in self.body_template])
+        (n_bodies, 4), or angles (n_bodies,) in 2D); bodies: the rows q holds (a scene's)."""
+        ax = np.stack([self.templates[t].axis for t in self.body_template[bodies]])
         if self.dim == 2:
             return rotate_2d_np(q, ax)
         return quat_rotate_np(q, ax)
@@ -212,6 +264,8 @@ class Contacts:
     M: wp.array  # (C,) vec3 (2D: float), rolling moment impulse on side b (world, in the tangent plane), M L^2/T
     prev_M_world: wp.array  # (C,) the previous step's M (warm start)
 
+    scene: wp.array  # (C,) int, the contact's scene (an ensemble, Model.n_scenes > 1); else (0,)
+
     # colouring of method="gauss_seidel" (kernels/coloring.py); else (0,) arrays
     color: wp.array  # (C,) int, each contact's colour
     color_proposal: wp.array  # (C,) int, a round's proposed colours (scratch)
@@ -241,10 +295,10 @@ class Contacts:
 
     @staticmethod
     def allocate(capacity: int, n_spheres: int, n_bodies: int, device, dim: int = 3,
-                 method: str = "jacobi", rolling: bool = False) -> "Contacts":
+                 method: str = "jacobi", rolling: bool = False, scenes: bool = False) -> "Contacts":
         """Buffers for `capacity` contacts; `method` (SolverSettings.method) adds what it
         needs: nesterov the iterate X, gauss_seidel the colouring; rolling (Model.rolling)
-        the moment impulses."""
+        the moment impulses; scenes (an ensemble) each contact's scene."""
         from .kernels.coloring import MAX_COLORS
 
         C = int(capacity)
@@ -281,6 +335,7 @@ class Contacts:
                 roll=wp.zeros(Cr, dtype=wp.vec2),
                 M=wp.zeros(Cr, dtype=ang),
                 prev_M_world=wp.zeros(Cr, dtype=ang),
+                scene=wp.zeros(C if scenes else 0, dtype=int),
                 color=wp.zeros(Cc, dtype=int),
                 color_proposal=wp.zeros(Cc, dtype=int),
                 color_keep=wp.zeros(Cc, dtype=int),

@@ -181,6 +181,24 @@ def column_collapse(setup: ColumnSetup):
     return b, walls
 
 
+def column_ensemble(setup: ColumnSetup, seeds):
+    """The column of `setup` once per seed, as the scenes of one ensemble
+    (`ModelBuilder.combine`): returns (builder, walls) with walls[k] the wall ids of scene
+    k in the ensemble (the dict of `column_collapse`). Scene k is the column of
+    `replace(setup, seed=seeds[k])`."""
+    from dataclasses import replace
+
+    from .checks import InputError
+
+    if isinstance(seeds, (str, bytes)) or not hasattr(seeds, "__len__"):
+        raise InputError(f"seeds must be a sequence of integers (one per scene), got {seeds!r:.60}")
+    if len(seeds) == 0:
+        raise InputError("seeds: an ensemble needs at least one seed, got none")
+    builder, walls, first = ModelBuilder.replicate(lambda v: column_collapse(replace(setup, seed=v)), len(seeds),
+                                                   seeds)
+    return builder, [{name: f + i for name, i in w.items()} for w, f in zip(walls, first)]
+
+
 def _column_collapse_2d(setup: ColumnSetup, rng):
     b = ModelBuilder(dim=2, mu=setup.mu, mu_r=setup.mu_r)
     wm = dict(mu=setup.mu_wall, mu_r=setup.mu_r_wall)

@@ -13,6 +13,7 @@ import warp as wp
 
 from . import stages
 from .checks import F32_TINY, InputError, choice, count as _count, flag, real, vector
+from .ensemble import first_scene, merge_scenes
 from .guards import RunChecks
 from .kernels.coloring import MAX_COLORS
 from .kernels.enums import Code, FStat, Law, Stat
@@ -82,6 +83,10 @@ class Simulation(RunChecks):
             raise InputError(f"rolling resistance (mu_r > 0 in the model) is solved by method='jacobi' or "
                              f"'gauss_seidel' with accumulate='gather'; got method={solver.method!r}, "
                              f"accumulate={solver.accumulate!r}")
+        if model.n_scenes > 1 and (solver.method == "gauss_seidel" or solver.accumulate != "gather"):
+            raise InputError(f"an ensemble ({model.n_scenes} scenes) is solved by method='jacobi' or 'nesterov' with "
+                             f"accumulate='gather' (each scene converging on its own, as it would alone); got "
+                             f"method={solver.method!r}, accumulate={solver.accumulate!r}")
         alert = 0.1 * model.r_min if alert is None else real("alert", alert, lo=0.0)
         if capacity is not None:
             capacity = _count("capacity", capacity, 1)
@@ -154,11 +159,17 @@ class Simulation(RunChecks):
     def time(self) -> float:
         return float(self.state.time.numpy()[0])
 
+    def scene_state(self, scene: int) -> dict:
+        """Scene `scene`'s bodies of `state.numpy()` (x, q, v, w, L: its rows; time)."""
+        sl = self.model.scene_bodies(scene)
+        st = self.state.numpy()
+        return {k: (v[sl] if k != "time" else v) for k, v in st.items()}
+
     # ------------------------------------------------------------------ buffers
     def _allocate_contacts(self, capacity: int, keep: Contacts | None = None):
         m = self.model
         c = Contacts.allocate(capacity, m.n_spheres, m.n_bodies, self.device, m.dim,
-                              method=self.settings.solver.method, rolling=self.rolling)
+                              method=self.settings.solver.method, rolling=self.rolling, scenes=m.n_scenes > 1)
         if keep is not None:  # carry the warm-start data into the larger buffers
             n = keep.capacity
             for name in ("prev_partner", "prev_P_world", "prev_M_world"):
@@ -232,19 +243,20 @@ class Simulation(RunChecks):
         self._snapshot()
         try:
             self._launch_batch(k)
-            si = self.scratch.stats_int.numpy()
-            sf = self.scratch.stats_float.numpy()
             slots = (committed + np.arange(k)) % self.HISTORY
-            self._check_batch(si[slots], sf[slots], committed)
-            self.stats.append(si[slots], sf[slots])  # the commit: steps_done follows from it
+            si3 = self.scratch.stats_int.numpy()[slots]  # (k, scenes, columns)
+            sf3 = self.scratch.stats_float.numpy()[slots]
+            si, sf = merge_scenes(si3, sf3) if self.model.n_scenes > 1 else (si3[:, 0], sf3[:, 0])
+            self._check_batch(si, sf, committed, si3, sf3)
+            self.stats.append(si3, sf3)  # the commit: steps_done follows from it
         except BaseException:
             if len(self.stats) == committed:
                 self._rollback()
             raise
-        travel = self.travel(sf[slots])
-        self._check_overlap(sf[slots, FStat.MAX_OVERLAP], committed, travel)
-        self._check_ill_posed(si[slots, Stat.ILL_POSED], committed)
-        self._check_guards(si[slots], sf[slots], committed)
+        travel = self.travel(sf)
+        self._check_overlap(sf[:, FStat.MAX_OVERLAP], committed, travel)
+        self._check_ill_posed(si[:, Stat.ILL_POSED], committed)
+        self._check_guards(si, sf, committed)
         self._check_energy()
 
     def _launch_batch(self, k: int):
@@ -279,20 +291,27 @@ class Simulation(RunChecks):
             self.contacts.needed.zero_()
             wp.synchronize_device(self.device)
 
-    def _check_batch(self, si: np.ndarray, sf: np.ndarray, start: int):
+    def _scene_note(self, a: np.ndarray, step: int) -> str:
+        """' in scene s' (the first scene where a (steps, scenes) array is non-zero at step)
+        for an ensemble's messages; '' for one scene."""
+        return f" in scene {first_scene(a, step)}" if self.model.n_scenes > 1 else ""
+
+    def _check_batch(self, si: np.ndarray, sf: np.ndarray, start: int, si3: np.ndarray, sf3: np.ndarray):
         bad = si[:, Stat.NONFINITE]
         if np.any(bad):
             first = int(np.argmax(bad > 0))
             raise FloatingPointError(
-                f"non-finite velocity or impulse at step {start + first} "
+                f"non-finite velocity or impulse at step {start + first}{self._scene_note(si3[:, :, Stat.NONFINITE], first)} "
                 f"(t = {sf[first, FStat.TIME]:.6g}): the solver diverged; reduce dt, raise max_iter or "
                 f"lower relaxation (the simulation is back at the start of this batch: step {start}, "
                 f"t = {float(self._backup.time.numpy()[0]):.6g})")
         deep = sf[:, FStat.MAX_OVERLAP] > self.OVERLAP_ERROR * 2.0 * self.model.r_min
         if np.any(deep):
             first = int(np.argmax(deep))
+            limit = self.OVERLAP_ERROR * 2.0 * self.model.r_min
             raise FloatingPointError(
-                f"step {start + first}: an overlap of {sf[first, FStat.MAX_OVERLAP]:.3g} (more than "
+                f"step {start + first}{self._scene_note(sf3[:, :, FStat.MAX_OVERLAP] > limit, first)}: an overlap of "
+                f"{sf[first, FStat.MAX_OVERLAP]:.3g} (more than "
                 f"{self.OVERLAP_ERROR:.0%} of the smallest sphere diameter): grains pass through each other, the "
                 f"results would be meaningless; lower dt (now {self.dt:g}) or raise max_iter (the simulation is back "
                 f"at the start of this batch: step {start})")
@@ -303,20 +322,36 @@ class Simulation(RunChecks):
                 f"step {start + first}: {int(over[first])} contacts need more than {int(MAX_COLORS)} colours "
                 "(a body pair with that many contacts); method='gauss_seidel' cannot sweep them, use 'jacobi'")
 
-    def contact_arrays(self, fields=STEP_FIELDS) -> dict:
+    def contact_arrays(self, fields=STEP_FIELDS, scene: int | None = None) -> dict:
         """The contacts of the last step as NumPy arrays: sphere_a, partner (sphere index,
         or n_spheres + wall id), body_a, body_b (-1: wall), normal, point, gap, mu (what
         detection computes), tangent, W, P (impulse in (n, t, s)) and path (LocalPath,
-        added with P). `fields` picks a subset."""
+        added with P). `fields` picks a subset. scene: only that scene's contacts of an
+        ensemble, with body, sphere and wall ids counted within the scene (as the scene
+        alone numbers them)."""
         bad = sorted(set(fields) - set(STEP_FIELDS))
         if bad:
             raise ValueError(f"fields must be among {STEP_FIELDS}, got {bad}")
-        c = self.contacts
+        m, c = self.model, self.contacts
         n = min(int(c.count.numpy()[0]), c.capacity)
+        names = list(fields) if scene is None else sorted(set(fields) | {"body_a"})
         # copies: on the CPU device .numpy() aliases the live buffers
-        out = {name: getattr(c, name).numpy()[:n].copy() for name in fields}
+        out = {name: getattr(c, name).numpy()[:n].copy() for name in names}
         if "P" in fields:
             out["path"] = c.code.numpy()[:n] & Code.PATH_MASK
+        if scene is None:
+            return out
+        bodies, spheres, walls = m.scene_bodies(scene), m.scene_spheres(scene), m.scene_walls(scene)
+        keep = (out["body_a"] >= bodies.start) & (out["body_a"] < bodies.stop)
+        out = {k: v[keep] for k, v in out.items() if k in fields or k == "path"}
+        for k in ("body_a", "body_b"):
+            if k in out:
+                out[k] = np.where(out[k] >= 0, out[k] - bodies.start, out[k])
+        if "sphere_a" in out:
+            out["sphere_a"] = out["sphere_a"] - spheres.start
+        if "partner" in out:
+            p, local_n = out["partner"], spheres.stop - spheres.start
+            out["partner"] = np.where(p < m.n_spheres, p - spheres.start, local_n + (p - m.n_spheres - walls.start))
         return out
 
     def detect(self) -> dict:

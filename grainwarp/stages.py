@@ -32,6 +32,7 @@ from .kernels import detection as kd
 from .kernels import gauss_seidel as kgs
 from .kernels import jacobi as kj
 from .kernels import scatter as ksc
+from .kernels import scenes as kscn
 from .kernels.dim import TYPES
 from .kernels.enums import EngineMethod, FStat, Law, Stat, Stop
 from .model import Contacts, Model, State
@@ -157,21 +158,27 @@ class Launcher:
 class Scratch:
     """Per-step work arrays that are neither State nor Contacts (N bodies, S spheres).
 
-    sphere_x (S,) vec3: sphere centres as hash-grid points (2D: at z = grid_z);
+    sphere_x (S,) vec3: sphere centres (2D: at z = grid_z); grid_x (S,) vec3: the hash grid's
+    points (sphere_x itself for one scene; an ensemble's scenes shifted apart by
+    scene_shift (n_scenes,) vec3, `grainwarp.ensemble.grid_shifts`);
     v_free, w_free (N,): free velocities; inv_I_world (N,): world inverse inertia (mat33;
     2D float); body_dv, body_dw (N,): atomic-scatter increments (accumulate="atomic" only,
     else None); grid: the wp.HashGrid (grid_id its typed id), cells cell_width wide; step_counter (1,): steps
     since the start (device clock); wall_remove_at (n_walls,): this run's removal times;
-    iter_state (3,) int: sweeps done, done flag, exact law check armed; iter_max (4,): max |dP|
+    per scene s, from 4 s (`kernels/scenes.py`): iter_state (4 n_scenes,) int: sweeps done,
+    done flag, exact law check armed, whole sweep done; iter_max (4 n_scenes,): max |dP|
     and max |P| of the sweep, the sweep's law residual (of the iterate it started from) and
-    the exact one of the current iterate (stop="law"); cond (1,): the capture_while flag; accel (4,): theta, beta, the
+    the exact one of the current iterate (stop="law"); cond (1,): the capture_while flag (scenes
+    still iterating); accel (4 n_scenes,): theta, beta, the
     best stopping measure since the last restart and the sweeps since it (method="nesterov";
     gauss_seidel: [relaxation, -, best, sweeps since]); no_stop (4,) int: zeros, the iter_state
-    of the gather after the loop; stats_int (history, Stat.COUNT),
-    stats_float (history, FStat.COUNT): per-step statistics ring; launch: the Launcher.
+    of the gather after the loop; stats_int (history, n_scenes, Stat.COUNT),
+    stats_float (history, n_scenes, FStat.COUNT): per-step statistics ring; launch: the Launcher.
     """
 
     sphere_x: wp.array
+    grid_x: wp.array
+    scene_shift: wp.array
     v_free: wp.array
     w_free: wp.array
     inv_I_world: wp.array
@@ -202,17 +209,25 @@ class Scratch:
         # hashed grid: more cells than that only shortens the bucket chains). 2D: one
         # layer deep, the disks at z = h / 2: a query's z range [h/2 - R, h/2 + R] stays
         # inside layer 0, so it visits at most 2 x 2 cells.
+        # An ensemble's scenes are shifted apart in the grid (2D: one layer each).
+        from .ensemble import grid_shifts
+
         cell_width = 2.002 * settings.query_radius
+        k = m.n_scenes
         with wp.ScopedDevice(m.device):
             if m.dim == 3:
                 g = int(np.clip(np.ceil(2.0 * m.n_spheres ** (1.0 / 3.0)), 8, 256))
                 grid = wp.HashGrid(g, g, g)
             else:
-                g = int(np.clip(np.ceil(np.sqrt(m.n_spheres)), 8, 2048))
-                grid = wp.HashGrid(g, g, 1)
+                g = int(np.clip(np.ceil(np.sqrt(m.n_spheres / k)), 8, 2048))
+                grid = wp.HashGrid(g, g, min(k, 256))
             atomic = settings.solver.accumulate == "atomic"
+            sphere_x = wp.zeros(m.n_spheres, dtype=wp.vec3)
             return Scratch(
-                sphere_x=wp.zeros(m.n_spheres, dtype=wp.vec3),
+                sphere_x=sphere_x,
+                grid_x=wp.zeros(m.n_spheres, dtype=wp.vec3) if k > 1 else sphere_x,
+                scene_shift=wp.array(grid_shifts(m, cell_width).astype(np.float32) if k > 1 else np.zeros((0, 3), np.float32),
+                                     dtype=wp.vec3),
                 v_free=wp.zeros(m.n_bodies, dtype=t["vec"]),
                 w_free=wp.zeros(m.n_bodies, dtype=t["ang"]),
                 inv_I_world=wp.zeros(m.n_bodies, dtype=t["inv_I"]),
@@ -224,13 +239,13 @@ class Scratch:
                 grid_z=0.5 * cell_width if m.dim == 2 else 0.0,
                 step_counter=wp.zeros(1, dtype=int),
                 wall_remove_at=wp.clone(m.wall_remove_at),
-                iter_state=wp.zeros(4, dtype=int),
-                iter_max=wp.zeros(4, dtype=float),
+                iter_state=wp.zeros(int(kscn.ITER) * k, dtype=int),
+                iter_max=wp.zeros(int(kscn.ITER) * k, dtype=float),
                 cond=wp.zeros(1, dtype=int),
-                accel=wp.zeros(4, dtype=float),
-                no_stop=wp.zeros(4, dtype=int),
-                stats_int=wp.zeros((settings.history, Stat.COUNT), dtype=int),
-                stats_float=wp.zeros((settings.history, FStat.COUNT), dtype=float),
+                accel=wp.zeros(int(kscn.ITER) * k, dtype=float),
+                no_stop=wp.zeros(int(kscn.ITER) * k, dtype=int),
+                stats_int=wp.zeros((settings.history, k, Stat.COUNT), dtype=int),
+                stats_float=wp.zeros((settings.history, k, FStat.COUNT), dtype=float),
                 launch=Launcher(m.device),
             )
 
@@ -250,29 +265,36 @@ def sphere_positions(model: Model, state: State, contacts: Contacts, scratch: Sc
     m = model
     scratch.launch(kb.sphere_world_positions, m.n_spheres,
                    [scratch.grid_z, m.sphere_body, m.sphere_offset, state.body_x, state.body_q, scratch.sphere_x])
+    if scratch.grid_x is not scratch.sphere_x:  # an ensemble: the scenes apart in the grid
+        scratch.launch(kscn.grid_points, m.n_spheres, [m.sphere_scene, scratch.scene_shift, scratch.sphere_x,
+                       scratch.grid_x])
 
 
 def build_grid(model, state, contacts, scratch, settings):
-    scratch.grid.build(scratch.sphere_x, scratch.cell_width)
+    scratch.grid.build(scratch.grid_x, scratch.cell_width)
 
 
 def find_contacts(model, state, contacts, scratch, settings):
     """Count, scan, write: the contact list of the current positions (sphere pairs, then
-    walls, per sphere), `contacts.needed` raised when the capacity is too small."""
+    walls, per sphere, each sphere's pairs in partner order), `contacts.needed` raised when
+    the capacity is too small."""
     m, c, s = model, contacts, scratch
     walls = [m.wall_kind, m.wall_normal, m.wall_offset, m.wall_lo, m.wall_hi]
-    out = [c.sphere_a, c.partner, c.body_a, c.body_b, c.normal, c.gap, c.point, c.mu, c.roll]
+    out = [c.sphere_a, c.partner, c.body_a, c.body_b, c.normal, c.gap, c.point, c.mu, c.roll, c.scene]
 
     def pairs(write):
         s.launch(kd.sphere_contacts, m.n_spheres,
                  [s.grid_id, settings.cell_order, settings.query_radius, settings.alert, write, c.capacity, m.n_spheres,
-                  m.mu, m.mu_r, m.sphere_body, m.sphere_radius, *walls, m.wall_mu, m.wall_mu_r, s.wall_remove_at, m.n_walls, s.sphere_x,
-                  c.sphere_start, state.time, c.sphere_count, *out])
+                  m.mu, m.mu_r, m.sphere_body, m.sphere_radius, *walls, m.wall_mu, m.wall_mu_r, s.wall_remove_at, m.n_walls,
+                  m.sphere_scene, m.scene_wall_start_dev, s.grid_x, s.sphere_x, c.sphere_start, state.time,
+                  c.sphere_count, *out])
 
     pairs(0)
     wp.utils.array_scan(c.sphere_count, c.sphere_start, inclusive=False)
     s.launch(kd.total_contacts, 1, [c.sphere_count, c.sphere_start, c.capacity, c.count, c.needed])
     pairs(1)
+    s.launch(kd.order_sphere_contacts, m.n_spheres, [c.capacity, m.n_spheres, c.sphere_start, c.sphere_count,
+             c.partner, c.body_b, c.normal, c.gap, c.point, c.roll])
 
 
 def detect(model, state, contacts, scratch, settings):
@@ -313,7 +335,7 @@ def prepare_contacts(model, state, contacts, scratch, settings):
 def begin_solve(model, state, contacts, scratch, settings):
     """Reset the sweep counter, the done flag and the residual maxima."""
     s, c, sv = scratch, contacts, settings.solver
-    s.launch(kj.begin_iterations, 1, [int(EngineMethod.from_name(sv.method)), sv.relaxation, s.iter_state,
+    s.launch(kj.begin_iterations, model.n_scenes, [int(EngineMethod.from_name(sv.method)), sv.relaxation, s.iter_state,
              s.iter_max, s.cond, s.accel])
     if settings.solver.method == "nesterov":
         s.launch(kj.begin_accelerated, c.capacity, [c.count, c.P, c.P_accepted, s.accel])
@@ -324,7 +346,7 @@ def gather(model, state, contacts, scratch, settings, final: bool = False, every
     iterations are done; every > 0: only at the start of every every-th sweep."""
     m, c, s = model, contacts, scratch
     s.launch(kj.body_gather, m.n_bodies, [every, s.no_stop if final else s.iter_state, m.body_inv_mass, s.inv_I_world, c.body_start, c.body_count,
-             c.entry_f, c.entry_tau, s.v_free, s.w_free, state.body_v, state.body_w])
+             c.entry_f, c.entry_tau, s.v_free, s.w_free, state.body_v, state.body_w, m.body_scene])
 
 
 def sweep(model, state, contacts, scratch, settings):
@@ -334,12 +356,13 @@ def sweep(model, state, contacts, scratch, settings):
     if sv.method == "nesterov":
         s.launch(kj.contact_sweep_accelerated, c.capacity, [sv.relaxation, law, s.iter_state, c.count, s.accel, c.body_a,
                  c.body_b, c.normal, c.tangent, c.r_a, c.r_b, c.Ws, c.mu, c.bias, state.body_v, state.body_w, c.P,
-                 c.P_accepted, c.code, s.iter_max, c.slot_a, c.slot_b, c.entry_f, c.entry_tau])
+                 c.P_accepted, c.code, s.iter_max, c.slot_a, c.slot_b, c.entry_f, c.entry_tau, c.scene])
         return
     kernel = kj.contact_sweep_rolling if c.roll.shape[0] else kj.contact_sweep
     s.launch(kernel, c.capacity, [sv.relaxation, law, s.iter_state, c.count, c.body_a, c.body_b, c.normal,
              c.tangent, c.r_a, c.r_b, c.Ws, c.mu, c.bias, state.body_v, state.body_w, c.P, c.code, s.iter_max,
-             c.slot_a, c.slot_b, c.entry_f, c.entry_tau, int(sv.mass_split), c.body_count, s.inv_I_world, c.roll, c.M])
+             c.slot_a, c.slot_b, c.entry_f, c.entry_tau, int(sv.mass_split), c.body_count, s.inv_I_world, c.roll, c.M,
+             c.scene])
 
 
 def per_color(model, settings) -> int:
@@ -410,12 +433,13 @@ def law_residual(model, state, contacts, scratch, settings):
     when the check has armed it (else the launch returns at once)."""
     c, s = contacts, scratch
     s.launch(kj.contact_law_residual, c.capacity, [s.iter_state, c.count, c.body_a, c.body_b, c.normal, c.tangent,
-             c.r_a, c.r_b, c.W, c.mu, c.bias, c.P, state.body_v, state.body_w, s.inv_I_world, c.roll, c.M, s.iter_max])
+             c.r_a, c.r_b, c.W, c.mu, c.bias, c.P, state.body_v, state.body_w, s.inv_I_world, c.roll, c.M, c.scene,
+             s.iter_max])
 
 
 def check_convergence(model, state, contacts, scratch, settings):
     s, sv = scratch, settings.solver
-    s.launch(kj.check_convergence, 1, [int(Stop[sv.stop.upper()]), int(EngineMethod.from_name(sv.method)),
+    s.launch(kj.check_convergence, model.n_scenes, [int(Stop[sv.stop.upper()]), int(EngineMethod.from_name(sv.method)),
              sv.relaxation, sv.tol, settings.v_ref, int(sv.max_iter),
              s.step_counter, settings.history, s.iter_state, s.iter_max, s.cond, s.accel, s.stats_int, s.stats_float])
 
@@ -455,7 +479,7 @@ def solve(model, state, contacts, scratch, settings, capturing: bool = False):
         per_sweep = int(kcol.MAX_COLORS) if method == "gauss_seidel" and per_color(model, settings) else 1
         for _ in range(int(settings.solver.max_iter) * per_sweep):
             iteration(*args)
-            if scratch.iter_state.numpy()[1]:
+            if not scratch.cond.numpy()[0]:  # every scene done
                 break
     if method == "gauss_seidel":  # the velocities rebuilt from the impulses (the sweep summed in place)
         gather(*args, final=True)
@@ -470,15 +494,16 @@ def solve(model, state, contacts, scratch, settings, capturing: bool = False):
 # ---------------------------------------------------------------------- finish
 def clear_step_stats(model, state, contacts, scratch, settings):
     s = scratch
-    s.launch(kj.clear_step_stats, max(Stat.COUNT, FStat.COUNT), [s.step_counter, settings.history, s.stats_int,
-             s.stats_float])
+    s.launch(kj.clear_step_stats, model.n_scenes * max(Stat.COUNT, FStat.COUNT), [s.step_counter, settings.history,
+             s.stats_int, s.stats_float])
 
 
 def contact_stats(model, state, contacts, scratch, settings):
-    c, s = contacts, scratch
-    s.launch(kj.contact_stats, c.capacity, [c.count, c.needed, s.step_counter, settings.history, settings.v_ref,
-             c.gap, c.code, c.body_a, c.body_b, c.normal, c.tangent, c.r_a, c.r_b, c.W, c.mu, c.bias, c.P,
-             state.body_v, state.body_w, s.inv_I_world, c.roll, c.M, s.stats_int, s.stats_float])
+    m, c, s = model, contacts, scratch
+    s.launch(kj.contact_stats, max(c.capacity, m.n_scenes), [c.count, c.needed, s.step_counter, settings.history,
+             settings.v_ref, c.gap, c.code, c.body_a, c.body_b, c.normal, c.tangent, c.r_a, c.r_b, c.W, c.mu, c.bias, c.P,
+             state.body_v, state.body_w, s.inv_I_world, c.roll, c.M, c.scene, m.scene_sphere_start_dev,
+             c.sphere_start, c.sphere_count, s.stats_int, s.stats_float])
 
 
 def integrate(model, state, contacts, scratch, settings):
@@ -498,8 +523,8 @@ def save_warm_start(model, state, contacts, scratch, settings):
 
 def body_stats(model, state, contacts, scratch, settings):
     s = scratch
-    s.launch(kj.body_stats, model.n_bodies, [s.step_counter, settings.history, settings.t0, settings.dt,
-             state.body_v, state.body_w, s.stats_int, s.stats_float])
+    s.launch(kj.body_stats, model.n_bodies, [s.step_counter, settings.history, settings.t0,
+             settings.dt, state.body_v, state.body_w, model.body_scene, s.stats_int, s.stats_float])
 
 
 def advance_clock(model, state, contacts, scratch, settings):

@@ -26,6 +26,10 @@ class StepStats:
     relaxation (what the step's iterations ended with: method="gauss_seidel" lowers it
     when a step stalls), colors (contacts' colours, method="gauss_seidel"; else 0),
     max_speed and max_spin (the fastest body's |v| and |w| at the end of the step).
+
+    An ensemble (Model.n_scenes > 1) keeps them per scene: each array is (steps, scenes),
+    `summary()` counts over scene-steps (means and maxima over all of them), and
+    `scene(k)` gives scene k's statistics alone, as a one-scene run would have them.
     """
 
     INT_FIELDS = ("iterations", "contacts") + PATH_NAMES + ("ill_posed", "unconverged", "colors")
@@ -39,16 +43,34 @@ class StepStats:
         self.guards = guards or {}  # overlap limit, dt, alert gap, body reach: for summary()'s counts
 
     def append(self, si: np.ndarray, sf: np.ndarray):
-        self._chunks.append((si[:, list(self.INT_COLUMNS)].copy(), sf.copy()))
+        """A batch's device statistics, (steps, scenes, columns) (or (steps, columns): one scene)."""
+        si, sf = _scened(si), _scened(sf)
+        self.n_scenes = si.shape[1]
+        self._chunks.append((si[:, :, list(self.INT_COLUMNS)].copy(), sf.copy()))
         self._cache = None
+
+    n_scenes = 1
 
     def raw(self) -> tuple:
-        """(int columns, float columns) of every step so far (what a checkpoint keeps)."""
-        return self._concatenate_raw()
+        """(int columns, float columns) of every step so far (what a checkpoint keeps):
+        (steps, columns) for one scene, (steps, scenes, columns) for an ensemble."""
+        si, sf = self._concatenate_raw()
+        return (si[:, 0], sf[:, 0]) if self.n_scenes == 1 else (si, sf)
 
     def set_raw(self, si: np.ndarray, sf: np.ndarray):
-        self._chunks = [(np.asarray(si, np.int32), np.asarray(sf, np.float32))] if len(si) else []
+        si, sf = _scened(np.asarray(si, np.int32)), _scened(np.asarray(sf, np.float32))
+        self.n_scenes = si.shape[1]
+        self._chunks = [(si, sf)] if len(si) else []
         self._cache = None
+
+    def scene(self, k: int) -> "StepStats":
+        """Scene k's statistics alone (a copy): what the scene run by itself records."""
+        from .checks import count
+
+        k = count("scene", k, 0, self.n_scenes - 1)
+        out = StepStats(self.guards)
+        out._chunks = [(a[:, k:k + 1].copy(), b[:, k:k + 1].copy()) for a, b in self._chunks]
+        return out
 
     def __len__(self):
         return int(sum(len(c[0]) for c in self._chunks))
@@ -66,13 +88,16 @@ class StepStats:
 
     def _concatenate_raw(self) -> tuple:
         if not self._chunks:
-            return np.zeros((0, len(self.INT_COLUMNS)), np.int32), np.zeros((0, FStat.COUNT), np.float32)
+            k = self.n_scenes
+            return np.zeros((0, k, len(self.INT_COLUMNS)), np.int32), np.zeros((0, k, FStat.COUNT), np.float32)
         return np.concatenate([c[0] for c in self._chunks]), np.concatenate([c[1] for c in self._chunks])
 
     def _concatenate(self) -> dict:
         si, sf = self._concatenate_raw()
-        out = {name: si[:, k] for k, name in enumerate(self.INT_FIELDS)}
-        out.update({name: sf[:, k] for k, name in enumerate(self.FLOAT_FIELDS)})
+        if self.n_scenes == 1:
+            si, sf = si[:, 0], sf[:, 0]
+        out = {name: si[..., k] for k, name in enumerate(self.INT_FIELDS)}
+        out.update({name: sf[..., k] for k, name in enumerate(self.FLOAT_FIELDS)})
         return out
 
     def __getattr__(self, name):
@@ -81,6 +106,8 @@ class StepStats:
         raise AttributeError(name)
 
     def summary(self, last: int | None = None) -> dict:
+        """Counts, means and maxima over the steps (the last `last` of them); for an
+        ensemble over its scene-steps, with "scenes" added."""
         a = self.arrays()
         sl = slice(-last, None) if last else slice(None)
         it = a["iterations"][sl]
@@ -96,9 +123,16 @@ class StepStats:
         }
         for p in PATH_NAMES:
             out[f"path_{p}"] = int(a[p][sl].sum())
+        if self.n_scenes > 1:
+            out["scenes"] = self.n_scenes
         g = self.guards
         if g:  # the run-time guards' counts (Simulation.GUARDS)
             out["overlap_steps"] = int(np.sum(a["max_overlap"][sl] > g["overlap"]))
             moved = travel(a["max_speed"][sl], a["max_spin"][sl], g["reach"], g["dt"])
             out["fast_steps"] = int(np.sum(moved > g["alert"]))
         return out
+
+
+def _scened(a: np.ndarray) -> np.ndarray:
+    """(steps, columns) as (steps, 1, columns); (steps, scenes, columns) as it is."""
+    return a[:, None] if a.ndim == 2 else a

@@ -242,8 +242,8 @@ def coloring_stats(
     hist_len: int,
     color_state: wp.array(dtype=int),
     # Out:
-    stats_int: wp.array2d(dtype=int),
+    stats_int: wp.array3d(dtype=int),
 ):
-    slot = step_counter[0] % hist_len
-    stats_int[slot, Stat.COLORS] = color_state[0]
-    stats_int[slot, Stat.COLOR_OVERFLOW] = color_state[2]
+    slot = step_counter[0] % hist_len  # (method="gauss_seidel" runs one scene)
+    stats_int[slot, 0, Stat.COLORS] = color_state[0]
+    stats_int[slot, 0, Stat.COLOR_OVERFLOW] = color_state[2]

@@ -1,9 +1,11 @@
 """Contact detection: hash-grid sphere pairs and sphere-wall pairs (2D and 3D).
 
 Deterministic list build in three passes of one kernel: each sphere i counts its contacts
-(spheres j > i of another grain with gap below the alert distance, then active walls), an
-exclusive scan gives each sphere its first slot, and the write pass fills the slots in the
-same order.
+(spheres j > i of another grain, and of its scene, with gap below the alert distance, then
+the active walls of its scene), an exclusive scan gives each sphere its first slot, and
+the write pass fills the slots in the same order; `order_sphere_contacts` then sorts each
+sphere's pair contacts by partner, so the list is the same whatever order the grid's
+cells are visited in.
 Entries past the capacity are not written; `needed` records how many were asked for so
 the host can regrow and redo the step (no contact is ever dropped silently).
 
@@ -17,6 +19,7 @@ from typing import Any
 import warp as wp
 
 from .dim import default_normal, grid_point, instantiate, wall_gap
+from .scenes import scene_of, scene_range
 
 
 @wp.func
@@ -62,7 +65,11 @@ def sphere_contacts(
     wall_mu_r: wp.array(dtype=float),
     wall_remove_at: wp.array(dtype=float),
     n_walls: int,
+    # Scenes (no entries: one scene):
+    sphere_scene: wp.array(dtype=int),
+    scene_wall_start: wp.array(dtype=int),
     # Data in:
+    grid_x: wp.array(dtype=wp.vec3),  # the hash grid's points (sphere_x, or shifted per scene)
     sphere_x: wp.array(dtype=wp.vec3),
     sphere_start: wp.array(dtype=int),
     time: wp.array(dtype=float),
@@ -78,6 +85,7 @@ def sphere_contacts(
     c_point: wp.array(dtype=Any),
     c_mu: wp.array(dtype=float),
     c_roll: wp.array(dtype=wp.vec2),  # (mu_r R, R), R = r_i r_j / (r_i + r_j) or r_i at a wall; no entries: no rolling resistance
+    c_scene: wp.array(dtype=int),  # no entries: one scene
 ):
     """Count pass (write = 0): sphere_count[i] = number of contacts sphere i owns.
     Write pass (write = 1): the same contacts, in the same order, from sphere_start[i]."""
@@ -86,17 +94,17 @@ def sphere_contacts(
     i = wp.tid()
     if cell_order != 0:
         i = wp.hash_grid_point_id(grid, i)
-    x3 = sphere_x[i]
-    xi = grid_point(x3, c_point)
+    xi = grid_point(sphere_x[i], c_point)
     ri = sphere_radius[i]
     bi = sphere_body[i]
+    si = scene_of(i, sphere_scene)
     slot = int(0)
     if write != 0:
         slot = sphere_start[i]
-    query = wp.hash_grid_query(grid, x3, query_radius)
+    query = wp.hash_grid_query(grid, grid_x[i], query_radius)
     j = int(0)
     while wp.hash_grid_query_next(query, j):
-        if j > i and sphere_body[j] != bi:
+        if j > i and sphere_body[j] != bi and scene_of(j, sphere_scene) == si:
             dx = grid_point(sphere_x[j], c_point) - xi
             dist = wp.length(dx)
             d = dist - ri - sphere_radius[j]
@@ -117,9 +125,12 @@ def sphere_contacts(
                         rj = sphere_radius[j]
                         R = ri * rj / (ri + rj)
                         c_roll[slot] = wp.vec2(mu_r_grain * R, R)
+                    if c_scene.shape[0] > 0:
+                        c_scene[slot] = si
                 slot += 1
     t = time[0]
-    for w in range(n_walls):
+    w_lo, w_hi = scene_range(si, scene_wall_start, n_walls)
+    for w in range(w_lo, w_hi):
         if wall_active(wall_remove_at[w], t):
             d, n = wall_gap(wall_kind[w], wall_normal[w], wall_offset[w], wall_lo[w], wall_hi[w], xi, ri)
             if d < alert:
@@ -134,9 +145,66 @@ def sphere_contacts(
                     c_mu[slot] = wall_mu[w]
                     if c_roll.shape[0] > 0:
                         c_roll[slot] = wp.vec2(wall_mu_r[w] * ri, ri)
+                    if c_scene.shape[0] > 0:
+                        c_scene[slot] = si
                 slot += 1
     if write == 0:
         sphere_count[i] = slot
 
 
+@wp.kernel
+def order_sphere_contacts(
+    capacity: int,
+    n_spheres: int,
+    sphere_start: wp.array(dtype=int),
+    sphere_count: wp.array(dtype=int),
+    # In/out: the fields that differ between one sphere's pair contacts
+    c_partner: wp.array(dtype=int),
+    c_body_b: wp.array(dtype=int),
+    c_normal: wp.array(dtype=Any),
+    c_gap: wp.array(dtype=float),
+    c_point: wp.array(dtype=Any),
+    c_roll: wp.array(dtype=wp.vec2),
+):
+    """Each sphere's pair contacts sorted by partner (insertion sort of a few entries; its
+    wall contacts follow, already in wall order): the list no longer depends on the order
+    in which the hash grid visits cells, so a scene's contacts come in the same order
+    whatever else shares the grid (a scene of an ensemble, or alone) and whatever the
+    grid's size."""
+    i = wp.tid()
+    lo = sphere_start[i]
+    hi = wp.min(lo + sphere_count[i], capacity)
+    rolling = c_roll.shape[0] > 0
+    for a in range(lo + 1, hi):
+        p = c_partner[a]
+        if p >= n_spheres:
+            break
+        if c_partner[a - 1] > p:
+            bb = c_body_b[a]
+            n = c_normal[a]
+            g = c_gap[a]
+            x = c_point[a]
+            r = wp.vec2(0.0, 0.0)
+            if rolling:
+                r = c_roll[a]
+            k = a
+            while k > lo and c_partner[k - 1] > p:
+                c_partner[k] = c_partner[k - 1]
+                c_body_b[k] = c_body_b[k - 1]
+                c_normal[k] = c_normal[k - 1]
+                c_gap[k] = c_gap[k - 1]
+                c_point[k] = c_point[k - 1]
+                if rolling:
+                    c_roll[k] = c_roll[k - 1]
+                k -= 1
+            c_partner[k] = p
+            c_body_b[k] = bb
+            c_normal[k] = n
+            c_gap[k] = g
+            c_point[k] = x
+            if rolling:
+                c_roll[k] = r
+
+
 instantiate(sphere_contacts)
+instantiate(order_sphere_contacts)

@@ -56,7 +56,7 @@ def rolling_in_place(
     A = rolling_block(Ia, Ib, 1.0, 1.0, bb)
     M_old = c_M[c]
     if law != 0:
-        record_rolling_law(iter_max, A, n, t, w_start, M_old, roll[0] * pn_start, roll[1])
+        record_rolling_law(iter_max, 0, A, n, t, w_start, M_old, roll[0] * pn_start, roll[1])
     w0 = relative_spin(ba, bb, body_w) - A * M_old
     M_new = M_old + relaxation * (rolling_solve(A, n, t, w0, roll[0] * pn_new) - M_old)
     dM = M_new - M_old
@@ -64,7 +64,7 @@ def rolling_in_place(
     body_w[ba] = body_w[ba] - Ia * dM
     if bb >= 0:
         body_w[bb] = body_w[bb] + Ib * dM
-    record_max(iter_max, magnitude(dM) / roll[1], magnitude(M_new) / roll[1])
+    record_max(iter_max, 0, magnitude(dM) / roll[1], magnitude(M_new) / roll[1])
     return M_new
 
 
@@ -110,7 +110,7 @@ def solve_in_place(
     if roll:
         w_start = relative_spin(ba, bb, body_w)
     F, P_old, P_new = solve_contact(c, relaxation, law, ba, bb, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu, c_bias,
-                                    body_v, body_w, c_P, c_code, iter_max)
+                                    body_v, body_w, c_P, c_code, iter_max, 0)
     dp = F * (P_new - P_old)
     # plain writes: no other contact of this colour touches these bodies
     body_v[ba] = body_v[ba] - body_inv_mass[ba] * dp

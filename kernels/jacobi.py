@@ -26,6 +26,7 @@ from .enums import Code, EngineMethod, FStat, Stat, Stop
 from .local_solver import contact_update, law_residual
 from .rolling import (inverse_inertias, relative_spin, rolling_block, rolling_moment, rolling_on, rolling_residual,
                       rolling_solve, spin_coupling)
+from .scenes import ITER, scene_base, scene_of, scene_range
 
 REGATHER = 10  # gauss_seidel: sweeps between rebuilds of the velocities from the impulses
 PATIENCE = wp.constant(10)  # sweeps without a new best measure before a restart (nesterov) or a back-off (gauss_seidel)
@@ -42,45 +43,50 @@ def begin_iterations(
     cond: wp.array(dtype=int),
     accel: wp.array(dtype=float),
 ):
-    iter_state[0] = 0  # iterations done
-    iter_state[1] = 0  # done flag
-    iter_state[2] = 1  # armed: the exact law residual is taken after this iteration (stop="law")
-    iter_state[3] = 1  # a whole sweep ends with this iteration (0: colours of it remain, method="gauss_seidel")
-    iter_max[0] = 0.0
-    iter_max[1] = 0.0
-    iter_max[2] = 0.0
-    iter_max[3] = 0.0
-    cond[0] = 1
+    """One thread per scene: its sweep count, flags and maxima from 4 s (`scenes.ITER`);
+    cond = the number of scenes still iterating (the device loop runs while it is > 0)."""
+    o = ITER * wp.tid()
+    iter_state[o + 0] = 0  # iterations done
+    iter_state[o + 1] = 0  # done flag
+    iter_state[o + 2] = 1  # armed: the exact law residual is taken after this iteration (stop="law")
+    iter_state[o + 3] = 1  # a whole sweep ends with this iteration (0: colours of it remain, method="gauss_seidel")
+    iter_max[o + 0] = 0.0
+    iter_max[o + 1] = 0.0
+    iter_max[o + 2] = 0.0
+    iter_max[o + 3] = 0.0
+    if o == 0:
+        cond[0] = iter_state.shape[0] // ITER
     # accel: nesterov [theta = 1, beta = 0, best, since]; gauss_seidel [relaxation, -, best, since]
-    accel[0] = 1.0
+    accel[o + 0] = 1.0
     if method == EngineMethod.GAUSS_SEIDEL:
-        accel[0] = relaxation
-    accel[1] = 0.0
-    accel[2] = 1.0e30
-    accel[3] = 0.0
+        accel[o + 0] = relaxation
+    accel[o + 1] = 0.0
+    accel[o + 2] = 1.0e30
+    accel[o + 3] = 0.0
 
 
 @wp.func
-def record_max(iter_max: wp.array(dtype=float), dp: float, p: float):
+def record_max(iter_max: wp.array(dtype=float), o: int, dp: float, p: float):
     """Running maxima of |P^{k+1} - P^k| and |P^{k+1}| over the sweep. A plain read first:
     the atomic is issued only by the few threads that beat the current maximum, instead
     of by every contact on one address (which serialises a GPU sweep). The read may be
-    stale, never too high, so the result is the same maximum."""
-    if dp > iter_max[0]:
-        wp.atomic_max(iter_max, 0, dp)
-    if p > iter_max[1]:
-        wp.atomic_max(iter_max, 1, p)
+    stale, never too high, so the result is the same maximum. o: the scene's offset
+    (`scenes.scene_base`)."""
+    if dp > iter_max[o]:
+        wp.atomic_max(iter_max, o, dp)
+    if p > iter_max[o + 1]:
+        wp.atomic_max(iter_max, o + 1, p)
 
 
 @wp.func
-def record_law(iter_max: wp.array(dtype=float), W: Any, u: Any, P: Any, mu: float):
+def record_law(iter_max: wp.array(dtype=float), o: int, W: Any, u: Any, P: Any, mu: float):
     """Running maximum of the law residual (`local_solver.law_residual`) of the iterate a
     sweep starts from, into iter_max[2]: computed inside the sweep from what it has read
     anyway, with the sweep's own block for the scale (W_s when mass splitting, whose
     larger W_nn makes the measure, if anything, stricter)."""
     r = law_residual(W, u, P, mu)
-    if r > iter_max[2]:
-        wp.atomic_max(iter_max, 2, r)
+    if r > iter_max[o + 2]:
+        wp.atomic_max(iter_max, o + 2, r)
 
 
 @wp.func
@@ -101,6 +107,7 @@ def local_step(
     body_w: wp.array(dtype=Any),
     P_start: Any,
     iter_max: wp.array(dtype=float),
+    o: int,
 ):
     """Contact c's Jacobi step from the impulse P_start whose velocities the bodies hold:
     local velocity, the contact update (law != 0: also the law residual of P_start,
@@ -110,7 +117,7 @@ def local_step(
     W = c_W[c]
     q = U - W * P_start + along_normal(c_bias[c], P_start)
     if law != 0:
-        record_law(iter_max, W, U + along_normal(c_bias[c], P_start), P_start, c_mu[c])
+        record_law(iter_max, o, W, U + along_normal(c_bias[c], P_start), P_start, c_mu[c])
     P_new, code = contact_update(W, q, P_start, c_mu[c], relaxation)
     return F, P_new, code
 
@@ -134,26 +141,28 @@ def solve_contact(
     c_P: wp.array(dtype=Any),
     c_code: wp.array(dtype=int),
     iter_max: wp.array(dtype=float),
+    o: int,
 ):
     """One contact of an engine sweep: the Jacobi step from P (`local_step`), P stored with
     its code and the residual maxima. Returns the frame and the old and new impulses for
     the accumulation that follows (gather entries or atomic scatter)."""
     P_old = c_P[c]
     F, P_new, code = local_step(c, relaxation, law, ba, bb, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu, c_bias,
-                                body_v, body_w, P_old, iter_max)
+                                body_v, body_w, P_old, iter_max, o)
     c_P[c] = P_new
     c_code[c] = code
-    record_max(iter_max, wp.length(P_new - P_old), wp.length(P_new))
+    record_max(iter_max, o, wp.length(P_new - P_old), wp.length(P_new))
     return F, P_old, P_new
 
 
 @wp.func
-def record_rolling_law(iter_max: wp.array(dtype=float), A: Any, n: Any, t: Any, w: Any, M: Any, g: float, R: float):
+def record_rolling_law(iter_max: wp.array(dtype=float), o: int, A: Any, n: Any, t: Any, w: Any, M: Any, g: float,
+                       R: float):
     """`record_law` for the rolling block: its law residual (`rolling.rolling_residual`)
     into the running maximum iter_max[2]."""
     r = rolling_residual(A, n, t, w, M, g, R)
-    if r > iter_max[2]:
-        wp.atomic_max(iter_max, 2, r)
+    if r > iter_max[o + 2]:
+        wp.atomic_max(iter_max, o + 2, r)
 
 
 @wp.func
@@ -195,6 +204,7 @@ def rolling_step(
     c_roll: wp.array(dtype=wp.vec2),
     c_M: wp.array(dtype=Any),
     iter_max: wp.array(dtype=float),
+    o: int,
 ):
     """Contact c's rolling update in a Jacobi sweep, after its force update (the second
     block of a Gauss-Seidel pass inside the contact): the iterate's relative spin, less
@@ -209,12 +219,12 @@ def rolling_step(
     w = relative_spin(ba, bb, body_w)
     M_old = c_M[c]
     if law != 0:
-        record_rolling_law(iter_max, A, n, t, w, M_old, roll[0] * pn_start, roll[1])
+        record_rolling_law(iter_max, o, A, n, t, w, M_old, roll[0] * pn_start, roll[1])
     w0 = w - A * M_old + spin_coupling(Ia, Ib, sa, sb, bb, ra, rb, dpw)
     M_hat = rolling_solve(A, n, t, w0, roll[0] * pn_new)
     M_new = M_old + relaxation * (M_hat - M_old)
     c_M[c] = M_new
-    record_max(iter_max, magnitude(M_new - M_old) / roll[1], magnitude(M_new) / roll[1])
+    record_max(iter_max, o, magnitude(M_new - M_old) / roll[1], magnitude(M_new) / roll[1])
     return M_new
 
 
@@ -304,18 +314,22 @@ def _contact_sweep(rolling: bool):
         inv_I_world: wp.array(dtype=Any),
         c_roll: wp.array(dtype=wp.vec2),
         c_M: wp.array(dtype=Any),
+        c_scene: wp.array(dtype=int),  # no entries: one scene
     ):
         c = wp.tid()
-        if iter_state[1] != 0 or c >= count[0]:
+        if c >= count[0]:
+            return
+        o = scene_base(c, c_scene)
+        if iter_state[o + 1] != 0:  # this contact's scene has converged: it stops changing
             return
         ba = c_body_a[c]
         bb = c_body_b[c]
         F, P_old, P_new = solve_contact(c, relaxation, law, ba, bb, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu, c_bias,
-                                        body_v, body_w, c_P, c_code, iter_max)
+                                        body_v, body_w, c_P, c_code, iter_max, o)
         m = zero(entry_tau)
         if wp.static(rolling):
             m = rolling_step(c, relaxation, law, ba, bb, c_normal[c], c_tangent[c], c_ra[c], c_rb[c], F * (P_new - P_old),
-                             P_old[0], P_new[0], mass_split, body_count, inv_I_world, body_w, c_roll, c_M, iter_max)
+                             P_old[0], P_new[0], mass_split, body_count, inv_I_world, body_w, c_roll, c_M, iter_max, o)
         store_entries(c, bb, F * P_new, c_ra[c], c_rb[c], c_slot_a, c_slot_b, entry_f, entry_tau, m)
 
     contact_sweep.__qualname__ = "contact_sweep_rolling" if rolling else "contact_sweep"  # the kernel's key
@@ -356,23 +370,27 @@ def contact_sweep_accelerated(
     c_slot_b: wp.array(dtype=int),
     entry_f: wp.array(dtype=Any),
     entry_tau: wp.array(dtype=Any),
+    c_scene: wp.array(dtype=int),  # no entries: one scene
 ):
     """Nesterov-accelerated Jacobi: X^{k+1} = the Jacobi step (exact local solves) from
     Y^k, then Y^{k+1} = X^{k+1} + beta (X^{k+1} - X^k). The residual maxima are those of
     the iterates X (change X^{k+1} - X^k); the velocities follow Y."""
     c = wp.tid()
-    if iter_state[1] != 0 or c >= count[0]:
+    if c >= count[0]:
+        return
+    o = scene_base(c, c_scene)
+    if iter_state[o + 1] != 0:
         return
     bb = c_body_b[c]
     Y = c_P[c]
     F, X_new, code = local_step(c, relaxation, law, c_body_a[c], bb, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu,
-                                c_bias, body_v, body_w, Y, iter_max)
+                                c_bias, body_v, body_w, Y, iter_max, o)
     X_old = c_X[c]
-    Y_new = X_new + accel[1] * (X_new - X_old)
+    Y_new = X_new + accel[o + 1] * (X_new - X_old)
     c_X[c] = X_new
     c_P[c] = Y_new
     c_code[c] = code
-    record_max(iter_max, wp.length(X_new - X_old), wp.length(X_new))
+    record_max(iter_max, o, wp.length(X_new - X_old), wp.length(X_new))
     store_entries(c, bb, F * Y_new, c_ra[c], c_rb[c], c_slot_a, c_slot_b, entry_f, entry_tau, zero(entry_tau))
 
 
@@ -461,16 +479,18 @@ def body_gather(
     # Iterate out:
     body_v: wp.array(dtype=Any),
     body_w: wp.array(dtype=Any),
+    body_scene: wp.array(dtype=int),  # no entries: one scene
 ):
     """v = v_free + M^-1 H^T P, summed over the body's own contiguous entries in their
     fixed (sorted) order: deterministic, and each body reads one run of memory instead
     of gathering normal, tangent, lever arm and impulse from scattered contacts."""
     b = wp.tid()
-    if iter_state[1] != 0:
+    o = scene_base(b, body_scene)
+    if iter_state[o + 1] != 0:
         return
     # every > 0 (Gauss-Seidel): only at the start of every every-th sweep, to clear the
     # drift of the sweep's in-place float32 sums
-    if every > 0 and (iter_state[3] == 0 or iter_state[0] == 0 or iter_state[0] % every != 0):
+    if every > 0 and (iter_state[o + 3] == 0 or iter_state[o] == 0 or iter_state[o] % every != 0):
         return  # (sweep 0 starts from the solve's own first gather)
     f = zero(entry_f)
     tau = zero(entry_tau)
@@ -534,7 +554,8 @@ def contact_law_residual(
     inv_I_world: wp.array(dtype=Any),
     c_roll: wp.array(dtype=wp.vec2),
     c_M: wp.array(dtype=Any),
-    # Out: iter_max[3] = max over contacts of the law residual (velocity units)
+    c_scene: wp.array(dtype=int),  # no entries: one scene
+    # Out: iter_max[4 s + 3] = max over scene s's contacts of the law residual (velocity units)
     iter_max: wp.array(dtype=float),
 ):
     """stop="law": the exact law residual of the current iterate (its impulses and the
@@ -542,12 +563,15 @@ def contact_law_residual(
     it (iter_state[2]): after the first sweep, and after a sweep whose own (one sweep
     behind) measure met tol. Every other sweep returns at once."""
     c = wp.tid()
-    if iter_state[1] != 0 or iter_state[2] == 0 or iter_state[3] == 0 or c >= count[0]:
+    if c >= count[0]:
+        return
+    o = scene_base(c, c_scene)
+    if iter_state[o + 1] != 0 or iter_state[o + 2] == 0 or iter_state[o + 3] == 0:
         return
     r = contact_law_residual_at(c, c_body_a, c_body_b, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu, c_bias, c_P,
                                 body_v, body_w, inv_I_world, c_roll, c_M)
-    if r > iter_max[3]:
-        wp.atomic_max(iter_max, 3, r)
+    if r > iter_max[o + 3]:
+        wp.atomic_max(iter_max, o + 3, r)
 
 
 @wp.kernel
@@ -565,94 +589,104 @@ def check_convergence(
     iter_max: wp.array(dtype=float),
     cond: wp.array(dtype=int),
     accel: wp.array(dtype=float),
-    stats_int: wp.array2d(dtype=int),
-    stats_float: wp.array2d(dtype=float),
+    stats_int: wp.array3d(dtype=int),
+    stats_float: wp.array3d(dtype=float),
 ):
-    if iter_state[1] != 0 or iter_state[3] == 0:  # done, or colours of the sweep remain
+    """One thread per scene s (its state from o = 4 s, its statistics in column s): the
+    sweep count, the stopping test, the momentum (nesterov) or relaxation (gauss_seidel)
+    of the next sweep; a scene that is done leaves cond, the count of scenes still
+    iterating, one lower."""
+    sc = wp.tid()
+    o = ITER * sc
+    if iter_state[o + 1] != 0 or iter_state[o + 3] == 0:  # done, or colours of the sweep remain
         return
-    it = iter_state[0] + 1
-    iter_state[0] = it
-    dp = iter_max[0]
-    pm = iter_max[1]
+    it = iter_state[o] + 1
+    iter_state[o] = it
+    dp = iter_max[o]
+    pm = iter_max[o + 1]
     res = float(0.0)
     if pm > 0.0:
         res = dp / pm
     slot = step_counter[0] % hist_len
-    stats_int[slot, Stat.ITERATIONS] = it
-    stats_float[slot, FStat.RESIDUAL] = res
+    stats_int[slot, sc, Stat.ITERATIONS] = it
+    stats_float[slot, sc, FStat.RESIDUAL] = res
     met = False
     measure = res
     arm = False
     if stop == Stop.LAW:
         # met only on the exact residual of this iterate (when armed); the sweep's own
         # measure, of the iterate before, arms that check for the next iteration
-        measure = iter_max[2] / v_ref
-        if iter_state[2] != 0:
-            met = tol > 0.0 and iter_max[3] <= tol * v_ref
-        arm = tol > 0.0 and iter_max[2] <= tol * v_ref
-        iter_state[2] = 0
+        measure = iter_max[o + 2] / v_ref
+        if iter_state[o + 2] != 0:
+            met = tol > 0.0 and iter_max[o + 3] <= tol * v_ref
+        arm = tol > 0.0 and iter_max[o + 2] <= tol * v_ref
+        iter_state[o + 2] = 0
         if arm and not met:
-            iter_state[2] = 1
-        iter_max[2] = 0.0
-        iter_max[3] = 0.0
+            iter_state[o + 2] = 1
+        iter_max[o + 2] = 0.0
+        iter_max[o + 3] = 0.0
     else:
         met = tol > 0.0 and dp <= tol * pm  # tol = 0: always max_iter sweeps
     if method == EngineMethod.NESTEROV:
         # the momentum of the next extrapolation; a restart (no momentum) once the measure
         # has not improved on its best since the last restart for PATIENCE sweeps
-        theta = accel[0]
-        if measure < accel[2]:
-            accel[2] = measure
-            accel[3] = 0.0
+        theta = accel[o]
+        if measure < accel[o + 2]:
+            accel[o + 2] = measure
+            accel[o + 3] = 0.0
         else:
-            accel[3] = accel[3] + 1.0
-        if accel[3] >= float(PATIENCE) or arm:  # armed: no momentum, so that the checked Y is X
-            accel[0] = 1.0
-            accel[1] = 0.0
-            accel[2] = 1.0e30
-            accel[3] = 0.0
+            accel[o + 3] = accel[o + 3] + 1.0
+        if accel[o + 3] >= float(PATIENCE) or arm:  # armed: no momentum, so that the checked Y is X
+            accel[o] = 1.0
+            accel[o + 1] = 0.0
+            accel[o + 2] = 1.0e30
+            accel[o + 3] = 0.0
         else:
             theta_next = 0.5 * (1.0 + wp.sqrt(1.0 + 4.0 * theta * theta))
-            accel[0] = theta_next
-            accel[1] = (theta - 1.0) / theta_next
+            accel[o] = theta_next
+            accel[o + 1] = (theta - 1.0) / theta_next
     if method == EngineMethod.GAUSS_SEIDEL:
         # the safeguard against cycling: a smaller relaxation once the measure has not
         # improved on its best for PATIENCE sweeps
-        if measure < accel[2]:
-            accel[2] = measure
-            accel[3] = 0.0
+        if measure < accel[o + 2]:
+            accel[o + 2] = measure
+            accel[o + 3] = 0.0
         else:
-            accel[3] = accel[3] + 1.0
-        if accel[3] >= float(PATIENCE):
-            accel[0] = wp.max(BACKOFF * accel[0], MIN_RELAXATION)
-            accel[2] = 1.0e30
-            accel[3] = 0.0
-        stats_float[slot, FStat.RELAXATION] = accel[0]
+            accel[o + 3] = accel[o + 3] + 1.0
+        if accel[o + 3] >= float(PATIENCE):
+            accel[o] = wp.max(BACKOFF * accel[o], MIN_RELAXATION)
+            accel[o + 2] = 1.0e30
+            accel[o + 3] = 0.0
+        stats_float[slot, sc, FStat.RELAXATION] = accel[o]
     else:
-        stats_float[slot, FStat.RELAXATION] = relaxation
+        stats_float[slot, sc, FStat.RELAXATION] = relaxation
     done = met or it >= max_iter
     if done and not met and tol > 0.0:
-        stats_int[slot, Stat.UNCONVERGED] = 1
+        stats_int[slot, sc, Stat.UNCONVERGED] = 1
     if done:
-        iter_state[1] = 1
-        cond[0] = 0
-    iter_max[0] = 0.0
-    iter_max[1] = 0.0
+        iter_state[o + 1] = 1
+        wp.atomic_sub(cond, 0, 1)
+    iter_max[o] = 0.0
+    iter_max[o + 1] = 0.0
 
 
 @wp.kernel
 def clear_step_stats(
     step_counter: wp.array(dtype=int),
     hist_len: int,
-    stats_int: wp.array2d(dtype=int),
-    stats_float: wp.array2d(dtype=float),
+    stats_int: wp.array3d(dtype=int),
+    stats_float: wp.array3d(dtype=float),
 ):
-    k = wp.tid()
+    """The step's slot of every scene's statistics to zero (one thread per scene and column)."""
+    t = wp.tid()
+    width = wp.max(stats_int.shape[2], stats_float.shape[2])
+    sc = t / width
+    k = t - sc * width
     slot = step_counter[0] % hist_len
-    if k < stats_int.shape[1]:
-        stats_int[slot, k] = 0
-    if k < stats_float.shape[1]:
-        stats_float[slot, k] = 0.0
+    if k < stats_int.shape[2]:
+        stats_int[slot, sc, k] = 0
+    if k < stats_float.shape[2]:
+        stats_float[slot, sc, k] = 0.0
 
 
 @wp.kernel
@@ -679,33 +713,46 @@ def contact_stats(
     inv_I_world: wp.array(dtype=Any),
     c_roll: wp.array(dtype=wp.vec2),
     c_M: wp.array(dtype=Any),
+    # Scenes (no entries: one scene):
+    c_scene: wp.array(dtype=int),
+    scene_sphere_start: wp.array(dtype=int),
+    sphere_start: wp.array(dtype=int),
+    sphere_count: wp.array(dtype=int),
     # Out:
-    stats_int: wp.array2d(dtype=int),
-    stats_float: wp.array2d(dtype=float),
+    stats_int: wp.array3d(dtype=int),
+    stats_float: wp.array3d(dtype=float),
 ):
     """Per-step contact statistics of the step's result: paths, ill-posed blocks,
-    non-finite impulses, the deepest pushing overlap and the law residual (in v_ref)."""
+    non-finite impulses, the deepest pushing overlap and the law residual (in v_ref), each
+    in its scene's column; a scene's contact count from its spheres' contact lists."""
     c = wp.tid()
     slot = step_counter[0] % hist_len
-    if c == 0:
-        stats_int[slot, Stat.CONTACTS] = count[0]
-        stats_int[slot, Stat.NEEDED] = needed[0]
+    if c < stats_int.shape[1]:  # thread s < n_scenes: scene s's contacts
+        n = count[0]
+        if scene_sphere_start.shape[0] > 0:
+            lo, hi = scene_range(c, scene_sphere_start, 0)
+            n = 0
+            if hi > lo:
+                n = sphere_start[hi - 1] + sphere_count[hi - 1] - sphere_start[lo]
+        stats_int[slot, c, Stat.CONTACTS] = n
+        stats_int[slot, c, Stat.NEEDED] = needed[0]
     if c >= count[0]:
         return
-    wp.atomic_add(stats_int, slot, Stat.PATH0 + (c_code[c] & Code.PATH_MASK), 1)
+    sc = scene_of(c, c_scene)
+    wp.atomic_add(stats_int, slot, sc, Stat.PATH0 + (c_code[c] & Code.PATH_MASK), 1)
     # well-posedness of the true block (the sweep may solve with a mass-split one)
     if ill_posed(c_W[c], c_mu[c]):
-        wp.atomic_add(stats_int, slot, Stat.ILL_POSED, 1)
+        wp.atomic_add(stats_int, slot, sc, Stat.ILL_POSED, 1)
     p = c_P[c]
     if not finite(p):
-        wp.atomic_add(stats_int, slot, Stat.NONFINITE, 1)
+        wp.atomic_add(stats_int, slot, sc, Stat.NONFINITE, 1)
     if p[0] > 0.0:
-        wp.atomic_max(stats_float, slot, FStat.MAX_OVERLAP, -c_gap[c])
+        wp.atomic_max(stats_float, slot, sc, FStat.MAX_OVERLAP, -c_gap[c])
     r = contact_law_residual_at(c, c_body_a, c_body_b, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu, c_bias, c_P,
                                 body_v, body_w, inv_I_world, c_roll, c_M)
     rv = r / v_ref
-    if rv > stats_float[slot, FStat.LAW_RESIDUAL]:  # read first: few threads issue the atomic (record_max)
-        wp.atomic_max(stats_float, slot, FStat.LAW_RESIDUAL, rv)
+    if rv > stats_float[slot, sc, FStat.LAW_RESIDUAL]:  # read first: few threads issue the atomic (record_max)
+        wp.atomic_max(stats_float, slot, sc, FStat.LAW_RESIDUAL, rv)
 
 
 @wp.kernel
@@ -716,24 +763,26 @@ def body_stats(
     dt: float,
     body_v: wp.array(dtype=Any),
     body_w: wp.array(dtype=Any),
+    body_scene: wp.array(dtype=int),  # no entries: one scene
     # Out:
-    stats_int: wp.array2d(dtype=int),
-    stats_float: wp.array2d(dtype=float),
+    stats_int: wp.array3d(dtype=int),
+    stats_float: wp.array3d(dtype=float),
 ):
     b = wp.tid()
     slot = step_counter[0] % hist_len
-    if b == 0:
-        stats_float[slot, FStat.TIME] = t0 + float(step_counter[0] + 1) * dt  # time at the end of the step
+    if b < stats_float.shape[1]:  # thread s < n_scenes: scene s's clock
+        stats_float[slot, b, FStat.TIME] = t0 + float(step_counter[0] + 1) * dt  # time at the end of the step
+    sc = scene_of(b, body_scene)
     if not (finite(body_v[b]) and finite(body_w[b])):
-        wp.atomic_add(stats_int, slot, Stat.NONFINITE, 1)
+        wp.atomic_add(stats_int, slot, sc, Stat.NONFINITE, 1)
     else:  # the fastest body: what the time-step guard compares with the alert gap; read
         # first, as contact_stats does: few threads issue the atomic on the one shared slot
         sv = magnitude(body_v[b])
-        if sv > stats_float[slot, FStat.MAX_SPEED]:
-            wp.atomic_max(stats_float, slot, FStat.MAX_SPEED, sv)
+        if sv > stats_float[slot, sc, FStat.MAX_SPEED]:
+            wp.atomic_max(stats_float, slot, sc, FStat.MAX_SPEED, sv)
         sw = magnitude(body_w[b])
-        if sw > stats_float[slot, FStat.MAX_SPIN]:
-            wp.atomic_max(stats_float, slot, FStat.MAX_SPIN, sw)
+        if sw > stats_float[slot, sc, FStat.MAX_SPIN]:
+            wp.atomic_max(stats_float, slot, sc, FStat.MAX_SPIN, sw)
 
 
 for _k in (contact_sweep, contact_sweep_rolling, contact_sweep_accelerated, begin_accelerated, accept_accelerated, contact_entries, body_gather,

@@ -52,7 +52,7 @@ def contact_sweep_scatter(
     ba = c_body_a[c]
     bb = c_body_b[c]
     F, P_old, P_new = solve_contact(c, relaxation, law, ba, bb, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu, c_bias,
-                                    body_v, body_w, c_P, c_code, iter_max)
+                                    body_v, body_w, c_P, c_code, iter_max, 0)
     dp = F * (P_new - P_old)
     # signs as in the gather: side a takes -P, side b +P
     wp.atomic_sub(body_dv, ba, body_inv_mass[ba] * dp)

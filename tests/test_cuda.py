@@ -52,6 +52,7 @@ def test_cuda_free_fall_matches_cpu():
 
 
 @requires_cuda
+@pytest.mark.skipif(not wp.is_cpu_available(), reason="Warp has no CPU compiler here")
 @pytest.mark.parametrize("dim", [3, 2])
 def test_cuda_gauss_seidel_colours_like_the_cpu(dim):
     """The device colouring (Jones-Plassmann rounds inside the graph) gives the CPU's

@@ -61,6 +61,25 @@ def test_dim_compare(tmp_path):
     assert json.load(open(tmp_path / "dc.json"))["device"] == "cpu"
 
 
+def test_ensemble(tmp_path):
+    """Three 2D columns settle, collapse and stop; scene 1 run alone gives the same bits."""
+    out = studies.run("ensemble", ["--dim", "2", "--replicas", "3", "--grains", "20", "--settle-max", "0.06",
+                                   "--run-max", "0.04", "--chunk", "0.02", "--check-alone", "1", "--quiet",
+                                   "--out", str(tmp_path / "e.json")])
+    assert out["replicas"] == 3 and len(out["scenes"]) == 3
+    assert out["runout"]["n"] == 3 and finite(out["runout"]["std"]) and out["runout"]["std"] > 0
+    assert out["check_alone"] == [dict(scene=1, bit_identical=True, runout_alone=out["scenes"][1]["runout"],
+                                       runout=out["scenes"][1]["runout"])]
+    assert json.load(open(tmp_path / "e.json"))["grains"] == 60
+
+
+def test_ensemble_throughput(tmp_path):
+    out = studies.run("ensemble_throughput", ["--replicas", "1,3", "--grains", "20", "--steps", "5", "--warmup", "5",
+                                              "--out", str(tmp_path / "t.json")])
+    one, three = out["rows"]
+    assert one["ratio_to_one"] == 1.0 and three["grains"] == 3 * one["grains"] and three["ratio_to_one"] > 0
+
+
 def test_fclib_bench(tmp_path):
     out = studies.run("fclib_bench", [os.path.join(DATA, "Rover4396.dat"), "--max-iter", "200",
                                       "--out", str(tmp_path / "f")])

@@ -17,6 +17,8 @@ STUDIES = {
     "bench_plot": "charts and BENCHMARKS.md tables of a `grainwarp bench` JSON",
     "column_solvers": "global solvers (Jacobi variants, Gauss-Seidel) on a settled column's assembled problem",
     "dim_compare": "a 2D column collapse against a one-grain-thick 3D slab of the same rods",
+    "ensemble": "n column collapses of other seeds in one model: runout and H_inf/L0 with their spread, throughput",
+    "ensemble_throughput": "grain-steps per second of n replicas in one model against one column alone",
     "failure_cases": "each solver method over restitution, mass ratio, tower height and Painleve-prone contacts",
     "failure_map": "each solver method over time step and friction: converged, unconverged, overlap, energy, diverged",
     "fclib_bench": "Gauss-Seidel and Jacobi variants on the fclib problems of other codes",
