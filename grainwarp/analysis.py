@@ -144,7 +144,11 @@ def fabric(normals: np.ndarray) -> dict:
     d = n.shape[1]
     if len(n) == 0:
         return {"F": np.full((d, d), np.nan), "eigenvalues": np.full(d, np.nan), "anisotropy": float("nan")}
-    F = n.T @ n / len(n)
+    return _fabric_of(n.T @ n / len(n))
+
+
+def _fabric_of(F: np.ndarray) -> dict:
+    d = F.shape[0]
     lam = np.sort(np.linalg.eigvalsh(F))[::-1]
     a = 2.0 * (lam[0] - lam[1]) if d == 2 else 7.5 * (lam[0] - lam[2])
     return {"F": F, "eigenvalues": lam, "anisotropy": float(a)}
@@ -207,4 +211,74 @@ def network_measures(model, state: dict, contacts: dict, dt: float, scene: int |
     out.update(fabric=fab["F"], fabric_anisotropy=fab["anisotropy"], sliding_fraction=sliding_fraction(contacts),
                mean_force=force_distribution(contacts, dt)["mean"], nematic_Q=nem["Q"], nematic_S=nem["S"],
                orientation_a=fit["a"], orientation_theta_star=fit["theta_star"])
+    return out
+
+
+def device_network_measures(sim, tol: float = 1e-6, rel: float = 1e-3, min_neighbours: int = 2, bins: int = 40,
+                            f_max: float = 5.0) -> list:
+    """`network_measures` of each scene of the last step, with the contacts reduced on the
+    device (`kernels/network.py`): only a few numbers per body reach the host, so it
+    serves large runs, whose contacts one would not copy every frame. One dict per scene
+    (one for a single scene) with the keys of `network_measures`, plus force_density and
+    force_edges (P(f / <f>), as `force_distribution`) and strong. The orientation measures
+    come from the bodies' orientations on the host (O(bodies))."""
+    import warp as wp
+
+    from .kernels import network as kn
+
+    m, c = sim.model, sim.contacts
+    k, N, dev = m.n_scenes, m.n_bodies, m.device
+    with wp.ScopedDevice(dev):
+        pmax = wp.zeros(k, dtype=float)
+        wp.launch(kn.scene_max_pn, c.capacity, [c.count, c.P, c.scene, pmax])
+        ints = [wp.zeros(N, dtype=int) for _ in range(6)]
+        sum_pn, fab = wp.zeros(N, dtype=wp.float64), wp.zeros(N, dtype=wp.mat33d)
+        lists = [m.body_scene, c.body_start, c.body_count, c.body_list, c.body_a, c.body_b, c.partner]
+        wp.launch(kn.body_network, N, [float(tol), float(rel), pmax, *lists, c.normal, c.P, c.mu, *ints, sum_pn, fab])
+        n_grain, n_higher, n_wall, n_bearing, n_sliding, n_gg = ints
+        alive, nxt = wp.full(N, 1, dtype=int), wp.zeros(N, dtype=int)
+        alive_higher, changed = wp.zeros(N, dtype=int), wp.zeros(1, dtype=int)
+        while True:  # each round removes every grain below min_neighbours at once
+            changed.zero_()
+            wp.launch(kn.rattler_round, N, [int(min_neighbours), float(tol), pmax, *lists, c.P, n_wall, alive, nxt,
+                                            alive_higher, changed])
+            if not changed.numpy()[0]:
+                break
+            alive, nxt = nxt, alive
+        starts = m.scene_body_start[:-1]
+
+        def per_scene(a):
+            return np.add.reduceat(np.asarray(a), starts, axis=0)
+
+        nb = per_scene(n_bearing.numpy())
+        mean_pn = np.where(nb > 0, per_scene(sum_pn.numpy()) / np.maximum(nb, 1), 1.0)
+        hist, strong = wp.zeros((k, int(bins)), dtype=int), wp.zeros(k, dtype=int)
+        wp.launch(kn.force_histogram, c.capacity, [c.count, float(tol), float(f_max), pmax,
+                  wp.array(mean_pn, dtype=wp.float64), c.P, c.scene, hist, strong])
+        pairs, walls = per_scene(n_higher.numpy()), per_scene(n_wall.numpy())
+        live = alive.numpy()
+        live_pairs, n_alive = per_scene(alive_higher.numpy()), per_scene(live)
+        sliding, gg, F = per_scene(n_sliding.numpy()), per_scene(n_gg.numpy()), per_scene(fab.numpy())
+        hist, strong = hist.numpy(), strong.numpy()
+    d = m.dim
+    st = sim.state.numpy()
+    edges = np.linspace(0.0, f_max, int(bins) + 1)
+    out = []
+    for s in range(k):
+        n = int(m.scene_body_start[s + 1] - starts[s])
+        fb = _fabric_of(F[s][:d, :d] / gg[s]) if gg[s] else fabric(np.zeros((0, d)))
+        axes = m.body_axes(st["q"][m.scene_bodies(s)], m.scene_bodies(s))
+        nem, fit = nematic(axes), fit_orientation(orientation_angles(axes))
+        out.append({
+            "z": 2.0 * int(pairs[s]) / n, "z_with_walls": (2.0 * int(pairs[s]) + float(walls[s])) / n,
+            "z_no_rattlers": 2.0 * int(live_pairs[s]) / int(n_alive[s]) if n_alive[s] else 0.0,
+            "rattler_fraction": 1.0 - int(n_alive[s]) / n, "force_bearing_contacts": int(nb[s]),
+            "fabric": fb["F"], "fabric_anisotropy": fb["anisotropy"],
+            "sliding_fraction": float(sliding[s] / nb[s]) if nb[s] else 0.0,
+            "mean_force": float(mean_pn[s] / sim.dt) if nb[s] else 0.0,
+            "force_edges": edges, "force_density": hist[s] / (max(int(nb[s]), 1) * np.diff(edges)),
+            "strong": float(strong[s] / nb[s]) if nb[s] else 0.0,
+            "nematic_Q": nem["Q"], "nematic_S": nem["S"], "orientation_a": fit["a"],
+            "orientation_theta_star": fit["theta_star"],
+        })
     return out

@@ -71,7 +71,8 @@ def parse(argv=None):
     p.add_argument("--out", default="results/column_collapse.h5", help="HDF5 output file")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--no-network", action="store_true",
-                   help="skip the per-frame contact-network measures (they copy the contacts to the host each frame)")
+                   help="skip the per-frame contact-network measures (reduced on the device, a few numbers per grain "
+                        "copied each frame)")
     p.add_argument("--checkpoint-every", type=cli_int(0), default=10,
                    help="frames between checkpoints (OUT.ckpt.h5; 0: only when interrupted)")
     p.add_argument("--resume", action="store_true",
@@ -285,7 +286,7 @@ def main(argv=None):
                 st = sim.state.numpy()
                 net = None
                 if sim.steps_done and not a.no_network:
-                    net = analysis.network_measures(model, st, sim.contact_arrays(), sim.dt)
+                    net = analysis.device_network_measures(sim)[0]  # reduced on the device: no contact copy
                 out.frame(st, sim.steps_done, sim.scratch.wall_remove_at.numpy(), net)
                 run["frames"] = out.frames
                 run["frame_step"] = sim.steps_done

@@ -22,7 +22,7 @@ Layout (all arrays float32 unless said, one file per run):
                              (2D: z = 0; the spin about z) for ParaView's glyphs
     /frames/wall_active      (n_frames, n_walls) uint8   1 where the wall is present at the frame
     /frames/net_<measure>    (n_frames,) float64: the contact network of the frame's last step and
-                             the grains' orientation (`analysis.network_measures`): z,
+                             the grains' orientation (`analysis.device_network_measures`): z,
                              z_with_walls, z_no_rattlers, rattler_fraction, fabric_anisotropy,
                              sliding_fraction, mean_force, nematic_S, orientation_a,
                              orientation_theta_star; net_fabric, net_nematic_Q (n_frames, dim, dim)

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from conftest import DIMS, small_column
 
+import grainwarp as gw
 from grainwarp import analysis
 
 
@@ -100,3 +101,32 @@ def test_force_distribution_and_sliding_fraction():
     assert f["mean"] == pytest.approx(4.0) and f["strong"] == pytest.approx(1 / 3)
     assert np.sum(f["density"] * np.diff(f["edges"])) == pytest.approx(1.0)
     assert analysis.sliding_fraction(c) == pytest.approx(1 / 3)  # only the first is at |P_T| = mu P_n
+
+
+@pytest.mark.parametrize("dim", [3, 2])
+def test_device_network_measures_match_the_host_ones_per_scene(dim):
+    """The contact network reduced on the device gives, for each scene of an ensemble, the
+    host measures of that scene's contacts: the same counts, the same fabric and forces to
+    round-off."""
+    from grainwarp.scenes import ColumnSetup, column_ensemble
+
+    setup = ColumnSetup(n_grains=30, diameter=0.005, L0=0.05 if dim == 3 else 0.08, width=0.032, dim=dim)
+    b, _ = column_ensemble(setup, (1, 4))
+    sim = gw.Simulation(b.finalize("cpu"), dt=2e-4, solver=gw.SolverSettings(tol=1e-3, max_iter=60))
+    sim.step(400)
+    dev = analysis.device_network_measures(sim)
+    assert len(dev) == 2
+    for k in range(2):
+        c = sim.contact_arrays(scene=k)
+        host = analysis.network_measures(sim.model, sim.scene_state(k), c, sim.dt, scene=k)
+        forces = analysis.force_distribution(c, sim.dt)
+        got = dev[k]
+        assert got["force_bearing_contacts"] == host["force_bearing_contacts"] > 20
+        for key in ("z", "z_with_walls", "z_no_rattlers", "rattler_fraction", "nematic_S", "orientation_a"):
+            assert got[key] == host[key], key
+        for key in ("fabric_anisotropy", "sliding_fraction", "mean_force"):
+            assert got[key] == pytest.approx(host[key], rel=1e-9, abs=1e-12), key
+        np.testing.assert_allclose(got["fabric"], host["fabric"], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(got["force_density"], forces["density"], rtol=1e-9)
+        assert got["strong"] == pytest.approx(forces["strong"])
+    assert dev[0]["z"] != dev[1]["z"] or dev[0]["fabric_anisotropy"] != dev[1]["fabric_anisotropy"]

@@ -9,7 +9,9 @@ defaults) with seed seed0 + k. Every scene settles, has its own gate opened when
 rest (mean kinetic energy per grain below rest m g d after 0.1 s) or at --settle-max, and
 runs until it is at rest again or --run-max after its gate opened; the test is taken
 every --chunk seconds, as the main job takes it every frame. Per scene: the runout
-(L_inf - L0) / L0, H_inf / L0, H0 / L0, the settling and run times, the sweeps per step;
+(L_inf - L0) / L0, H_inf / L0, H0 / L0, the settling and run times, the sweeps per step, the
+deposit's coordination, fabric anisotropy, sliding fraction, nematic order and P(theta)
+fit (`analysis.device_network_measures`);
 over the scenes: mean, standard deviation and the standard error of the mean. Also the
 throughput (steps/s, grain-steps/s) and the memory the run holds.
 
@@ -30,6 +32,10 @@ from .. import analysis
 from ..checks import Parser, cli_device, cli_int, cli_int_list, cli_real
 from ..scenes import ColumnSetup, column_ensemble
 from ..simulation import Simulation, SolverSettings
+
+
+# the deposit's network and orientation measures kept per scene (analysis.device_network_measures)
+NETWORK = ("z", "z_no_rattlers", "fabric_anisotropy", "sliding_fraction", "nematic_S", "orientation_a")
 
 
 def parse(argv=None):
@@ -117,8 +123,10 @@ def run_ensemble(a, seeds, progress=None) -> tuple:
                 sim.remove_wall(walls[k]["gate"])
                 phase[k], start[k] = "collapse", t
             else:
+                net = analysis.device_network_measures(sim)[k]
                 out[k].update(t_run=elapsed, runout=(ext["front"] - a.L0) / a.L0, H_inf_over_L0=ext["height"] / a.L0,
-                              at_rest=bool(at_rest), steps=sim.steps_done, x_final=st["x"])
+                              at_rest=bool(at_rest), steps=sim.steps_done, x_final=st["x"],
+                              **{f"{name}_final": float(net[name]) for name in NETWORK})
                 phase[k] = "done"
     wall = time.perf_counter() - t0
     for k in range(n):
@@ -157,6 +165,7 @@ def main(argv=None):
         "H0_over_L0": spread([s["H0_over_L0"] for s in scenes]),
         "at_rest": int(sum(s["at_rest"] for s in scenes)),
         "iterations_mean": spread([s["iterations_mean"] for s in scenes]),
+        **{f"{name}_final": spread([s[f"{name}_final"] for s in scenes]) for name in NETWORK},
         "unconverged_steps": int(sum(s["unconverged_steps"] for s in scenes)),
         "scenes": [{k: v for k, v in s.items() if k != "x_final"} for s in scenes],
         "args": {k: (list(v) if isinstance(v, tuple) else v) for k, v in vars(a).items()},
