@@ -68,3 +68,35 @@ def test_cuda_gauss_seidel_colours_like_the_cpu(dim):
     if np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1]):  # the same contact list
         np.testing.assert_array_equal(a[2], b[2])
     assert b[3]["colors"].max() > 1 and b[3]["law_residual"].max() < 1.0
+
+
+@requires_cuda
+@pytest.mark.parametrize("dim", [3, 2])
+def test_cuda_ensemble_scenes_are_their_own_runs_and_measures_match_the_host(dim):
+    """On CUDA, in one captured graph: scene 1 of an ensemble gives the bits of the scene
+    run alone, and the device network measures equal the host ones of its contacts."""
+    from grainwarp import analysis
+    from grainwarp.scenes import column_ensemble
+
+    setup = ColumnSetup(n_grains=40, diameter=0.005, L0=0.05 if dim == 3 else 0.08, width=0.032, dim=dim)
+    solver = gw.SolverSettings(tol=1e-3, max_iter=60)
+    b, walls = column_ensemble(setup, (2, 9, 4))
+    sim = gw.Simulation(b.finalize("cuda:0"), dt=2e-4, solver=solver)
+    b1, w1 = column_collapse(ColumnSetup(**{**vars(setup), "seed": 9}))
+    alone = gw.Simulation(b1.finalize("cuda:0"), dt=2e-4, solver=solver)
+    for s, gates in ((sim, [w["gate"] for w in walls]), (alone, [w1["gate"]])):
+        s.step(300)
+        for g in gates:
+            s.remove_wall(g)
+        s.step(100)
+    assert sim.graph_captured
+    got, want = sim.scene_state(1), alone.state.numpy()
+    for k in ("x", "q", "v", "w", "L"):
+        np.testing.assert_array_equal(got[k], want[k])
+    np.testing.assert_array_equal(sim.stats.scene(1).iterations, alone.stats.iterations)
+    dev = analysis.device_network_measures(sim)
+    for k in range(3):
+        host = analysis.network_measures(sim.model, sim.scene_state(k), sim.contact_arrays(scene=k), sim.dt, scene=k)
+        assert dev[k]["force_bearing_contacts"] == host["force_bearing_contacts"] > 10
+        assert dev[k]["z_no_rattlers"] == host["z_no_rattlers"] and dev[k]["z"] == host["z"]
+        assert dev[k]["fabric_anisotropy"] == pytest.approx(host["fabric_anisotropy"], rel=1e-9)
