@@ -9,7 +9,11 @@ Problem, in the contact frame (n, t, s), everything else frozen:
 Order of the tests:
 1. separation: q_n >= 0, then P = 0;
 2. stick: P = -W^-1 q, accepted when P_n > 0 and |P_T| <= mu P_n;
-3. slide: u_n = 0 eliminates P_n = -(q_n + W_nT . x) / W_nn, leaving x = P_T on the
+3. slide (every path solves q / qs, qs the power of two nearest max |q_i|, and scales
+   the impulse back: the problem is homogeneous in q, and no square leaves float32's
+   range whatever the units): a grazing slide, where friction changes the slip velocity by less than GRAZING of itself, in
+   closed form (P_T = -mu P_n along the frictionless slip); otherwise u_n = 0 eliminates
+   P_n = -(q_n + W_nT . x) / W_nn, leaving x = P_T on the
    intersection of the cone-boundary conic |x|^2 = mu^2 P_n(x)^2 (an ellipse iff
    mu |W_nT| < W_nn) and the colinearity hyperbola u_t x_s - u_s x_t = 0, solved by a
    2x2 Newton-Raphson from the frictionless-slip guess. The root is validated
@@ -49,6 +53,9 @@ ROOT_TOL = wp.constant(2.0e-5)
 CONE_TOL = wp.constant(1.0e-5)
 # a stick solution this far outside the cone (relative) is float32 round-off: stick
 STICK_TOL = wp.constant(2.0e-6)
+SCALE_LO = wp.constant(1.0e-6)  # velocities outside [SCALE_LO, SCALE_HI] are scaled by a power of two
+SCALE_HI = wp.constant(1.0e6)
+GRAZING = wp.constant(1.0e-8)  # a slide whose friction moves the slip by less than this is solved in closed form
 
 
 @wp.func
@@ -234,6 +241,15 @@ def solve_local_3d(W: wp.mat33, q: wp.vec3, mu: float):
         code = Code.ILL_POSED
     if q[0] >= 0.0:
         return wp.vec3(0.0, 0.0, 0.0), code | LocalPath.SEPARATE
+    # The problem is homogeneous of degree one in q: when max |q_i| lies outside [1e-6, 1e6]
+    # it is solved for q / qs, qs the power of two nearest max |q_i| (an exact scaling),
+    # and the impulse scaled back, so that no square of a velocity or impulse leaves
+    # float32's range, whatever the units.
+    qs = float(1.0)
+    qm = wp.max(wp.abs(q[0]), wp.max(wp.abs(q[1]), wp.abs(q[2])))
+    if qm < SCALE_LO or qm > SCALE_HI:  # rare: the transcendental functions only then
+        qs = wp.pow(2.0, wp.round(wp.log2(qm)))
+        q = q / qs
     # stick; a stick solution outside the cone by float32 round-off only is put back on it
     P = -(wp.inverse(W) * q)
     ptn = wp.sqrt(P[1] * P[1] + P[2] * P[2])
@@ -241,12 +257,24 @@ def solve_local_3d(W: wp.mat33, q: wp.vec3, mu: float):
         if ptn > mu * P[0]:
             f = mu * P[0] / ptn
             P = wp.vec3(P[0], f * P[1], f * P[2])
-        return P, code | LocalPath.STICK
+        return qs * P, code | LocalPath.STICK
     if mu == 0.0:
-        return wp.vec3(-q[0] / W[0, 0], 0.0, 0.0), code | LocalPath.STICK
+        return qs * wp.vec3(-q[0] / W[0, 0], 0.0, 0.0), code | LocalPath.STICK
     # initial guess: friction opposite to the frictionless slip velocity
     pn0 = -q[0] / W[0, 0]
     ut0 = wp.vec2(q[1] + W[1, 0] * pn0, q[2] + W[2, 0] * pn0)
+    # A grazing slide: the most friction can do, mu P_n through the tangential block, moves
+    # the slip velocity by less than GRAZING of itself, so the slip keeps the frictionless
+    # direction to float32 precision and P_T = -mu P_n u_T0 / |u_T0| is the solution (its
+    # conics, |P_T|^2 ~ (1e-15 P)^2, would underflow float32: sphere columns' floor contacts).
+    wtt = wp.abs(W[1, 1]) + wp.abs(W[2, 2]) + 2.0 * wp.abs(W[1, 2]) + wp.abs(W[1, 0]) + wp.abs(W[2, 0])
+    ut0n = wp.length(ut0)
+    if pn0 > 0.0 and mu * pn0 * wtt <= GRAZING * ut0n:
+        d = -ut0 / ut0n
+        den = W[0, 0] + mu * (W[0, 1] * d[0] + W[0, 2] * d[1])  # u_n = 0 with P_T = mu P_n d
+        if den > 0.0:
+            pn = -q[0] / den
+            return qs * wp.vec3(pn, mu * pn * d[0], mu * pn * d[1]), code | LocalPath.NEWTON
     phi0 = float(0.0)
     if wp.length(ut0) > 0.0:
         phi0 = wp.atan2(-ut0[1], -ut0[0])
@@ -259,10 +287,10 @@ def solve_local_3d(W: wp.mat33, q: wp.vec3, mu: float):
     x, iters, ok = _newton_slide(W, q, mu, x0)
     code = code | (iters << Code.ITER_SHIFT)
     if ok:
-        return wp.vec3(_normal_impulse(W, q, x), x[0], x[1]), code | LocalPath.NEWTON
+        return qs * wp.vec3(_normal_impulse(W, q, x), x[0], x[1]), code | LocalPath.NEWTON
     xf, okf = _fallback_slide(W, q, mu, phi0)
     if okf:
-        return wp.vec3(_normal_impulse(W, q, xf), xf[0], xf[1]), code | LocalPath.FALLBACK
+        return qs * wp.vec3(_normal_impulse(W, q, xf), xf[0], xf[1]), code | LocalPath.FALLBACK
     # unresolved: the admissible candidate of smallest natural-map residual among the
     # frictionless impulse, the stick solution projected on the cone and Newton's last iterate
     best = wp.vec3(pn0, 0.0, 0.0)
@@ -276,7 +304,7 @@ def solve_local_3d(W: wp.mat33, q: wp.vec3, mu: float):
     r = natural_map_residual(W, q, mu, cand)
     if r < best_r:
         best = cand
-    return best, code | LocalPath.UNRESOLVED
+    return qs * best, code | LocalPath.UNRESOLVED
 
 
 @wp.func

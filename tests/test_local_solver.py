@@ -168,21 +168,44 @@ def test_fallback_bisection_hits_an_exact_zero():
     assert res.path[0] in (2, 3)
 
 
-def test_grazing_wall_contact_is_unresolved_but_harmless():
+def test_grazing_wall_contact_is_solved():
     """A degenerate class found in sphere columns (issue 12, item 5; 246 unresolved solves
     in a 1,500-sphere CPU column): a sphere sliding past a wall at 6 cm/s whose approach
     velocity is 3e-16 m/s, 5e-15 of |q|. The solution is a slide with P_n ~ 1e-20, whose
-    conics underflow in float32 (|x|^2 ~ 1e-41), so Newton and the fallback find no
-    validated root and the solver returns its least-residual candidate, counted as
-    unresolved. Against the problem's impulse scale |q| / W_nn the answer is exact to 1e-12:
-    the count is of round-off, not of wrong impulses."""
+    conics underflowed float32 (|x|^2 ~ 1e-41): Newton and the fallback found no root and
+    the contact was counted unresolved. Now a grazing slide (friction moves the slip by
+    less than 1e-8 of itself) is solved in closed form: the float64 answer to 1e-6."""
     W = np.array([[24446.19921875, 0.0, 0.0], [0.0, 85561.6171875, 0.010285163298249245],
                   [0.0, 0.010285163298249245, 85561.59375]])
     q = np.array([-3.151720922971586e-16, -0.006258190143853426, -0.06424518674612045])
     mu = 0.4
     res = local.solve_3d(W, q, np.array([mu]))
-    assert res.path[0] == 4 and not res.ill_posed[0]  # unresolved, well posed
+    assert res.path[0] == 2 and not res.ill_posed[0]  # a slide ("newton" path), well posed
     sols = reference.enumerate_3d(W, q, mu)[0]
     assert len(sols) == 1
-    scale = np.linalg.norm(q) / W[0, 0]
-    assert np.linalg.norm(res.P[0] - sols[0]) < 1e-12 * scale
+    np.testing.assert_allclose(res.P[0], sols[0], rtol=1e-6)
+
+
+@pytest.mark.parametrize("kind", ["spheres", "clumps"])
+def test_the_local_solver_does_not_depend_on_the_velocity_scale(rng, kind):
+    """The problem is homogeneous in q: scaled by 1e-20 .. 1e20, and made grazing (q_n a
+    1e-3 .. 1e-18 share of |q|), every problem is solved (no unresolved path) to the
+    float64 answer."""
+    W, q, mu = reference.random_problems(rng, 60, kind)
+    worst, n = 0.0, 0
+    for scale in (1e-20, 1e-10, 1.0, 1e10, 1e20):
+        for share in (None, 1e-3, 1e-9, 1e-18):
+            qq = q.copy()
+            if share is not None:  # approaching at a tiny share of the tangential speed
+                qq[:, 0] = -share * np.linalg.norm(qq[:, 1:], axis=1)
+            res = local.solve_3d(W, scale * qq, mu)
+            assert not np.any((res.path == 4) & ~res.ill_posed), (scale, share)
+            for k in range(len(W)):
+                if res.ill_posed[k]:
+                    continue
+                sols = reference.enumerate_3d(W[k], qq[k], float(np.atleast_1d(mu)[k % np.size(mu)]))[0]
+                if len(sols) == 1:
+                    ref = sols[0] * scale
+                    worst = max(worst, np.linalg.norm(res.P[k] - ref) / max(np.linalg.norm(ref), 1e-300))
+                    n += 1
+    assert n > 500 and worst < 1e-4
