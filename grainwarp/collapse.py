@@ -7,6 +7,8 @@ height H0, the gate is removed and the grains run out until rest. Writes an HDF5
 distribution P(theta) = (1/2pi)(1 + a cos 2(theta - theta*)) in the x-z plane.
 
     grainwarp collapse                            # small CPU run (about 2 min)
+    grainwarp collapse scene.toml --set grains.aspect=6   # a scene file (grainwarp.scenefile)
+    grainwarp collapse --print-defaults           # a complete scene file of the defaults
     grainwarp collapse --dim 2                    # the planar column (2D rods of disks)
     grainwarp collapse --shape sh --spheres 10    # random spherical-harmonic grains
     grainwarp collapse --device cuda:0 --grains 20000
@@ -32,7 +34,8 @@ from .scenes import ColumnSetup, column_collapse
 from .simulation import Simulation, SolverSettings
 
 
-def parse(argv=None):
+def parser() -> Parser:
+    """The main job's command line (every option, also the keys of a scene file)."""
     p = Parser(prog="grainwarp collapse", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--dim", type=int, default=3, choices=(2, 3), help="3: rods of spheres in a channel; 2: planar rods of disks")
     p.add_argument("--grains", type=cli_int(1, 10**9), default=300, help="number of grains (default 300)")
@@ -67,7 +70,7 @@ def parse(argv=None):
     p.add_argument("--frame-every", type=cli_real(0.0, lo_open=True), default=0.02, help="simulated seconds between frames")
     p.add_argument("--settle-only", action="store_true", help="stop once the column has settled (no collapse)")
     p.add_argument("--device", type=cli_device, default="cpu", help="warp device, e.g. cpu or cuda:0")
-    p.add_argument("--seed", type=cli_int(0, 2**32 - 1), default=0)
+    p.add_argument("--seed", type=cli_int(0, 2**32 - 1), default=0, help="seed of the rain (grain positions, orientations)")
     p.add_argument("--out", default="results/column_collapse.h5", help="HDF5 output file")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--no-network", action="store_true",
@@ -77,7 +80,17 @@ def parse(argv=None):
                    help="frames between checkpoints (OUT.ckpt.h5; 0: only when interrupted)")
     p.add_argument("--resume", action="store_true",
                    help="go on with the interrupted or killed run at --out from its checkpoint (the same options)")
+    p.add_argument("--set", metavar="SECTION.KEY=VALUE", action="append",
+                   help="set one key of the scene (after the scene file and the options; repeatable)")
+    p.add_argument("--print-defaults", action="store_true", help="print a complete scene file of the defaults and exit")
+    return p
+
+
+def parse(argv=None):
+    p = parser()
+    argv = expand_scene(p, list(sys.argv[1:] if argv is None else argv))
     a = p.parse_args(argv)
+    del a.set, a.print_defaults
     try:
         check_output(a.out)
     except InputError as e:
@@ -89,6 +102,40 @@ def parse(argv=None):
     if a.shape == "sh" and a.dim == 2:
         p.error("--shape sh is 3D only (2D grains from outlines: grainwarp.fitting.from_polygon)")
     return a
+
+
+def expand_scene(p, argv: list) -> list:
+    """The command line with a leading scene file (SCENE.toml) and the --set items turned
+    into options: scene file, then the other options, then --set (later ones win);
+    --print-defaults prints the complete file and exits."""
+    from . import scenefile
+
+    if "--print-defaults" in argv:
+        print(scenefile.defaults_toml(p))
+        sys.exit(0)
+    scene, rest, sets = [], [], []
+    try:
+        if argv and argv[0].endswith(".toml") and not argv[0].startswith("-"):
+            scene = scenefile.argv_from(p, scenefile.load(argv[0]), argv[0])
+            argv = argv[1:]
+        i = 0
+        while i < len(argv):
+            x = argv[i]
+            if x == "--set" or x.startswith("--set="):
+                if x == "--set":
+                    if i + 1 >= len(argv):
+                        raise InputError("--set needs SECTION.KEY=VALUE")
+                    i += 1
+                    x = argv[i]
+                else:
+                    x = x[len("--set="):]
+                sets += scenefile.argv_from(p, scenefile.parse_set(x), "--set")
+            else:
+                rest.append(x)
+            i += 1
+    except InputError as e:
+        p.error(str(e))
+    return scene + rest + sets
 
 
 def grain_shapes(a):

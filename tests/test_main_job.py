@@ -302,3 +302,42 @@ def test_example_is_the_readme_snippet_and_runs(name, monkeypatch, capsys):
     monkeypatch.chdir(ROOT)
     runpy.run_path(os.path.join(ROOT, "examples", name), run_name="__main__")
     assert capsys.readouterr().out.strip(), f"examples/{name} printed nothing"
+
+
+def test_a_scene_file_sets_every_option_and_refuses_unknown_keys(tmp_path, capsys):
+    """grainwarp collapse SCENE.toml: the printed defaults read back to the defaults; a
+    file's keys, the options after it and --set apply in that order; unknown tables, keys
+    and bad values are refused by name, in one line, before any work."""
+    from grainwarp import collapse, scenefile
+
+    p_defaults = collapse.parse([])
+    with pytest.raises(SystemExit) as e:
+        collapse.parse(["--print-defaults"])
+    assert e.value.code == 0
+    text = capsys.readouterr().out
+    (tmp_path / "d.toml").write_text(text)
+    assert vars(collapse.parse([str(tmp_path / "d.toml")])) == vars(p_defaults)
+    scene = tmp_path / "s.toml"
+    scene.write_text('[grains]\naspect = 6\nspheres = 5\n[solver]\ntol = 1e-4\nstop = "law"\n'
+                     '[run]\nsettle_only = true\n[output]\nout = "%s"\n' % (tmp_path / "r.h5"))
+    a = collapse.parse([str(scene), "--spheres", "7", "--set", "solver.max_iter=300", "--set", "grains.aspect=4"])
+    assert (a.aspect, a.spheres, a.tol, a.stop, a.settle_only, a.max_iter) == (4.0, 7, 1e-4, "law", True, 300)
+    assert a.out == str(tmp_path / "r.h5")
+    for body, match in [("[grain]\naspect = 2\n", "unknown table [grain]"),
+                        ("[grains]\naspec = 2\n", "unknown key grains.aspec; [grains] takes dim, grains"),
+                        ("[solver]\ntol = -1\n", "solver.tol = -1: must be >= 0"),
+                        ("[solver]\nstop = \"error\"\n", "solver.stop = 'error': must be one of change, law"),
+                        ("[run]\nsettle_only = 1\n", "run.settle_only must be true or false"),
+                        ("[grains\n", "is not valid TOML")]:
+        scene.write_text(body)
+        with pytest.raises(SystemExit) as e:
+            collapse.parse([str(scene)])
+        err = capsys.readouterr().err
+        assert e.value.code == 2 and match in err and len(err.strip().splitlines()) == 1, (body, err)
+    for args, match in [(["--set", "tol=1"], "write section.key=value"), (["--set", "solver.tols=1"], "unknown key"),
+                        ([str(tmp_path / "none.toml")], "does not exist")]:
+        with pytest.raises(SystemExit):
+            collapse.parse(args)
+        assert match in capsys.readouterr().err
+    assert scenefile.check_sections(collapse.parser())
+
