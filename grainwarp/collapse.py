@@ -49,6 +49,11 @@ def parser() -> Parser:
     p.add_argument("--diameter", type=cli_real(0.0, lo_open=True), default=0.005, help="rod diameter, m")
     p.add_argument("--L0", type=cli_real(0.0, lo_open=True), default=None, help="column length behind the gate, m (default 0.05; 2D: 0.12)")
     p.add_argument("--width", type=cli_real(0.0, lo_open=True), default=0.032, help="channel width, m")
+    p.add_argument("--column-aspect", type=cli_real(0.0, 1000.0, lo_open=True), default=None,
+                   help="column aspect ratio a = H0 / L0 to aim at: sets --grains from L0, the width and --packing "
+                        "(the settled a is measured and reported)")
+    p.add_argument("--packing", type=cli_real(0.05, 0.95), default=None,
+                   help="packing fraction --column-aspect assumes (default 0.58; 2D: 0.80)")
     p.add_argument("--mu", type=cli_real(0.0, 10.0), default=0.4, help="grain-grain friction")
     p.add_argument("--mu-wall", type=cli_real(0.0, 10.0), default=0.4, help="grain-wall friction")
     p.add_argument("--mu-r", type=cli_real(0.0, 10.0), default=0.0,
@@ -101,7 +106,33 @@ def parse(argv=None):
         a.L0 = 0.05 if a.dim == 3 else 0.12
     if a.shape == "sh" and a.dim == 2:
         p.error("--shape sh is 3D only (2D grains from outlines: grainwarp.fitting.from_polygon)")
+    if a.packing is None:
+        a.packing = 0.58 if a.dim == 3 else 0.80
+    if a.column_aspect is not None:
+        a.grains = grains_for_aspect(a)
+        if a.grains > 10**9:
+            p.error(f"argument --column-aspect: {a.column_aspect:g} asks for {a.grains} grains (at most 10^9)")
     return a
+
+
+def grain_size(a) -> float:
+    """Volume (2D: area) of one grain of the run's shape (the sh family: its equivalent rod's)."""
+    from . import shapes, shapes2d
+
+    if a.shape == "spheroid":
+        sh = shapes.spheroid(a.aspect, a.diameter, a.spheres) if a.dim == 3 else shapes2d.ellipse_2d(a.aspect, a.diameter, a.spheres)
+    elif a.shape == "sh":
+        sh = shapes.rod(a.aspect, a.diameter, n_spheres=3)
+    else:
+        sh = ColumnSetup(n_grains=1, aspect_ratio=a.aspect, diameter=a.diameter, n_spheres=a.spheres,
+                         dim=a.dim).grain_shapes()[0]
+    return float(sh.volume if a.dim == 3 else sh.area)
+
+
+def grains_for_aspect(a) -> int:
+    """Grains that fill L0 x width x (a L0) (2D: L0 x a L0) at the packing fraction."""
+    box = a.L0 * a.column_aspect * a.L0 * (a.width if a.dim == 3 else 1.0)
+    return max(1, int(round(a.packing * box / grain_size(a))))
 
 
 def expand_scene(p, argv: list) -> list:
@@ -227,7 +258,8 @@ def checkpoint_path(out: str) -> str:
 # solver's may change (after a failure, say: the run goes on from its last checkpoint with
 # the new ones, so it is no longer the same bits as an uninterrupted run)
 RUN_KEYS_FREE = ("out", "quiet", "device", "resume", "checkpoint_every", "no_network")
-DEFAULTS = {"mu_r": 0.0, "mu_r_wall": None}  # options added later: a checkpoint without them had these
+# options added later: a checkpoint without them had these (packing: its dimension's default)
+DEFAULTS = {"mu_r": 0.0, "mu_r_wall": None, "column_aspect": None, "packing": None}
 RUN_KEYS_CHANGEABLE = ("dt", "tol", "stop", "method", "max_iter", "relaxation", "no_mass_split")
 
 
@@ -258,7 +290,10 @@ def resume(a, ckpt):
     extra = sim.checkpoint_extra
     stored = json.loads(extra["args"])
     for k, v in vars(a).items():
-        if k not in RUN_KEYS_FREE + RUN_KEYS_CHANGEABLE and stored.get(k, DEFAULTS.get(k)) != v:
+        old = stored.get(k, DEFAULTS.get(k))
+        if k == "packing" and old is None:
+            old = 0.58 if stored.get("dim", 3) == 3 else 0.80
+        if k not in RUN_KEYS_FREE + RUN_KEYS_CHANGEABLE and old != v:
             raise InputError(f"--resume: --{k.replace('_', '-')} is {v!r} here but {stored.get(k)!r} in the run "
                              f"being resumed (give the same options; only {', '.join(RUN_KEYS_CHANGEABLE)} may change)")
     changed = {k: (stored.get(k), getattr(a, k)) for k in RUN_KEYS_CHANGEABLE if stored.get(k) != getattr(a, k)}
@@ -410,10 +445,13 @@ def summarize(sim, run, a, chunk, rest_energy, wall):
     orient = orientation(model, st)
     stats = sim.stats.arrays()
     contact_iters = float(np.sum(stats["contacts"].astype(np.float64) * stats["iterations"]))
+    solid = float(np.sum(np.array([t.mass / t.density for t in model.templates])[model.body_template]))
     results = {
         "H0": H0,
         "L0": a.L0,
         "column_aspect_H0_over_L0": H0 / a.L0,
+        # the settled column's solid fraction: grain volume (2D: area) over L0 x width x H0
+        "packing_fraction": solid / (a.L0 * H0 * (a.width if a.dim == 3 else 1.0)),
         "L_inf": ext["front"],
         "L_inf_max": ext["front_max"],
         "detached_spheres": ext["detached"],
@@ -448,7 +486,8 @@ def summarize(sim, run, a, chunk, rest_energy, wall):
     plane = "x-z" if a.dim == 3 else "x-y"
     text = "\n".join([
         f"{a.dim}D column: {model.n_bodies} {describe(a)} ({a.spheres} {part} each), L0 = {a.L0:g} m, "
-        f"H0 = {H0:.4g} m (H0/L0 = {H0 / a.L0:.3f}) on {model.device}, mu = {a.mu:g}, mu_r = {a.mu_r:g}",
+        f"H0 = {H0:.4g} m (H0/L0 = {H0 / a.L0:.3f}, packing fraction {results['packing_fraction']:.3f}) on "
+        f"{model.device}, mu = {a.mu:g}, mu_r = {a.mu_r:g}",
         f"runout (L_inf - L0)/L0 = {results['runout']:.3f}   H_inf/L0 = {results['H_inf_over_L0']:.3f}   "
         f"(farthest grain at (x - L0)/L0 = {(ext['front_max'] - a.L0) / a.L0:.3f}, {ext['detached']} spheres detached)",
         f"orientation P(theta) fit ({plane} plane): settled a = {orient0['a']:.3f}, theta* = "

@@ -24,7 +24,7 @@ from .checks import InputError
 
 SECTIONS = {
     "grains": ("dim", "grains", "shape", "sh_set", "aspect", "spheres", "diameter"),
-    "column": ("L0", "width"),
+    "column": ("L0", "width", "column_aspect", "packing"),
     "materials": ("mu", "mu_wall", "mu_r", "mu_r_wall"),
     "solver": ("dt", "tol", "stop", "method", "max_iter", "relaxation", "no_mass_split"),
     "run": ("settle_max", "run_max", "rest", "frame_every", "settle_only", "seed", "device"),

@@ -341,3 +341,23 @@ def test_a_scene_file_sets_every_option_and_refuses_unknown_keys(tmp_path, capsy
         assert match in capsys.readouterr().err
     assert scenefile.check_sections(collapse.parser())
 
+
+
+@pytest.mark.parametrize("dim", [3, 2])
+def test_the_column_aspect_sets_the_grain_count_and_the_packing_is_reported(dim, tmp_path):
+    """--column-aspect a fills L0 x width x a L0 at --packing; the settled column's packing
+    fraction is grain volume over L0 x width x H0, and with it H0 / L0 comes out near a."""
+    from grainwarp import collapse
+
+    a = collapse.parse(["--dim", str(dim), "--column-aspect", "1.0", "--L0", "0.03" if dim == 3 else "0.06",
+                        "--aspect", "1", "--spheres", "1", "--out", str(tmp_path / "c.h5")])
+    v = np.pi / 6 * 0.005**3 if dim == 3 else np.pi / 4 * 0.005**2
+    box = a.L0 * a.L0 * (a.width if dim == 3 else 1.0)
+    assert a.grains == round(a.packing * box / v) and a.packing == (0.58 if dim == 3 else 0.80)
+    res = collapse.main(["--dim", str(dim), "--column-aspect", "1.0", "--L0", str(a.L0), "--aspect", "1",
+                         "--spheres", "1", "--settle-only", "--settle-max", "0.4", "--quiet", "--no-network",
+                         "--out", str(tmp_path / "c.h5")])
+    phi = res["packing_fraction"]
+    assert 0.3 < phi < 0.9
+    # the count was set for a = 1 at the assumed packing: the height follows the measured one
+    assert res["column_aspect_H0_over_L0"] == pytest.approx(a.packing / phi, rel=0.25)
