@@ -46,6 +46,9 @@ def parser() -> Parser:
     p.add_argument("--sh-set", type=cli_int(1, 1000), default=8, help="distinct grains in the sh set (used in turn)")
     p.add_argument("--aspect", type=cli_real(1.0, 100.0), default=3.0, help="rod aspect ratio length/diameter (1: spheres)")
     p.add_argument("--spheres", type=cli_int(1, 200), default=3, help="spheres (2D: disks) per grain")
+    p.add_argument("--orientation", choices=("lying", "flow", "across", "standing", "isotropic"), default=None,
+                   help="how rods rain: lying (random azimuth; 3D default), along the flow, across it (3D), "
+                        "standing, or isotropic (2D default); within 5 degrees")
     p.add_argument("--diameter", type=cli_real(0.0, lo_open=True), default=0.005, help="rod diameter, m")
     p.add_argument("--L0", type=cli_real(0.0, lo_open=True), default=None, help="column length behind the gate, m (default 0.05; 2D: 0.12)")
     p.add_argument("--width", type=cli_real(0.0, lo_open=True), default=0.032, help="channel width, m")
@@ -106,6 +109,8 @@ def parse(argv=None):
         a.L0 = 0.05 if a.dim == 3 else 0.12
     if a.shape == "sh" and a.dim == 2:
         p.error("--shape sh is 3D only (2D grains from outlines: grainwarp.fitting.from_polygon)")
+    if a.dim == 2 and a.orientation == "across":
+        p.error("argument --orientation: 'across' needs a channel (3D); 2D takes lying, flow, standing, isotropic")
     if a.packing is None:
         a.packing = 0.58 if a.dim == 3 else 0.80
     if a.column_aspect is not None:
@@ -259,7 +264,7 @@ def checkpoint_path(out: str) -> str:
 # the new ones, so it is no longer the same bits as an uninterrupted run)
 RUN_KEYS_FREE = ("out", "quiet", "device", "resume", "checkpoint_every", "no_network")
 # options added later: a checkpoint without them had these (packing: its dimension's default)
-DEFAULTS = {"mu_r": 0.0, "mu_r_wall": None, "column_aspect": None, "packing": None}
+DEFAULTS = {"mu_r": 0.0, "mu_r_wall": None, "column_aspect": None, "packing": None, "orientation": None}
 RUN_KEYS_CHANGEABLE = ("dt", "tol", "stop", "method", "max_iter", "relaxation", "no_mass_split")
 
 
@@ -268,7 +273,7 @@ def build(a):
     setup = ColumnSetup(n_grains=a.grains, aspect_ratio=a.aspect, diameter=a.diameter, n_spheres=a.spheres,
                         L0=a.L0, width=a.width, mu=a.mu, mu_wall=a.mu_wall, mu_r=a.mu_r,
                         mu_r_wall=a.mu_r if a.mu_r_wall is None else a.mu_r_wall, seed=a.seed, dim=a.dim,
-                        shape=grain_shapes(a))
+                        shape=grain_shapes(a), orientation=a.orientation)
     builder, walls = column_collapse(setup)
     model = builder.finalize(a.device)
     solver = SolverSettings(tol=a.tol, max_iter=a.max_iter, relaxation=a.relaxation, mass_split=not a.no_mass_split,

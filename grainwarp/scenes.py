@@ -24,7 +24,12 @@ class ColumnSetup:
     shape: any Shape (3D) or Shape2D (2D), or a list of them (a set of statistically
     identical grains, used in turn), instead of the rod family (aspect_ratio, diameter,
     n_spheres are then not used); such grains rain from a lattice of pitch 1.02 of the
-    largest bounding diameter at uniformly random orientations."""
+    largest bounding diameter at uniformly random orientations.
+
+    orientation (rods): how they rain. "lying": horizontal, random azimuth (3D default);
+    "flow": lying along the flow (x); "across": lying across it (y, 3D); "standing":
+    upright; each within 5 degrees. "isotropic": uniformly random (2D default). None: the
+    dimension's default."""
 
     n_grains: int = 300
     aspect_ratio: float = 3.0
@@ -40,6 +45,16 @@ class ColumnSetup:
     seed: int = 0
     dim: int = 3
     shape: object = None
+    orientation: str | None = None
+
+    ORIENTATIONS = ("lying", "flow", "across", "standing", "isotropic")
+
+    def rod_orientation(self) -> str:
+        o = self.orientation or ("lying" if self.dim == 3 else "isotropic")
+        if o not in self.ORIENTATIONS or (self.dim == 2 and o == "across"):
+            valid = [x for x in self.ORIENTATIONS if self.dim == 3 or x != "across"]
+            raise ValueError(f"orientation must be one of {valid} in {self.dim}D, got {o!r}")
+        return o
 
     def grain_shapes(self):
         """The grains' Shapes (3D) or Shape2Ds (2D), as a list."""
@@ -104,23 +119,36 @@ def rain_positions_shape(setup: ColumnSetup, rng: np.random.Generator):
 
 
 def rain_positions(setup: ColumnSetup, rng: np.random.Generator):
-    """Grains on a loose lattice above the floor of the column box: horizontal layers,
-    random azimuth and a tilt of at most 5 degrees, so no two start in contact."""
+    """Rods on a loose lattice above the floor of the column box, so no two start in
+    contact: lying (horizontal layers, random azimuth, or along the flow, or across it) or
+    standing, within a tilt of 5 degrees; or isotropic (a cubic lattice of pitch 1.02 rod
+    lengths, uniformly random orientations). `ColumnSetup.orientation`."""
+    o = setup.rod_orientation()
+    if o == "isotropic":
+        return rain_positions_shape(setup, rng)
     d = setup.diameter
     length = setup.aspect_ratio * d
+    tilt = np.deg2rad(5.0)
     pitch = 1.02 * length  # a lattice cell holds one grain of any azimuth
+    dz = 1.05 * (d + length * np.sin(tilt))
+    if o == "standing":
+        pitch, dz = 1.1 * (d + length * np.sin(tilt)), 1.02 * length + 1.05 * d
     nx = max(1, int((setup.L0 - 0.02 * d) // pitch))
     ny = max(1, int((setup.width - 0.02 * d) // pitch))
-    tilt = np.deg2rad(5.0)
-    dz = 1.05 * (d + length * np.sin(tilt))
     k = np.arange(setup.n_grains)
     ix, iy, iz = k % nx, (k // nx) % ny, k // (nx * ny)
     # centre the lattice in the box
     x0 = 0.5 * (setup.L0 - nx * pitch) + 0.5 * pitch
     y0 = 0.5 * (setup.width - ny * pitch) + 0.5 * pitch
     pos = np.stack([x0 + ix * pitch, y0 + iy * pitch, 0.6 * dz + iz * dz], 1)
+    if o == "standing":
+        pos[:, 2] = 0.5 * dz + iz * dz
     phi = rng.uniform(0, 2 * np.pi, setup.n_grains)
     psi = rng.uniform(-tilt, tilt, setup.n_grains)
+    if o in ("flow", "across"):  # the azimuth within the tilt of its axis, either way along it
+        phi = 0.5 * np.pi * (o == "across") + rng.uniform(-tilt, tilt, setup.n_grains) + np.pi * rng.integers(0, 2, setup.n_grains)
+    if o == "standing":
+        psi = -0.5 * np.pi + psi  # the rod axis (x) turned up to z, then tilted
     # rotate the rod axis (x) by tilt psi about y, then azimuth phi about z
     qz = np.stack([np.zeros_like(phi), np.zeros_like(phi), np.sin(phi / 2), np.cos(phi / 2)], 1)
     qy = np.stack([np.zeros_like(psi), np.sin(psi / 2), np.zeros_like(psi), np.cos(psi / 2)], 1)
@@ -136,12 +164,21 @@ def rain_positions_2d(setup: ColumnSetup, rng: np.random.Generator):
     0.045 D, angles in [0, 2 pi)). Returns (pos (n, 2), angle (n,))."""
     k = np.arange(setup.n_grains)
     if setup.shape is None and setup.aspect_ratio > 1:
-        pitch = 1.02 * setup.grain_length()
+        o = setup.rod_orientation()
+        d, length, tilt = setup.diameter, setup.grain_length(), np.deg2rad(5.0)
+        pitch = dy = 1.02 * length
+        if o in ("lying", "flow"):
+            dy = 1.05 * (d + length * np.sin(tilt))
+        elif o == "standing":
+            pitch, dy = 1.1 * (d + length * np.sin(tilt)), 1.02 * length + 1.05 * d
         nx = max(1, int((setup.L0 - 0.02 * setup.diameter) // pitch))
         ix, iy = k % nx, k // nx
         x0 = 0.5 * (setup.L0 - nx * pitch) + 0.5 * pitch
-        pos = np.stack([x0 + ix * pitch, 0.5 * pitch + iy * pitch], 1)
-        return pos, rng.uniform(0, np.pi, setup.n_grains)
+        pos = np.stack([x0 + ix * pitch, 0.5 * dy + iy * dy], 1)
+        if o == "isotropic":
+            return pos, rng.uniform(0, np.pi, setup.n_grains)
+        base = 0.5 * np.pi if o == "standing" else 0.0
+        return pos, base + rng.uniform(-tilt, tilt, setup.n_grains)
     D = setup.grain_length()
     pitch, dy = 1.1 * D, 1.02 * D
     nx = max(1, int((setup.L0 - 0.01 * D) // pitch))

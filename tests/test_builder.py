@@ -174,3 +174,40 @@ def test_builder_checks_dimensions():
 def test_planar_rotation_helper():
     v = np.array([[1.0, 0.0], [0.0, 2.0]])
     np.testing.assert_allclose(rotate_2d_np(np.array([np.pi / 2, np.pi / 2]), v), [[0, 1], [-2, 0]], atol=1e-15)
+
+
+@pytest.mark.parametrize("dim,orientation", [(3, "lying"), (3, "flow"), (3, "across"), (3, "standing"),
+                                             (3, "isotropic"), (2, "lying"), (2, "flow"), (2, "standing"),
+                                             (2, "isotropic")])
+def test_rods_rain_in_the_orientation_asked_for(dim, orientation):
+    """ColumnSetup.orientation: the rained rods' axes lie within 5 degrees of what was
+    asked (isotropic: no preferred direction), and no two grains start in contact."""
+    from grainwarp.scenes import ColumnSetup, column_collapse
+
+    setup = ColumnSetup(n_grains=400, diameter=0.005, L0=0.06, width=0.032, dim=dim, orientation=orientation)
+    b, _ = column_collapse(setup)
+    model = b.finalize("cpu", overlap_tol=0.0)  # refuses any overlap at the start
+    ax = np.abs(model.body_axes(model.q0))
+    tol = np.sin(np.deg2rad(5.0)) + 1e-9
+    up = ax[:, -1]
+    if orientation == "lying":
+        assert up.max() <= tol and (dim == 2 or np.ptp(np.arctan2(ax[:, 1], ax[:, 0])) > 1.0)
+    elif orientation == "flow":
+        assert np.all(ax[:, 0] >= np.cos(np.deg2rad(5.0)) * np.cos(np.deg2rad(5.0)) - 1e-9)
+    elif orientation == "across":
+        assert np.all(ax[:, 1] >= np.cos(np.deg2rad(5.0)) ** 2 - 1e-9)
+    elif orientation == "standing":
+        assert np.all(up >= np.cos(np.deg2rad(5.0)) - 1e-9)
+    else:
+        from grainwarp.analysis import nematic
+
+        assert nematic(model.body_axes(model.q0))["S"] < 0.15 and up.max() > 0.9 and up.min() < 0.1
+
+
+def test_orientation_is_checked():
+    from grainwarp.scenes import ColumnSetup, column_collapse
+
+    with pytest.raises(ValueError, match="orientation must be one of"):
+        column_collapse(ColumnSetup(n_grains=4, dim=2, orientation="across"))
+    with pytest.raises(ValueError, match="orientation must be one of"):
+        column_collapse(ColumnSetup(n_grains=4, orientation="upright"))

@@ -46,6 +46,8 @@ def parse(argv=None):
     p.add_argument("--grains", type=cli_int(1, 10**8), default=300, help="grains per column")
     p.add_argument("--aspect", type=cli_real(1.0, 100.0), default=3.0, help="rod aspect ratio (1 with --spheres 1: spheres)")
     p.add_argument("--spheres", type=cli_int(1, 200), default=3, help="spheres (2D: disks) per grain")
+    p.add_argument("--orientation", choices=("lying", "flow", "across", "standing", "isotropic"), default=None,
+                   help="how rods rain (grainwarp collapse --orientation)")
     p.add_argument("--diameter", type=cli_real(0.0, lo_open=True), default=0.005, help="grain diameter, m")
     p.add_argument("--L0", type=cli_real(0.0, lo_open=True), default=None, help="column length, m (default 0.05; 2D 0.12)")
     p.add_argument("--width", type=cli_real(0.0, lo_open=True), default=0.032, help="channel width, m (3D)")
@@ -80,7 +82,8 @@ def parse(argv=None):
 def column_setup(a) -> ColumnSetup:
     return ColumnSetup(n_grains=a.grains, aspect_ratio=a.aspect, diameter=a.diameter, n_spheres=a.spheres, L0=a.L0,
                        width=a.width, mu=a.mu, mu_wall=a.mu_wall, mu_r=a.mu_r,
-                       mu_r_wall=a.mu_r if a.mu_r_wall is None else a.mu_r_wall, dim=a.dim)
+                       mu_r_wall=a.mu_r if a.mu_r_wall is None else a.mu_r_wall, dim=a.dim,
+                       orientation=a.orientation)
 
 
 def run_ensemble(a, seeds, progress=None) -> tuple:
