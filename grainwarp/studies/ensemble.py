@@ -35,7 +35,8 @@ from ..simulation import Simulation, SolverSettings
 
 
 # the deposit's network and orientation measures kept per scene (analysis.device_network_measures)
-NETWORK = ("z", "z_no_rattlers", "fabric_anisotropy", "sliding_fraction", "nematic_S", "orientation_a")
+NETWORK = ("z", "z_no_rattlers", "fabric_anisotropy", "sliding_fraction", "nematic_S", "orientation_a",
+           "orientation_theta_star")
 
 
 def parse(argv=None):
@@ -121,8 +122,10 @@ def run_ensemble(a, seeds, progress=None) -> tuple:
             x = model.sphere_world(sim.state.numpy()["x"], sim.state.numpy()["q"])[model.scene_spheres(k)]
             ext = analysis.deposit_extent(x, r[model.scene_spheres(k)])
             if phase[k] == "settle":
+                fit = analysis.fit_orientation(analysis.orientation_angles(model.body_axes(st["q"], model.scene_bodies(k))))
                 out[k].update(t_settle=elapsed, settle_steps=sim.steps_done, H0=ext["height"],
-                              H0_over_L0=ext["height"] / a.L0, settled_at_rest=bool(at_rest))
+                              H0_over_L0=ext["height"] / a.L0, settled_at_rest=bool(at_rest),
+                              orientation_a_settled=fit["a"], orientation_theta_star_settled=fit["theta_star"])
                 sim.remove_wall(walls[k]["gate"])
                 phase[k], start[k] = "collapse", t
             else:
@@ -169,6 +172,8 @@ def main(argv=None):
         "at_rest": int(sum(s["at_rest"] for s in scenes)),
         "iterations_mean": spread([s["iterations_mean"] for s in scenes]),
         **{f"{name}_final": spread([s[f"{name}_final"] for s in scenes]) for name in NETWORK},
+        "orientation_a_settled": spread([s["orientation_a_settled"] for s in scenes]),
+        "orientation_theta_star_settled": spread([s["orientation_theta_star_settled"] for s in scenes]),
         "unconverged_steps": int(sum(s["unconverged_steps"] for s in scenes)),
         "scenes": [{k: v for k, v in s.items() if k != "x_final"} for s in scenes],
         "args": {k: (list(v) if isinstance(v, tuple) else v) for k, v in vars(a).items()},
@@ -187,7 +192,9 @@ def main(argv=None):
     ru, hi = res["runout"], res["H_inf_over_L0"]
     print(f"{a.replicas} columns of {a.grains} grains ({model.n_bodies} in all), mu_r = {a.mu_r:g}: runout "
           f"{ru['mean']:.3f} +- {ru['std']:.3f} (sem {ru['sem']:.3f}), H_inf/L0 {hi['mean']:.3f} +- {hi['std']:.3f}; "
-          f"{res['at_rest']}/{a.replicas} at rest; {steps} steps, {res['steps_per_second']:.1f} steps/s, "
+          f"{res['at_rest']}/{a.replicas} at rest; P(theta) fit a settled {res['orientation_a_settled']['mean']:.3f} "
+          f"+- {res['orientation_a_settled']['std']:.3f}, final {res['orientation_a_final']['mean']:.3f} +- "
+          f"{res['orientation_a_final']['std']:.3f}; {steps} steps, {res['steps_per_second']:.1f} steps/s, "
           f"{res['grain_steps_per_second']:.3g} grain-steps/s, {res['allocated_mb']:.0f} MB arrays")
     for c in checks:
         print(f"scene {c['scene']} alone: bit-identical {c['bit_identical']} (runout {c['runout_alone']:.4f})")
