@@ -323,15 +323,28 @@ def save_checkpoint(sim, path, a, run):
     sim.save_checkpoint(path, extra=extra)
 
 
-def advance(sim, run, a, chunk, rest_energy, gate):
+def rest_energy(rest: float, masses, diameter: float) -> float:
+    """The kinetic energy below which a column is at rest: mean kinetic energy per grain
+    below rest x m g d (m the mean grain mass, d the grain diameter)."""
+    return rest * len(masses) * float(np.mean(masses)) * 9.81 * diameter
+
+
+def phase_end(elapsed: float, kinetic: float, rest: float, t_max: float, dt: float) -> tuple:
+    """(at rest, phase over): at rest once 0.1 s have passed with the kinetic energy below
+    rest; over at rest or at the phase's time limit t_max."""
+    at_rest = elapsed >= 0.1 and kinetic < rest
+    return at_rest, at_rest or elapsed >= t_max - 0.5 * dt
+
+
+def advance(sim, run, a, chunk, rest_e, gate):
     """One chunk of steps, then the phase's end test: rest (kinetic energy below
-    rest_energy after 0.1 s) or the phase's time limit. Settling ends by opening the gate
+    rest_e after 0.1 s) or the phase's time limit. Settling ends by opening the gate
     (or the run, with --settle-only)."""
     sim.step(chunk)
     elapsed = sim.time - run["phase_start"]
     t_max = a.settle_max if run["phase"] == "settle" else a.run_max
-    at_rest = elapsed >= 0.1 and sim.kinetic_energy() < rest_energy
-    if not (at_rest or elapsed >= t_max - 0.5 * sim.dt):
+    _, over = phase_end(elapsed, sim.kinetic_energy(), rest_e, t_max, sim.dt)
+    if not over:
         return
     if run["phase"] == "settle":
         run.update(phase="collapse" if not a.settle_only else "done", t_settle=elapsed, phase_start=sim.time,
@@ -354,7 +367,7 @@ def main(argv=None):
         run = dict(phase="settle", phase_start=0.0, frames=0, wall=0.0, gate=gate, t_settle=0.0, t_run=0.0)
     model = sim.model
     m_grain = float(np.mean([model.templates[t].mass for t in model.body_template]))
-    rest_energy = a.rest * model.n_bodies * m_grain * 9.81 * a.diameter
+    rest_e = rest_energy(a.rest, [model.templates[t].mass for t in model.body_template], a.diameter)
     chunk = max(1, int(round(a.frame_every / a.dt)))
     params = dict(vars(a))
     params.update(n_spheres_total=model.n_spheres, grain_mass=m_grain, mass_method=model.templates[0].mass_method,
@@ -386,7 +399,7 @@ def main(argv=None):
                 frame()
             while run["phase"] != "done":
                 stop.check()  # a first SIGINT / SIGTERM stops here, at a frame
-                advance(sim, run, a, chunk, rest_energy, gate)
+                advance(sim, run, a, chunk, rest_e, gate)
                 run["wall"] = time.perf_counter() - wall0
                 frame()
                 if bar is not None:
@@ -423,7 +436,7 @@ def main(argv=None):
             bar.close()
         wall = time.perf_counter() - wall0
         with stop.critical():
-            results, fits, text = summarize(sim, run, a, chunk, rest_energy, wall)
+            results, fits, text = summarize(sim, run, a, chunk, rest_e, wall)
             out.finish(sim.state.numpy(), sim.stats.arrays(), results)
             if os.path.exists(ckpt):
                 os.remove(ckpt)
@@ -436,7 +449,7 @@ def main(argv=None):
     return results
 
 
-def summarize(sim, run, a, chunk, rest_energy, wall):
+def summarize(sim, run, a, chunk, rest_e, wall):
     """(results dictionary, the deposit's extent and orientation fits, printed summary) of
     a finished run."""
     model = sim.model
@@ -477,7 +490,7 @@ def summarize(sim, run, a, chunk, rest_energy, wall):
         "contact_iterations_per_second": contact_iters / wall,
         "settled_iterations_mean": settled_stats["iterations_mean"],
         "settled_residual_max": settled_stats["residual_max"],
-        "at_rest": bool(sim.kinetic_energy() < rest_energy),
+        "at_rest": bool(sim.kinetic_energy() < rest_e),
         "n_grains": model.n_bodies,
         "n_spheres_total": model.n_spheres,
         "simulated_seconds": run["t_settle"] + run["t_run"],

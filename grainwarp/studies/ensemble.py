@@ -6,9 +6,9 @@
 
 Each scene is the main job's column (`grainwarp collapse`, the same options and solver
 defaults) with seed seed0 + k. Every scene settles, has its own gate opened when it is at
-rest (mean kinetic energy per grain below rest m g d after 0.1 s) or at --settle-max, and
-runs until it is at rest again or --run-max after its gate opened; the test is taken
-every --chunk seconds, as the main job takes it every frame. Per scene: the runout
+rest or at --settle-max, and runs until it is at rest again or --run-max after its gate
+opened: the main job's test (`collapse.phase_end`, `collapse.rest_energy`), taken every
+--chunk seconds as the main job takes it every frame. Per scene: the runout
 (L_inf - L0) / L0, H_inf / L0, H0 / L0, the settling and run times, the sweeps per step, the
 deposit's coordination, fabric anisotropy, sliding fraction, nematic order and P(theta)
 fit (`analysis.device_network_measures`);
@@ -30,6 +30,7 @@ import numpy as np
 
 from .. import analysis
 from ..checks import Parser, cli_device, cli_int, cli_int_list, cli_real
+from ..collapse import phase_end, rest_energy
 from ..scenes import ColumnSetup, column_ensemble
 from ..simulation import Simulation, SolverSettings
 
@@ -98,8 +99,7 @@ def run_ensemble(a, seeds, progress=None) -> tuple:
     n = model.n_scenes
     chunk = max(1, int(round(a.chunk / a.dt)))
     r = model.sphere_radius.numpy()
-    rest = np.array([a.rest * (sl.stop - sl.start) * float(np.mean(model.body_mass_host[sl])) * 9.81 * a.diameter
-                     for sl in (model.scene_bodies(k) for k in range(n))])
+    rest = [rest_energy(a.rest, model.body_mass_host[model.scene_bodies(k)], a.diameter) for k in range(n)]
     phase = ["settle"] * n
     start = np.zeros(n)
     out = [dict(seed=int(s)) for s in seeds]
@@ -113,11 +113,11 @@ def run_ensemble(a, seeds, progress=None) -> tuple:
         for k in range(n):
             if phase[k] == "done":
                 continue
-            elapsed = t - start[k]
-            at_rest = elapsed >= 0.1 and ke[k] < rest[k]
             t_max = a.settle_max if phase[k] == "settle" else a.run_max
-            if not (at_rest or elapsed >= t_max - 0.5 * a.dt):
+            at_rest, over = phase_end(t - start[k], ke[k], rest[k], t_max, a.dt)
+            if not over:
                 continue
+            elapsed = t - start[k]
             st = sim.scene_state(k)
             x = model.sphere_world(sim.state.numpy()["x"], sim.state.numpy()["q"])[model.scene_spheres(k)]
             ext = analysis.deposit_extent(x, r[model.scene_spheres(k)])
