@@ -346,7 +346,8 @@ def test_a_scene_file_sets_every_option_and_refuses_unknown_keys(tmp_path, capsy
 @pytest.mark.parametrize("dim", [3, 2])
 def test_the_column_aspect_sets_the_grain_count_and_the_packing_is_reported(dim, tmp_path):
     """--column-aspect a fills L0 x width x a L0 at --packing; the settled column's packing
-    fraction is grain volume over L0 x width x H0, and with it H0 / L0 comes out near a."""
+    fraction (grain volume over L0 x width x H0) lies in the physical range of a poured
+    packing, and the column comes out a little taller than a."""
     from grainwarp import collapse
 
     a = collapse.parse(["--dim", str(dim), "--column-aspect", "1.0", "--L0", "0.03" if dim == 3 else "0.06",
@@ -358,6 +359,9 @@ def test_the_column_aspect_sets_the_grain_count_and_the_packing_is_reported(dim,
                          "--spheres", "1", "--settle-only", "--settle-max", "0.4", "--quiet", "--no-network",
                          "--out", str(tmp_path / "c.h5")])
     phi = res["packing_fraction"]
-    assert 0.3 < phi < 0.9
-    # the count was set for a = 1 at the assumed packing: the height follows the measured one
-    assert res["column_aspect_H0_over_L0"] == pytest.approx(a.packing / phi, rel=0.25)
+    # below random close packing (3D spheres, 0.64) and hexagonal order (2D disks, 0.907),
+    # above a loose pile's (the top surface counts in H0: 0.44 to 0.47 and 0.70 to 0.73 for
+    # seeds 0 to 2 at this size)
+    lo, hi = (0.40, 0.64) if dim == 3 else (0.65, 0.907)
+    assert lo < phi < hi
+    assert 1.0 < res["column_aspect_H0_over_L0"] < 1.5  # looser than the assumed packing: taller than a = 1
