@@ -92,21 +92,25 @@ class ModelBuilder:
         return out
 
     @classmethod
-    def replicate(cls, scene, n: int, seeds=None) -> tuple:
+    def replicate(cls, scene, n: int | None = None, seeds=None) -> tuple:
         """n scenes of one description: scene(seed) returns a ModelBuilder, or a tuple whose
         first item is one (the rest, e.g. wall ids, is given back per scene); seeds
-        defaults to 0 .. n-1 and must have n integers. Returns (the ensemble's builder,
+        defaults to 0 .. n-1 and must have n integers (n defaults to len(seeds)). Returns (the ensemble's builder,
         [what scene(seeds[k]) returned besides the builder, for each k], the first wall of
         each scene in the ensemble)."""
         from .checks import count
 
         if not callable(scene):
             raise InputError(f"scene must be a function seed -> ModelBuilder, got {type(scene).__name__}")
-        n = count("n", n, 1)
+        if seeds is not None and (isinstance(seeds, (str, bytes)) or not hasattr(seeds, "__len__")):
+            raise InputError(f"seeds must be a sequence of integers (one per scene), got {seeds!r:.60}")
+        if n is None and seeds is None:
+            raise InputError("replicate needs n or seeds")
+        if seeds is not None and len(seeds) == 0:
+            raise InputError("seeds: an ensemble needs at least one seed, got none")
+        n = count("n", len(seeds) if n is None else n, 1)
         if seeds is None:
             seeds = list(range(n))
-        if isinstance(seeds, (str, bytes)) or not hasattr(seeds, "__len__"):
-            raise InputError(f"seeds must be a sequence of {n} integers, got {seeds!r:.60}")
         if len(seeds) != n:
             raise InputError(f"seeds must hold n = {n} integers (one per scene), got {len(seeds)}")
         seeds = [count(f"seeds[{k}]", v, 0) for k, v in enumerate(seeds)]

@@ -225,14 +225,7 @@ def column_ensemble(setup: ColumnSetup, seeds):
     `replace(setup, seed=seeds[k])`."""
     from dataclasses import replace
 
-    from .checks import InputError
-
-    if isinstance(seeds, (str, bytes)) or not hasattr(seeds, "__len__"):
-        raise InputError(f"seeds must be a sequence of integers (one per scene), got {seeds!r:.60}")
-    if len(seeds) == 0:
-        raise InputError("seeds: an ensemble needs at least one seed, got none")
-    builder, walls, first = ModelBuilder.replicate(lambda v: column_collapse(replace(setup, seed=v)), len(seeds),
-                                                   seeds)
+    builder, walls, first = ModelBuilder.replicate(lambda v: column_collapse(replace(setup, seed=v)), seeds=seeds)
     return builder, [{name: f + i for name, i in w.items()} for w, f in zip(walls, first)]
 
 

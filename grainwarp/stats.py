@@ -38,6 +38,7 @@ class StepStats:
     FLOAT_FIELDS = ("residual", "max_overlap", "time", "law_residual", "relaxation", "max_speed", "max_spin")
 
     def __init__(self, guards: dict | None = None):
+        self.n_scenes = 1  # the scene axis of the device statistics (set by append / set_raw)
         self._chunks = []  # (int columns, float columns) per batch: one list append commits a batch
         self._cache = None
         self.guards = guards or {}  # overlap limit, dt, alert gap, body reach: for summary()'s counts
@@ -48,8 +49,6 @@ class StepStats:
         self.n_scenes = si.shape[1]
         self._chunks.append((si[:, :, list(self.INT_COLUMNS)].copy(), sf.copy()))
         self._cache = None
-
-    n_scenes = 1
 
     def raw(self) -> tuple:
         """(int columns, float columns) of every step so far (what a checkpoint keeps):
