@@ -399,8 +399,11 @@ def main(argv=None):
                 frame()
             while run["phase"] != "done":
                 stop.check()  # a first SIGINT / SIGTERM stops here, at a frame
+                was = run["phase"]
                 advance(sim, run, a, chunk, rest_e, gate)
                 run["wall"] = time.perf_counter() - wall0
+                if was == "settle" and run["phase"] != "settle":
+                    run["settle_wall"] = run["wall"]
                 frame()
                 if bar is not None:
                     bar.set_description(run["phase"])
@@ -494,6 +497,15 @@ def summarize(sim, run, a, chunk, rest_e, wall):
         "n_grains": model.n_bodies,
         "n_spheres_total": model.n_spheres,
         "simulated_seconds": run["t_settle"] + run["t_run"],
+        # the phase after the gate opens on its own: its steps at the cap and its wall
+        # time per simulated second (frames and their measures included)
+        "collapse_steps": int(len(stats["unconverged"]) - run["settle_steps"]),
+        "collapse_unconverged_fraction": float(np.mean(stats["unconverged"][run["settle_steps"]:]))
+        if len(stats["unconverged"]) > run["settle_steps"] else 0.0,
+        "collapse_iterations_mean": float(np.mean(stats["iterations"][run["settle_steps"]:]))
+        if len(stats["iterations"]) > run["settle_steps"] else 0.0,
+        "collapse_wall_per_simulated_second": (wall - run.get("settle_wall", wall)) / run["t_run"]
+        if run["t_run"] > 0 else 0.0,
         "status": "complete",
     }
     for k, v in sim.stats.summary().items():
@@ -511,8 +523,11 @@ def summarize(sim, run, a, chunk, rest_e, wall):
         f"orientation P(theta) fit ({plane} plane): settled a = {orient0['a']:.3f}, theta* = "
         f"{np.degrees(orient0['theta_star']):.1f} deg; final a = {orient['a']:.3f}, theta* = "
         f"{np.degrees(orient['theta_star']):.1f} deg (n = {orient['n']}, stderr of a ~ {orient['a_stderr']:.2f})",
-        f"settled column: {settled_stats['iterations_mean']:.1f} Jacobi iterations/step, residual <= "
+        f"settled column: {settled_stats['iterations_mean']:.1f} {a.method} sweeps/step, residual <= "
         f"{settled_stats['residual_max']:.2e}",
+        f"collapse: {results['collapse_steps']} steps, {100 * results['collapse_unconverged_fraction']:.1f} % at the "
+        f"cap, {results['collapse_iterations_mean']:.1f} sweeps/step, "
+        f"{results['collapse_wall_per_simulated_second']:.1f} s of wall time per simulated second",
         f"steps ending at the {a.max_iter}-sweep cap without meeting tol: {summ['unconverged_steps']} of "
         f"{summ['steps']}; contact-law residual of the steps' results: median {np.median(law):.2e}, "
         f"max {law.max():.2e} (units of g dt)",
