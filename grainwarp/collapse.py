@@ -69,6 +69,8 @@ def parser() -> Parser:
     p.add_argument("--stop", choices=("change", "law"), default="change",
                    help="stopping test (SolverSettings.stop); the main job keeps the quick change test by default")
     p.add_argument("--method", choices=("jacobi", "nesterov", "gauss_seidel"), default="jacobi", help="SolverSettings.method")
+    p.add_argument("--reference", choices=("gravity", "flow"), default="gravity",
+                   help="unit of the law residual (SolverSettings.reference): |g| dt, or |g| dt plus the grains' mean speed")
     p.add_argument("--max-iter", type=cli_int(1, 10**7), default=100, help="Jacobi sweeps per step at most")
     p.add_argument("--relaxation", type=cli_real(0.0, 1.0, lo_open=True), default=1.0, help="Jacobi relaxation in (0, 1]")
     p.add_argument("--no-mass-split", action="store_true", help="plain Jacobi blocks W instead of mass-split ones")
@@ -264,8 +266,9 @@ def checkpoint_path(out: str) -> str:
 # the new ones, so it is no longer the same bits as an uninterrupted run)
 RUN_KEYS_FREE = ("out", "quiet", "device", "resume", "checkpoint_every", "no_network")
 # options added later: a checkpoint without them had these (packing: its dimension's default)
-DEFAULTS = {"mu_r": 0.0, "mu_r_wall": None, "column_aspect": None, "packing": None, "orientation": None}
-RUN_KEYS_CHANGEABLE = ("dt", "tol", "stop", "method", "max_iter", "relaxation", "no_mass_split")
+DEFAULTS = {"mu_r": 0.0, "mu_r_wall": None, "column_aspect": None, "packing": None, "orientation": None,
+            "reference": "gravity"}
+RUN_KEYS_CHANGEABLE = ("dt", "tol", "stop", "method", "max_iter", "relaxation", "no_mass_split", "reference")
 
 
 def build(a):
@@ -277,7 +280,7 @@ def build(a):
     builder, walls = column_collapse(setup)
     model = builder.finalize(a.device)
     solver = SolverSettings(tol=a.tol, max_iter=a.max_iter, relaxation=a.relaxation, mass_split=not a.no_mass_split,
-                            stop=a.stop, method=a.method)
+                            stop=a.stop, method=a.method, reference=a.reference)
     sim = Simulation(model, dt=a.dt, gravity=(0, 0, -9.81) if a.dim == 3 else (0, -9.81), solver=solver)
     return sim, walls["gate"]
 
@@ -301,10 +304,11 @@ def resume(a, ckpt):
         if k not in RUN_KEYS_FREE + RUN_KEYS_CHANGEABLE and old != v:
             raise InputError(f"--resume: --{k.replace('_', '-')} is {v!r} here but {stored.get(k)!r} in the run "
                              f"being resumed (give the same options; only {', '.join(RUN_KEYS_CHANGEABLE)} may change)")
-    changed = {k: (stored.get(k), getattr(a, k)) for k in RUN_KEYS_CHANGEABLE if stored.get(k) != getattr(a, k)}
+    changed = {k: (stored.get(k, DEFAULTS.get(k)), getattr(a, k)) for k in RUN_KEYS_CHANGEABLE
+               if stored.get(k, DEFAULTS.get(k)) != getattr(a, k)}
     if changed:
         solver = SolverSettings(tol=a.tol, max_iter=a.max_iter, relaxation=a.relaxation,
-                                mass_split=not a.no_mass_split, stop=a.stop, method=a.method)
+                                mass_split=not a.no_mass_split, stop=a.stop, method=a.method, reference=a.reference)
         extra = sim.checkpoint_extra
         sim = sim.fork(history=True, dt=a.dt, solver=solver)
         sim.checkpoint_extra = extra
@@ -530,7 +534,8 @@ def summarize(sim, run, a, chunk, rest_e, wall):
         f"{results['collapse_wall_per_simulated_second']:.1f} s of wall time per simulated second",
         f"steps ending at the {a.max_iter}-sweep cap without meeting tol: {summ['unconverged_steps']} of "
         f"{summ['steps']}; contact-law residual of the steps' results: median {np.median(law):.2e}, "
-        f"max {law.max():.2e} (units of g dt)",
+        f"max {law.max():.2e} (units of " + ("g dt)" if a.reference == "gravity" else "each step's v_ref = g dt + the "
+        f"grains' mean speed, {np.mean(stats['v_ref']) / (9.81 * a.dt):.3g} g dt on average)"),
         f"{sim.steps_done} steps in {wall:.1f} s: {results['steps_per_second']:.1f} steps/s, "
         f"{results['contact_iterations_per_second']:.3g} contact-iterations/s; at rest: {results['at_rest']}",
         "local-solver paths: " + str({k[5:]: v for k, v in summ.items() if k.startswith("path_")})

@@ -26,7 +26,7 @@ SECTIONS = {
     "grains": ("dim", "grains", "shape", "sh_set", "aspect", "spheres", "diameter", "orientation"),
     "column": ("L0", "width", "column_aspect", "packing"),
     "materials": ("mu", "mu_wall", "mu_r", "mu_r_wall"),
-    "solver": ("dt", "tol", "stop", "method", "max_iter", "relaxation", "no_mass_split"),
+    "solver": ("dt", "tol", "stop", "method", "max_iter", "relaxation", "no_mass_split", "reference"),
     "run": ("settle_max", "run_max", "rest", "frame_every", "settle_only", "seed", "device"),
     "output": ("out", "quiet", "no_network", "checkpoint_every"),
 }

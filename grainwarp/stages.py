@@ -31,6 +31,7 @@ from .kernels import contact_frame as kcf
 from .kernels import detection as kd
 from .kernels import gauss_seidel as kgs
 from .kernels import jacobi as kj
+from .kernels import reference as kref
 from .kernels import scatter as ksc
 from .kernels import scenes as kscn
 from .kernels.dim import TYPES
@@ -38,6 +39,7 @@ from .kernels.enums import EngineMethod, FStat, Law, Stat, Stop
 from .model import Contacts, Model, State
 
 ACCUMULATE = ("gather", "atomic")
+REFERENCES = ("gravity", "flow")
 
 
 @dataclass
@@ -62,8 +64,13 @@ class SolverSettings:
       says little about the error: a 40-sphere tower ends 5 % off at tol 1e-4
       (BENCHMARKS.md, towers). Either way the law residual of each step's result is
       reported (`sim.stats.law_residual`, in reference velocities).
-    reference_velocity: the velocity the law residual is measured in (L/T); default
-      |g| dt, the velocity gravity adds in one step (1 when there is no gravity).
+    reference: what the law residual is measured in, v_ref of each step and scene:
+      "gravity" (default): v0 = |g| dt, the velocity gravity adds in one step (1 when there
+      is no gravity); "flow": v0 plus the mean speed |v| of the scene's bodies at the start
+      of the step, so that a flowing column is solved to a fraction tol of its own
+      velocities and a pile at rest still to tol |g| dt. Each step's v_ref is reported
+      (`sim.stats.v_ref`, L/T).
+    reference_velocity: v0 in place of |g| dt (L/T).
     method: "jacobi" (default), "nesterov" or "gauss_seidel". nesterov: the same Jacobi step (exact local solves,
       relaxation, mass splitting) taken from the extrapolated point
       Y^k = X^k + beta_k (X^k - X^{k-1}), beta_k from Nesterov's sequence, and restarted
@@ -89,6 +96,7 @@ class SolverSettings:
     stop: str = "law"
     reference_velocity: float | None = None
     method: str = "jacobi"
+    reference: str = "gravity"
 
     def check(self):
         """Refuse bad values (InputError naming the field, its value and the range);
@@ -104,6 +112,7 @@ class SolverSettings:
             raise InputError(f"SolverSettings: method={self.method!r} needs accumulate='gather', "
                              f"got {self.accumulate!r}")
         choice("SolverSettings.stop", self.stop, [x.name.lower() for x in Stop])
+        choice("SolverSettings.reference", self.reference, REFERENCES)
         if self.reference_velocity is not None:
             self.reference_velocity = real("SolverSettings.reference_velocity", self.reference_velocity, lo=0.0,
                                            lo_open=True)
@@ -113,8 +122,8 @@ class SolverSettings:
 class StepSettings:
     """What a step needs besides arrays. gravity: the model's vector type (wp.vec3 or
     wp.vec2); query_radius: hash-grid query radius 2 r_max + alert; cell_order: detection
-    threads in hash-grid cell order (1) or in sphere order (0, for benchmarks); v_ref: the
-    reference velocity of the law residual (SolverSettings.reference_velocity); per_color:
+    threads in hash-grid cell order (1) or in sphere order (0, for benchmarks); v_ref: v0 of
+    the law residual's reference velocity (|g| dt or SolverSettings.reference_velocity); per_color:
     method="gauss_seidel" launches its sweep once per colour (True; None: on CUDA) or the
     whole sweep in one launch, in colour order (the same numbers on the CPU); t0: the
     time of step 0; history: per-step statistics slots between host reads."""
@@ -197,6 +206,9 @@ class Scratch:
     no_stop: wp.array
     stats_int: wp.array
     stats_float: wp.array
+    scene_bodies: wp.array
+    speed_sum: wp.array
+    v_ref: wp.array
     launch: Launcher = field(repr=False)
 
     @staticmethod
@@ -246,6 +258,9 @@ class Scratch:
                 no_stop=wp.zeros(int(kscn.ITER) * k, dtype=int),
                 stats_int=wp.zeros((settings.history, k, Stat.COUNT), dtype=int),
                 stats_float=wp.zeros((settings.history, k, FStat.COUNT), dtype=float),
+                scene_bodies=wp.array(np.diff(m.scene_body_start).astype(np.int32), dtype=int),
+                speed_sum=wp.zeros(k, dtype=wp.int64),
+                v_ref=wp.full(k, settings.v_ref, dtype=float),
                 launch=Launcher(m.device),
             )
 
@@ -440,7 +455,7 @@ def law_residual(model, state, contacts, scratch, settings):
 def check_convergence(model, state, contacts, scratch, settings):
     s, sv = scratch, settings.solver
     s.launch(kj.check_convergence, model.n_scenes, [int(Stop[sv.stop.upper()]), int(EngineMethod.from_name(sv.method)),
-             sv.relaxation, sv.tol, settings.v_ref, int(sv.max_iter),
+             sv.relaxation, sv.tol, s.v_ref, int(sv.max_iter),
              s.step_counter, settings.history, s.iter_state, s.iter_max, s.cond, s.accel, s.stats_int, s.stats_float])
 
 
@@ -492,6 +507,16 @@ def solve(model, state, contacts, scratch, settings, capturing: bool = False):
 
 
 # ---------------------------------------------------------------------- finish
+def reference_velocity(model, state, contacts, scratch, settings):
+    """Each scene's v_ref for this step: v0, plus its bodies' mean speed at the start of
+    the step with SolverSettings.reference="flow" (`kernels/reference.py`)."""
+    m, s = model, scratch
+    if settings.solver.reference == "flow":
+        s.launch(kref.body_speed_sum, m.n_bodies, [settings.v_ref, state.body_v, m.body_scene, s.speed_sum])
+    s.launch(kref.scene_reference, m.n_scenes, [settings.v_ref, s.scene_bodies, s.step_counter, settings.history,
+             s.speed_sum, s.v_ref, s.stats_float])
+
+
 def clear_step_stats(model, state, contacts, scratch, settings):
     s = scratch
     s.launch(kj.clear_step_stats, model.n_scenes * max(Stat.COUNT, FStat.COUNT), [s.step_counter, settings.history,
@@ -501,7 +526,7 @@ def clear_step_stats(model, state, contacts, scratch, settings):
 def contact_stats(model, state, contacts, scratch, settings):
     m, c, s = model, contacts, scratch
     s.launch(kj.contact_stats, max(c.capacity, m.n_scenes), [c.count, c.needed, s.step_counter, settings.history,
-             settings.v_ref, c.gap, c.code, c.body_a, c.body_b, c.normal, c.tangent, c.r_a, c.r_b, c.W, c.mu, c.bias, c.P,
+             s.v_ref, c.gap, c.code, c.body_a, c.body_b, c.normal, c.tangent, c.r_a, c.r_b, c.W, c.mu, c.bias, c.P,
              state.body_v, state.body_w, s.inv_I_world, c.roll, c.M, c.scene, m.scene_sphere_start_dev,
              c.sphere_start, c.sphere_count, s.stats_int, s.stats_float])
 
@@ -541,6 +566,7 @@ def step(model, state, contacts, scratch, settings, capturing: bool = False):
     nothing back."""
     args = (model, state, contacts, scratch, settings)
     clear_step_stats(*args)
+    reference_velocity(*args)
     detect(*args)
     free_velocities(*args)
     prepare_contacts(*args)

@@ -21,11 +21,13 @@ class StepStats:
     local-solver path (separate, stick, newton, fallback, unresolved), ill_posed (contacts
     with mu |W_nT| >= W_nn), max_overlap (deepest overlap among pushing contacts, L) and
     law_residual (the contact law's residual of the step's result, max over contacts, in
-    units of the reference velocity, |g| dt by default: `SolverSettings`), unconverged (1
+    units of the step's reference velocity v_ref, |g| dt by default: `SolverSettings`), unconverged (1
     where the iterations reached max_iter without meeting tol; never with tol = 0),
     relaxation (what the step's iterations ended with: method="gauss_seidel" lowers it
     when a step stalls), colors (contacts' colours, method="gauss_seidel"; else 0),
-    max_speed and max_spin (the fastest body's |v| and |w| at the end of the step).
+    max_speed and max_spin (the fastest body's |v| and |w| at the end of the step), v_ref
+    (the step's reference velocity, L/T: `SolverSettings.reference`; NaN for steps of a
+    checkpoint written before it was recorded).
 
     An ensemble (Model.n_scenes > 1) keeps them per scene: each array is (steps, scenes),
     `summary()` counts over scene-steps (means and maxima over all of them), and
@@ -35,7 +37,7 @@ class StepStats:
     INT_FIELDS = ("iterations", "contacts") + PATH_NAMES + ("ill_posed", "unconverged", "colors")
     INT_COLUMNS = (Stat.ITERATIONS, Stat.CONTACTS) + tuple(Stat.PATH0 + k for k in range(len(PATH_NAMES))) + (
         Stat.ILL_POSED, Stat.UNCONVERGED, Stat.COLORS)
-    FLOAT_FIELDS = ("residual", "max_overlap", "time", "law_residual", "relaxation", "max_speed", "max_spin")
+    FLOAT_FIELDS = ("residual", "max_overlap", "time", "law_residual", "relaxation", "max_speed", "max_spin", "v_ref")
 
     def __init__(self, guards: dict | None = None):
         self.n_scenes = 1  # the scene axis of the device statistics (set by append / set_raw)
@@ -58,6 +60,8 @@ class StepStats:
 
     def set_raw(self, si: np.ndarray, sf: np.ndarray):
         si, sf = _scened(np.asarray(si, np.int32)), _scened(np.asarray(sf, np.float32))
+        if sf.shape[2] < FStat.COUNT:  # a checkpoint of a version that recorded fewer columns
+            sf = np.concatenate([sf, np.full(sf.shape[:2] + (FStat.COUNT - sf.shape[2],), np.nan, np.float32)], axis=2)
         self.n_scenes = si.shape[1]
         self._chunks = [(si, sf)] if len(si) else []
         self._cache = None

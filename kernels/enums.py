@@ -82,7 +82,8 @@ class FStat(IntEnum):
     RELAXATION = 4  # the relaxation the step's iterations ended with (gauss_seidel lowers it when stalled)
     MAX_SPEED = 5  # max over bodies of |v| at the end of the step, L/T
     MAX_SPIN = 6  # max over bodies of |w|, 1/T
-    COUNT = 7
+    V_REF = 7  # the step's reference velocity (`reference.py`), L/T
+    COUNT = 8
 
 
 class Stop(IntEnum):

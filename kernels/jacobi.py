@@ -580,7 +580,7 @@ def check_convergence(
     method: int,
     relaxation: float,
     tol: float,
-    v_ref: float,
+    scene_v_ref: wp.array(dtype=float),  # per scene (`reference.scene_reference`)
     max_iter: int,
     step_counter: wp.array(dtype=int),
     hist_len: int,
@@ -598,6 +598,7 @@ def check_convergence(
     iterating, one lower."""
     sc = wp.tid()
     o = ITER * sc
+    v_ref = scene_v_ref[sc]
     if iter_state[o + 1] != 0 or iter_state[o + 3] == 0:  # done, or colours of the sweep remain
         return
     it = iter_state[o] + 1
@@ -695,7 +696,7 @@ def contact_stats(
     needed: wp.array(dtype=int),
     step_counter: wp.array(dtype=int),
     hist_len: int,
-    v_ref: float,
+    scene_v_ref: wp.array(dtype=float),  # per scene (`reference.scene_reference`)
     c_gap: wp.array(dtype=float),
     c_code: wp.array(dtype=int),
     c_body_a: wp.array(dtype=int),
@@ -723,7 +724,7 @@ def contact_stats(
     stats_float: wp.array3d(dtype=float),
 ):
     """Per-step contact statistics of the step's result: paths, ill-posed blocks,
-    non-finite impulses, the deepest pushing overlap and the law residual (in v_ref), each
+    non-finite impulses, the deepest pushing overlap and the law residual (in its scene's v_ref), each
     in its scene's column; a scene's contact count from its spheres' contact lists."""
     c = wp.tid()
     slot = step_counter[0] % hist_len
@@ -750,7 +751,7 @@ def contact_stats(
         wp.atomic_max(stats_float, slot, sc, FStat.MAX_OVERLAP, -c_gap[c])
     r = contact_law_residual_at(c, c_body_a, c_body_b, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu, c_bias, c_P,
                                 body_v, body_w, inv_I_world, c_roll, c_M)
-    rv = r / v_ref
+    rv = r / scene_v_ref[sc]
     if rv > stats_float[slot, sc, FStat.LAW_RESIDUAL]:  # read first: few threads issue the atomic (record_max)
         wp.atomic_max(stats_float, slot, sc, FStat.LAW_RESIDUAL, rv)
 

@@ -90,6 +90,57 @@ def test_stop_method_and_reference_velocity_are_checked():
     assert gw.Simulation(model, dt=DT, gravity=(0, 0, 0)).settings.v_ref == 1.0
 
 
+def _cloud(dim, speeds):
+    """Free spheres (disks), far apart, with the given velocities: no contact."""
+    b = gw.ModelBuilder(dim=dim)
+    t = b.add_shape(gw.shapes.sphere(R) if dim == 3 else gw.shapes2d.disk(R), 2500.0)
+    for k, v in enumerate(speeds):
+        x = np.zeros(dim)
+        x[0] = 0.1 * k
+        b.add_grain(t, x, vel=v)
+    return b.finalize("cpu")
+
+
+@DIMS
+def test_the_flow_reference_velocity_adds_the_grains_mean_speed(dim, rng):
+    """reference="flow": each step's v_ref is |g| dt plus the bodies' mean speed at the
+    start of the step (fixed-point sum: within 1/512 |g| dt per body); "gravity" and a
+    given reference_velocity stay what they were, every step."""
+    v = rng.normal(size=(7, dim)) * 0.3
+    model = _cloud(dim, v)
+    g = np.zeros(dim)
+    g[-1] = -9.81
+    flow = gw.Simulation(model, dt=DT, gravity=g, solver=gw.SolverSettings(reference="flow"))
+    speeds = []
+    for _ in range(3):
+        speeds.append(np.linalg.norm(flow.state.body_v.numpy(), axis=1).mean())
+        flow.step(1)
+    v0 = 9.81 * DT
+    assert flow.stats.v_ref == pytest.approx(v0 + np.array(speeds), abs=v0 / 512)
+    assert flow.stats.v_ref[0] > 10 * v0
+    grav = gw.Simulation(model, dt=DT, gravity=g)
+    grav.step(3)
+    assert np.all(grav.stats.v_ref == np.float32(v0))
+    fixed = gw.Simulation(model, dt=DT, gravity=g, solver=gw.SolverSettings(reference_velocity=0.25, reference="flow"))
+    fixed.step(1)
+    assert fixed.stats.v_ref[0] == pytest.approx(0.25 + speeds[0], abs=0.25 / 512)
+    with pytest.raises(ValueError, match="SolverSettings.reference must be one of"):
+        gw.Simulation(model, dt=DT, solver=gw.SolverSettings(reference="speed"))
+
+
+@DIMS
+def test_a_tower_at_rest_is_solved_alike_with_the_flow_reference(dim):
+    """At rest the grains' mean speed is small against |g| dt: the 40-tower is as right
+    with reference="flow" as with the default, and its converged steps meet tol in their
+    own v_ref."""
+    sim = tower(dim, 40, reference="flow")
+    sim.step(600)
+    assert tower_error(sim, 40) < 1e-3
+    s = sim.stats.arrays()
+    assert np.all(s["v_ref"] >= np.float32(9.81 * DT)) and s["v_ref"][-100:].max() < 1.1 * 9.81 * DT
+    assert np.all((s["law_residual"] <= 1e-3 * (1 + 1e-6)) | (s["iterations"] >= 200))
+
+
 def test_steps_that_end_at_the_cap_are_flagged():
     capped = tower(3, 40, stop="change", tol=1e-9, max_iter=3)  # a tolerance three sweeps cannot meet
     capped.step(20)

@@ -58,6 +58,8 @@ def main(argv=None):
         f.step(min(10, n))  # the fork's first steps record its graph
         wp.synchronize_device(f.model.device)
         done, wall = min(10, n), 0.0
+        mass = float(np.sum(f.model.body_mass_host))
+        rms = []  # the grains' rms speed sqrt(2 E_k / M) after each chunk (outside the timing)
         while done < n:
             k = min(50, n - done)
             t = time.perf_counter()
@@ -65,18 +67,22 @@ def main(argv=None):
             wp.synchronize_device(f.model.device)
             wall += time.perf_counter() - t
             done += k
+            rms.append(float(np.sqrt(2.0 * f.kinetic_energy() / mass)))
         st = f.stats.arrays()
         timed = slice(min(10, n), None)
         r = dict(setting=text, simulated=n * a.dt, steps=n, timed_steps=n - min(10, n), wall=wall,
                  wall_per_simulated_second=wall / ((n - min(10, n)) * a.dt),
                  converged_fraction=float(1.0 - np.mean(st["unconverged"])),
                  sweeps_mean=float(np.mean(st["iterations"])), sweeps_timed_mean=float(np.mean(st["iterations"][timed])),
-                 law_residual_median=float(np.median(st["law_residual"])),
+                 law_residual_median=float(np.median(st["law_residual"])),  # in the steps' v_ref
                  law_residual_p99=float(np.quantile(st["law_residual"], 0.99)),
                  contacts_mean=float(np.mean(st["contacts"])), ill_posed=int(np.sum(st["ill_posed"])),
-                 unresolved=int(np.sum(st["unresolved"])), kinetic_end=float(f.kinetic_energy()))
+                 unresolved=int(np.sum(st["unresolved"])), kinetic_end=float(f.kinetic_energy()),
+                 g_dt=9.81 * a.dt, v_ref_mean=float(np.mean(st["v_ref"])),
+                 law_residual_gdt_median=float(np.median(st["law_residual"] * st["v_ref"] / (9.81 * a.dt))), rms_speed_per_chunk=rms,
+                 law_residual=[float(x) for x in st["law_residual"]], iterations=[int(x) for x in st["iterations"]])
         rec["settings"].append(r)
-        print(json.dumps(r), flush=True)
+        print(json.dumps({k: v for k, v in r.items() if not isinstance(v, list)}), flush=True)
         del f
     if out:
         with open(out, "w") as fh:

@@ -61,6 +61,7 @@ def parse(argv=None):
     p.add_argument("--tol", type=cli_real(0.0), default=1e-3)
     p.add_argument("--stop", choices=("change", "law"), default="change")
     p.add_argument("--method", choices=("jacobi", "nesterov"), default="jacobi")
+    p.add_argument("--reference", choices=("gravity", "flow"), default="gravity", help="SolverSettings.reference")
     p.add_argument("--max-iter", type=cli_int(1, 10**7), default=100)
     p.add_argument("--settle-max", type=cli_real(0.0, lo_open=True), default=0.8, help="longest settling time, s")
     p.add_argument("--run-max", type=cli_real(0.0, lo_open=True), default=1.2, help="longest run after a gate opens, s")
@@ -93,7 +94,7 @@ def run_ensemble(a, seeds, progress=None) -> tuple:
     the simulation, wall seconds of the stepping)."""
     builder, walls = column_ensemble(column_setup(a), seeds)
     model = builder.finalize(a.device)
-    solver = SolverSettings(tol=a.tol, max_iter=a.max_iter, stop=a.stop, method=a.method)
+    solver = SolverSettings(tol=a.tol, max_iter=a.max_iter, stop=a.stop, method=a.method, reference=a.reference)
     g = (0, 0, -9.81) if a.dim == 3 else (0, -9.81)
     sim = Simulation(model, dt=a.dt, gravity=g, solver=solver)
     n = model.n_scenes

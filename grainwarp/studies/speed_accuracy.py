@@ -49,12 +49,14 @@ PREP = SolverSettings(tol=1e-3, max_iter=100, stop="change")  # the main job's s
 
 def parse_setting(text: str) -> SolverSettings:
     parts = text.split(":")
-    if len(parts) < 3 or len(parts) > 6:
-        raise ValueError(f"a setting is STOP:TOL:MAX_ITER[:RELAXATION][:plain][:METHOD], got {text!r}")
+    if len(parts) < 3 or len(parts) > 7:
+        raise ValueError(f"a setting is STOP:TOL:MAX_ITER[:RELAXATION][:plain][:METHOD][:flow], got {text!r}")
     kw = dict(stop=parts[0], tol=float(parts[1]), max_iter=int(parts[2]))
     for extra in parts[3:]:
         if extra == "plain":
             kw["mass_split"] = False
+        elif extra in ("flow", "gravity"):
+            kw["reference"] = extra
         elif extra in [m.name.lower() for m in EngineMethod]:
             kw["method"] = extra
         else:
