@@ -50,6 +50,9 @@ def parser() -> Parser:
                    help="how rods rain: lying (random azimuth; 3D default), along the flow, across it (3D), "
                         "standing, or isotropic (2D default); within 5 degrees")
     p.add_argument("--diameter", type=cli_real(0.0, lo_open=True), default=0.005, help="rod diameter, m")
+    p.add_argument("--size-spread", type=cli_real(0.0, 0.5), default=0.0,
+                   help="grain sizes uniform in [1 - w, 1 + w] x --diameter (length too, same aspect; --shape rod)")
+    p.add_argument("--size-classes", type=cli_int(1, 64), default=8, help="size classes of --size-spread (a template each)")
     p.add_argument("--L0", type=cli_real(0.0, lo_open=True), default=None, help="column length behind the gate, m (default 0.05; 2D: 0.12)")
     p.add_argument("--width", type=cli_real(0.0, lo_open=True), default=0.032, help="channel width, m")
     p.add_argument("--column-aspect", type=cli_real(0.0, 1000.0, lo_open=True), default=None,
@@ -115,6 +118,9 @@ def parse(argv=None):
         p.error("argument --orientation: 'across' needs a channel (3D); 2D takes lying, flow, standing, isotropic")
     if a.packing is None:
         a.packing = 0.58 if a.dim == 3 else 0.80
+    if a.size_spread > 0 and a.shape != "rod":
+        p.error(f"argument --size-spread: sizes spread the rod family (--shape rod, spheres with --aspect 1), "
+                f"got --shape {a.shape}")
     if a.column_aspect is not None:
         a.grains = grains_for_aspect(a)
         if a.grains > 10**9:
@@ -130,9 +136,10 @@ def grain_size(a) -> float:
         sh = shapes.spheroid(a.aspect, a.diameter, a.spheres) if a.dim == 3 else shapes2d.ellipse_2d(a.aspect, a.diameter, a.spheres)
     elif a.shape == "sh":
         sh = shapes.rod(a.aspect, a.diameter, n_spheres=3)
-    else:
-        sh = ColumnSetup(n_grains=1, aspect_ratio=a.aspect, diameter=a.diameter, n_spheres=a.spheres,
-                         dim=a.dim).grain_shapes()[0]
+    else:  # the mean over the size classes (drawn with equal chances)
+        shs = ColumnSetup(n_grains=1, aspect_ratio=a.aspect, diameter=a.diameter, n_spheres=a.spheres, dim=a.dim,
+                          size_spread=a.size_spread, size_classes=a.size_classes).grain_shapes()
+        return float(np.mean([x.volume if a.dim == 3 else x.area for x in shs]))
     return float(sh.volume if a.dim == 3 else sh.area)
 
 
@@ -196,7 +203,9 @@ def describe(a):
     if a.shape == "sh":
         return f"spherical-harmonic grains (set of {a.sh_set})"
     kind = "rods" if a.shape == "rod" else ("spheroids" if a.dim == 3 else "ellipses")
-    return f"{kind} of aspect {a.aspect:g}"
+    spread = f", sizes {1 - a.size_spread:g} to {1 + a.size_spread:g} x {a.diameter:g} m in {a.size_classes} classes" \
+        if a.size_spread > 0 else ""
+    return f"{kind} of aspect {a.aspect:g}{spread}"
 
 
 def sphere_world(model, st):
@@ -267,7 +276,7 @@ def checkpoint_path(out: str) -> str:
 RUN_KEYS_FREE = ("out", "quiet", "device", "resume", "checkpoint_every", "no_network")
 # options added later: a checkpoint without them had these (packing: its dimension's default)
 DEFAULTS = {"mu_r": 0.0, "mu_r_wall": None, "column_aspect": None, "packing": None, "orientation": None,
-            "reference": "gravity"}
+            "reference": "gravity", "size_spread": 0.0, "size_classes": 8}
 RUN_KEYS_CHANGEABLE = ("dt", "tol", "stop", "method", "max_iter", "relaxation", "no_mass_split", "reference")
 
 
@@ -276,7 +285,8 @@ def build(a):
     setup = ColumnSetup(n_grains=a.grains, aspect_ratio=a.aspect, diameter=a.diameter, n_spheres=a.spheres,
                         L0=a.L0, width=a.width, mu=a.mu, mu_wall=a.mu_wall, mu_r=a.mu_r,
                         mu_r_wall=a.mu_r if a.mu_r_wall is None else a.mu_r_wall, seed=a.seed, dim=a.dim,
-                        shape=grain_shapes(a), orientation=a.orientation)
+                        shape=grain_shapes(a), orientation=a.orientation, size_spread=a.size_spread,
+                        size_classes=a.size_classes)
     builder, walls = column_collapse(setup)
     model = builder.finalize(a.device)
     solver = SolverSettings(tol=a.tol, max_iter=a.max_iter, relaxation=a.relaxation, mass_split=not a.no_mass_split,

@@ -23,7 +23,7 @@ except ModuleNotFoundError:  # pragma: no cover
 from .checks import InputError
 
 SECTIONS = {
-    "grains": ("dim", "grains", "shape", "sh_set", "aspect", "spheres", "diameter", "orientation"),
+    "grains": ("dim", "grains", "shape", "sh_set", "aspect", "spheres", "diameter", "size_spread", "size_classes", "orientation"),
     "column": ("L0", "width", "column_aspect", "packing"),
     "materials": ("mu", "mu_wall", "mu_r", "mu_r_wall"),
     "solver": ("dt", "tol", "stop", "method", "max_iter", "relaxation", "no_mass_split", "reference"),

@@ -29,7 +29,12 @@ class ColumnSetup:
     orientation (rods): how they rain. "lying": horizontal, random azimuth (3D default);
     "flow": lying along the flow (x); "across": lying across it (y, 3D); "standing":
     upright; each within 5 degrees. "isotropic": uniformly random (2D default). None: the
-    dimension's default."""
+    dimension's default.
+
+    size_spread (rod family and spheres, shape None): grain sizes spread uniformly over
+    [1 - w, 1 + w] times diameter (and length, at the same aspect ratio), in size_classes
+    classes of equal width (one template each, at the class's middle size), each grain's
+    class drawn at random; the rain lattice is that of the largest class. 0: one size."""
 
     n_grains: int = 300
     aspect_ratio: float = 3.0
@@ -46,6 +51,8 @@ class ColumnSetup:
     dim: int = 3
     shape: object = None
     orientation: str | None = None
+    size_spread: float = 0.0
+    size_classes: int = 8
 
     ORIENTATIONS = ("lying", "flow", "across", "standing", "isotropic")
 
@@ -56,8 +63,27 @@ class ColumnSetup:
             raise ValueError(f"orientation must be one of {valid} in {self.dim}D, got {o!r}")
         return o
 
+    def size_scales(self) -> np.ndarray:
+        """The size classes' scale factors (one 1.0 without a spread)."""
+        w = float(self.size_spread)
+        if not 0.0 <= w <= 0.5:
+            raise ValueError(f"size_spread must lie in [0, 0.5], got {self.size_spread!r}")
+        if w == 0.0:
+            return np.ones(1)
+        if self.shape is not None:
+            raise ValueError("size_spread scales the rod family and spheres (shape=None); got a shape")
+        k = int(self.size_classes)
+        if k != self.size_classes or not 1 <= k <= 64:
+            raise ValueError(f"size_classes must be an integer in [1, 64], got {self.size_classes!r}")
+        return 1.0 - w + (2.0 * np.arange(k) + 1.0) * w / k
+
     def grain_shapes(self):
-        """The grains' Shapes (3D) or Shape2Ds (2D), as a list."""
+        """The grains' Shapes (3D) or Shape2Ds (2D), as a list (one per size class)."""
+        scales = self.size_scales()
+        if len(scales) > 1:
+            from dataclasses import replace
+
+            return [replace(self, size_spread=0.0, diameter=self.diameter * f).grain_shapes()[0] for f in scales]
         if self.shape is not None:
             want = shapes.Shape if self.dim == 3 else shapes2d.Shape2D
             out = list(self.shape) if isinstance(self.shape, (list, tuple)) else [self.shape]
@@ -80,13 +106,20 @@ class ColumnSetup:
         """Lattice length of one grain: rod length, or the largest bounding diameter."""
         if self.shape is not None:
             return 2.0 * max(s.bounding_radius for s in self.grain_shapes())
-        return self.aspect_ratio * self.diameter
+        return self.aspect_ratio * self.max_diameter()
+
+    def max_diameter(self):
+        """The largest size class's diameter (the rain lattice's)."""
+        return self.diameter * float(self.size_scales().max())
 
 
-def _add_cyclic(b, setup, pos, **orient):
-    """Grain k gets template k mod T (T shapes), in one add_grains call per template."""
+def _add_cyclic(b, setup, pos, rng=None, **orient):
+    """Grain k gets template k mod T (T shapes), or with a size spread a size class drawn
+    at random (rng), in one add_grains call per template."""
     ts = [b.add_shape(s, setup.density) for s in setup.grain_shapes()]
     k = np.arange(len(pos))
+    if setup.size_spread > 0:
+        k = rng.integers(0, len(ts), len(pos))
     for i, t in enumerate(ts):
         sel = k % len(ts) == i
         if sel.any():
@@ -126,7 +159,7 @@ def rain_positions(setup: ColumnSetup, rng: np.random.Generator):
     o = setup.rod_orientation()
     if o == "isotropic":
         return rain_positions_shape(setup, rng)
-    d = setup.diameter
+    d = setup.max_diameter()
     length = setup.aspect_ratio * d
     tilt = np.deg2rad(5.0)
     pitch = 1.02 * length  # a lattice cell holds one grain of any azimuth
@@ -165,13 +198,13 @@ def rain_positions_2d(setup: ColumnSetup, rng: np.random.Generator):
     k = np.arange(setup.n_grains)
     if setup.shape is None and setup.aspect_ratio > 1:
         o = setup.rod_orientation()
-        d, length, tilt = setup.diameter, setup.grain_length(), np.deg2rad(5.0)
+        d, length, tilt = setup.max_diameter(), setup.grain_length(), np.deg2rad(5.0)
         pitch = dy = 1.02 * length
         if o in ("lying", "flow"):
             dy = 1.05 * (d + length * np.sin(tilt))
         elif o == "standing":
             pitch, dy = 1.1 * (d + length * np.sin(tilt)), 1.02 * length + 1.05 * d
-        nx = max(1, int((setup.L0 - 0.02 * setup.diameter) // pitch))
+        nx = max(1, int((setup.L0 - 0.02 * d) // pitch))
         ix, iy = k % nx, k // nx
         x0 = 0.5 * (setup.L0 - nx * pitch) + 0.5 * pitch
         pos = np.stack([x0 + ix * pitch, 0.5 * dy + iy * dy], 1)
@@ -207,7 +240,7 @@ def column_collapse(setup: ColumnSetup):
     wm = dict(mu=setup.mu_wall, mu_r=setup.mu_r_wall)
     rods = setup.shape is None and setup.aspect_ratio > 1
     pos, quat = rain_positions(setup, rng) if rods else rain_positions_shape(setup, rng)
-    _add_cyclic(b, setup, pos, quat=quat)
+    _add_cyclic(b, setup, pos, rng, quat=quat)
     walls = {
         "floor": b.add_plane((0, 0, 1), (0, 0, 0), name="floor", **wm),
         "back": b.add_plane((1, 0, 0), (0, 0, 0), name="back", **wm),
@@ -233,7 +266,7 @@ def _column_collapse_2d(setup: ColumnSetup, rng):
     b = ModelBuilder(dim=2, mu=setup.mu, mu_r=setup.mu_r)
     wm = dict(mu=setup.mu_wall, mu_r=setup.mu_r_wall)
     pos, angle = rain_positions_2d(setup, rng)
-    _add_cyclic(b, setup, pos, angle=angle)
+    _add_cyclic(b, setup, pos, rng, angle=angle)
     walls = {
         "floor": b.add_line((0, 1), (0, 0), name="floor", **wm),
         "back": b.add_line((1, 0), (0, 0), name="back", **wm),

@@ -211,3 +211,41 @@ def test_orientation_is_checked():
         column_collapse(ColumnSetup(n_grains=4, dim=2, orientation="across"))
     with pytest.raises(ValueError, match="orientation must be one of"):
         column_collapse(ColumnSetup(n_grains=4, orientation="upright"))
+
+
+@pytest.mark.parametrize("dim,aspect,orientation", [(3, 3.0, "lying"), (3, 3.0, "standing"), (3, 1.0, None),
+                                                    (2, 3.0, "isotropic"), (2, 3.0, "lying"), (2, 1.0, None)])
+def test_a_size_spread_rains_grains_of_every_class_and_none_touch(dim, aspect, orientation):
+    """ColumnSetup.size_spread: grains of size_classes sizes (diameter and length scaled
+    together) spread uniformly over [1 - w, 1 + w] d, each class drawn about equally often,
+    no two grains in contact at the start, and the same setup without a spread unchanged."""
+    from grainwarp.scenes import ColumnSetup, column_collapse
+
+    base = dict(n_grains=400, aspect_ratio=aspect, diameter=0.005, L0=0.06, width=0.032, dim=dim, orientation=orientation)
+    setup = ColumnSetup(size_spread=0.3, size_classes=4, **base)
+    b, _ = column_collapse(setup)
+    model = b.finalize("cpu", overlap_tol=0.0)  # refuses any overlap at the start
+    assert len(model.templates) == 4
+    r = np.array([model.templates[t].radii.max() for t in model.body_template])
+    np.testing.assert_allclose(np.unique(r) / 0.0025, [0.775, 0.925, 1.075, 1.225], rtol=1e-6)
+    counts = np.bincount(model.body_template, minlength=4)
+    assert counts.min() > 0.15 * 400  # 100 expected per class
+    if aspect > 1:  # the length scales with the diameter
+        ext = [np.ptp(model.templates[t].offsets @ model.templates[t].axis) + 2 * model.templates[t].radii.max()
+               for t in range(4)]
+        np.testing.assert_allclose(np.array(ext) / (2 * np.array(sorted(set(r)))), aspect, rtol=1e-6)
+    one = column_collapse(ColumnSetup(**base))[0].finalize("cpu")
+    again = column_collapse(ColumnSetup(size_spread=0.0, **base))[0].finalize("cpu")
+    np.testing.assert_array_equal(one.x0, again.x0)
+
+
+def test_size_spread_is_checked():
+    from grainwarp import shapes
+    from grainwarp.scenes import ColumnSetup, column_collapse
+
+    with pytest.raises(ValueError, match=r"size_spread must lie in \[0, 0.5\], got 0.6"):
+        column_collapse(ColumnSetup(n_grains=4, size_spread=0.6))
+    with pytest.raises(ValueError, match="size_classes must be an integer"):
+        column_collapse(ColumnSetup(n_grains=4, size_spread=0.1, size_classes=0))
+    with pytest.raises(ValueError, match="shape=None"):
+        column_collapse(ColumnSetup(n_grains=4, size_spread=0.1, shape=shapes.sphere(0.005)))

@@ -365,3 +365,22 @@ def test_the_column_aspect_sets_the_grain_count_and_the_packing_is_reported(dim,
     lo, hi = (0.40, 0.64) if dim == 3 else (0.65, 0.907)
     assert lo < phi < hi
     assert 1.0 < res["column_aspect_H0_over_L0"] < 1.5  # looser than the assumed packing: taller than a = 1
+
+
+def test_the_size_spread_option_sets_the_grain_count_from_the_mean_size(tmp_path, capsys):
+    """--size-spread w with --column-aspect counts grains by the classes' mean volume, and
+    is refused for shapes it does not scale (one line, exit 2)."""
+    from grainwarp import collapse
+
+    args = ["--column-aspect", "1.0", "--L0", "0.03", "--aspect", "1", "--spheres", "1"]
+    one = collapse.parse(args)
+    spread = collapse.parse(args + ["--size-spread", "0.4", "--size-classes", "4"])
+    scales = 1 - 0.4 + (2 * np.arange(4) + 1) * 0.4 / 4
+    assert spread.grains == round(one.grains / np.mean(scales**3))
+    for bad, match in ((["--size-spread", "0.6"], "must be in [0, 0.5]"),
+                       (["--size-spread", "0.2", "--shape", "spheroid"], "--shape rod"),
+                       (["--size-classes", "0"], "--size-classes")):
+        with pytest.raises(SystemExit) as e:
+            collapse.parse(bad)
+        err = capsys.readouterr().err
+        assert e.value.code == 2 and match in err and len(err.strip().splitlines()) == 1
