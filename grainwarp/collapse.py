@@ -84,6 +84,9 @@ def parser() -> Parser:
     p.add_argument("--settle-only", action="store_true", help="stop once the column has settled (no collapse)")
     p.add_argument("--device", type=cli_device, default="cpu", help="warp device, e.g. cpu or cuda:0")
     p.add_argument("--seed", type=cli_int(0, 2**32 - 1), default=0, help="seed of the rain (grain positions, orientations)")
+    p.add_argument("--replicas", type=cli_int(1, 100000), default=1,
+                   help="columns of seeds seed, seed + 1, ... stepped together as one ensemble; results per replica "
+                        "and their mean, spread and standard error (grainwarp/replicas.py)")
     p.add_argument("--out", default="results/column_collapse.h5", help="HDF5 output file")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--no-network", action="store_true",
@@ -118,6 +121,8 @@ def parse(argv=None):
         p.error("argument --orientation: 'across' needs a channel (3D); 2D takes lying, flow, standing, isotropic")
     if a.packing is None:
         a.packing = 0.58 if a.dim == 3 else 0.80
+    if a.replicas > 1 and a.resume:
+        p.error("argument --resume: a run of --replicas cannot be resumed yet (it writes no checkpoints); run it again")
     if a.size_spread > 0 and a.shape != "rod":
         p.error(f"argument --size-spread: sizes spread the rod family (--shape rod, spheres with --aspect 1), "
                 f"got --shape {a.shape}")
@@ -276,23 +281,32 @@ def checkpoint_path(out: str) -> str:
 RUN_KEYS_FREE = ("out", "quiet", "device", "resume", "checkpoint_every", "no_network")
 # options added later: a checkpoint without them had these (packing: its dimension's default)
 DEFAULTS = {"mu_r": 0.0, "mu_r_wall": None, "column_aspect": None, "packing": None, "orientation": None,
-            "reference": "gravity", "size_spread": 0.0, "size_classes": 8}
+            "reference": "gravity", "size_spread": 0.0, "size_classes": 8, "replicas": 1}
 RUN_KEYS_CHANGEABLE = ("dt", "tol", "stop", "method", "max_iter", "relaxation", "no_mass_split", "reference")
+
+
+def column_setup(a, seed=None) -> ColumnSetup:
+    """The run's column (seed: a.seed unless given)."""
+    return ColumnSetup(n_grains=a.grains, aspect_ratio=a.aspect, diameter=a.diameter, n_spheres=a.spheres,
+                       L0=a.L0, width=a.width, mu=a.mu, mu_wall=a.mu_wall, mu_r=a.mu_r,
+                       mu_r_wall=a.mu_r if a.mu_r_wall is None else a.mu_r_wall, seed=a.seed if seed is None else seed,
+                       dim=a.dim, shape=grain_shapes(a), orientation=a.orientation, size_spread=a.size_spread,
+                       size_classes=a.size_classes)
+
+
+def solver_settings(a) -> SolverSettings:
+    return SolverSettings(tol=a.tol, max_iter=a.max_iter, relaxation=a.relaxation, mass_split=not a.no_mass_split,
+                          stop=a.stop, method=a.method, reference=a.reference)
+
+
+def simulation(a, model) -> Simulation:
+    return Simulation(model, dt=a.dt, gravity=(0, 0, -9.81) if a.dim == 3 else (0, -9.81), solver=solver_settings(a))
 
 
 def build(a):
     """(simulation, gate wall id) of a fresh run."""
-    setup = ColumnSetup(n_grains=a.grains, aspect_ratio=a.aspect, diameter=a.diameter, n_spheres=a.spheres,
-                        L0=a.L0, width=a.width, mu=a.mu, mu_wall=a.mu_wall, mu_r=a.mu_r,
-                        mu_r_wall=a.mu_r if a.mu_r_wall is None else a.mu_r_wall, seed=a.seed, dim=a.dim,
-                        shape=grain_shapes(a), orientation=a.orientation, size_spread=a.size_spread,
-                        size_classes=a.size_classes)
-    builder, walls = column_collapse(setup)
-    model = builder.finalize(a.device)
-    solver = SolverSettings(tol=a.tol, max_iter=a.max_iter, relaxation=a.relaxation, mass_split=not a.no_mass_split,
-                            stop=a.stop, method=a.method, reference=a.reference)
-    sim = Simulation(model, dt=a.dt, gravity=(0, 0, -9.81) if a.dim == 3 else (0, -9.81), solver=solver)
-    return sim, walls["gate"]
+    builder, walls = column_collapse(column_setup(a))
+    return simulation(a, builder.finalize(a.device)), walls["gate"]
 
 
 def resume(a, ckpt):
@@ -317,8 +331,7 @@ def resume(a, ckpt):
     changed = {k: (stored.get(k, DEFAULTS.get(k)), getattr(a, k)) for k in RUN_KEYS_CHANGEABLE
                if stored.get(k, DEFAULTS.get(k)) != getattr(a, k)}
     if changed:
-        solver = SolverSettings(tol=a.tol, max_iter=a.max_iter, relaxation=a.relaxation,
-                                mass_split=not a.no_mass_split, stop=a.stop, method=a.method, reference=a.reference)
+        solver = solver_settings(a)
         extra = sim.checkpoint_extra
         sim = sim.fork(history=True, dt=a.dt, solver=solver)
         sim.checkpoint_extra = extra
@@ -372,6 +385,10 @@ def advance(sim, run, a, chunk, rest_e, gate):
 
 def main(argv=None):
     a = parse(argv)
+    if a.replicas > 1:
+        from . import replicas
+
+        return replicas.run(a)
     ckpt = checkpoint_path(a.out)
     if a.resume:
         sim, run = resume(a, ckpt)
@@ -430,25 +447,18 @@ def main(argv=None):
             if bar is not None:
                 bar.close()
             failed = isinstance(e, FloatingPointError)
-            status = "failed" if failed else "interrupted"
-            with stop.critical():
+            with stop.critical():  # the checkpoint and the closed output, one piece
                 run["wall"] = time.perf_counter() - wall0
                 # a checkpoint only of a frame's state: a second signal or a failure may
                 # leave the simulation inside a frame's chunk (then the last checkpoint stays)
                 at_frame = sim.steps_done == run.get("frame_step", -1)
                 if at_frame:
                     save_checkpoint(sim, ckpt, a, run)
-                st = sim.state.numpy()
-                out.finish(st, sim.stats.arrays(), dict(status=status, phase=run["phase"], steps=sim.steps_done,
-                           time=st["time"], frames=out.frames, error=str(e) if failed else ""), status=status)
-            why = f"failed ({e})" if failed else f"stopped by {stop.name}"
-            hint = "go on with --resume and a smaller --dt" if failed else "go on with the same command and --resume"
-            if not at_frame:
-                hint = (hint + " (it starts from the checkpoint of an earlier frame)" if os.path.exists(ckpt) else
-                        "no checkpoint was written yet: run the command again without --resume")
-            print(f"grainwarp collapse: {why} at t = {st['time']:.4f} s ({sim.steps_done} steps, {out.frames} frames "
-                  f"in {out.tmp}); {hint}", file=sys.stderr)
-            return {"status": status, "exit_code": 1 if failed else stop.exit_code}
+                hint = "go on with --resume and a smaller --dt" if failed else "go on with the same command and --resume"
+                if not at_frame:
+                    hint = (hint + " (it starts from the checkpoint of an earlier frame)" if os.path.exists(ckpt) else
+                            "no checkpoint was written yet: run the command again without --resume")
+                return close_stopped(sim, out, e, stop, hint, phase=run["phase"])
         if bar is not None:
             bar.close()
         wall = time.perf_counter() - wall0
@@ -464,6 +474,22 @@ def main(argv=None):
     print(f"wrote {a.out} and {png}")
     print(json.dumps({k: results[k] for k in ("runout", "H_inf_over_L0", "orientation_a_final", "steps_per_second")}))
     return results
+
+
+def close_stopped(sim, out, e, stop, hint: str, **record) -> dict:
+    """A run stopped by a signal (KeyboardInterrupt) or failed (FloatingPointError e):
+    close its output with what it has (status, steps, time, frames, error, record), say so
+    in one line with the hint, and return {status, exit_code}."""
+    failed = isinstance(e, FloatingPointError)
+    status = "failed" if failed else "interrupted"
+    with stop.critical():
+        st = sim.state.numpy()
+        out.finish(st, sim.stats.arrays(), dict(status=status, **record, steps=sim.steps_done, time=st["time"],
+                   frames=out.frames, error=str(e) if failed else ""), status=status)
+    why = f"failed ({e})" if failed else f"stopped by {stop.name}"
+    print(f"grainwarp collapse: {why} at t = {st['time']:.4f} s ({sim.steps_done} steps, {out.frames} frames "
+          f"in {out.tmp}); {hint}", file=sys.stderr)
+    return {"status": status, "exit_code": 1 if failed else stop.exit_code}
 
 
 def summarize(sim, run, a, chunk, rest_e, wall):

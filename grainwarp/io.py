@@ -152,9 +152,16 @@ class RunWriter:
     An exception inside the block leaves the partial file as the last flush left it.
 
     resume=k: go on with the partial file of an earlier run of the same model, keeping its
-    first k frames (those its checkpoint knows of)."""
+    first k frames (those its checkpoint knows of).
 
-    def __init__(self, path: str, model, params: dict, resume: int | None = None):
+    shift: (n_scenes, 3) display offsets of an ensemble's scenes (which share one place):
+    what ParaView sees (/frames/sphere_x, centre3 and the walls) is scene k moved by
+    shift[k], so that the replicas stand side by side; /frames/x and /final stay where the
+    simulation has them. series: more per-frame arrays, name -> shape of one frame's value
+    (float64), in /frames/NAME, given to `frame(series=...)`."""
+
+    def __init__(self, path: str, model, params: dict, resume: int | None = None, shift=None,
+                 series: dict | None = None):
         self.path = os.fspath(path)
         self.tmp = partial_path(self.path)
         self.model = model
@@ -163,6 +170,8 @@ class RunWriter:
         self.f = None
         self.frames = 0
         self.sidecar = None  # the XDMF file written by finish()
+        self.shift = None if shift is None else np.asarray(shift, np.float32).reshape(-1, 3)
+        self.series = dict(series or {})
 
     # ------------------------------------------------------------------ setup
     def _create(self, path):
@@ -195,12 +204,20 @@ class RunWriter:
             fr.create_dataset(f"net_{name}", shape=(0,), maxshape=(None,), dtype="f8", chunks=(256,))
         for name in NET_TENSORS:
             fr.create_dataset(f"net_{name}", shape=(0, d, d), maxshape=(None, d, d), dtype="f8", chunks=(64, d, d))
+        for name, shape in self.series.items():
+            shape = tuple(shape)
+            fr.create_dataset(name, shape=(0,) + shape, maxshape=(None,) + shape, dtype="f8", chunks=(64,) + shape)
         nw = m.n_walls
         fr.create_dataset("wall_active", shape=(0, nw), maxshape=(None, nw), dtype="u1", chunks=(64, nw))
         w3 = lambda a: pad3(a.numpy().reshape(nw, -1))  # noqa: E731
         g["wall_kind"] = m.wall_kind.numpy().astype(np.int32)
-        g["wall_normal"], g["wall_lo"], g["wall_hi"] = w3(m.wall_normal), w3(m.wall_lo), w3(m.wall_hi)
-        g["wall_offset"] = m.wall_offset.numpy()
+        normal, lo, hi, offset = w3(m.wall_normal), w3(m.wall_lo), w3(m.wall_hi), m.wall_offset.numpy()
+        if self.shift is not None:  # each scene's walls moved with its grains (display only)
+            ws = self.shift[np.repeat(np.arange(m.n_scenes), np.diff(m.scene_wall_start))]
+            lo, hi = lo + ws, hi + ws
+            offset = offset + np.sum(normal * ws, axis=1).astype(offset.dtype)
+            g["scene_shift"] = self.shift
+        g["wall_normal"], g["wall_lo"], g["wall_hi"], g["wall_offset"] = normal, lo, hi, offset
         return f
 
     def __enter__(self):
@@ -237,15 +254,21 @@ class RunWriter:
         return f
 
     # ------------------------------------------------------------------ frames
-    def frame(self, state: dict, step: int = 0, wall_remove_at=None, network: dict | None = None):
+    def frame(self, state: dict, step: int = 0, wall_remove_at=None, network: dict | None = None,
+              series: dict | None = None):
         """Append one frame and flush it to disk; /progress moves last. wall_remove_at: the
         run's wall removal times (Simulation.scratch.wall_remove_at), else the model's;
-        network: `analysis.network_measures` of the frame (NaN where not given)."""
+        network: `analysis.network_measures` of the frame (NaN where not given); series:
+        more per-frame arrays (name -> array of a fixed shape), each in /frames/NAME."""
         fr = self.f["frames"]
         k = self.frames
         m = self.model
         values = {"time": state["time"], "step": step, "x": state["x"], "q": state["q"]}
         values.update(paraview_fields(m, state))
+        if self.shift is not None:
+            body_shift = self.shift[np.repeat(np.arange(m.n_scenes), np.diff(m.scene_body_start))]
+            values["centre3"] = values["centre3"] + body_shift
+            values["sphere_x"] = values["sphere_x"] + body_shift[m.sphere_body.numpy()]
         remove_at = m.wall_remove_at.numpy() if wall_remove_at is None else np.asarray(wall_remove_at)
         values["wall_active"] = (remove_at > state["time"]).astype(np.uint8)
         net = network or {}
@@ -254,7 +277,14 @@ class RunWriter:
             values[f"net_{name}"] = float(net.get(name, np.nan))
         for name in NET_TENSORS:
             values[f"net_{name}"] = np.asarray(net.get(name, np.full((d, d), np.nan)), dtype=np.float64)
-        for name in FRAME_FIELDS:
+        names = list(FRAME_FIELDS)
+        for name, v in (series or {}).items():
+            v = np.asarray(v)
+            if name not in self.series:  # datasets are made before the single-writer mode starts
+                raise InputError(f"frame series {name!r} was not declared (RunWriter(series=...))")
+            values[name] = v
+            names.append(name)
+        for name in names:
             fr[name].resize(k + 1, axis=0)
             fr[name][k] = values[name]
         self.f["progress"][...] = [k + 1, step, state["time"]]
@@ -262,9 +292,10 @@ class RunWriter:
         self.frames = k + 1
 
     # ------------------------------------------------------------------ the end
-    def finish(self, state: dict, stats: dict, results: dict, status: str = "complete"):
+    def finish(self, state: dict, stats: dict, results: dict, status: str = "complete", tables: dict | None = None):
         """Close the single-writer file, add the summary, close cleanly; a complete run
-        then replaces `path`."""
+        then replaces `path`. tables: group name -> {dataset name -> array}, written beside
+        /results (an ensemble's per-replica results)."""
         self.f.close()
         self.f = None
         with h5py.File(self.tmp, "r+") as f:
@@ -279,6 +310,10 @@ class RunWriter:
             r = f.create_group("results")
             for k, v in results.items():
                 r.attrs[k] = _attr(v)
+            for group, arrays in (tables or {}).items():
+                t = f.create_group(group)
+                for k, v in arrays.items():
+                    t[k] = np.asarray(v)
         if status == "complete":
             os.replace(self.tmp, self.path)
         from . import xdmf

@@ -27,7 +27,7 @@ SECTIONS = {
     "column": ("L0", "width", "column_aspect", "packing"),
     "materials": ("mu", "mu_wall", "mu_r", "mu_r_wall"),
     "solver": ("dt", "tol", "stop", "method", "max_iter", "relaxation", "no_mass_split", "reference"),
-    "run": ("settle_max", "run_max", "rest", "frame_every", "settle_only", "seed", "device"),
+    "run": ("settle_max", "run_max", "rest", "frame_every", "settle_only", "seed", "replicas", "device"),
     "output": ("out", "quiet", "no_network", "checkpoint_every"),
 }
 NOT_IN_FILES = ("resume", "set", "print_defaults")  # what a run is asked to do, not what the scene is

@@ -384,3 +384,37 @@ def test_the_size_spread_option_sets_the_grain_count_from_the_mean_size(tmp_path
             collapse.parse(bad)
         err = capsys.readouterr().err
         assert e.value.code == 2 and match in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("dim", [3, 2])
+def test_replicas_are_the_main_job_of_each_seed_with_their_spread(dim, tmp_path, capsys):
+    """--replicas N steps N columns (seeds seed .. seed + N - 1) as one ensemble: each
+    replica ends bit for bit as the main job of its seed alone, the per-frame series and
+    per-replica tables are written, and the summary's mean / spread / standard error are
+    those of the per-replica results."""
+    import h5py
+
+    from grainwarp import collapse
+
+    small = ["--dim", str(dim), "--grains", "40", "--settle-max", "0.1", "--run-max", "0.06", "--quiet",
+             "--no-network"]
+    res = collapse.main(small + ["--replicas", "2", "--seed", "5", "--out", str(tmp_path / "rep.h5")])
+    alone = collapse.main(small + ["--seed", "6", "--out", str(tmp_path / "alone.h5")])
+    with h5py.File(tmp_path / "rep.h5") as f, h5py.File(tmp_path / "alone.h5") as g:
+        t = f["replicas"]
+        np.testing.assert_array_equal(t["seed"][()], [5, 6])
+        np.testing.assert_array_equal(t["x_done"][40:80], g["final/x"][()])
+        np.testing.assert_array_equal(t["q_done"][40:80], g["final/q"][()])
+        assert t["runout"][1] == alone["runout"] and t["H0_over_L0"][1] == g["results"].attrs["column_aspect_H0_over_L0"]
+        ro = t["runout"][()]
+        assert res["runout_mean"] == pytest.approx(ro.mean()) and res["runout_std"] == pytest.approx(ro.std(ddof=1))
+        assert res["runout_sem"] == pytest.approx(ro.std(ddof=1) / np.sqrt(2))
+        n = f["frames/time"].shape[0]
+        assert f["frames/replica_front"].shape == (n, 2) and f["frames/replica_profile"].shape[:2] == (n, 2)
+        assert f["frames/replica_phase"][-1].tolist() == [2, 2] and f["frames/replica_phase"][0].tolist() == [0, 0]
+        assert f["model/scene_shift"].shape == (2, 3) and f["stats/iterations"].shape[1] == 2
+    assert (tmp_path / "rep.png").exists() and (tmp_path / "rep.xmf").exists()
+    assert "2 replicas (seeds 5..6)" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as e:
+        collapse.parse(["--replicas", "2", "--resume"])
+    assert e.value.code == 2 and "cannot be resumed" in capsys.readouterr().err
