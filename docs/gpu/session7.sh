@@ -15,7 +15,7 @@ if [ "${PART:-1}" = 1 ]; then
   echo "tests done at $(( $(date +%s) - t0 )) s" >> $O/times.txt
   timeout $(( ${DEADLINE_S:-570} - ($(date +%s) - t0) )) python3 docs/gpu/collapse_target.py --device cuda:0 \
       --grains 20000 --L0 0.4 --width 0.1 --settle-max 0.4 --quiet --json $O/collapse_target_20k.json \
-      --settings ${SETTINGS:-change:1e-4:200=0.2,change:1e-3:100=0.2,law:1e-3:200=0.2,law:1e-3:200:flow=0.2,law:1e-3:200:nesterov=0.2,law:1e-3:200:nesterov:flow=0.2,law:1e-2:200:nesterov:flow=0.2,law:1e-3:1000:nesterov:flow=0.1,law:1e-3:200:gauss_seidel:flow=0.03} \
+      --settings ${SETTINGS:-change:1e-4:200=0.2,change:1e-3:100=0.2,law:1e-3:200=0.2,law:1e-2:200:nesterov:flow=0.2,law:1e-2:1000:nesterov:flow=0.2,law:1e-2:200:gauss_seidel:flow=0.03} \
       > $O/collapse_target_20k.txt 2>&1
   echo "target done at $(( $(date +%s) - t0 )) s" >> $O/times.txt
 else
