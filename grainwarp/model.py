@@ -262,6 +262,7 @@ class Contacts:
     # rolling resistance (model.rolling); else (0,) arrays
     roll: wp.array  # (C,) vec2: (mu_r R, R), R the effective radius r_i r_j / (r_i + r_j) (wall: r_i), L
     M: wp.array  # (C,) vec3 (2D: float), rolling moment impulse on side b (world, in the tangent plane), M L^2/T
+    MX: wp.array  # (C,) the moments of the iterate X of method="nesterov" (M holds Y's); else (0,)
     prev_M_world: wp.array  # (C,) the previous step's M (warm start)
 
     scene: wp.array  # (C,) int, the contact's scene (an ensemble, Model.n_scenes > 1); else (0,)
@@ -334,6 +335,7 @@ class Contacts:
                 P_accepted=wp.zeros(C if accelerated else 0, dtype=vec),
                 roll=wp.zeros(Cr, dtype=wp.vec2),
                 M=wp.zeros(Cr, dtype=ang),
+                MX=wp.zeros(Cr if accelerated else 0, dtype=ang),
                 prev_M_world=wp.zeros(Cr, dtype=ang),
                 scene=wp.zeros(C if scenes else 0, dtype=int),
                 color=wp.zeros(Cc, dtype=int),

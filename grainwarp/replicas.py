@@ -4,7 +4,7 @@ each scene runs bit for bit as it would alone: docs/method.md, "Ensembles").
 
 Each replica settles, has its own gate opened once it is at rest (or at --settle-max), and
 runs until it is at rest again (or --run-max after its gate opened): the main job's test
-(`collapse.phase_end`), taken at every frame. The run goes on until every replica is done.
+(`mainjob.phase_end`), taken at every frame. The run goes on until every replica is done.
 
 Output (OUT.h5, through `io.RunWriter`; the layout of the main job's file, plus):
 
@@ -74,18 +74,18 @@ def spread(v) -> dict:
 def run(a) -> dict:
     """The replicas' run (a: `collapse.parse` options with a.replicas > 1); returns the
     results dictionary (summary) and writes a.out."""
-    from . import collapse
+    from . import mainjob
 
     if a.resume:
         raise InputError("--resume: a run of --replicas cannot be resumed yet (no checkpoints); run it again")
     n = a.replicas
     seeds = [a.seed + k for k in range(n)]
-    builder, walls = column_ensemble(collapse.column_setup(a), seeds)
+    builder, walls = column_ensemble(mainjob.column_setup(a), seeds)
     model = builder.finalize(a.device)
-    sim = collapse.simulation(a, model)
+    sim = mainjob.simulation(a, model)
     r = model.sphere_radius.numpy()
     solid = np.array([t.mass / t.density for t in model.templates])[model.body_template]
-    rest = [collapse.rest_energy(a.rest, model.body_mass_host[model.scene_bodies(k)], a.diameter) for k in range(n)]
+    rest = [mainjob.rest_energy(a.rest, model.body_mass_host[model.scene_bodies(k)], a.diameter) for k in range(n)]
     chunk = max(1, int(round(a.frame_every / a.dt)))
     phase = np.zeros(n, np.int64)  # 0 settle, 1 collapse, 2 done
     start = np.zeros(n)
@@ -136,7 +136,7 @@ def run(a) -> dict:
                 ke = sim.scene_kinetic_energies()
                 for k in np.flatnonzero(phase < 2):
                     t_max = a.settle_max if phase[k] == 0 else a.run_max
-                    at_rest, over = collapse.phase_end(sim.time - start[k], ke[k], rest[k], t_max, a.dt)
+                    at_rest, over = mainjob.phase_end(sim.time - start[k], ke[k], rest[k], t_max, a.dt)
                     if not over:
                         continue
                     ext, fit = m["ext"][k]
@@ -168,7 +168,7 @@ def run(a) -> dict:
         except (KeyboardInterrupt, FloatingPointError) as e:
             if bar is not None:
                 bar.close()
-            return collapse.close_stopped(sim, out, e, stop, "a run of replicas cannot be resumed yet: run it again")
+            return mainjob.close_stopped(sim, out, e, stop, "a run of replicas cannot be resumed yet: run it again")
         if bar is not None:
             bar.close()
         wall = time.perf_counter() - t0
@@ -197,7 +197,7 @@ def png_path(out: str) -> str:
 
 
 def summary_text(a, model, res) -> str:
-    from .collapse import describe
+    from .mainjob import describe
 
     def pm(q, f=".3f"):
         return f"{res[q + '_mean']:{f}} +- {res[q + '_std']:{f}} (sem {res[q + '_sem']:{f}})"

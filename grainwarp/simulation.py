@@ -79,9 +79,8 @@ class Simulation(RunChecks):
             raise InputError(f"solver must be a SolverSettings, got {type(solver).__name__} ({solver!r:.60})")
         solver.check()
         self.rolling = model.rolling
-        if self.rolling and (solver.method == "nesterov" or solver.accumulate != "gather"):
-            raise InputError(f"rolling resistance (mu_r > 0 in the model) is solved by method='jacobi' or "
-                             f"'gauss_seidel' with accumulate='gather'; got method={solver.method!r}, "
+        if self.rolling and solver.accumulate != "gather":
+            raise InputError(f"rolling resistance (mu_r > 0 in the model) is solved with accumulate='gather'; got "
                              f"accumulate={solver.accumulate!r}")
         if model.n_scenes > 1 and (solver.method == "gauss_seidel" or solver.accumulate != "gather"):
             raise InputError(f"an ensemble ({model.n_scenes} scenes) is solved by method='jacobi' or 'nesterov' with "

@@ -353,7 +353,7 @@ def begin_solve(model, state, contacts, scratch, settings):
     s.launch(kj.begin_iterations, model.n_scenes, [int(EngineMethod.from_name(sv.method)), sv.relaxation, s.iter_state,
              s.iter_max, s.cond, s.accel])
     if settings.solver.method == "nesterov":
-        s.launch(kj.begin_accelerated, c.capacity, [c.count, c.P, c.P_accepted, s.accel])
+        s.launch(kj.begin_accelerated, c.capacity, [c.count, c.P, c.M, c.P_accepted, c.MX, s.accel])
 
 
 def gather(model, state, contacts, scratch, settings, final: bool = False, every: int = 0):
@@ -369,9 +369,11 @@ def sweep(model, state, contacts, scratch, settings):
     c, s, sv = contacts, scratch, settings.solver
     law = int(sv.stop == "law")
     if sv.method == "nesterov":
-        s.launch(kj.contact_sweep_accelerated, c.capacity, [sv.relaxation, law, s.iter_state, c.count, s.accel, c.body_a,
+        kernel = kj.contact_sweep_accelerated_rolling if c.roll.shape[0] else kj.contact_sweep_accelerated
+        s.launch(kernel, c.capacity, [sv.relaxation, law, s.iter_state, c.count, s.accel, c.body_a,
                  c.body_b, c.normal, c.tangent, c.r_a, c.r_b, c.Ws, c.mu, c.bias, state.body_v, state.body_w, c.P,
-                 c.P_accepted, c.code, s.iter_max, c.slot_a, c.slot_b, c.entry_f, c.entry_tau, c.scene])
+                 c.P_accepted, c.code, s.iter_max, c.slot_a, c.slot_b, c.entry_f, c.entry_tau, int(sv.mass_split),
+                 c.body_count, s.inv_I_world, c.roll, c.M, c.MX, c.scene])
         return
     kernel = kj.contact_sweep_rolling if c.roll.shape[0] else kj.contact_sweep
     s.launch(kernel, c.capacity, [sv.relaxation, law, s.iter_state, c.count, c.body_a, c.body_b, c.normal,
@@ -501,7 +503,7 @@ def solve(model, state, contacts, scratch, settings, capturing: bool = False):
     elif method == "nesterov":  # the result is the iterate X, not the extrapolated Y
         c, s = contacts, scratch
         s.launch(kj.accept_accelerated, c.capacity, [c.count, c.body_b, c.normal, c.tangent, c.r_a, c.r_b,
-                 c.P_accepted, c.slot_a, c.slot_b, c.P, c.entry_f, c.entry_tau])
+                 c.P_accepted, c.MX, c.slot_a, c.slot_b, c.P, c.M, c.entry_f, c.entry_tau])
         gather(*args, final=True)
 
 

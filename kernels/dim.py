@@ -36,7 +36,7 @@ ROLES = {
     "wall_normal": "vec", "wall_lo": "vec", "wall_hi": "vec",
     "c_normal": "vec", "c_tangent": "vec", "c_point": "vec", "c_ra": "vec", "c_rb": "vec",
     "c_W": "mat", "c_Ws": "mat", "c_P": "vec", "c_X": "vec", "prev_P_world": "vec",
-    "entry_f": "vec", "entry_tau": "ang", "c_M": "ang", "prev_M_world": "ang",
+    "entry_f": "vec", "entry_tau": "ang", "c_M": "ang", "c_MX": "ang", "prev_M_world": "ang",
     "roll_A": "inv_I", "roll_n": "vec", "roll_w0": "ang", "roll_M": "ang",
     # assembled problems and local-solver batches
     "blocks": "mat", "D_blocks": "mat", "W": "mat", "q": "vec", "r": "vec", "r_in": "vec", "r_out": "vec", "P": "vec",

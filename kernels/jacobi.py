@@ -203,6 +203,7 @@ def rolling_step(
     body_w: wp.array(dtype=Any),
     c_roll: wp.array(dtype=wp.vec2),
     c_M: wp.array(dtype=Any),
+    M_prev: Any,
     iter_max: wp.array(dtype=float),
     o: int,
 ):
@@ -211,7 +212,9 @@ def rolling_step(
     the contact's own rolling impulse, plus what the change dpw of its force impulse does
     to it, gives omega_0; the exact rolling solve at the new P_n (`rolling.rolling_solve`),
     relaxed. Also the law residual of the iterate (law != 0) and the change measure in
-    force-impulse units (M / R). Returns the new moment impulse, stored in c_M."""
+    force-impulse units (M / R) against M_prev (the last iterate: c_M[c], or for
+    method="nesterov" the iterate X behind the extrapolated c_M). Returns the new moment
+    impulse, stored in c_M."""
     roll = c_roll[c]
     Ia, Ib = inverse_inertias(ba, bb, inv_I_world)
     sa, sb = rolling_scale(ba, bb, mass_split, body_count)
@@ -224,7 +227,7 @@ def rolling_step(
     M_hat = rolling_solve(A, n, t, w0, roll[0] * pn_new)
     M_new = M_old + relaxation * (M_hat - M_old)
     c_M[c] = M_new
-    record_max(iter_max, o, magnitude(M_new - M_old) / roll[1], magnitude(M_new) / roll[1])
+    record_max(iter_max, o, magnitude(M_new - M_prev) / roll[1], magnitude(M_new) / roll[1])
     return M_new
 
 
@@ -329,7 +332,8 @@ def _contact_sweep(rolling: bool):
         m = zero(entry_tau)
         if wp.static(rolling):
             m = rolling_step(c, relaxation, law, ba, bb, c_normal[c], c_tangent[c], c_ra[c], c_rb[c], F * (P_new - P_old),
-                             P_old[0], P_new[0], mass_split, body_count, inv_I_world, body_w, c_roll, c_M, iter_max, o)
+                             P_old[0], P_new[0], mass_split, body_count, inv_I_world, body_w, c_roll, c_M, c_M[c],
+                             iter_max, o)
         store_entries(c, bb, F * P_new, c_ra[c], c_rb[c], c_slot_a, c_slot_b, entry_f, entry_tau, m)
 
     contact_sweep.__qualname__ = "contact_sweep_rolling" if rolling else "contact_sweep"  # the kernel's key
@@ -340,72 +344,108 @@ contact_sweep = _contact_sweep(False)
 contact_sweep_rolling = _contact_sweep(True)
 
 
-@wp.kernel
-def contact_sweep_accelerated(
-    relaxation: float,
-    law: int,
-    iter_state: wp.array(dtype=int),
-    count: wp.array(dtype=int),
-    accel: wp.array(dtype=float),  # [theta, beta, best measure, sweeps since] (`check_convergence`)
-    # Contacts in:
-    c_body_a: wp.array(dtype=int),
-    c_body_b: wp.array(dtype=int),
-    c_normal: wp.array(dtype=Any),
-    c_tangent: wp.array(dtype=Any),
-    c_ra: wp.array(dtype=Any),
-    c_rb: wp.array(dtype=Any),
-    c_W: wp.array(dtype=Any),
-    c_mu: wp.array(dtype=float),
-    c_bias: wp.array(dtype=float),
-    # Iterate in:
-    body_v: wp.array(dtype=Any),
-    body_w: wp.array(dtype=Any),
-    # In/out: c_P the extrapolated point Y^k (the body velocities are Y's), c_X the iterate X^k
-    c_P: wp.array(dtype=Any),
-    c_X: wp.array(dtype=Any),
-    c_code: wp.array(dtype=int),
-    iter_max: wp.array(dtype=float),
-    # Body-list entries out (of Y^{k+1}):
-    c_slot_a: wp.array(dtype=int),
-    c_slot_b: wp.array(dtype=int),
-    entry_f: wp.array(dtype=Any),
-    entry_tau: wp.array(dtype=Any),
-    c_scene: wp.array(dtype=int),  # no entries: one scene
-):
-    """Nesterov-accelerated Jacobi: X^{k+1} = the Jacobi step (exact local solves) from
-    Y^k, then Y^{k+1} = X^{k+1} + beta (X^{k+1} - X^k). The residual maxima are those of
-    the iterates X (change X^{k+1} - X^k); the velocities follow Y."""
-    c = wp.tid()
-    if c >= count[0]:
-        return
-    o = scene_base(c, c_scene)
-    if iter_state[o + 1] != 0:
-        return
-    bb = c_body_b[c]
-    Y = c_P[c]
-    F, X_new, code = local_step(c, relaxation, law, c_body_a[c], bb, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu,
-                                c_bias, body_v, body_w, Y, iter_max, o)
-    X_old = c_X[c]
-    Y_new = X_new + accel[o + 1] * (X_new - X_old)
-    c_X[c] = X_new
-    c_P[c] = Y_new
-    c_code[c] = code
-    record_max(iter_max, o, wp.length(X_new - X_old), wp.length(X_new))
-    store_entries(c, bb, F * Y_new, c_ra[c], c_rb[c], c_slot_a, c_slot_b, entry_f, entry_tau, zero(entry_tau))
+def _contact_sweep_accelerated(rolling: bool):
+    """The Nesterov-accelerated sweep kernel, with (rolling=True) or without the rolling
+    block."""
+
+    def contact_sweep_accelerated(
+        relaxation: float,
+        law: int,
+        iter_state: wp.array(dtype=int),
+        count: wp.array(dtype=int),
+        accel: wp.array(dtype=float),  # [theta, beta, best measure, sweeps since] (`check_convergence`)
+        # Contacts in:
+        c_body_a: wp.array(dtype=int),
+        c_body_b: wp.array(dtype=int),
+        c_normal: wp.array(dtype=Any),
+        c_tangent: wp.array(dtype=Any),
+        c_ra: wp.array(dtype=Any),
+        c_rb: wp.array(dtype=Any),
+        c_W: wp.array(dtype=Any),
+        c_mu: wp.array(dtype=float),
+        c_bias: wp.array(dtype=float),
+        # Iterate in:
+        body_v: wp.array(dtype=Any),
+        body_w: wp.array(dtype=Any),
+        # In/out: c_P the extrapolated point Y^k (the body velocities are Y's), c_X the iterate X^k
+        c_P: wp.array(dtype=Any),
+        c_X: wp.array(dtype=Any),
+        c_code: wp.array(dtype=int),
+        iter_max: wp.array(dtype=float),
+        # Body-list entries out (of Y^{k+1}):
+        c_slot_a: wp.array(dtype=int),
+        c_slot_b: wp.array(dtype=int),
+        entry_f: wp.array(dtype=Any),
+        entry_tau: wp.array(dtype=Any),
+        # Rolling resistance (c_roll, c_M, c_MX without entries: none): c_M the moments of
+        # Y, c_MX those of X
+        mass_split: int,
+        body_count: wp.array(dtype=int),
+        inv_I_world: wp.array(dtype=Any),
+        c_roll: wp.array(dtype=wp.vec2),
+        c_M: wp.array(dtype=Any),
+        c_MX: wp.array(dtype=Any),
+        c_scene: wp.array(dtype=int),  # no entries: one scene
+    ):
+        """Nesterov-accelerated Jacobi: X^{k+1} = the Jacobi step (exact local solves) from
+        Y^k, then Y^{k+1} = X^{k+1} + beta (X^{k+1} - X^k), for the force impulses and (with
+        rolling resistance) the moment impulses alike. The residual maxima are those of the
+        iterates X (change X^{k+1} - X^k); the velocities follow Y."""
+        c = wp.tid()
+        if c >= count[0]:
+            return
+        o = scene_base(c, c_scene)
+        if iter_state[o + 1] != 0:
+            return
+        ba = c_body_a[c]
+        bb = c_body_b[c]
+        Y = c_P[c]
+        F, X_new, code = local_step(c, relaxation, law, ba, bb, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu,
+                                    c_bias, body_v, body_w, Y, iter_max, o)
+        X_old = c_X[c]
+        beta = accel[o + 1]
+        Y_new = X_new + beta * (X_new - X_old)
+        c_X[c] = X_new
+        c_P[c] = Y_new
+        c_code[c] = code
+        record_max(iter_max, o, wp.length(X_new - X_old), wp.length(X_new))
+        m = zero(entry_tau)
+        if wp.static(rolling):
+            MX_old = c_MX[c]
+            MX_new = rolling_step(c, relaxation, law, ba, bb, c_normal[c], c_tangent[c], c_ra[c], c_rb[c],
+                                  F * (X_new - Y), Y[0], X_new[0], mass_split, body_count, inv_I_world, body_w, c_roll,
+                                  c_M, MX_old, iter_max, o)
+            m = MX_new + beta * (MX_new - MX_old)
+            c_MX[c] = MX_new
+            c_M[c] = m
+        store_entries(c, bb, F * Y_new, c_ra[c], c_rb[c], c_slot_a, c_slot_b, entry_f, entry_tau, m)
+
+    contact_sweep_accelerated.__qualname__ = ("contact_sweep_accelerated_rolling" if rolling
+                                              else "contact_sweep_accelerated")
+    return wp.kernel(contact_sweep_accelerated, module="unique")
+
+
+contact_sweep_accelerated = _contact_sweep_accelerated(False)
+contact_sweep_accelerated_rolling = _contact_sweep_accelerated(True)
 
 
 @wp.kernel
 def begin_accelerated(
     count: wp.array(dtype=int),
     c_P: wp.array(dtype=Any),
+    c_M: wp.array(dtype=Any),  # no entries: no rolling resistance
     # Out:
     c_X: wp.array(dtype=Any),
+    c_MX: wp.array(dtype=Any),
     accel: wp.array(dtype=float),
 ):
-    """X^0 = Y^0 = the warm-start impulses (theta = 1, beta = 0: `begin_iterations`)."""
+    """X^0 = Y^0 = the warm-start impulses and moments (theta = 1, beta = 0:
+    `begin_iterations`)."""
     c = wp.tid()
     if c < count[0]:
         c_X[c] = c_P[c]
+        if c_M.shape[0] > 0:
+            c_MX[c] = c_M[c]
 
 
 @wp.kernel
@@ -417,22 +457,28 @@ def accept_accelerated(
     c_ra: wp.array(dtype=Any),
     c_rb: wp.array(dtype=Any),
     c_X: wp.array(dtype=Any),
+    c_MX: wp.array(dtype=Any),  # no entries: no rolling resistance
     c_slot_a: wp.array(dtype=int),
     c_slot_b: wp.array(dtype=int),
     # Out:
     c_P: wp.array(dtype=Any),
+    c_M: wp.array(dtype=Any),
     entry_f: wp.array(dtype=Any),
     entry_tau: wp.array(dtype=Any),
 ):
-    """After the last sweep: the step's impulses are the iterate X (inside the cones),
-    not the extrapolated Y; its entries, for the gather that follows."""
+    """After the last sweep: the step's impulses (and moments) are the iterate X (inside
+    the cones), not the extrapolated Y; its entries, for the gather that follows."""
     c = wp.tid()
     if c >= count[0]:
         return
     X = c_X[c]
     c_P[c] = X
+    m = zero(entry_tau)
+    if c_MX.shape[0] > 0:
+        m = c_MX[c]
+        c_M[c] = m
     store_entries(c, c_body_b[c], frame(c_normal[c], c_tangent[c]) * X, c_ra[c], c_rb[c], c_slot_a, c_slot_b,
-                  entry_f, entry_tau, zero(entry_tau))
+                  entry_f, entry_tau, m)
 
 
 @wp.kernel
@@ -786,6 +832,7 @@ def body_stats(
             wp.atomic_max(stats_float, slot, sc, FStat.MAX_SPIN, sw)
 
 
-for _k in (contact_sweep, contact_sweep_rolling, contact_sweep_accelerated, begin_accelerated, accept_accelerated, contact_entries, body_gather,
+for _k in (contact_sweep, contact_sweep_rolling, contact_sweep_accelerated, contact_sweep_accelerated_rolling,
+           begin_accelerated, accept_accelerated, contact_entries, body_gather,
            contact_law_residual, contact_stats, body_stats):
     instantiate(_k)

@@ -29,6 +29,8 @@ SOLVERS = {
     "law": dict(tol=1e-3, max_iter=60),
     "change": dict(tol=1e-3, max_iter=60, stop="change"),
     "nesterov": dict(tol=1e-3, max_iter=60, method="nesterov"),
+    # rolling resistance in the accelerated sweep, and each scene's own flow reference velocity
+    "nesterov_flow": dict(tol=1e-2, max_iter=60, method="nesterov", reference="flow"),
 }
 
 
@@ -39,7 +41,7 @@ def test_each_scene_of_an_ensemble_gives_the_bits_it_gives_alone(dim, solver):
     state and every per-step statistic (sweeps, contacts, residuals) equal bit for bit,
     while the scenes converge in different numbers of sweeps."""
     seeds = (3, 11, 5)
-    cfg = setup(dim, mu_r=0.1 if solver == "law" else 0.0)
+    cfg = setup(dim, mu_r=0.1 if solver in ("law", "nesterov_flow") else 0.0)
     b, walls = column_ensemble(cfg, seeds)
     sim = run(b, walls, gw.SolverSettings(**SOLVERS[solver]))
     assert sim.model.n_scenes == 3

@@ -2,7 +2,7 @@
 a grain on an incline stays at rest below tan(theta) = mu_r and rolls with
 a = g (sin(theta) - mu_r cos(theta)) / (1 + k) above it (k = I / (m r^2): 2/5 for a
 sphere, 1/2 for a disk), a grain rolling on a floor stops after v0^2 (1 + k) / (2 mu_r g),
-for both engine methods that solve it; and bad coefficients are refused."""
+for each engine method; and bad coefficients are refused."""
 
 import numpy as np
 import pytest
@@ -13,7 +13,7 @@ from grainwarp.checks import InputError
 
 R = 0.01
 K = {3: 2.0 / 5.0, 2: 0.5}  # I / (m r^2)
-METHODS = pytest.mark.parametrize("method", ["jacobi", "gauss_seidel"])
+METHODS = pytest.mark.parametrize("method", ["jacobi", "gauss_seidel", "nesterov"])
 
 
 def ball_on_floor(dim, mu_r, mu=0.8, v0=0.0, mu_r_grain=0.0):
@@ -85,7 +85,8 @@ def test_a_ball_rolling_on_a_floor_stops_after_the_predicted_distance(dim, metho
 
 
 @DIMS
-def test_rolling_resistance_between_grains_holds_a_ball_on_a_ball(dim):
+@pytest.mark.parametrize("method", ["jacobi", "nesterov"])
+def test_rolling_resistance_between_grains_holds_a_ball_on_a_ball(dim, method):
     """Grain-grain mu_r: a ball balanced on another (on a floor), gravity tilted 2 degrees
     off the line of centres, stays (the torque about the contact, m g r sin(2 deg), is
     below mu_r (r / 2) m g cos(2 deg)), and rolls off without it."""
@@ -98,7 +99,7 @@ def test_rolling_resistance_between_grains_holds_a_ball_on_a_ball(dim):
         add(vec(dim, 0.0, 1.0), np.zeros(dim), mu=0.8, mu_r=0.3)
         theta = np.radians(2.0)
         sim = gw.Simulation(b.finalize("cpu"), dt=1e-4, gravity=vec(dim, G * np.sin(theta), -G * np.cos(theta)),
-                            solver=solver("jacobi"))
+                            solver=solver(method))
         sim.step(1000)
         return np.abs(sim.state.numpy()["v"]).max()
 
@@ -112,9 +113,8 @@ def test_bad_rolling_coefficients_are_refused():
         with pytest.raises(InputError, match="mu_r"):
             gw.ModelBuilder(dim=3).add_plane((0, 0, 1), mu_r=bad)
     model = ball_on_floor(3, 0.1)
-    for kw in (dict(method="nesterov"), dict(accumulate="atomic")):
-        with pytest.raises(InputError, match="rolling resistance"):
-            gw.Simulation(model, dt=1e-4, solver=gw.SolverSettings(**kw))
+    with pytest.raises(InputError, match="rolling resistance"):
+        gw.Simulation(model, dt=1e-4, solver=gw.SolverSettings(accumulate="atomic"))
 
 
 def test_the_slope_of_a_collapsed_disk_heap_grows_with_mu_r(tmp_path):

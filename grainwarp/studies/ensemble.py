@@ -7,7 +7,7 @@
 Each scene is the main job's column (`grainwarp collapse`, the same options and solver
 defaults) with seed seed0 + k. Every scene settles, has its own gate opened when it is at
 rest or at --settle-max, and runs until it is at rest again or --run-max after its gate
-opened: the main job's test (`collapse.phase_end`, `collapse.rest_energy`), taken every
+opened: the main job's test (`mainjob.phase_end`, `mainjob.rest_energy`), taken every
 --chunk seconds as the main job takes it every frame. Per scene: the runout
 (L_inf - L0) / L0, H_inf / L0, H0 / L0, the settling and run times, the sweeps per step, the
 deposit's coordination, fabric anisotropy, sliding fraction, nematic order and P(theta)
@@ -30,7 +30,7 @@ import numpy as np
 
 from .. import analysis
 from ..checks import Parser, cli_device, cli_int, cli_int_list, cli_real
-from ..collapse import phase_end, rest_energy
+from ..mainjob import phase_end, rest_energy
 from ..scenes import ColumnSetup, column_ensemble
 from ..simulation import Simulation, SolverSettings
 

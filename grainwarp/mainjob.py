@@ -1,0 +1,85 @@
+"""The main job's options turned into its objects (column, solver, simulation) and the
+run-control rules it shares with `replicas.py` and the ensemble study: the rest energy,
+the end of a phase, the closing of a stopped run. `a` is the namespace of
+`collapse.parse`."""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+from .scenes import ColumnSetup
+from .simulation import Simulation, SolverSettings
+
+
+def grain_shapes(a):
+    """None for the rod family (ColumnSetup builds it), else the list of shapes."""
+    from . import fitting, harmonics, shapes, shapes2d
+
+    if a.shape == "rod":
+        return None
+    if a.shape == "spheroid":
+        return [shapes.spheroid(a.aspect, a.diameter, a.spheres) if a.dim == 3
+                else shapes2d.ellipse_2d(a.aspect, a.diameter, a.spheres)]
+    rod = shapes.rod(a.aspect, a.diameter, n_spheres=3)
+    d_eq = (6 * rod.volume / np.pi) ** (1 / 3)
+    grains = harmonics.random_grains(a.sh_set, size=d_eq, seed=a.seed)
+    return [fitting.from_mesh(m, n_spheres=a.spheres, n_samples=15000, report=False, name=f"sh{k}")
+            for k, m in enumerate(grains.meshes)]
+
+
+def describe(a):
+    if a.shape == "sh":
+        return f"spherical-harmonic grains (set of {a.sh_set})"
+    kind = "rods" if a.shape == "rod" else ("spheroids" if a.dim == 3 else "ellipses")
+    spread = f", sizes {1 - a.size_spread:g} to {1 + a.size_spread:g} x {a.diameter:g} m in {a.size_classes} classes" \
+        if a.size_spread > 0 else ""
+    return f"{kind} of aspect {a.aspect:g}{spread}"
+
+
+def column_setup(a, seed=None) -> ColumnSetup:
+    """The run's column (seed: a.seed unless given)."""
+    return ColumnSetup(n_grains=a.grains, aspect_ratio=a.aspect, diameter=a.diameter, n_spheres=a.spheres,
+                       L0=a.L0, width=a.width, mu=a.mu, mu_wall=a.mu_wall, mu_r=a.mu_r,
+                       mu_r_wall=a.mu_r if a.mu_r_wall is None else a.mu_r_wall, seed=a.seed if seed is None else seed,
+                       dim=a.dim, shape=grain_shapes(a), orientation=a.orientation, size_spread=a.size_spread,
+                       size_classes=a.size_classes)
+
+
+def solver_settings(a) -> SolverSettings:
+    return SolverSettings(tol=a.tol, max_iter=a.max_iter, relaxation=a.relaxation, mass_split=not a.no_mass_split,
+                          stop=a.stop, method=a.method, reference=a.reference)
+
+
+def simulation(a, model) -> Simulation:
+    return Simulation(model, dt=a.dt, gravity=(0, 0, -9.81) if a.dim == 3 else (0, -9.81), solver=solver_settings(a))
+
+
+def rest_energy(rest: float, masses, diameter: float) -> float:
+    """The kinetic energy below which a column is at rest: mean kinetic energy per grain
+    below rest x m g d (m the mean grain mass, d the grain diameter)."""
+    return rest * len(masses) * float(np.mean(masses)) * 9.81 * diameter
+
+
+def phase_end(elapsed: float, kinetic: float, rest: float, t_max: float, dt: float) -> tuple:
+    """(at rest, phase over): at rest once 0.1 s have passed with the kinetic energy below
+    rest; over at rest or at the phase's time limit t_max."""
+    at_rest = elapsed >= 0.1 and kinetic < rest
+    return at_rest, at_rest or elapsed >= t_max - 0.5 * dt
+
+
+def close_stopped(sim, out, e, stop, hint: str, **record) -> dict:
+    """A run stopped by a signal (KeyboardInterrupt) or failed (FloatingPointError e):
+    close its output with what it has (status, steps, time, frames, error, record), say so
+    in one line with the hint, and return {status, exit_code}."""
+    failed = isinstance(e, FloatingPointError)
+    status = "failed" if failed else "interrupted"
+    with stop.critical():
+        st = sim.state.numpy()
+        out.finish(st, sim.stats.arrays(), dict(status=status, **record, steps=sim.steps_done, time=st["time"],
+                   frames=out.frames, error=str(e) if failed else ""), status=status)
+    why = f"failed ({e})" if failed else f"stopped by {stop.name}"
+    print(f"grainwarp collapse: {why} at t = {st['time']:.4f} s ({sim.steps_done} steps, {out.frames} frames "
+          f"in {out.tmp}); {hint}", file=sys.stderr)
+    return {"status": status, "exit_code": 1 if failed else stop.exit_code}
