@@ -172,6 +172,13 @@ def timed(fn, steps: int) -> float:
     return 1e3 * (time.perf_counter() - t) / steps
 
 
+def _done(rows: list, row: dict):
+    """Keep a finished row and print it at once (a long scene's rows would otherwise
+    appear only when all of its codes have run)."""
+    rows.append(row)
+    print("finished: " + json.dumps(row), flush=True)
+
+
 def run_tower(dim: int, n: int, gw_settings, mf_tols) -> list:
     rows = []
     for text, solver in gw_settings:
@@ -180,7 +187,7 @@ def run_tower(dim: int, n: int, gw_settings, mf_tols) -> list:
         first = timed(sim.step, 198)
         sim.step(600)
         last = timed(sim.step, 200)
-        rows.append(dict(code="grainwarp", setting=text, transient_ms=first, settled_ms=last,
+        _done(rows, dict(code="grainwarp", setting=text, transient_ms=first, settled_ms=last,
                          error=towers.impulse_error(sim, n), sweeps=float(np.mean(sim.stats.iterations[-200:]))))
     for tol in mf_tols:
         mf = MigFlowScene("tower", dim, n, tol * R)
@@ -188,7 +195,7 @@ def run_tower(dim: int, n: int, gw_settings, mf_tols) -> list:
         first = timed(mf.step, 198)
         mf.step(600)
         last = timed(mf.step, 200)
-        rows.append(dict(code="MigFlow", setting=f"tol {tol:g} r", transient_ms=first, settled_ms=last,
+        _done(rows, dict(code="MigFlow", setting=f"tol {tol:g} r", transient_ms=first, settled_ms=last,
                          error=mf.tower_error(n), sweeps=float("nan")))
     return rows
 
@@ -218,7 +225,7 @@ def run_column(dim: int, n: int, gw_settings, mf_tols) -> list:
             stepper(1)
             forces.append(floor())
         settled = 1e3 * (time.perf_counter() - t) / 50
-        rows.append(dict(code=code, setting=setting, transient_ms=rain, settled_ms=settled,
+        _done(rows, dict(code=code, setting=setting, transient_ms=rain, settled_ms=settled,
                          error=abs(float(np.mean(forces)) - weight) / weight, rain_overlap=worst / R))
 
     for text, solver in gw_settings:
