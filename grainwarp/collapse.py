@@ -32,7 +32,8 @@ from .io import RunWriter, check_output
 from .signals import Interrupts
 from .scenes import ColumnSetup, column_collapse
 from .simulation import Simulation
-from .mainjob import close_stopped, column_setup, describe, phase_end, rest_energy, simulation, solver_settings
+from .mainjob import (close_stopped, column_setup, describe, packing_fraction, phase_end, rest_energy, simulation,
+                      solver_settings)
 
 
 def parser() -> Parser:
@@ -435,13 +436,11 @@ def summarize(sim, run, a, chunk, rest_e, wall):
     orient = orientation(model, st)
     stats = sim.stats.arrays()
     contact_iters = float(np.sum(stats["contacts"].astype(np.float64) * stats["iterations"]))
-    solid = float(np.sum(np.array([t.mass / t.density for t in model.templates])[model.body_template]))
     results = {
         "H0": H0,
         "L0": a.L0,
         "column_aspect_H0_over_L0": H0 / a.L0,
-        # the settled column's solid fraction: grain volume (2D: area) over L0 x width x H0
-        "packing_fraction": solid / (a.L0 * H0 * (a.width if a.dim == 3 else 1.0)),
+        "packing_fraction": packing_fraction(a, model, H0),
         "L_inf": ext["front"],
         "L_inf_max": ext["front_max"],
         "detached_spheres": ext["detached"],

@@ -70,3 +70,11 @@ def first_scene(a: np.ndarray, step: int) -> int:
 
 
 __all__ = ["grid_shifts", "merge_scenes", "first_scene"]
+
+
+def spread(values) -> dict:
+    """Mean, standard deviation (ddof 1; 0 for one value), standard error of the mean,
+    minimum, maximum and count of a per-scene measure."""
+    v = np.asarray(values, dtype=np.float64)
+    sd = float(v.std(ddof=1)) if len(v) > 1 else 0.0
+    return dict(mean=float(v.mean()), std=sd, sem=sd / np.sqrt(len(v)), min=float(v.min()), max=float(v.max()), n=len(v))

@@ -56,6 +56,13 @@ def simulation(a, model) -> Simulation:
     return Simulation(model, dt=a.dt, gravity=(0, 0, -9.81) if a.dim == 3 else (0, -9.81), solver=solver_settings(a))
 
 
+def packing_fraction(a, model, H0: float, bodies: slice = slice(None)) -> float:
+    """A settled column's solid fraction: its grains' volume (2D: area) over L0 x width x
+    H0 (2D: L0 x H0); bodies: a scene's."""
+    solid = float(np.sum(np.array([t.mass / t.density for t in model.templates])[model.body_template[bodies]]))
+    return solid / (a.L0 * H0 * (a.width if a.dim == 3 else 1.0))
+
+
 def rest_energy(rest: float, masses, diameter: float) -> float:
     """The kinetic energy below which a column is at rest: mean kinetic energy per grain
     below rest x m g d (m the mean grain mass, d the grain diameter)."""

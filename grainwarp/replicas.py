@@ -34,6 +34,7 @@ import numpy as np
 
 from . import analysis
 from .checks import InputError
+from .ensemble import spread
 from .io import RunWriter
 from .scenes import column_ensemble
 from .signals import Interrupts
@@ -65,12 +66,6 @@ def shifts(a, n: int) -> np.ndarray:
     return s
 
 
-def spread(v) -> dict:
-    v = np.asarray(v, np.float64)
-    sd = float(v.std(ddof=1)) if len(v) > 1 else 0.0
-    return dict(mean=float(v.mean()), std=sd, sem=sd / np.sqrt(len(v)))
-
-
 def run(a) -> dict:
     """The replicas' run (a: `collapse.parse` options with a.replicas > 1); returns the
     results dictionary (summary) and writes a.out."""
@@ -84,7 +79,6 @@ def run(a) -> dict:
     model = builder.finalize(a.device)
     sim = mainjob.simulation(a, model)
     r = model.sphere_radius.numpy()
-    solid = np.array([t.mass / t.density for t in model.templates])[model.body_template]
     rest = [mainjob.rest_energy(a.rest, model.body_mass_host[model.scene_bodies(k)], a.diameter) for k in range(n)]
     chunk = max(1, int(round(a.frame_every / a.dt)))
     phase = np.zeros(n, np.int64)  # 0 settle, 1 collapse, 2 done
@@ -143,9 +137,8 @@ def run(a) -> dict:
                     elapsed = sim.time - start[k]
                     if phase[k] == 0:
                         H0 = ext["height"]
-                        vol = float(solid[model.scene_bodies(k)].sum())
                         rec[k].update(t_settle=elapsed, H0_over_L0=H0 / a.L0, settled_at_rest=bool(at_rest),
-                                      packing_fraction=vol / (a.L0 * H0 * (a.width if a.dim == 3 else 1.0)),
+                                      packing_fraction=mainjob.packing_fraction(a, model, H0, model.scene_bodies(k)),
                                       orientation_a_settled=fit["a"], orientation_theta_star_settled=fit["theta_star"])
                         sim.remove_wall(walls[k]["gate"])
                         phase[k], start[k] = 1, sim.time

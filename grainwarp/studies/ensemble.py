@@ -30,6 +30,7 @@ import numpy as np
 
 from .. import analysis
 from ..checks import Parser, cli_device, cli_int, cli_int_list, cli_real
+from ..ensemble import spread
 from ..mainjob import phase_end, rest_energy
 from ..scenes import ColumnSetup, column_ensemble
 from ..simulation import Simulation, SolverSettings
@@ -140,12 +141,6 @@ def run_ensemble(a, seeds, progress=None) -> tuple:
         s = sim.stats.scene(k).summary()
         out[k].update(iterations_mean=s["iterations_mean"], unconverged_steps=s["unconverged_steps"])
     return out, sim, wall
-
-
-def spread(values) -> dict:
-    v = np.asarray(values, dtype=np.float64)
-    sd = float(v.std(ddof=1)) if len(v) > 1 else 0.0
-    return dict(mean=float(v.mean()), std=sd, sem=sd / np.sqrt(len(v)), min=float(v.min()), max=float(v.max()), n=len(v))
 
 
 def main(argv=None):
