@@ -1,6 +1,7 @@
 """Command line:
 
     grainwarp collapse [options]           the main job: a column of grains collapsing
+    grainwarp sweep SWEEP.toml [options]   main-job runs over lists of scene keys, as Dask tasks
     grainwarp study NAME [options]         a study (grainwarp study --help lists them)
     grainwarp bench [--device D] [--sizes 1e3,1e4] [--out results/bench.json]
     grainwarp fclib FILE... [--method M] [--tol T] [--max-iter N]
@@ -78,6 +79,8 @@ def _main(argv=None):
     sub = ap.add_subparsers(dest="command", required=True)
     sub.add_parser("collapse", help="the main job: a column of grains rained, settled, released (grainwarp collapse "
                                     "--help)", add_help=False)
+    sub.add_parser("sweep", help="main-job runs over lists of scene keys on Dask (grainwarp sweep --help)",
+                   add_help=False)
     st = sub.add_parser("study", help="run a study (grainwarp study --help lists them)",
                         description="Run one study; its own options follow its name (grainwarp study NAME --help).",
                         epilog="studies:\n" + studies.listing(), formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -113,6 +116,10 @@ def _main(argv=None):
 
         res = collapse.main(argv[1:])
         return int(res.get("exit_code", 0))
+    if argv[:1] == ["sweep"]:
+        from . import sweep
+
+        return int(sweep.main(argv[1:]).get("exit_code", 0))
     a = ap.parse_args(argv)
     if a.command == "bench":
         check_output(a.out)

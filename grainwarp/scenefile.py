@@ -89,16 +89,17 @@ def argv_from(parser: argparse.ArgumentParser, table: dict, where: str) -> list:
     return out
 
 
-def load(path: str) -> dict:
+def load(path: str, what: str = "scene file") -> dict:
+    """A TOML file as a dictionary; InputError naming `what` and the path otherwise."""
     try:
         with open(path, "rb") as f:
             return tomllib.load(f)
     except FileNotFoundError:
-        raise InputError(f"scene file {path!r} does not exist") from None
+        raise InputError(f"{what} {path!r} does not exist") from None
     except IsADirectoryError:
-        raise InputError(f"scene file {path!r} is a directory") from None
+        raise InputError(f"{what} {path!r} is a directory") from None
     except tomllib.TOMLDecodeError as e:
-        raise InputError(f"scene file {path!r} is not valid TOML: {e}") from None
+        raise InputError(f"{what} {path!r} is not valid TOML: {e}") from None
 
 
 def parse_set(text: str) -> dict:

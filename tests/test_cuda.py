@@ -100,3 +100,30 @@ def test_cuda_ensemble_scenes_are_their_own_runs_and_measures_match_the_host(dim
         assert dev[k]["force_bearing_contacts"] == host["force_bearing_contacts"] > 10
         assert dev[k]["z_no_rattlers"] == host["z_no_rattlers"] and dev[k]["z"] == host["z"]
         assert dev[k]["fabric_anisotropy"] == pytest.approx(host["fabric_anisotropy"], rel=1e-9)
+
+
+@requires_cuda
+def test_cuda_sweep_runs_a_point_per_gpu_and_equals_the_run_alone(tmp_path):
+    """`grainwarp sweep` with run.device = "cuda": a local cluster of one worker per GPU,
+    worker k on cuda:k; each point's result equals the main job run alone on cuda:0 (one
+    GPU) bit for bit."""
+    pytest.importorskip("distributed")
+    from grainwarp import collapse, sweep
+
+    base = {"grains.dim": 3, "grains.grains": 40, "run.settle_max": 0.06, "run.run_max": 0.04,
+            "run.frame_every": 0.01, "run.device": "cuda"}
+    path = tmp_path / "s.toml"
+    path.write_text("[set]\n" + "".join(f'"{k}" = {sweep._toml_value(v)}\n' for k, v in base.items())
+                    + '[product]\n"run.seed" = [0, 1]\n')
+    res = sweep.main([str(path), "--out", str(tmp_path / "out"), "--quiet"])
+    assert res["exit_code"] == 0 and res["failed"] == 0
+    import json
+
+    recs = [json.loads(p.read_text()) for p in (tmp_path / "out" / "points").glob("p-*/result.json")]
+    assert len(recs) == 2 and all(r["status"] == "complete" for r in recs)
+    if wp.get_cuda_device_count() == 1:
+        argv = [x for k, v in {**base, "run.device": "cuda:0", "run.seed": 1}.items()
+                for x in ("--set", f"{k}={sweep._toml_value(v)}")]
+        ref = collapse.main(argv + ["--out", str(tmp_path / "ref.h5"), "--quiet"])
+        seed1 = [r for r in recs if 'run.seed=1' in r["argv"]][0]
+        assert seed1["results"]["runout"] == ref["runout"]
