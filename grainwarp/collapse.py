@@ -68,6 +68,12 @@ def parser() -> Parser:
                    help="grain-grain rolling resistance (0: none)")
     p.add_argument("--mu-r-wall", type=cli_real(0.0, 10.0), default=None,
                    help="grain-wall rolling resistance (default: --mu-r)")
+    p.add_argument("--law", choices=("quasi_inelastic", "restitution"), default="quasi_inelastic",
+                   help="normal contact law: quasi_inelastic (max(d, 0)/dt + U_n >= 0: grains come to rest on "
+                        "impact) or restitution (U+_n + e U-_n >= 0 for closing contacts, e = --restitution)")
+    p.add_argument("--restitution", type=cli_real(0.0, 1.0), default=None,
+                   help="normal restitution coefficient e of --law restitution (default 0; the quasi-inelastic law "
+                        "takes none)")
     p.add_argument("--dt", type=cli_real(0.0, lo_open=True), default=2e-4, help="time step, s")
     p.add_argument("--tol", type=cli_real(0.0), default=1e-3,
                    help="solver tolerance: relative impulse change (--stop change) or law residual in g dt (--stop law)")
@@ -123,6 +129,11 @@ def parse(argv=None):
         p.error("argument --orientation: 'across' needs a channel (3D); 2D takes lying, flow, standing, isotropic")
     if a.packing is None:
         a.packing = 0.58 if a.dim == 3 else 0.80
+    if a.restitution is not None and a.law != "restitution":
+        p.error(f"argument --restitution: {a.restitution:g} needs --law restitution (the {a.law} law takes no "
+                f"restitution coefficient)")
+    if a.law == "restitution" and a.restitution is None:
+        a.restitution = 0.0
     if a.replicas > 1 and a.resume:
         p.error("argument --resume: a run of --replicas cannot be resumed yet (it writes no checkpoints); run it again")
     if a.size_spread > 0 and a.shape != "rod":
@@ -258,7 +269,8 @@ def checkpoint_path(out: str) -> str:
 RUN_KEYS_FREE = ("out", "quiet", "device", "resume", "checkpoint_every", "no_network")
 # options added later: a checkpoint without them had these (packing: its dimension's default)
 DEFAULTS = {"mu_r": 0.0, "mu_r_wall": None, "column_aspect": None, "packing": None, "orientation": None,
-            "reference": "gravity", "size_spread": 0.0, "size_classes": 8, "replicas": 1}
+            "reference": "gravity", "size_spread": 0.0, "size_classes": 8, "replicas": 1, "law": "quasi_inelastic",
+            "restitution": None}
 RUN_KEYS_CHANGEABLE = ("dt", "tol", "stop", "method", "max_iter", "relaxation", "no_mass_split", "reference")
 
 

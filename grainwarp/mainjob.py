@@ -53,7 +53,8 @@ def solver_settings(a) -> SolverSettings:
 
 
 def simulation(a, model) -> Simulation:
-    return Simulation(model, dt=a.dt, gravity=(0, 0, -9.81) if a.dim == 3 else (0, -9.81), solver=solver_settings(a))
+    return Simulation(model, dt=a.dt, gravity=(0, 0, -9.81) if a.dim == 3 else (0, -9.81), solver=solver_settings(a),
+                      law=a.law, restitution=float(a.restitution or 0.0))
 
 
 def packing_fraction(a, model, H0: float, bodies: slice = slice(None)) -> float:

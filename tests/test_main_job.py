@@ -418,3 +418,26 @@ def test_replicas_are_the_main_job_of_each_seed_with_their_spread(dim, tmp_path,
     with pytest.raises(SystemExit) as e:
         collapse.parse(["--replicas", "2", "--resume"])
     assert e.value.code == 2 and "cannot be resumed" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("law", ["quasi_inelastic", "restitution"])
+def test_the_main_jobs_contact_law_reaches_the_grains(law, tmp_path):
+    """--law restitution --restitution 0.8: a raining sphere bounces off the floor, to
+    about e^2 = 0.64 of its fall (0.67 at this step); the quasi-inelastic law stops it at
+    the impact. Both recorded in the file's options."""
+    out = str(tmp_path / "b.h5")
+    args = ["--grains", "1", "--aspect", "1", "--spheres", "1", "--settle-only", "--settle-max", "0.02",
+            "--frame-every", "0.0002", "--no-network", "--law", law, "--out", out, "--quiet"]
+    if law == "restitution":
+        args += ["--restitution", "0.8"]
+    collapse.main(args)
+    with h5py.File(out) as f:
+        z = f["frames/x"][:, 0, 2] - 0.0025  # height of the sphere's bottom above the floor
+        assert f.attrs["law"] == law
+    impact = int(np.argmin(z[:25]))
+    drop = z[0] - z[impact]
+    assert drop > 4e-5 and impact > 10
+    if law == "restitution":
+        assert 0.6 < (z[impact:impact + 25].max() - z[impact]) / drop < 0.72
+    else:
+        assert np.all(np.abs(z[impact:]) < 1e-7)
