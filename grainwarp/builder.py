@@ -50,6 +50,7 @@ class ModelBuilder:
         self._q: list[np.ndarray] = []
         self._v: list[np.ndarray] = []
         self._w: list[np.ndarray] = []
+        self._fixed: list[np.ndarray] = []
         self.walls: list[dict] = []
         self._scenes = None  # (bodies, walls) per scene of an ensemble (`combine`)
 
@@ -85,7 +86,7 @@ class ModelBuilder:
             first = len(out.templates)
             out.templates.extend(b.templates)
             out._grain_template.extend(t + first for t in b._grain_template)
-            for name in ("_x", "_q", "_v", "_w"):
+            for name in ("_x", "_q", "_v", "_w", "_fixed"):
                 getattr(out, name).extend(getattr(b, name))
             out.walls.extend(dict(w) for w in b.walls)
         out._scenes = ([b.n_bodies for b in builders], [len(b.walls) for b in builders])
@@ -180,22 +181,36 @@ class ModelBuilder:
         return len(self.templates) - 1
 
     # ------------------------------------------------------------------ grains
-    def add_grain(self, template: int, pos, quat=None, vel=None, omega=None, angle=None) -> int:
+    def add_grain(self, template: int, pos, quat=None, vel=None, omega=None, angle=None, fixed: bool = False) -> int:
         """Add one grain; returns its body index. 3D: pos (3,), quat (4,) xyzw, vel (3,),
-        omega (3,). 2D: pos (2,), angle (rad), vel (2,), omega (scalar)."""
+        omega (3,). 2D: pos (2,), angle (rad), vel (2,), omega (scalar). fixed: see add_grains."""
         def row(name, a):
             return None if a is None else np.reshape(_finite(name, a), (1, -1))
 
         start = self.n_bodies
         self.add_grains(template, row("pos", pos), row("quat", quat), row("vel", vel), row("omega", omega),
-                        None if angle is None else row("angle", angle)[0])
+                        None if angle is None else row("angle", angle)[0], fixed=fixed)
         return start
 
-    def add_grains(self, template: int, pos, quat=None, vel=None, omega=None, angle=None) -> np.ndarray:
+    def add_grains(self, template: int, pos, quat=None, vel=None, omega=None, angle=None,
+                   fixed: bool = False) -> np.ndarray:
         """Add n grains of one template from arrays. 3D: pos (n, 3), quat (n, 4) xyzw,
         vel (n, 3), omega (n, 3) world frame. 2D: pos (n, 2), angle (n,) rad, vel (n, 2),
-        omega (n,). Returns their body indices."""
+        omega (n,). fixed=True: grains glued in place (a rough floor, an obstacle): zero
+        inverse mass and inertia, no gravity, no contacts with walls or with other fixed
+        grains; vel and omega must be zero. Returns their body indices."""
         self._open("add_grains")
+        if not isinstance(fixed, (bool, np.bool_)):
+            raise InputError(f"fixed must be True or False, got {fixed!r}")
+        if fixed:
+            for name, a in (("vel", vel), ("omega", omega)):
+                if a is not None and np.any(np.asarray(a, dtype=float) != 0):
+                    raise InputError(f"{name}: a fixed grain does not move; give zeros or leave {name} out")
+        ids = self._add_grains(template, pos, quat, vel, omega, angle)
+        self._fixed.append(np.full(len(ids), bool(fixed)))
+        return ids
+
+    def _add_grains(self, template, pos, quat, vel, omega, angle) -> np.ndarray:
         if not self.templates:
             raise InputError("template: no shapes yet; add_shape() first returns the id to use")
         if not isinstance(template, (int, np.integer)) or isinstance(template, (bool, np.bool_)):
@@ -353,6 +368,10 @@ class ModelBuilder:
         d = self.dim
         if d == 2:
             inertia = inertia[:, 0]
+        fixed = np.concatenate(self._fixed) if self._fixed else np.zeros(len(tmpl), bool)
+        inv_mass, inv_inertia = 1.0 / mass, 1.0 / inertia
+        inv_mass[fixed] = 0.0
+        inv_inertia[fixed] = 0.0
         bodies, n_walls = self._scenes or ([len(tmpl)], [len(self.walls)])
         body_start = np.concatenate([[0], np.cumsum(bodies)])
         wall_start = np.concatenate([[0], np.cumsum(n_walls)])
@@ -362,7 +381,7 @@ class ModelBuilder:
             for k in range(len(bodies)):  # scene by scene: scenes may overlap in space
                 sl = slice(starts[body_start[k]], starts[body_start[k + 1]] if k + 1 < len(bodies) else len(radii))
                 _check_overlaps(sph_x[sl], radii[sl], sph_body[sl], self.walls[wall_start[k]:wall_start[k + 1]],
-                                overlap_tol)
+                                overlap_tol, fixed[sph_body[sl]])
 
         walls = self.walls or [dict(kind=Wall.PLANE, normal=np.eye(d)[-1], offset=0.0, lo=np.zeros(d),
                                     hi=np.zeros(d), mu=0.0, mu_r=0.0, remove_at=-np.inf, name="none")]
@@ -381,9 +400,9 @@ class ModelBuilder:
                 templates=list(self.templates),
                 r_max=float(radii.max()),
                 r_min=float(radii.min()),
-                body_inv_mass=wp.array((1.0 / mass).astype(f32), dtype=float),
+                body_inv_mass=wp.array(inv_mass.astype(f32), dtype=float),
                 body_inertia=wp.array(inertia.astype(f32), dtype=ivec),
-                body_inv_inertia=wp.array((1.0 / inertia).astype(f32), dtype=ivec),
+                body_inv_inertia=wp.array(inv_inertia.astype(f32), dtype=ivec),
                 body_sphere_start=wp.array(starts, dtype=int),
                 body_sphere_count=wp.array(counts, dtype=int),
                 body_template=tmpl,
@@ -410,9 +429,10 @@ class ModelBuilder:
         return model
 
 
-def _check_overlaps(sph_x, radii, sph_body, walls, tol):
+def _check_overlaps(sph_x, radii, sph_body, walls, tol, fixed=None):
     """Raise if spheres of different grains, or a sphere and an active wall, overlap by
-    more than tol * (smaller radius)."""
+    more than tol * (smaller radius); fixed (per sphere): glued grains may overlap each
+    other and the walls (they never touch them)."""
     from scipy.spatial import cKDTree
 
     tree = cKDTree(sph_x)
@@ -420,6 +440,8 @@ def _check_overlaps(sph_x, radii, sph_body, walls, tol):
     if len(pairs):
         i, j = pairs[:, 0], pairs[:, 1]
         keep = sph_body[i] != sph_body[j]
+        if fixed is not None:
+            keep &= ~(fixed[i] & fixed[j])
         i, j = i[keep], j[keep]
         depth = radii[i] + radii[j] - np.linalg.norm(sph_x[i] - sph_x[j], axis=1)
         lim = tol * np.minimum(radii[i], radii[j])
@@ -439,6 +461,8 @@ def _check_overlaps(sph_x, radii, sph_body, walls, tol):
             inside = np.all((sph_x > w["lo"] - radii[:, None]) & (sph_x < w["hi"] + radii[:, None]), axis=1)
             closest = np.clip(sph_x, w["lo"], w["hi"])
             depth = np.where(inside, radii - np.linalg.norm(sph_x - closest, axis=1), -np.inf)
+        if fixed is not None:
+            depth = np.where(fixed, -np.inf, depth)
         bad = np.nonzero(depth > tol * radii)[0]
         if len(bad):
             k = bad[np.argmax(depth[bad])]

@@ -32,8 +32,8 @@ from .io import RunWriter, check_output
 from .signals import Interrupts
 from .scenes import ColumnSetup, column_collapse
 from .simulation import Simulation
-from .mainjob import (close_stopped, column_setup, describe, packing_fraction, phase_end, rest_energy, simulation,
-                      solver_settings)
+from .mainjob import (close_stopped, column_setup, describe, free_grains, free_masses, packing_fraction, phase_end,
+                      rest_energy, simulation, solver_settings)
 
 
 def parser() -> Parser:
@@ -62,6 +62,14 @@ def parser() -> Parser:
                         "(the settled a is measured and reported)")
     p.add_argument("--packing", type=cli_real(0.05, 0.95), default=None,
                    help="packing fraction --column-aspect assumes (default 0.58; 2D: 0.80)")
+    p.add_argument("--floor", choices=("smooth", "glued"), default="smooth",
+                   help="smooth: the floor plane; glued: a rough bed of fixed spheres (disks) of --floor-grain "
+                        "glued on it (heights measured from its top)")
+    p.add_argument("--floor-grain", type=cli_real(0.0, lo_open=True), default=None,
+                   help="diameter of the glued floor's spheres, m (default: --diameter)")
+    p.add_argument("--floor-length", type=cli_real(0.0, lo_open=True), default=None,
+                   help="length of the glued floor from the back wall, m (default: 12 L0); the results say "
+                        "whether the front stayed on it")
     p.add_argument("--mu", type=cli_real(0.0, 10.0), default=0.4, help="grain-grain friction")
     p.add_argument("--mu-wall", type=cli_real(0.0, 10.0), default=0.4, help="grain-wall friction")
     p.add_argument("--mu-r", type=cli_real(0.0, 10.0), default=0.0,
@@ -129,6 +137,12 @@ def parse(argv=None):
         p.error("argument --orientation: 'across' needs a channel (3D); 2D takes lying, flow, standing, isotropic")
     if a.packing is None:
         a.packing = 0.58 if a.dim == 3 else 0.80
+    if a.floor == "smooth" and (a.floor_grain is not None or a.floor_length is not None):
+        p.error("arguments --floor-grain / --floor-length: they shape a glued floor; add --floor glued")
+    if a.floor == "glued" and a.floor_length is not None and a.floor_length < a.L0:
+        p.error(f"argument --floor-length: {a.floor_length:g} m is shorter than the column (L0 = {a.L0:g} m)")
+    if a.floor == "glued" and a.dim == 3 and (a.floor_grain or a.diameter) > a.width:
+        p.error(f"argument --floor-grain: {a.floor_grain or a.diameter:g} m is wider than the channel ({a.width:g} m)")
     if a.restitution is not None and a.law != "restitution":
         p.error(f"argument --restitution: {a.restitution:g} needs --law restitution (the {a.law} law takes no "
                 f"restitution coefficient)")
@@ -206,7 +220,8 @@ def sphere_world(model, st):
 
 
 def orientation(model, st):
-    return analysis.fit_orientation(analysis.orientation_angles(model.body_axes(st["q"])))
+    """P(theta) fit of the free grains' long axes (a glued floor's grains left out)."""
+    return analysis.fit_orientation(analysis.orientation_angles(free_grains(model, st)["axes"]))
 
 
 def plot_summary(path, model, st0, st, a, H0, ext, orient0, orient):
@@ -221,8 +236,9 @@ def plot_summary(path, model, st0, st, a, H0, ext, orient0, orient):
     for k, (state, title) in enumerate(((st0, "settled column"), (st, "deposit"))):
         sx = sphere_world(model, state)
         up = sx[:, -1]
-        xmax = max(1.05, (sx[:, 0] + r).max() / a.L0 * 1.05)
-        zmax = (up + r).max() / a.L0 * 1.1
+        free = ~model.sphere_fixed  # the view's extent: the free grains' (a glued floor runs on)
+        xmax = max(1.05, (sx[free, 0] + r[free]).max() / a.L0 * 1.05)
+        zmax = (up[free] + r[free]).max() / a.L0 * 1.1
         ax[k].set_xlim(0, xmax)
         ax[k].set_ylim(0, zmax)
         ax[k].set_aspect("equal")
@@ -243,7 +259,7 @@ def plot_summary(path, model, st0, st, a, H0, ext, orient0, orient):
     ax[1].legend(fontsize=7, loc="upper right")
     th = np.linspace(0, np.pi, 200)
     for state, fit, color, label in ((st0, orient0, "0.5", "settled"), (st, orient, "C0", "final")):
-        theta = analysis.orientation_angles(model.body_axes(state["q"]))
+        theta = analysis.orientation_angles(free_grains(model, state)["axes"])
         ax[2].hist(np.degrees(theta), bins=18, range=(0, 180), density=True, histtype="step", color=color)
         # P(theta) on [0, pi): 1/pi (1 + a cos 2(theta - theta*)), per degree
         p = (1 + fit["a"] * np.cos(2 * (th - fit["theta_star"]))) / np.pi * np.pi / 180
@@ -252,7 +268,7 @@ def plot_summary(path, model, st0, st, a, H0, ext, orient0, orient):
     ax[2].set_xlabel("theta (deg, " + ("x-z" if model.dim == 3 else "x-y") + " plane)")
     ax[2].set_ylabel("P(theta) per degree")
     ax[2].legend(fontsize=7)
-    fig.suptitle(f"{model.n_bodies} {'' if model.dim == 3 else '2D '}{describe(a)}, H0/L0 = {H0 / a.L0:.2f}",
+    fig.suptitle(f"{int((~model.body_fixed).sum())} {'' if model.dim == 3 else '2D '}{describe(a)}, H0/L0 = {H0 / a.L0:.2f}",
                  fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
@@ -270,7 +286,7 @@ RUN_KEYS_FREE = ("out", "quiet", "device", "resume", "checkpoint_every", "no_net
 # options added later: a checkpoint without them had these (packing: its dimension's default)
 DEFAULTS = {"mu_r": 0.0, "mu_r_wall": None, "column_aspect": None, "packing": None, "orientation": None,
             "reference": "gravity", "size_spread": 0.0, "size_classes": 8, "replicas": 1, "law": "quasi_inelastic",
-            "restitution": None}
+            "restitution": None, "floor": "smooth", "floor_grain": None, "floor_length": None}
 RUN_KEYS_CHANGEABLE = ("dt", "tol", "stop", "method", "max_iter", "relaxation", "no_mass_split", "reference")
 
 
@@ -356,7 +372,7 @@ def main(argv=None):
         run = dict(phase="settle", phase_start=0.0, frames=0, wall=0.0, gate=gate, t_settle=0.0, t_run=0.0)
     model = sim.model
     m_grain = float(np.mean([model.templates[t].mass for t in model.body_template]))
-    rest_e = rest_energy(a.rest, [model.templates[t].mass for t in model.body_template], a.diameter)
+    rest_e = rest_energy(a.rest, free_masses(model), a.diameter)
     chunk = max(1, int(round(a.frame_every / a.dt)))
     params = dict(vars(a))
     params.update(n_spheres_total=model.n_spheres, grain_mass=m_grain, mass_method=model.templates[0].mass_method,
@@ -374,7 +390,7 @@ def main(argv=None):
             with stop.critical():
                 st = sim.state.numpy()
                 net = None
-                if sim.steps_done and not a.no_network:
+                if sim.steps_done and not a.no_network and a.floor == "smooth":  # glued grains: not yet
                     net = analysis.device_network_measures(sim)[0]  # reduced on the device: no contact copy
                 out.frame(st, sim.steps_done, sim.scratch.wall_remove_at.numpy(), net)
                 run["frames"] = out.frames
@@ -440,11 +456,13 @@ def summarize(sim, run, a, chunk, rest_e, wall):
     model = sim.model
     st0 = run["settled_state"]
     r = model.sphere_radius.numpy()
-    H0 = analysis.deposit_extent(sphere_world(model, st0), r)["height"]
+    g0 = free_grains(model, st0, r=r)
+    H0 = analysis.deposit_extent(g0["x"], g0["r"])["height"]
     orient0 = orientation(model, st0)
     settled_stats = run["settled_stats"]
     st = sim.state.numpy()
-    ext = analysis.deposit_extent(sphere_world(model, st), r)
+    g = free_grains(model, st, r=r)
+    ext = analysis.deposit_extent(g["x"], g["r"])
     orient = orientation(model, st)
     stats = sim.stats.arrays()
     contact_iters = float(np.sum(stats["contacts"].astype(np.float64) * stats["iterations"]))
@@ -474,7 +492,7 @@ def summarize(sim, run, a, chunk, rest_e, wall):
         "settled_iterations_mean": settled_stats["iterations_mean"],
         "settled_residual_max": settled_stats["residual_max"],
         "at_rest": bool(sim.kinetic_energy() < rest_e),
-        "n_grains": model.n_bodies,
+        "n_grains": int((~model.body_fixed).sum()),  # the free grains (a glued floor's not counted)
         "n_spheres_total": model.n_spheres,
         "simulated_seconds": run["t_settle"] + run["t_run"],
         # the phase after the gate opens on its own: its steps at the cap and its wall
@@ -487,6 +505,8 @@ def summarize(sim, run, a, chunk, rest_e, wall):
         "collapse_wall_per_simulated_second": (wall - run.get("settle_wall", wall)) / run["t_run"]
         if run["t_run"] > 0 else 0.0,
         "status": "complete",
+        "floor": a.floor,
+        "front_on_glued_floor": bool(a.floor == "glued" and ext["front"] <= (a.floor_length or 12.0 * a.L0)),
     }
     for k, v in sim.stats.summary().items():
         results[f"stats_{k}"] = v
@@ -495,7 +515,7 @@ def summarize(sim, run, a, chunk, rest_e, wall):
     law = stats["law_residual"]
     plane = "x-z" if a.dim == 3 else "x-y"
     text = "\n".join([
-        f"{a.dim}D column: {model.n_bodies} {describe(a)} ({a.spheres} {part} each), L0 = {a.L0:g} m, "
+        f"{a.dim}D column: {results['n_grains']} {describe(a)} ({a.spheres} {part} each), L0 = {a.L0:g} m, "
         f"H0 = {H0:.4g} m (H0/L0 = {H0 / a.L0:.3f}, packing fraction {results['packing_fraction']:.3f}) on "
         f"{model.device}, mu = {a.mu:g}, mu_r = {a.mu_r:g}",
         f"runout (L_inf - L0)/L0 = {results['runout']:.3f}   H_inf/L0 = {results['H_inf_over_L0']:.3f}   "
@@ -514,6 +534,9 @@ def summarize(sim, run, a, chunk, rest_e, wall):
         f"grains' mean speed, {np.mean(stats['v_ref']) / (9.81 * a.dt):.3g} g dt on average)"),
         f"{sim.steps_done} steps in {wall:.1f} s: {results['steps_per_second']:.1f} steps/s, "
         f"{results['contact_iterations_per_second']:.3g} contact-iterations/s; at rest: {results['at_rest']}",
+        *([f"glued floor: {int(model.body_fixed.sum())} fixed grains of {a.floor_grain or a.diameter:g} m, heights "
+           f"from its top; the front {'stayed on' if results['front_on_glued_floor'] else 'ran past'} it; no "
+           "per-frame network measures (they would count the glued grains)"] if a.floor == "glued" else []),
         "local-solver paths: " + str({k[5:]: v for k, v in summ.items() if k.startswith("path_")})
         + f" ill-posed: {summ['ill_posed_total']}",
     ])

@@ -44,7 +44,8 @@ def column_setup(a, seed=None) -> ColumnSetup:
                        L0=a.L0, width=a.width, mu=a.mu, mu_wall=a.mu_wall, mu_r=a.mu_r,
                        mu_r_wall=a.mu_r if a.mu_r_wall is None else a.mu_r_wall, seed=a.seed if seed is None else seed,
                        dim=a.dim, shape=grain_shapes(a), orientation=a.orientation, size_spread=a.size_spread,
-                       size_classes=a.size_classes)
+                       size_classes=a.size_classes, floor=a.floor, floor_grain=a.floor_grain,
+                       floor_length=a.floor_length)
 
 
 def solver_settings(a) -> SolverSettings:
@@ -57,10 +58,34 @@ def simulation(a, model) -> Simulation:
                       law=a.law, restitution=float(a.restitution or 0.0))
 
 
-def packing_fraction(a, model, H0: float, bodies: slice = slice(None)) -> float:
+def free_grains(model, st: dict, scene: int | None = None, r: np.ndarray | None = None) -> dict:
+    """What the main job measures, of the free grains (the glued floor's fixed grains left
+    out) of the run or of one scene: sphere positions with heights from the top of the
+    glued layer (the mean top of its spheres; 0 on a smooth floor), their radii, the
+    grains' long axes and body ids."""
+    bo = model.scene_bodies(scene) if scene is not None else slice(None)
+    sp = model.scene_spheres(scene) if scene is not None else slice(None)
+    r = model.sphere_radius.numpy() if r is None else r
+    sx, rs = model.sphere_world(st["x"], st["q"])[sp], r[sp]
+    fs, fb = model.sphere_fixed[sp], model.body_fixed[bo]
+    base = float(np.mean(sx[fs, -1] + rs[fs])) if fs.any() else 0.0
+    x = sx[~fs].copy()
+    x[:, -1] -= base
+    ids = np.arange(model.n_bodies)[bo][~fb]
+    return dict(x=x, r=rs[~fs], axes=model.body_axes(st["q"][ids], ids), bodies=ids, base=base)
+
+
+def free_masses(model, bodies=slice(None)) -> np.ndarray:
+    """The masses of the free grains among `bodies` (the rest energy counts only them)."""
+    return model.body_mass_host[bodies][~model.body_fixed[bodies]]
+
+
+def packing_fraction(a, model, H0: float, bodies=slice(None)) -> float:
     """A settled column's solid fraction: its grains' volume (2D: area) over L0 x width x
     H0 (2D: L0 x H0); bodies: a scene's."""
-    solid = float(np.sum(np.array([t.mass / t.density for t in model.templates])[model.body_template[bodies]]))
+    ids = np.arange(model.n_bodies)[bodies]
+    ids = ids[~model.body_fixed[ids]]
+    solid = float(np.sum(np.array([t.mass / t.density for t in model.templates])[model.body_template[ids]]))
     return solid / (a.L0 * H0 * (a.width if a.dim == 3 else 1.0))
 
 

@@ -53,7 +53,7 @@ class Model:
     r_min: float
 
     # Bodies (n_bodies,)
-    body_inv_mass: wp.array  # float, 1/M
+    body_inv_mass: wp.array  # float, 1/M (0: a fixed grain, `ModelBuilder.add_grains(fixed=True)`)
     body_inertia: wp.array  # vec3 principal moments (2D: float polar moment), M L^2
     body_inv_inertia: wp.array  # the inverses, same type
     body_sphere_start: wp.array  # int, first sphere of the body
@@ -100,6 +100,9 @@ class Model:
         self.scene_wall_start = np.asarray(self.scene_wall_start, dtype=np.int64)
         starts = self.body_sphere_start.numpy()
         self.scene_sphere_start = np.append(starts[self.scene_body_start[:-1]], self.n_spheres).astype(np.int64)
+        # host (n_bodies,) bool: grains glued in place (zero inverse mass)
+        self.body_fixed = self.body_inv_mass.numpy() == 0.0
+        self.sphere_fixed = np.repeat(self.body_fixed, self.body_sphere_count.numpy())
         k = self.n_scenes
         body_scene = np.repeat(np.arange(k, dtype=np.int32), np.diff(self.scene_body_start))
         sphere_scene = np.repeat(np.arange(k, dtype=np.int32), np.diff(self.scene_sphere_start))

@@ -79,7 +79,7 @@ def run(a) -> dict:
     model = builder.finalize(a.device)
     sim = mainjob.simulation(a, model)
     r = model.sphere_radius.numpy()
-    rest = [mainjob.rest_energy(a.rest, model.body_mass_host[model.scene_bodies(k)], a.diameter) for k in range(n)]
+    rest = [mainjob.rest_energy(a.rest, mainjob.free_masses(model, model.scene_bodies(k)), a.diameter) for k in range(n)]
     chunk = max(1, int(round(a.frame_every / a.dt)))
     phase = np.zeros(n, np.int64)  # 0 settle, 1 collapse, 2 done
     start = np.zeros(n)
@@ -98,16 +98,15 @@ def run(a) -> dict:
         bar = None
 
     def measure(st):
-        sx = model.sphere_world(st["x"], st["q"])
         out = dict(front=np.zeros(n), height=np.zeros(n), a=np.zeros(n), profile=np.zeros((n, PROFILE_BINS)), ext=[])
         for k in range(n):
-            sp, bo = model.scene_spheres(k), model.scene_bodies(k)
-            ext = analysis.deposit_extent(sx[sp], r[sp])
-            fit = analysis.fit_orientation(analysis.orientation_angles(model.body_axes(st["q"][bo], bo)))
+            g = mainjob.free_grains(model, st, k, r)  # a glued floor's grains left out
+            ext = analysis.deposit_extent(g["x"], g["r"])
+            fit = analysis.fit_orientation(analysis.orientation_angles(g["axes"]))
             out["front"][k] = (ext["front"] - a.L0) / a.L0
             out["height"][k] = ext["height"] / a.L0
             out["a"][k] = fit["a"]
-            out["profile"][k] = profile(sx[sp], r[sp], a.L0)
+            out["profile"][k] = profile(g["x"], g["r"], a.L0)
             out["ext"].append((ext, fit))
         return out
 
@@ -144,7 +143,8 @@ def run(a) -> dict:
                         phase[k], start[k] = 1, sim.time
                         rec[k]["t_gate"] = sim.time
                     else:
-                        net = analysis.device_network_measures(sim)[k]
+                        net = analysis.device_network_measures(sim)[k] if a.floor == "smooth" else \
+                            dict.fromkeys(("z", "z_no_rattlers", "fabric_anisotropy", "sliding_fraction"), np.nan)
                         rec[k].update(t_run=elapsed, runout=(ext["front"] - a.L0) / a.L0,
                                       H_inf_over_L0=ext["height"] / a.L0, at_rest=bool(at_rest),
                                       orientation_a_final=fit["a"], orientation_theta_star_final=fit["theta_star"],

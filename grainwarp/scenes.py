@@ -53,6 +53,9 @@ class ColumnSetup:
     orientation: str | None = None
     size_spread: float = 0.0
     size_classes: int = 8
+    floor: str = "smooth"  # "glued": a layer of fixed spheres (disks) on the floor (`glued_floor`)
+    floor_grain: float | None = None  # the glued spheres' diameter (None: diameter)
+    floor_length: float | None = None  # the glued layer's length along x from the back wall (None: 12 L0)
 
     ORIENTATIONS = ("lying", "flow", "across", "standing", "isotropic")
 
@@ -111,6 +114,47 @@ class ColumnSetup:
     def max_diameter(self):
         """The largest size class's diameter (the rain lattice's)."""
         return self.diameter * float(self.size_scales().max())
+
+
+def glued_floor(setup: ColumnSetup) -> tuple:
+    """(positions (n, dim), radius) of a rough floor: spheres (2D: disks) of diameter
+    floor_grain glued on the floor from the back wall to floor_length, on a triangular
+    lattice of pitch floor_grain across the channel (2D: a row), each moved along the floor
+    by up to 0.15 of its diameter and sunk into it by up to 0.3 (a random bed; drawn from
+    its own stream of the seed, so the rain is that of the smooth floor, lifted by one
+    floor grain)."""
+    d = setup.floor_grain or setup.diameter
+    r = 0.5 * d
+    length = setup.floor_length or 12.0 * setup.L0
+    rng = np.random.default_rng([setup.seed, 7])
+    nx = max(1, int(np.floor((length - d) / d)) + 1)
+    if setup.dim == 2:
+        x = r + d * np.arange(nx) + rng.uniform(-0.15, 0.15, nx) * d
+        return np.stack([x, r - rng.uniform(0.0, 0.3, nx) * d], 1), r
+    dy = d * np.sqrt(3.0) / 2.0
+    ny = max(1, int(np.floor((setup.width - d) / dy)) + 1)
+    ix, iy = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    x = r + d * (ix + 0.5 * (iy % 2)) + rng.uniform(-0.15, 0.15, ix.shape) * d
+    y = r + dy * iy + rng.uniform(-0.15, 0.15, ix.shape) * d
+    y = np.clip(y, r, setup.width - r)
+    z = r - rng.uniform(0.0, 0.3, ix.shape) * d
+    return np.stack([x.ravel(), y.ravel(), z.ravel()], 1), r
+
+
+def _add_floor_grains(b, setup):
+    """The glued floor's fixed grains, after the column's (the free grains keep their ids)."""
+    if setup.floor == "smooth":
+        return
+    if setup.floor != "glued":
+        raise ValueError(f"floor must be 'smooth' or 'glued', got {setup.floor!r}")
+    pos, r = glued_floor(setup)
+    t = b.add_shape(shapes.sphere(r) if setup.dim == 3 else shapes2d.disk(r), setup.density)
+    b.add_grains(t, pos, fixed=True)
+
+
+def _lift(setup) -> float:
+    """How far the rain starts above the smooth floor's: one floor grain on a glued floor."""
+    return (setup.floor_grain or setup.diameter) if setup.floor == "glued" else 0.0
 
 
 def _add_cyclic(b, setup, pos, rng=None, **orient):
@@ -240,7 +284,9 @@ def column_collapse(setup: ColumnSetup):
     wm = dict(mu=setup.mu_wall, mu_r=setup.mu_r_wall)
     rods = setup.shape is None and setup.aspect_ratio > 1
     pos, quat = rain_positions(setup, rng) if rods else rain_positions_shape(setup, rng)
+    pos[:, 2] += _lift(setup)
     _add_cyclic(b, setup, pos, rng, quat=quat)
+    _add_floor_grains(b, setup)
     walls = {
         "floor": b.add_plane((0, 0, 1), (0, 0, 0), name="floor", **wm),
         "back": b.add_plane((1, 0, 0), (0, 0, 0), name="back", **wm),
@@ -266,7 +312,9 @@ def _column_collapse_2d(setup: ColumnSetup, rng):
     b = ModelBuilder(dim=2, mu=setup.mu, mu_r=setup.mu_r)
     wm = dict(mu=setup.mu_wall, mu_r=setup.mu_r_wall)
     pos, angle = rain_positions_2d(setup, rng)
+    pos[:, 1] += _lift(setup)
     _add_cyclic(b, setup, pos, rng, angle=angle)
+    _add_floor_grains(b, setup)
     walls = {
         "floor": b.add_line((0, 1), (0, 0), name="floor", **wm),
         "back": b.add_line((1, 0), (0, 0), name="back", **wm),

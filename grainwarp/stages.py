@@ -300,7 +300,7 @@ def find_contacts(model, state, contacts, scratch, settings):
     def pairs(write):
         s.launch(kd.sphere_contacts, m.n_spheres,
                  [s.grid_id, settings.cell_order, settings.query_radius, settings.alert, write, c.capacity, m.n_spheres,
-                  m.mu, m.mu_r, m.sphere_body, m.sphere_radius, *walls, m.wall_mu, m.wall_mu_r, s.wall_remove_at, m.n_walls,
+                  m.mu, m.mu_r, m.sphere_body, m.sphere_radius, m.body_inv_mass, *walls, m.wall_mu, m.wall_mu_r, s.wall_remove_at, m.n_walls,
                   m.sphere_scene, m.scene_wall_start_dev, s.grid_x, s.sphere_x, c.sphere_start, state.time,
                   c.sphere_count, *out])
 
@@ -319,9 +319,9 @@ def detect(model, state, contacts, scratch, settings):
 
 # ---------------------------------------------------------------------- assembly
 def free_velocities(model, state, contacts, scratch, settings):
-    """v_free = v + dt g, w_free = I(q)^-1 L, and the world inverse inertia."""
+    """v_free = v + dt g (v for fixed grains), w_free = I(q)^-1 L, and the world inverse inertia."""
     m, s = model, scratch
-    s.launch(kb.free_velocities, m.n_bodies, [m.body_inertia, m.body_inv_inertia, settings.gravity, settings.dt,
+    s.launch(kb.free_velocities, m.n_bodies, [m.body_inv_mass, m.body_inertia, m.body_inv_inertia, settings.gravity, settings.dt,
              state.body_q, state.body_v, state.body_L, s.v_free, s.w_free, s.inv_I_world])
 
 

@@ -36,6 +36,7 @@ def sphere_world_positions(
 @wp.kernel
 def free_velocities(
     # Model:
+    body_inv_mass: wp.array(dtype=float),  # 0: a fixed grain (gravity does not move it)
     body_inertia: wp.array(dtype=Any),
     body_inv_inertia: wp.array(dtype=Any),
     gravity: Any,
@@ -51,7 +52,10 @@ def free_velocities(
 ):
     b = wp.tid()
     q = body_q[b]
-    v_free[b] = body_v[b] + dt * gravity
+    v = body_v[b]
+    if body_inv_mass[b] > 0.0:
+        v = v + dt * gravity
+    v_free[b] = v
     w_free[b] = spin(q, body_L[b], body_inv_inertia[b])
     inv_I_world[b] = world_inertia(q, body_inv_inertia[b])
 

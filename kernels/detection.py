@@ -56,6 +56,7 @@ def sphere_contacts(
     # Model:
     sphere_body: wp.array(dtype=int),
     sphere_radius: wp.array(dtype=float),
+    body_inv_mass: wp.array(dtype=float),  # 0: a fixed grain (no contact with walls or other fixed grains)
     wall_kind: wp.array(dtype=int),
     wall_normal: wp.array(dtype=Any),
     wall_offset: wp.array(dtype=float),
@@ -98,13 +99,15 @@ def sphere_contacts(
     ri = sphere_radius[i]
     bi = sphere_body[i]
     si = scene_of(i, sphere_scene)
+    mobile_i = body_inv_mass[bi] > 0.0
     slot = int(0)
     if write != 0:
         slot = sphere_start[i]
     query = wp.hash_grid_query(grid, grid_x[i], query_radius)
     j = int(0)
     while wp.hash_grid_query_next(query, j):
-        if j > i and sphere_body[j] != bi and scene_of(j, sphere_scene) == si:
+        if j > i and sphere_body[j] != bi and scene_of(j, sphere_scene) == si and (
+                mobile_i or body_inv_mass[sphere_body[j]] > 0.0):
             dx = grid_point(sphere_x[j], c_point) - xi
             dist = wp.length(dx)
             d = dist - ri - sphere_radius[j]
@@ -130,6 +133,8 @@ def sphere_contacts(
                 slot += 1
     t = time[0]
     w_lo, w_hi = scene_range(si, scene_wall_start, n_walls)
+    if not mobile_i:
+        w_hi = w_lo
     for w in range(w_lo, w_hi):
         if wall_active(wall_remove_at[w], t):
             d, n = wall_gap(wall_kind[w], wall_normal[w], wall_offset[w], wall_lo[w], wall_hi[w], xi, ri)

@@ -441,3 +441,30 @@ def test_the_main_jobs_contact_law_reaches_the_grains(law, tmp_path):
         assert 0.6 < (z[impact:impact + 25].max() - z[impact]) / drop < 0.72
     else:
         assert np.all(np.abs(z[impact:]) < 1e-7)
+
+
+@pytest.mark.parametrize("dim", [3, 2])
+def test_a_glued_floor_holds_still_slows_the_runout_and_is_left_out_of_the_measures(dim, tmp_path):
+    """--floor glued: the bed's fixed grains end where they started; no free grain gets
+    below the floor plane; the measures count only the free grains (orientation n, heights
+    from the bed's top); the same column (same seed) runs out less far than on the smooth
+    floor."""
+    n = 60 if dim == 2 else 40
+    common = ["--dim", str(dim), "--grains", str(n), "--L0", "0.03", "--settle-max", "0.25" if dim == 2 else "0.15",
+              "--run-max", "0.3" if dim == 2 else "0.2", "--no-network", "--quiet"]
+    smooth = collapse.main(common + ["--out", str(tmp_path / "s.h5")])
+    out = str(tmp_path / "g.h5")
+    glued = collapse.main(common + ["--floor", "glued", "--out", out])
+    assert glued["orientation_n"] == n and glued["n_grains"] == n and glued["front_on_glued_floor"]
+    with h5py.File(out) as f:
+        x0, x1 = f["frames/x"][0], f["final/x"][()]
+        sx, r = f["frames/sphere_x"][-1], f["model/sphere_radius"][()]
+        fixed = np.arange(len(x1)) >= n
+        assert fixed.sum() > 10 and ("net_z" not in f["frames"] or np.all(np.isnan(f["frames/net_z"][()])))
+    np.testing.assert_array_equal(x1[fixed], x0[fixed])
+    free_spheres = np.arange(len(r)) < 3 * n
+    assert np.all(sx[free_spheres, dim - 1] - r[free_spheres] > 0)
+    # the bed's top is the height's zero: the settled column is about as tall as on the smooth floor
+    assert abs(glued["H0"] - smooth["H0"]) < 0.25 * smooth["H0"]
+    if dim == 2:
+        assert glued["runout"] < 0.9 * smooth["runout"]

@@ -401,3 +401,49 @@ def test_energy_gain_is_reported_and_a_changed_state_is_a_new_baseline(dim):
     strict.ENERGY_WARN = 1e-12
     with pytest.warns(RuntimeWarning, match="total energy rose"):
         strict.step(3000)
+
+
+@DIMS
+def test_a_ball_in_the_groove_of_two_fixed_balls_carries_its_weight_statically(dim):
+    """Two touching balls glued to the floor (ModelBuilder.add_grains(fixed=True)) and a
+    third resting in their groove: the glued ones never move, have no contact with the floor
+    or with each other, and each of the two contacts carries m g dt / (2 cos alpha) (alpha:
+    the contact normal's angle from the vertical), the static result without friction (with
+    friction the split between normal and tangential impulses is not unique); the third
+    ball's fall from a small gap ends at rest."""
+    r, dt = 0.005, 1e-4
+    b = gw.ModelBuilder(dim=dim, mu=0.0)
+    t = b.add_shape(ball(dim, r), density=2500)
+    glued = [vec(dim, 0.0, r), vec(dim, 2 * r, r)]
+    b.add_grains(t, np.array(glued), fixed=True)
+    alpha = np.deg2rad(30.0)  # the glued balls touch: the groove of two touching balls
+    top = np.array(vec(dim, r, r + 2 * r * np.cos(alpha) + 1e-5))
+    if dim == 3:
+        top[0] = r  # the groove's midline
+    b.add_grain(t, pos=top)
+    add_floor(b, mu=0.5)
+    model = b.finalize("cpu")
+    assert list(model.body_fixed) == [True, True, False]
+    sim = gw.Simulation(model, dt=dt, gravity=vec(dim, 0.0, -G), solver=gw.SolverSettings(tol=1e-6, max_iter=500))
+    sim.step(1000)
+    st = sim.state.numpy()
+    np.testing.assert_array_equal(st["x"][:2], np.array(glued, dtype=np.float32))
+    c = sim.contact_arrays()
+    assert len(c["gap"]) == 2 and set(c["body_a"]) | set(c["body_b"]) == {0, 1, 2}
+    m = model.body_mass_host[2]
+    cos_a = abs(c["normal"][:, -1])  # the vertical component of each normal
+    np.testing.assert_allclose(cos_a, np.cos(alpha), rtol=2e-3)  # where the groove holds the ball
+    np.testing.assert_allclose(c["P"][:, 0], m * G * dt / (2 * cos_a), rtol=1e-4)
+    assert np.all(np.abs(c["P"][:, 1:]) == 0)
+    assert np.linalg.norm(st["v"][2]) < 1e-6
+
+
+def test_fixed_grains_refuse_a_velocity():
+    from grainwarp.checks import InputError
+
+    b = gw.ModelBuilder(dim=3)
+    t = b.add_shape(gw.shapes.sphere(0.005), density=2500)
+    with pytest.raises(InputError, match="vel: a fixed grain does not move"):
+        b.add_grains(t, [[0, 0, 0.005]], vel=[[0, 0, 1.0]], fixed=True)
+    with pytest.raises(InputError, match="fixed must be True or False"):
+        b.add_grains(t, [[0, 0, 0.005]], fixed="yes")
