@@ -31,9 +31,8 @@ from .checks import InputError, Parser, cli_device, cli_int, cli_real
 from .io import RunWriter, check_output
 from .signals import Interrupts
 from .scenes import ColumnSetup, column_collapse
-from .simulation import Simulation
-from .mainjob import (close_stopped, column_setup, describe, free_grains, free_masses, packing_fraction, phase_end,
-                      rest_energy, simulation, solver_settings)
+from .mainjob import (checkpoint_path, close_stopped, column_setup, describe, free_grains, free_masses,  # noqa: F401
+                      packing_fraction, phase_end, rest_energy, resume, save_checkpoint, simulation)
 
 
 def parser() -> Parser:
@@ -148,8 +147,6 @@ def parse(argv=None):
                 f"restitution coefficient)")
     if a.law == "restitution" and a.restitution is None:
         a.restitution = 0.0
-    if a.replicas > 1 and a.resume:
-        p.error("argument --resume: a run of --replicas cannot be resumed yet (it writes no checkpoints); run it again")
     if a.size_spread > 0 and a.shape != "rod":
         p.error(f"argument --size-spread: sizes spread the rod family (--shape rod, spheres with --aspect 1), "
                 f"got --shape {a.shape}")
@@ -275,66 +272,10 @@ def plot_summary(path, model, st0, st, a, H0, ext, orient0, orient):
     plt.close(fig)
 
 
-def checkpoint_path(out: str) -> str:
-    return os.path.splitext(out)[0] + ".ckpt.h5"
-
-
-# the options a resumed run must share with the one it continues; the time step and the
-# solver's may change (after a failure, say: the run goes on from its last checkpoint with
-# the new ones, so it is no longer the same bits as an uninterrupted run)
-RUN_KEYS_FREE = ("out", "quiet", "device", "resume", "checkpoint_every", "no_network")
-# options added later: a checkpoint without them had these (packing: its dimension's default)
-DEFAULTS = {"mu_r": 0.0, "mu_r_wall": None, "column_aspect": None, "packing": None, "orientation": None,
-            "reference": "gravity", "size_spread": 0.0, "size_classes": 8, "replicas": 1, "law": "quasi_inelastic",
-            "restitution": None, "floor": "smooth", "floor_grain": None, "floor_length": None}
-RUN_KEYS_CHANGEABLE = ("dt", "tol", "stop", "method", "max_iter", "relaxation", "no_mass_split", "reference")
-
-
 def build(a):
     """(simulation, gate wall id) of a fresh run."""
     builder, walls = column_collapse(column_setup(a))
     return simulation(a, builder.finalize(a.device)), walls["gate"]
-
-
-def resume(a, ckpt):
-    """(simulation, run record) from the checkpoint of an earlier run with the same options."""
-    from .checkpoint import CheckpointError
-
-    if not os.path.exists(ckpt):
-        raise InputError(f"--resume: no checkpoint {ckpt!r} beside --out {a.out!r} (nothing to resume)")
-    try:
-        sim = Simulation.load_checkpoint(ckpt, device=a.device)
-    except CheckpointError as e:
-        raise InputError(f"--resume: {e}") from None
-    extra = sim.checkpoint_extra
-    stored = json.loads(extra["args"])
-    for k, v in vars(a).items():
-        old = stored.get(k, DEFAULTS.get(k))
-        if k == "packing" and old is None:
-            old = 0.58 if stored.get("dim", 3) == 3 else 0.80
-        if k not in RUN_KEYS_FREE + RUN_KEYS_CHANGEABLE and old != v:
-            raise InputError(f"--resume: --{k.replace('_', '-')} is {v!r} here but {stored.get(k)!r} in the run "
-                             f"being resumed (give the same options; only {', '.join(RUN_KEYS_CHANGEABLE)} may change)")
-    changed = {k: (stored.get(k, DEFAULTS.get(k)), getattr(a, k)) for k in RUN_KEYS_CHANGEABLE
-               if stored.get(k, DEFAULTS.get(k)) != getattr(a, k)}
-    if changed:
-        solver = solver_settings(a)
-        extra = sim.checkpoint_extra
-        sim = sim.fork(history=True, dt=a.dt, solver=solver)
-        sim.checkpoint_extra = extra
-        print("grainwarp collapse: resuming with " + ", ".join(f"--{k.replace('_', '-')} {new} (was {old})"
-              for k, (old, new) in changed.items()), file=sys.stderr)
-    run = json.loads(extra["run"])
-    if "settled" in extra:
-        run["settled_state"] = {k: (v if k != "time" else float(v)) for k, v in extra["settled"].items()}
-    return sim, run
-
-
-def save_checkpoint(sim, path, a, run):
-    extra = {"args": json.dumps(vars(a)), "run": json.dumps({k: v for k, v in run.items() if k != "settled_state"})}
-    if run.get("settled_state") is not None:
-        extra["settled"] = {k: np.asarray(v) for k, v in run["settled_state"].items()}
-    sim.save_checkpoint(path, extra=extra)
 
 
 def advance(sim, run, a, chunk, rest_e, gate):

@@ -242,7 +242,7 @@ class RunWriter:
                 f.close()
                 os.remove(new)
                 raise InputError(f"cannot resume: {self.tmp!r} holds {have} frames, the checkpoint knows of {keep}")
-            for name in FRAME_FIELDS:
+            for name in (*FRAME_FIELDS, *self.series):
                 src, dst = old["frames"][name], f["frames"][name]
                 dst.resize(keep, axis=0)
                 for k in range(0, keep, 64):

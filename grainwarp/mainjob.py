@@ -5,10 +5,13 @@ the end of a phase, the closing of a stopped run. `a` is the namespace of
 
 from __future__ import annotations
 
+import json
+import os
 import sys
 
 import numpy as np
 
+from .checks import InputError
 from .scenes import ColumnSetup
 from .simulation import Simulation, SolverSettings
 
@@ -116,3 +119,61 @@ def close_stopped(sim, out, e, stop, hint: str, **record) -> dict:
     print(f"grainwarp collapse: {why} at t = {st['time']:.4f} s ({sim.steps_done} steps, {out.frames} frames "
           f"in {out.tmp}); {hint}", file=sys.stderr)
     return {"status": status, "exit_code": 1 if failed else stop.exit_code}
+
+
+# ---------------------------------------------------------------------- checkpoints
+def checkpoint_path(out: str) -> str:
+    return os.path.splitext(out)[0] + ".ckpt.h5"
+
+
+# the options a resumed run must share with the one it continues; the time step and the
+# solver's may change (after a failure, say: the run goes on from its last checkpoint with
+# the new ones, so it is no longer the same bits as an uninterrupted run)
+RUN_KEYS_FREE = ("out", "quiet", "device", "resume", "checkpoint_every", "no_network")
+# options added later: a checkpoint without them had these (packing: its dimension's default)
+DEFAULTS = {"mu_r": 0.0, "mu_r_wall": None, "column_aspect": None, "packing": None, "orientation": None,
+            "reference": "gravity", "size_spread": 0.0, "size_classes": 8, "replicas": 1, "law": "quasi_inelastic",
+            "restitution": None, "floor": "smooth", "floor_grain": None, "floor_length": None}
+RUN_KEYS_CHANGEABLE = ("dt", "tol", "stop", "method", "max_iter", "relaxation", "no_mass_split", "reference")
+
+
+def resume(a, ckpt):
+    """(simulation, run record) from the checkpoint of an earlier run with the same options
+    (the main job's or its replicas'); the checkpoint's own data is `sim.checkpoint_extra`."""
+    from .checkpoint import CheckpointError
+
+    if not os.path.exists(ckpt):
+        raise InputError(f"--resume: no checkpoint {ckpt!r} beside --out {a.out!r} (nothing to resume)")
+    try:
+        sim = Simulation.load_checkpoint(ckpt, device=a.device)
+    except CheckpointError as e:
+        raise InputError(f"--resume: {e}") from None
+    extra = sim.checkpoint_extra
+    stored = json.loads(extra["args"])
+    for k, v in vars(a).items():
+        old = stored.get(k, DEFAULTS.get(k))
+        if k == "packing" and old is None:
+            old = 0.58 if stored.get("dim", 3) == 3 else 0.80
+        if k not in RUN_KEYS_FREE + RUN_KEYS_CHANGEABLE and old != v:
+            raise InputError(f"--resume: --{k.replace('_', '-')} is {v!r} here but {stored.get(k)!r} in the run "
+                             f"being resumed (give the same options; only {', '.join(RUN_KEYS_CHANGEABLE)} may change)")
+    changed = {k: (stored.get(k, DEFAULTS.get(k)), getattr(a, k)) for k in RUN_KEYS_CHANGEABLE
+               if stored.get(k, DEFAULTS.get(k)) != getattr(a, k)}
+    if changed:
+        solver = solver_settings(a)
+        extra = sim.checkpoint_extra
+        sim = sim.fork(history=True, dt=a.dt, solver=solver)
+        sim.checkpoint_extra = extra
+        print("grainwarp collapse: resuming with " + ", ".join(f"--{k.replace('_', '-')} {new} (was {old})"
+              for k, (old, new) in changed.items()), file=sys.stderr)
+    run = json.loads(extra["run"])
+    if "settled" in extra:
+        run["settled_state"] = {k: (v if k != "time" else float(v)) for k, v in extra["settled"].items()}
+    return sim, run
+
+
+def save_checkpoint(sim, path, a, run):
+    extra = {"args": json.dumps(vars(a)), "run": json.dumps({k: v for k, v in run.items() if k != "settled_state"})}
+    if run.get("settled_state") is not None:
+        extra["settled"] = {k: np.asarray(v) for k, v in run["settled_state"].items()}
+    sim.save_checkpoint(path, extra=extra)

@@ -22,12 +22,15 @@ Output (OUT.h5, through `io.RunWriter`; the layout of the main job's file, plus)
     /model/scene_shift         (N, 3) where ParaView shows each replica (scene k moved by
         k x 1.25 widths across the channel; 2D: k x 3 L0 in depth), /frames/x and /final unmoved
 
-No checkpoints yet: a run of replicas cannot be resumed (--resume is refused); an
-interrupted one keeps its frames in OUT.h5.partial.
+Checkpoints as the main job's (OUT.ckpt.h5, every --checkpoint-every frames and when
+stopped at a frame): `--resume` goes on from the last one with every replica's phase,
+results so far and finished state, and ends with the bits of the run never stopped.
 """
 
 from __future__ import annotations
 
+import json
+import os
 import time
 
 import numpy as np
@@ -71,21 +74,30 @@ def run(a) -> dict:
     results dictionary (summary) and writes a.out."""
     from . import mainjob
 
-    if a.resume:
-        raise InputError("--resume: a run of --replicas cannot be resumed yet (no checkpoints); run it again")
     n = a.replicas
     seeds = [a.seed + k for k in range(n)]
-    builder, walls = column_ensemble(mainjob.column_setup(a), seeds)
-    model = builder.finalize(a.device)
-    sim = mainjob.simulation(a, model)
+    ckpt = mainjob.checkpoint_path(a.out)
+    if a.resume:
+        sim, run = mainjob.resume(a, ckpt)
+        if run.get("replicas") != n:
+            raise InputError(f"--resume: the checkpoint {ckpt!r} is not of a run of {n} replicas")
+        model = sim.model
+        walls = run["walls"]
+        x_done, q_done = (np.array(sim.checkpoint_extra[k]) for k in ("x_done", "q_done"))
+    else:
+        builder, walls = column_ensemble(mainjob.column_setup(a), seeds)
+        model = builder.finalize(a.device)
+        sim = mainjob.simulation(a, model)
+        st = sim.state.numpy()
+        x_done, q_done = np.zeros_like(st["x"]), np.zeros_like(st["q"])
+        run = dict(replicas=n, walls=walls, phase=[0] * n, start=[0.0] * n, rec=[dict(seed=s) for s in seeds],
+                   frames=0, frame_step=-1, wall=0.0)
     r = model.sphere_radius.numpy()
     rest = [mainjob.rest_energy(a.rest, mainjob.free_masses(model, model.scene_bodies(k)), a.diameter) for k in range(n)]
     chunk = max(1, int(round(a.frame_every / a.dt)))
-    phase = np.zeros(n, np.int64)  # 0 settle, 1 collapse, 2 done
-    start = np.zeros(n)
-    rec = [dict(seed=s) for s in seeds]
-    st = sim.state.numpy()
-    x_done, q_done = np.zeros_like(st["x"]), np.zeros_like(st["q"])
+    phase = np.array(run["phase"], np.int64)  # 0 settle, 1 collapse, 2 done
+    start = np.array(run["start"], np.float64)
+    rec = run["rec"]
     params = {k: v for k, v in vars(a).items()}
     params.update(n_spheres_total=model.n_spheres, n_scenes=n)
     series = {"replica_front": (n,), "replica_height": (n,), "replica_a": (n,), "replica_phase": (n,),
@@ -93,9 +105,14 @@ def run(a) -> dict:
     try:
         from tqdm import tqdm
 
-        bar = tqdm(total=None, unit="step", disable=a.quiet, desc=f"{n} replicas")
+        bar = tqdm(total=None, unit="step", disable=a.quiet, desc=f"{n} replicas", initial=sim.steps_done)
     except ImportError:  # pragma: no cover
         bar = None
+
+    def checkpoint():
+        run.update(phase=phase.tolist(), start=start.tolist(), rec=rec, wall=time.perf_counter() - t0)
+        sim.save_checkpoint(ckpt, extra={"args": json.dumps(vars(a)), "run": json.dumps(run, default=float),
+                                         "x_done": x_done, "q_done": q_done})
 
     def measure(st):
         out = dict(front=np.zeros(n), height=np.zeros(n), a=np.zeros(n), profile=np.zeros((n, PROFILE_BINS)), ext=[])
@@ -110,17 +127,22 @@ def run(a) -> dict:
             out["ext"].append((ext, fit))
         return out
 
-    t0 = time.perf_counter()
-    with Interrupts() as stop, RunWriter(a.out, model, params, shift=shifts(a, n), series=series) as out:
+    t0 = time.perf_counter() - run["wall"]
+    with Interrupts() as stop, RunWriter(a.out, model, params, shift=shifts(a, n), series=series,
+                                         resume=run["frames"] if a.resume else None) as out:
         def frame(st, m):
             with stop.critical():
                 out.frame(st, sim.steps_done, sim.scratch.wall_remove_at.numpy(), None,
                           series={"replica_front": m["front"], "replica_height": m["height"], "replica_a": m["a"],
                                   "replica_phase": phase.astype(np.float64), "replica_profile": m["profile"]})
+                run["frames"], run["frame_step"] = out.frames, sim.steps_done
+                if a.checkpoint_every and out.frames % a.checkpoint_every == 0:
+                    checkpoint()
 
         try:
-            st = sim.state.numpy()
-            frame(st, measure(st))
+            if not a.resume:
+                st = sim.state.numpy()
+                frame(st, measure(st))
             while (phase < 2).any():
                 stop.check()
                 sim.step(chunk)
@@ -161,7 +183,13 @@ def run(a) -> dict:
         except (KeyboardInterrupt, FloatingPointError) as e:
             if bar is not None:
                 bar.close()
-            return mainjob.close_stopped(sim, out, e, stop, "a run of replicas cannot be resumed yet: run it again")
+            with stop.critical():
+                at_frame = sim.steps_done == run.get("frame_step", -1)
+                if at_frame:
+                    checkpoint()
+                hint = ("go on with the same command and --resume" if at_frame or os.path.exists(ckpt) else
+                        "no checkpoint was written yet: run the command again without --resume")
+                return mainjob.close_stopped(sim, out, e, stop, hint)
         if bar is not None:
             bar.close()
         wall = time.perf_counter() - t0
@@ -177,6 +205,8 @@ def run(a) -> dict:
                 results[f"{q}_{key}"] = v
         with stop.critical():
             out.finish(sim.state.numpy(), sim.stats.arrays(), results, tables={"replicas": table})
+            if os.path.exists(ckpt):
+                os.remove(ckpt)
     plot(a, table, out.path)
     print(summary_text(a, model, results))
     print(f"wrote {a.out} and {png_path(a.out)}")

@@ -415,9 +415,24 @@ def test_replicas_are_the_main_job_of_each_seed_with_their_spread(dim, tmp_path,
         assert f["model/scene_shift"].shape == (2, 3) and f["stats/iterations"].shape[1] == 2
     assert (tmp_path / "rep.png").exists() and (tmp_path / "rep.xmf").exists()
     assert "2 replicas (seeds 5..6)" in capsys.readouterr().out
-    with pytest.raises(SystemExit) as e:
-        collapse.parse(["--replicas", "2", "--resume"])
-    assert e.value.code == 2 and "cannot be resumed" in capsys.readouterr().err
+
+
+def test_a_killed_run_of_replicas_resumes_to_the_same_bits(tmp_path):
+    """SIGKILL during a run of 2 replicas, then --resume: every replica's results, finished
+    states and per-frame series equal those of the run never stopped."""
+    import signal
+
+    ref, out = str(tmp_path / "ref.h5"), str(tmp_path / "run.h5")
+    assert run_main_job(ref, extra=["--replicas", "2"])[0] == 0
+    code, _ = run_main_job(out, extra=["--replicas", "2"], wait_frames=8, sig=signal.SIGKILL)
+    assert code == -9 and os.path.exists(collapse.checkpoint_path(out))
+    res = collapse.main([*KILL_ARGS, "--replicas", "2", "--out", out, "--resume"])
+    assert res["status"] == "complete" and not os.path.exists(collapse.checkpoint_path(out))
+    with h5py.File(ref) as f, h5py.File(out) as g:
+        for k in ("runout", "H_inf_over_L0", "t_gate", "x_done", "q_done"):
+            np.testing.assert_array_equal(f["replicas"][k][()], g["replicas"][k][()])
+        for k in ("replica_front", "replica_profile", "time", "x"):
+            np.testing.assert_array_equal(f["frames"][k][()], g["frames"][k][()])
 
 
 @pytest.mark.parametrize("law", ["quasi_inelastic", "restitution"])
