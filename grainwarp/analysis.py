@@ -192,6 +192,26 @@ def nematic(axes: np.ndarray) -> dict:
     return {"Q": Q, "eigenvalues": lam, "S": float(lam[0])}
 
 
+def free_view(contacts: dict, fixed: np.ndarray) -> dict:
+    """One step's contacts as the free grains see them: a fixed grain (`fixed`, per body
+    of the contacts' numbering) becomes a wall (one per fixed grain), and the free grains
+    are numbered 0 .. n_free - 1 in their order."""
+    fixed = np.asarray(fixed, bool)
+    if not fixed.any():
+        return contacts
+    a, b = np.asarray(contacts["body_a"]), np.asarray(contacts["body_b"])
+    fa, fb = fixed[a], (b >= 0) & fixed[np.maximum(b, 0)]
+    new_id = np.cumsum(~fixed) - 1
+    out = dict(contacts)
+    na = np.where(fa, b, a)
+    nb = np.where(fa | fb, -1, b)
+    out["body_a"] = new_id[na]
+    out["body_b"] = np.where(nb >= 0, new_id[np.maximum(nb, 0)], -1)
+    big = np.int64(np.max(np.asarray(contacts["partner"]), initial=0)) + 1  # past every sphere and wall id
+    out["partner"] = np.where(fa, big + a, np.where(fb, big + b, np.asarray(contacts["partner"])))
+    return out
+
+
 def network_measures(model, state: dict, contacts: dict, dt: float, scene: int | None = None) -> dict:
     """The per-frame contact-network and orientation measures of one state and the
     contacts of its last step: coordination (`coordination`), fabric of the grain-grain
@@ -201,11 +221,14 @@ def network_measures(model, state: dict, contacts: dict, dt: float, scene: int |
     counted within the scene)."""
     dim = model.dim
     bodies = slice(None) if scene is None else model.scene_bodies(scene)
-    n = model.n_bodies if scene is None else bodies.stop - bodies.start
+    fixed = model.body_fixed[bodies]  # glued grains count as walls (`free_view`)
+    contacts = free_view(contacts, fixed)
+    n = int((~fixed).sum())
     out = coordination(contacts, n, dim)
     keep = _force_bearing(contacts, 1e-6) & (np.asarray(contacts["body_b"]) >= 0)
     fab = fabric(np.asarray(contacts["normal"])[keep])
-    axes = model.body_axes(state["q"], bodies)
+    ids = np.arange(model.n_bodies)[bodies][~fixed]
+    axes = model.body_axes(np.asarray(state["q"])[~fixed], ids)
     nem = nematic(axes)
     fit = fit_orientation(orientation_angles(axes))
     out.update(fabric=fab["F"], fabric_anisotropy=fab["anisotropy"], sliding_fraction=sliding_fraction(contacts),
@@ -234,9 +257,11 @@ def device_network_measures(sim, tol: float = 1e-6, rel: float = 1e-3, min_neigh
         ints = [wp.zeros(N, dtype=int) for _ in range(6)]
         sum_pn, fab = wp.zeros(N, dtype=wp.float64), wp.zeros(N, dtype=wp.mat33d)
         lists = [m.body_scene, c.body_start, c.body_count, c.body_list, c.body_a, c.body_b, c.partner]
-        wp.launch(kn.body_network, N, [float(tol), float(rel), pmax, *lists, c.normal, c.P, c.mu, *ints, sum_pn, fab])
+        wp.launch(kn.body_network, N, [float(tol), float(rel), pmax, m.body_inv_mass, *lists, c.normal, c.P, c.mu,
+                                       *ints, sum_pn, fab])
         n_grain, n_higher, n_wall, n_bearing, n_sliding, n_gg = ints
-        alive, nxt = wp.full(N, 1, dtype=int), wp.zeros(N, dtype=int)
+        alive = wp.array((~m.body_fixed).astype(np.int32), dtype=int)  # fixed grains: never in the network
+        nxt = wp.zeros(N, dtype=int)
         alive_higher, changed = wp.zeros(N, dtype=int), wp.zeros(1, dtype=int)
         while True:  # each round removes every grain below min_neighbours at once
             changed.zero_()
@@ -265,9 +290,11 @@ def device_network_measures(sim, tol: float = 1e-6, rel: float = 1e-3, min_neigh
     edges = np.linspace(0.0, f_max, int(bins) + 1)
     out = []
     for s in range(k):
-        n = int(m.scene_body_start[s + 1] - starts[s])
+        ids = np.arange(m.n_bodies)[m.scene_bodies(s)]
+        ids = ids[~m.body_fixed[ids]]  # the free grains
+        n = max(len(ids), 1)
         fb = _fabric_of(F[s][:d, :d] / gg[s]) if gg[s] else fabric(np.zeros((0, d)))
-        axes = m.body_axes(st["q"][m.scene_bodies(s)], m.scene_bodies(s))
+        axes = m.body_axes(st["q"][ids], ids)
         nem, fit = nematic(axes), fit_orientation(orientation_angles(axes))
         out.append({
             "z": 2.0 * int(pairs[s]) / n, "z_with_walls": (2.0 * int(pairs[s]) + float(walls[s])) / n,

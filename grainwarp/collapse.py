@@ -331,7 +331,7 @@ def main(argv=None):
             with stop.critical():
                 st = sim.state.numpy()
                 net = None
-                if sim.steps_done and not a.no_network and a.floor == "smooth":  # glued grains: not yet
+                if sim.steps_done and not a.no_network:
                     net = analysis.device_network_measures(sim)[0]  # reduced on the device: no contact copy
                 out.frame(st, sim.steps_done, sim.scratch.wall_remove_at.numpy(), net)
                 run["frames"] = out.frames
@@ -476,8 +476,8 @@ def summarize(sim, run, a, chunk, rest_e, wall):
         f"{sim.steps_done} steps in {wall:.1f} s: {results['steps_per_second']:.1f} steps/s, "
         f"{results['contact_iterations_per_second']:.3g} contact-iterations/s; at rest: {results['at_rest']}",
         *([f"glued floor: {int(model.body_fixed.sum())} fixed grains of {a.floor_grain or a.diameter:g} m, heights "
-           f"from its top; the front {'stayed on' if results['front_on_glued_floor'] else 'ran past'} it; no "
-           "per-frame network measures (they would count the glued grains)"] if a.floor == "glued" else []),
+           f"from its top, counted as walls in the network measures; the front "
+           f"{'stayed on' if results['front_on_glued_floor'] else 'ran past'} it"] if a.floor == "glued" else []),
         "local-solver paths: " + str({k[5:]: v for k, v in summ.items() if k.startswith("path_")})
         + f" ill-posed: {summ['ill_posed_total']}",
     ])

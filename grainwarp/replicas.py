@@ -165,8 +165,7 @@ def run(a) -> dict:
                         phase[k], start[k] = 1, sim.time
                         rec[k]["t_gate"] = sim.time
                     else:
-                        net = analysis.device_network_measures(sim)[k] if a.floor == "smooth" else \
-                            dict.fromkeys(("z", "z_no_rattlers", "fabric_anisotropy", "sliding_fraction"), np.nan)
+                        net = analysis.device_network_measures(sim)[k]
                         rec[k].update(t_run=elapsed, runout=(ext["front"] - a.L0) / a.L0,
                                       H_inf_over_L0=ext["height"] / a.L0, at_rest=bool(at_rest),
                                       orientation_a_final=fit["a"], orientation_theta_star_final=fit["theta_star"],

@@ -95,6 +95,7 @@ def body_network(
     tol: float,
     rel: float,
     pmax: wp.array(dtype=float),
+    body_inv_mass: wp.array(dtype=float),  # 0: a fixed grain, counted as a wall by its neighbours
     body_scene: wp.array(dtype=int),
     body_start: wp.array(dtype=int),
     body_count: wp.array(dtype=int),
@@ -118,6 +119,9 @@ def body_network(
     b = wp.tid()
     pm = pmax[scene_of(b, body_scene)]
     s = body_start[b]
+    n = body_count[b]
+    if body_inv_mass[b] == 0.0:  # a fixed grain is no grain of the network
+        n = 0
     ng = int(0)
     nh = int(0)
     nw = int(0)
@@ -126,28 +130,34 @@ def body_network(
     ngg = int(0)
     spn = wp.float64(0.0)
     F = wp.mat33d()
-    for k in range(s, s + body_count[b]):
+    for k in range(s, s + n):
         e = body_list[k]
         c = e / 2
         P = c_P[c]
         if not bearing(P[0], tol, pm):
             continue
         p = other_body(e, c_body_a, c_body_b)
+        fixed_p = False
+        if p >= 0:
+            fixed_p = body_inv_mass[p] == 0.0
         if p < 0:
             w = c_partner[c]
             if first_of_partner(s, k, -1, w, tol, pm, body_list, c_body_a, c_body_b, c_partner, c_P):
+                nw += 1
+        elif fixed_p:  # a fixed grain: one wall, however many of its spheres touch
+            if first_of_partner(s, k, p, -1, tol, pm, body_list, c_body_a, c_body_b, c_partner, c_P):
                 nw += 1
         elif first_of_partner(s, k, p, -1, tol, pm, body_list, c_body_a, c_body_b, c_partner, c_P):
             ng += 1
             if p > b:
                 nh += 1
-        if e % 2 == 0:  # owned: side a
+        if e % 2 == 0 or fixed_p:  # owned: side a, or side b against a fixed side a
             nb += 1
             spn += wp.float64(P[0])
             pt = tangential(P)
             if pt >= (wp.float64(1.0) - wp.float64(rel)) * wp.float64(c_mu[c]) * wp.float64(P[0]):
                 ns += 1
-            if p >= 0:
+            if p >= 0 and not fixed_p:
                 ngg += 1
                 nd = as3d(c_normal[c])
                 F += wp.outer(nd, nd)

@@ -103,17 +103,18 @@ def test_force_distribution_and_sliding_fraction():
     assert analysis.sliding_fraction(c) == pytest.approx(1 / 3)  # only the first is at |P_T| = mu P_n
 
 
-@pytest.mark.parametrize("dim", [3, 2])
-def test_device_network_measures_match_the_host_ones_per_scene(dim):
+@pytest.mark.parametrize("dim,floor", [(3, "smooth"), (2, "smooth"), (3, "glued"), (2, "glued")])
+def test_device_network_measures_match_the_host_ones_per_scene(dim, floor):
     """The contact network reduced on the device gives, for each scene of an ensemble, the
     host measures of that scene's contacts: the same counts, the same fabric and forces to
-    round-off."""
+    round-off; on a glued floor both count its fixed grains as walls, not as grains."""
     from grainwarp.scenes import ColumnSetup, column_ensemble
 
-    setup = ColumnSetup(n_grains=30, diameter=0.005, L0=0.05 if dim == 3 else 0.08, width=0.032, dim=dim)
+    setup = ColumnSetup(n_grains=30, diameter=0.005, L0=0.05 if dim == 3 else 0.08, width=0.032, dim=dim,
+                        floor=floor, floor_length=0.06 if dim == 3 else 0.1)
     b, _ = column_ensemble(setup, (1, 4))
     sim = gw.Simulation(b.finalize("cpu"), dt=2e-4, solver=gw.SolverSettings(tol=1e-3, max_iter=60))
-    sim.step(400)
+    sim.step(400 if floor == "smooth" else 800)  # on the bed, the rain lands later
     dev = analysis.device_network_measures(sim)
     assert len(dev) == 2
     for k in range(2):
@@ -130,3 +131,5 @@ def test_device_network_measures_match_the_host_ones_per_scene(dim):
         np.testing.assert_allclose(got["force_density"], forces["density"], rtol=1e-9)
         assert got["strong"] == pytest.approx(forces["strong"])
     assert dev[0]["z"] != dev[1]["z"] or dev[0]["fabric_anisotropy"] != dev[1]["fabric_anisotropy"]
+    if floor == "glued":  # the grains on the bed touch it: walls in the count, not grains
+        assert all(d["z_with_walls"] > d["z"] for d in dev) and sim.model.body_fixed.sum() > 30

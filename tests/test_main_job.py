@@ -462,11 +462,11 @@ def test_the_main_jobs_contact_law_reaches_the_grains(law, tmp_path):
 def test_a_glued_floor_holds_still_slows_the_runout_and_is_left_out_of_the_measures(dim, tmp_path):
     """--floor glued: the bed's fixed grains end where they started; no free grain gets
     below the floor plane; the measures count only the free grains (orientation n, heights
-    from the bed's top); the same column (same seed) runs out less far than on the smooth
+    from the bed's top, the network with the glued grains as walls); the same column (same seed) runs out less far than on the smooth
     floor."""
     n = 60 if dim == 2 else 40
     common = ["--dim", str(dim), "--grains", str(n), "--L0", "0.03", "--settle-max", "0.25" if dim == 2 else "0.15",
-              "--run-max", "0.3" if dim == 2 else "0.2", "--no-network", "--quiet"]
+              "--run-max", "0.3" if dim == 2 else "0.2", "--quiet"]
     smooth = collapse.main(common + ["--out", str(tmp_path / "s.h5")])
     out = str(tmp_path / "g.h5")
     glued = collapse.main(common + ["--floor", "glued", "--out", out])
@@ -475,7 +475,9 @@ def test_a_glued_floor_holds_still_slows_the_runout_and_is_left_out_of_the_measu
         x0, x1 = f["frames/x"][0], f["final/x"][()]
         sx, r = f["frames/sphere_x"][-1], f["model/sphere_radius"][()]
         fixed = np.arange(len(x1)) >= n
-        assert fixed.sum() > 10 and ("net_z" not in f["frames"] or np.all(np.isnan(f["frames/net_z"][()])))
+        assert fixed.sum() > 10
+        # the glued grains are walls of the network: coordination with walls above that without
+        assert np.all(f["frames/net_z_with_walls"][1:] > f["frames/net_z"][1:])
     np.testing.assert_array_equal(x1[fixed], x0[fixed])
     free_spheres = np.arange(len(r)) < 3 * n
     assert np.all(sx[free_spheres, dim - 1] - r[free_spheres] > 0)

@@ -436,6 +436,13 @@ def test_a_ball_in_the_groove_of_two_fixed_balls_carries_its_weight_statically(d
     np.testing.assert_allclose(c["P"][:, 0], m * G * dt / (2 * cos_a), rtol=1e-4)
     assert np.all(np.abs(c["P"][:, 1:]) == 0)
     assert np.linalg.norm(st["v"][2]) < 1e-6
+    # the network of the one free grain: the glued ones are its two walls, on the host and the device
+    from grainwarp import analysis
+
+    host = analysis.network_measures(model, st, c, dt)
+    dev = analysis.device_network_measures(sim)[0]
+    for net in (host, dev):
+        assert (net["z"], net["z_with_walls"], net["rattler_fraction"], net["force_bearing_contacts"]) == (0.0, 2.0, 0.0, 2)
 
 
 def test_fixed_grains_refuse_a_velocity():
