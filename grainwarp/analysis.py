@@ -64,6 +64,33 @@ def deposit_extent(sphere_x: np.ndarray, sphere_r: np.ndarray, max_gap: float | 
             "detached": int(len(x) - (cut[0] + 1 if len(cut) else len(x)))}
 
 
+def surface_angle(sphere_x: np.ndarray, sphere_r: np.ndarray, lo: float = 0.2, hi: float = 0.8,
+                  front: float | None = None) -> dict:
+    """The slope of a deposit's free surface, for the angle of repose: its top (the
+    highest sphere top in bins one mean diameter wide along x, from the smallest x to the
+    front) fitted by a straight line between the fractions lo and hi of that length.
+    Returns the angle (degrees, positive where the surface falls towards +x), the fitted
+    slope, its standard error in degrees and the bins used. front: default the deposit's
+    (`deposit_extent`)."""
+    x = np.asarray(sphere_x, dtype=np.float64)
+    r = np.asarray(sphere_r, dtype=np.float64)
+    d = 2.0 * float(r.mean())
+    x0 = float((x[:, 0] - r).min())
+    x1 = deposit_extent(x, r)["front"] if front is None else float(front)
+    n = max(int((x1 - x0) / d), 1)
+    b = np.clip(((x[:, 0] - x0) / d).astype(np.int64), 0, n - 1)
+    top = np.full(n, -np.inf)
+    np.maximum.at(top, b, x[:, -1] + r)
+    centre = x0 + (np.arange(n) + 0.5) * d
+    sel = (centre >= x0 + lo * (x1 - x0)) & (centre <= x0 + hi * (x1 - x0)) & np.isfinite(top)
+    if sel.sum() < 3:
+        return {"angle": float("nan"), "slope": float("nan"), "angle_stderr": float("nan"), "bins": int(sel.sum())}
+    (slope, c), cov = np.polyfit(centre[sel], top[sel], 1, cov=True)
+    se = float(np.sqrt(cov[0, 0]))
+    return {"angle": float(np.degrees(np.arctan(-slope))), "slope": float(slope),
+            "angle_stderr": float(np.degrees(se / (1.0 + slope * slope))), "bins": int(sel.sum())}
+
+
 def solid_fraction_field(model, state, lo, hi, cells, sub: int = 4) -> np.ndarray:
     """Solid fraction of the packing in each cell of a regular grid over [lo, hi] with
     `cells` cells per axis (dim entries each), overlaps between a grain's spheres (and

@@ -404,6 +404,7 @@ def summarize(sim, run, a, chunk, rest_e, wall):
     st = sim.state.numpy()
     g = free_grains(model, st, r=r)
     ext = analysis.deposit_extent(g["x"], g["r"])
+    surface = analysis.surface_angle(g["x"], g["r"], front=ext["front"])
     orient = orientation(model, st)
     stats = sim.stats.arrays()
     contact_iters = float(np.sum(stats["contacts"].astype(np.float64) * stats["iterations"]))
@@ -418,6 +419,8 @@ def summarize(sim, run, a, chunk, rest_e, wall):
         "H_inf": ext["height"],
         "runout": (ext["front"] - a.L0) / a.L0,
         "H_inf_over_L0": ext["height"] / a.L0,
+        "surface_angle_final": surface["angle"],  # degrees: the deposit's free surface, 20 to 80 % of its length
+        "surface_angle_final_stderr": surface["angle_stderr"],
         "orientation_a_initial": orient0["a"],
         "orientation_theta_star_initial": orient0["theta_star"],
         "orientation_a_final": orient["a"],
@@ -460,7 +463,8 @@ def summarize(sim, run, a, chunk, rest_e, wall):
         f"H0 = {H0:.4g} m (H0/L0 = {H0 / a.L0:.3f}, packing fraction {results['packing_fraction']:.3f}) on "
         f"{model.device}, mu = {a.mu:g}, mu_r = {a.mu_r:g}",
         f"runout (L_inf - L0)/L0 = {results['runout']:.3f}   H_inf/L0 = {results['H_inf_over_L0']:.3f}   "
-        f"(farthest grain at (x - L0)/L0 = {(ext['front_max'] - a.L0) / a.L0:.3f}, {ext['detached']} spheres detached)",
+        f"(farthest grain at (x - L0)/L0 = {(ext['front_max'] - a.L0) / a.L0:.3f}, {ext['detached']} spheres detached); "
+        f"deposit surface at {surface['angle']:.1f} +- {surface['angle_stderr']:.1f} deg",
         f"orientation P(theta) fit ({plane} plane): settled a = {orient0['a']:.3f}, theta* = "
         f"{np.degrees(orient0['theta_star']):.1f} deg; final a = {orient['a']:.3f}, theta* = "
         f"{np.degrees(orient['theta_star']):.1f} deg (n = {orient['n']}, stderr of a ~ {orient['a_stderr']:.2f})",

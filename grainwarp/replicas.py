@@ -47,7 +47,7 @@ PROFILE_X = 16.0  # the profile's range in L0
 MEASURES = ("runout", "H_inf_over_L0", "H0_over_L0", "packing_fraction", "t_settle", "t_run",
             "orientation_a_settled", "orientation_theta_star_settled", "orientation_a_final",
             "orientation_theta_star_final", "z_final", "z_no_rattlers_final", "fabric_anisotropy_final",
-            "sliding_fraction_final", "at_rest")
+            "sliding_fraction_final", "surface_angle_final", "at_rest")
 
 
 def profile(x: np.ndarray, r: np.ndarray, L0: float) -> np.ndarray:
@@ -166,6 +166,8 @@ def run(a) -> dict:
                         rec[k]["t_gate"] = sim.time
                     else:
                         net = analysis.device_network_measures(sim)[k]
+                        g = mainjob.free_grains(model, st, k, r)
+                        rec[k].update(surface_angle_final=analysis.surface_angle(g["x"], g["r"], front=ext["front"])["angle"])
                         rec[k].update(t_run=elapsed, runout=(ext["front"] - a.L0) / a.L0,
                                       H_inf_over_L0=ext["height"] / a.L0, at_rest=bool(at_rest),
                                       orientation_a_final=fit["a"], orientation_theta_star_final=fit["theta_star"],
@@ -192,7 +194,7 @@ def run(a) -> dict:
         if bar is not None:
             bar.close()
         wall = time.perf_counter() - t0
-        table = {q: np.array([float(x[q]) for x in rec]) for q in MEASURES}
+        table = {q: np.array([float(x.get(q, np.nan)) for x in rec]) for q in MEASURES}
         table["seed"] = np.array(seeds, np.int64)
         table["t_gate"] = np.array([x["t_gate"] for x in rec])
         table["x_done"], table["q_done"] = x_done, q_done

@@ -133,3 +133,21 @@ def test_device_network_measures_match_the_host_ones_per_scene(dim, floor):
     assert dev[0]["z"] != dev[1]["z"] or dev[0]["fabric_anisotropy"] != dev[1]["fabric_anisotropy"]
     if floor == "glued":  # the grains on the bed touch it: walls in the count, not grains
         assert all(d["z_with_walls"] > d["z"] for d in dev) and sim.model.body_fixed.sum() > 30
+
+
+@pytest.mark.parametrize("dim", [3, 2])
+@pytest.mark.parametrize("theta", [15.0, 30.0])
+def test_surface_angle_of_a_heap_with_a_known_slope(dim, theta):
+    """Spheres (disks) filling the region under a plane falling at theta towards +x: the
+    fitted surface angle is theta within a degree and its standard error is small."""
+    rng = np.random.default_rng(3)
+    r = 0.5
+    xs = np.arange(0.5, 60, 1.0)
+    pts = []
+    for x in xs:
+        top = np.tan(np.radians(theta)) * (60 - x)
+        for z in np.arange(0.5, max(top - r, 0.5) + 1e-9, 1.0):
+            pts.append((x + rng.uniform(-0.05, 0.05), z) if dim == 2 else (x, rng.uniform(0, 5), z))
+    sx = np.array(pts)
+    got = analysis.surface_angle(sx, np.full(len(sx), r))
+    assert got["angle"] == pytest.approx(theta, abs=1.0) and got["angle_stderr"] < 0.5 and got["bins"] > 20
