@@ -196,16 +196,16 @@ class ModelBuilder:
                    fixed: bool = False) -> np.ndarray:
         """Add n grains of one template from arrays. 3D: pos (n, 3), quat (n, 4) xyzw,
         vel (n, 3), omega (n, 3) world frame. 2D: pos (n, 2), angle (n,) rad, vel (n, 2),
-        omega (n,). fixed=True: grains glued in place (a rough floor, an obstacle): zero
-        inverse mass and inertia, no gravity, no contacts with walls or with other fixed
-        grains; vel and omega must be zero. Returns their body indices."""
+        omega (n,). fixed=True: grains that contacts and gravity do not move (a glued rough
+        floor, an obstacle; with vel, or velocities set between steps, a kinematic body
+        such as a lifted gate: it moves at its velocity): zero inverse mass and inertia, no
+        contacts with walls or with other fixed grains; omega must be zero. Returns their
+        body indices."""
         self._open("add_grains")
         if not isinstance(fixed, (bool, np.bool_)):
             raise InputError(f"fixed must be True or False, got {fixed!r}")
-        if fixed:
-            for name, a in (("vel", vel), ("omega", omega)):
-                if a is not None and np.any(np.asarray(a, dtype=float) != 0):
-                    raise InputError(f"{name}: a fixed grain does not move; give zeros or leave {name} out")
+        if fixed and omega is not None and np.any(np.asarray(omega, dtype=float) != 0):
+            raise InputError("omega: a fixed grain does not turn; give zeros or leave omega out")
         ids = self._add_grains(template, pos, quat, vel, omega, angle)
         self._fixed.append(np.full(len(ids), bool(fixed)))
         return ids

@@ -32,7 +32,8 @@ from .io import RunWriter, check_output
 from .signals import Interrupts
 from .scenes import ColumnSetup, column_collapse
 from .mainjob import (checkpoint_path, close_stopped, column_setup, describe, free_grains, free_masses,  # noqa: F401
-                      packing_fraction, phase_end, rest_energy, resume, save_checkpoint, simulation)
+                      lift_step, open_gate, packing_fraction, phase_end, rest_energy, resume, save_checkpoint,
+                      simulation)
 
 
 def parser() -> Parser:
@@ -69,6 +70,10 @@ def parser() -> Parser:
     p.add_argument("--floor-length", type=cli_real(0.0, lo_open=True), default=None,
                    help="length of the glued floor from the back wall, m (default: 12 L0); the results say "
                         "whether the front stayed on it")
+    p.add_argument("--gate", choices=("instant", "lift"), default="instant",
+                   help="instant: the gate plane vanishes; lift: a plate of fixed spheres rises at --gate-speed "
+                        "(grains leave under its edge, rub on its face) and stops once it has cleared the column")
+    p.add_argument("--gate-speed", type=cli_real(0.0, lo_open=True), default=1.0, help="lifting speed of --gate lift, m/s")
     p.add_argument("--mu", type=cli_real(0.0, 10.0), default=0.4, help="grain-grain friction")
     p.add_argument("--mu-wall", type=cli_real(0.0, 10.0), default=0.4, help="grain-wall friction")
     p.add_argument("--mu-r", type=cli_real(0.0, 10.0), default=0.0,
@@ -273,16 +278,19 @@ def plot_summary(path, model, st0, st, a, H0, ext, orient0, orient):
 
 
 def build(a):
-    """(simulation, gate wall id) of a fresh run."""
+    """(simulation, the column's walls: wall ids, and a lifted gate's bodies) of a fresh run."""
     builder, walls = column_collapse(column_setup(a))
-    return simulation(a, builder.finalize(a.device)), walls["gate"]
+    return simulation(a, builder.finalize(a.device)), walls
 
 
 def advance(sim, run, a, chunk, rest_e, gate):
     """One chunk of steps, then the phase's end test: rest (kinetic energy below
     rest_e after 0.1 s) or the phase's time limit. Settling ends by opening the gate
-    (or the run, with --settle-only)."""
+    (or the run, with --settle-only); a lifted gate stops once it has cleared the column.
+    gate: the column's walls (`build`; a wall id in checkpoints of older runs)."""
+    walls = gate if isinstance(gate, dict) else {"gate": gate}
     sim.step(chunk)
+    lift_step(a, sim, walls, run.get("lift"))
     elapsed = sim.time - run["phase_start"]
     t_max = a.settle_max if run["phase"] == "settle" else a.run_max
     _, over = phase_end(elapsed, sim.kinetic_energy(), rest_e, t_max, sim.dt)
@@ -293,7 +301,7 @@ def advance(sim, run, a, chunk, rest_e, gate):
                    settle_steps=sim.steps_done, settled_stats=sim.stats.summary(last=chunk),
                    settled_state=sim.state.numpy())
         if not a.settle_only:
-            sim.remove_wall(gate)
+            run["lift"] = open_gate(a, sim, walls)
     else:
         run.update(phase="done", t_run=elapsed)
 

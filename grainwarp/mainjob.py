@@ -48,7 +48,7 @@ def column_setup(a, seed=None) -> ColumnSetup:
                        mu_r_wall=a.mu_r if a.mu_r_wall is None else a.mu_r_wall, seed=a.seed if seed is None else seed,
                        dim=a.dim, shape=grain_shapes(a), orientation=a.orientation, size_spread=a.size_spread,
                        size_classes=a.size_classes, floor=a.floor, floor_grain=a.floor_grain,
-                       floor_length=a.floor_length)
+                       floor_length=a.floor_length, gate=a.gate)
 
 
 def solver_settings(a) -> SolverSettings:
@@ -65,13 +65,15 @@ def free_grains(model, st: dict, scene: int | None = None, r: np.ndarray | None 
     """What the main job measures, of the free grains (the glued floor's fixed grains left
     out) of the run or of one scene: sphere positions with heights from the top of the
     glued layer (the mean top of its spheres; 0 on a smooth floor), their radii, the
-    grains' long axes and body ids."""
+    grains' long axes and body ids. A lifted gate's spheres are fixed grains too: left out."""
     bo = model.scene_bodies(scene) if scene is not None else slice(None)
     sp = model.scene_spheres(scene) if scene is not None else slice(None)
     r = model.sphere_radius.numpy() if r is None else r
     sx, rs = model.sphere_world(st["x"], st["q"])[sp], r[sp]
     fs, fb = model.sphere_fixed[sp], model.body_fixed[bo]
-    base = float(np.mean(sx[fs, -1] + rs[fs])) if fs.any() else 0.0
+    names = np.array([t.name for t in model.templates])
+    floor = fs & (names[model.body_template[model.sphere_body_host[sp]]] == "floor")  # not a lifted gate's
+    base = float(np.mean(sx[floor, -1] + rs[floor])) if floor.any() else 0.0
     x = sx[~fs].copy()
     x[:, -1] -= base
     ids = np.arange(model.n_bodies)[bo][~fb]
@@ -90,6 +92,36 @@ def packing_fraction(a, model, H0: float, bodies=slice(None)) -> float:
     ids = ids[~model.body_fixed[ids]]
     solid = float(np.sum(np.array([t.mass / t.density for t in model.templates])[model.body_template[ids]]))
     return solid / (a.L0 * H0 * (a.width if a.dim == 3 else 1.0))
+
+
+def open_gate(a, sim, walls: dict) -> dict:
+    """Open a column's gate now: remove its plane (--gate instant), or start lifting its
+    plate at --gate-speed; returns the lift's record for `lift_step` (when the plate's
+    lowest point will have passed the highest grain: it stops there)."""
+    if a.gate == "instant":
+        sim.remove_wall(walls["gate"])
+        return {}
+    m = sim.model
+    ids = np.asarray(walls["gate_bodies"])
+    st = sim.state.numpy()
+    top = float(np.max(m.sphere_world(st["x"], st["q"])[~m.sphere_fixed, -1]))
+    bottom = float(np.min(st["x"][ids, -1])) - m.r_max
+    v = np.array(st["v"])
+    v[ids] = 0.0
+    v[ids, -1] = a.gate_speed
+    sim.state.set_velocities(m, v=v)
+    return dict(lift_until=sim.time + (top + 2.0 * m.r_max - bottom) / a.gate_speed)
+
+
+def lift_step(a, sim, walls: dict, lift: dict):
+    """Stop a lifting gate once it has cleared the column (its velocity to zero)."""
+    if a.gate != "lift" or not lift or lift.get("stopped") or sim.time < lift["lift_until"]:
+        return
+    ids = np.asarray(walls["gate_bodies"])
+    v = sim.state.body_v.numpy()
+    v[ids] = 0.0
+    sim.state.set_velocities(sim.model, v=v)
+    lift["stopped"] = True
 
 
 def rest_energy(rest: float, masses, diameter: float) -> float:
@@ -133,7 +165,8 @@ RUN_KEYS_FREE = ("out", "quiet", "device", "resume", "checkpoint_every", "no_net
 # options added later: a checkpoint without them had these (packing: its dimension's default)
 DEFAULTS = {"mu_r": 0.0, "mu_r_wall": None, "column_aspect": None, "packing": None, "orientation": None,
             "reference": "gravity", "size_spread": 0.0, "size_classes": 8, "replicas": 1, "law": "quasi_inelastic",
-            "restitution": None, "floor": "smooth", "floor_grain": None, "floor_length": None}
+            "restitution": None, "floor": "smooth", "floor_grain": None, "floor_length": None, "gate": "instant",
+            "gate_speed": 1.0}
 RUN_KEYS_CHANGEABLE = ("dt", "tol", "stop", "method", "max_iter", "relaxation", "no_mass_split", "reference")
 
 

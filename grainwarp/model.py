@@ -103,6 +103,7 @@ class Model:
         # host (n_bodies,) bool: grains glued in place (zero inverse mass)
         self.body_fixed = self.body_inv_mass.numpy() == 0.0
         self.sphere_fixed = np.repeat(self.body_fixed, self.body_sphere_count.numpy())
+        self.sphere_body_host = self.sphere_body.numpy()
         k = self.n_scenes
         body_scene = np.repeat(np.arange(k, dtype=np.int32), np.diff(self.scene_body_start))
         sphere_scene = np.repeat(np.arange(k, dtype=np.int32), np.diff(self.scene_sphere_start))

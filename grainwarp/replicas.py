@@ -98,6 +98,7 @@ def run(a) -> dict:
     phase = np.array(run["phase"], np.int64)  # 0 settle, 1 collapse, 2 done
     start = np.array(run["start"], np.float64)
     rec = run["rec"]
+    lifts = run.setdefault("lifts", [{} for _ in range(n)])  # each replica's lifted gate
     params = {k: v for k, v in vars(a).items()}
     params.update(n_spheres_total=model.n_spheres, n_scenes=n)
     series = {"replica_front": (n,), "replica_height": (n,), "replica_a": (n,), "replica_phase": (n,),
@@ -146,6 +147,8 @@ def run(a) -> dict:
             while (phase < 2).any():
                 stop.check()
                 sim.step(chunk)
+                for k in range(n):
+                    mainjob.lift_step(a, sim, walls[k], lifts[k])
                 st = sim.state.numpy()
                 m = measure(st)
                 ke = sim.scene_kinetic_energies()
@@ -161,7 +164,7 @@ def run(a) -> dict:
                         rec[k].update(t_settle=elapsed, H0_over_L0=H0 / a.L0, settled_at_rest=bool(at_rest),
                                       packing_fraction=mainjob.packing_fraction(a, model, H0, model.scene_bodies(k)),
                                       orientation_a_settled=fit["a"], orientation_theta_star_settled=fit["theta_star"])
-                        sim.remove_wall(walls[k]["gate"])
+                        lifts[k] = mainjob.open_gate(a, sim, walls[k])
                         phase[k], start[k] = 1, sim.time
                         rec[k]["t_gate"] = sim.time
                     else:

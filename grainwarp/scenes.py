@@ -56,6 +56,7 @@ class ColumnSetup:
     floor: str = "smooth"  # "glued": a layer of fixed spheres (disks) on the floor (`glued_floor`)
     floor_grain: float | None = None  # the glued spheres' diameter (None: diameter)
     floor_length: float | None = None  # the glued layer's length along x from the back wall (None: 12 L0)
+    gate: str = "instant"  # "lift": a plate of fixed spheres to be lifted (`gate_plate`) instead of the gate plane
 
     ORIENTATIONS = ("lying", "flow", "across", "standing", "isotropic")
 
@@ -148,8 +149,43 @@ def _add_floor_grains(b, setup):
     if setup.floor != "glued":
         raise ValueError(f"floor must be 'smooth' or 'glued', got {setup.floor!r}")
     pos, r = glued_floor(setup)
-    t = b.add_shape(shapes.sphere(r) if setup.dim == 3 else shapes2d.disk(r), setup.density)
+    shape = shapes.sphere(r) if setup.dim == 3 else shapes2d.disk(r)
+    shape.name = "floor"
+    t = b.add_shape(shape, setup.density)
     b.add_grains(t, pos, fixed=True)
+
+
+GATE_MASS = 1e-9  # the gate plate's spheres: their density over the grains' (no weight in kinetic energies)
+
+
+def gate_plate(setup: ColumnSetup, top: float) -> tuple:
+    """(positions, radius) of a lifted gate: spheres (2D: disks) of half the largest grain
+    diameter on a square lattice of pitch their radius (their surface ripples by 3 % of
+    it), one layer at x = L0 + r, across the channel, from the floor to `top`."""
+    r = 0.25 * setup.max_diameter()
+    zs = np.arange(r, top + r, r)
+    if setup.dim == 2:
+        return np.stack([np.full(len(zs), setup.L0 + r), zs], 1), r
+    ys = np.arange(r, setup.width - r + 1e-12, r)
+    yy, zz = np.meshgrid(ys, zs, indexing="ij")
+    return np.stack([np.full(yy.size, setup.L0 + r), yy.ravel(), zz.ravel()], 1), r
+
+
+def _add_gate(b, setup, pos, walls, wm):
+    """The gate: a plane (instant) or a plate of fixed spheres to lift (walls["gate_bodies"])."""
+    if setup.gate == "instant":
+        if setup.dim == 3:
+            walls["gate"] = b.add_plane((-1, 0, 0), (setup.L0, 0, 0), name="gate", **wm)
+        else:
+            walls["gate"] = b.add_line((-1, 0), (setup.L0, 0), name="gate", **wm)
+        return
+    if setup.gate != "lift":
+        raise ValueError(f"gate must be 'instant' or 'lift', got {setup.gate!r}")
+    plate, r = gate_plate(setup, float(pos[:, -1].max()) + setup.grain_length())
+    shape = shapes.sphere(r) if setup.dim == 3 else shapes2d.disk(r)
+    shape.name = "gate"
+    t = b.add_shape(shape, setup.density * GATE_MASS)
+    walls["gate_bodies"] = [int(i) for i in b.add_grains(t, plate, fixed=True)]
 
 
 def _lift(setup) -> float:
@@ -292,8 +328,8 @@ def column_collapse(setup: ColumnSetup):
         "back": b.add_plane((1, 0, 0), (0, 0, 0), name="back", **wm),
         "side0": b.add_plane((0, 1, 0), (0, 0, 0), name="side0", **wm),
         "side1": b.add_plane((0, -1, 0), (0, setup.width, 0), name="side1", **wm),
-        "gate": b.add_plane((-1, 0, 0), (setup.L0, 0, 0), name="gate", **wm),
     }
+    _add_gate(b, setup, pos, walls, wm)
     return b, walls
 
 
@@ -305,7 +341,9 @@ def column_ensemble(setup: ColumnSetup, seeds):
     from dataclasses import replace
 
     builder, walls, first = ModelBuilder.replicate(lambda v: column_collapse(replace(setup, seed=v)), seeds=seeds)
-    return builder, [{name: f + i for name, i in w.items()} for w, f in zip(walls, first)]
+    body_first = np.concatenate([[0], np.cumsum(builder._scenes[0])[:-1]]).astype(int)
+    return builder, [{name: ([b0 + i for i in ids] if name == "gate_bodies" else f + ids) for name, ids in w.items()}
+                     for w, f, b0 in zip(walls, first, body_first)]
 
 
 def _column_collapse_2d(setup: ColumnSetup, rng):
@@ -318,8 +356,8 @@ def _column_collapse_2d(setup: ColumnSetup, rng):
     walls = {
         "floor": b.add_line((0, 1), (0, 0), name="floor", **wm),
         "back": b.add_line((1, 0), (0, 0), name="back", **wm),
-        "gate": b.add_line((-1, 0), (setup.L0, 0), name="gate", **wm),
     }
+    _add_gate(b, setup, pos, walls, wm)
     return b, walls
 
 

@@ -485,3 +485,32 @@ def test_a_glued_floor_holds_still_slows_the_runout_and_is_left_out_of_the_measu
     assert abs(glued["H0"] - smooth["H0"]) < 0.25 * smooth["H0"]
     if dim == 2:
         assert glued["runout"] < 0.9 * smooth["runout"]
+
+
+@pytest.mark.parametrize("dim", [3, 2])
+def test_a_lifted_gate_rises_at_its_speed_and_stops_above_the_column(dim, tmp_path):
+    """--gate lift --gate-speed V: until the column has settled the plate stands still; then
+    each of its spheres rises at V (never moving along the flow) until the plate's lowest
+    point has passed the column's top, where it stops; the grains leave under it and run
+    out; the plate's spheres are left out of the measures."""
+    out = str(tmp_path / "l.h5")
+    n, v = 40, 0.5
+    res = collapse.main(["--dim", str(dim), "--grains", str(n), "--L0", "0.03" if dim == 3 else "0.06",
+                         "--gate", "lift", "--gate-speed", str(v), "--settle-max", "0.15", "--run-max", "0.3",
+                         "--frame-every", "0.01", "--out", out, "--quiet"])
+    assert res["n_grains"] == n and res["orientation_n"] == n and res["runout"] > 0.05
+    with h5py.File(out) as f:
+        x, t = f["frames/x"][()], f["frames/time"][()]
+        sx, r = f["frames/sphere_x"][()], f["model/sphere_radius"][()]
+    plate = np.arange(x.shape[1]) >= n
+    z = x[:, plate, dim - 1]
+    assert np.all(x[:, plate, 0] == x[0, plate, 0])
+    opened = int(np.argmax(np.any(z != z[0], axis=1))) - 1  # the last frame before it moved
+    t_open = t[opened]
+    rise = z - z[0]
+    moving = (rise[:, 0] > 0) & (rise[:, 0] < rise[-1, 0])
+    np.testing.assert_allclose(rise[moving], (v * (t[moving] - t_open))[:, None] * np.ones(plate.sum()), rtol=0.02,
+                               atol=v * 0.01)
+    top = (sx[opened, : 3 * n, dim - 1] + r[: 3 * n]).max()
+    low = (sx[-1, 3 * n:, dim - 1] - r[3 * n:]).min()
+    assert top < low < top + 0.05 and np.all(rise[-1] == rise[-2])  # stopped above the column

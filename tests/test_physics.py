@@ -445,12 +445,12 @@ def test_a_ball_in_the_groove_of_two_fixed_balls_carries_its_weight_statically(d
         assert (net["z"], net["z_with_walls"], net["rattler_fraction"], net["force_bearing_contacts"]) == (0.0, 2.0, 0.0, 2)
 
 
-def test_fixed_grains_refuse_a_velocity():
+def test_fixed_grains_refuse_a_spin():
     from grainwarp.checks import InputError
 
     b = gw.ModelBuilder(dim=3)
     t = b.add_shape(gw.shapes.sphere(0.005), density=2500)
-    with pytest.raises(InputError, match="vel: a fixed grain does not move"):
-        b.add_grains(t, [[0, 0, 0.005]], vel=[[0, 0, 1.0]], fixed=True)
+    with pytest.raises(InputError, match="omega: a fixed grain does not turn"):
+        b.add_grains(t, [[0, 0, 0.005]], omega=[[0, 0, 1.0]], fixed=True)
     with pytest.raises(InputError, match="fixed must be True or False"):
         b.add_grains(t, [[0, 0, 0.005]], fixed="yes")
