@@ -73,7 +73,8 @@ def parser() -> Parser:
     p.add_argument("--gate", choices=("instant", "lift"), default="instant",
                    help="instant: the gate plane vanishes; lift: a plate of fixed spheres rises at --gate-speed "
                         "(grains leave under its edge, rub on its face) and stops once it has cleared the column")
-    p.add_argument("--gate-speed", type=cli_real(0.0, lo_open=True), default=1.0, help="lifting speed of --gate lift, m/s")
+    p.add_argument("--gate-speed", type=cli_real(0.0, lo_open=True), default=None,
+                   help="lifting speed of --gate lift, m/s (default 1)")
     p.add_argument("--mu", type=cli_real(0.0, 10.0), default=0.4, help="grain-grain friction")
     p.add_argument("--mu-wall", type=cli_real(0.0, 10.0), default=0.4, help="grain-wall friction")
     p.add_argument("--mu-r", type=cli_real(0.0, 10.0), default=0.0,
@@ -147,6 +148,10 @@ def parse(argv=None):
         p.error(f"argument --floor-length: {a.floor_length:g} m is shorter than the column (L0 = {a.L0:g} m)")
     if a.floor == "glued" and a.dim == 3 and (a.floor_grain or a.diameter) > a.width:
         p.error(f"argument --floor-grain: {a.floor_grain or a.diameter:g} m is wider than the channel ({a.width:g} m)")
+    if a.gate_speed is not None and a.gate != "lift":
+        p.error(f"argument --gate-speed: {a.gate_speed:g} m/s lifts a gate; add --gate lift")
+    if a.gate == "lift" and a.gate_speed is None:
+        a.gate_speed = 1.0
     if a.restitution is not None and a.law != "restitution":
         p.error(f"argument --restitution: {a.restitution:g} needs --law restitution (the {a.law} law takes no "
                 f"restitution coefficient)")

@@ -166,7 +166,7 @@ RUN_KEYS_FREE = ("out", "quiet", "device", "resume", "checkpoint_every", "no_net
 DEFAULTS = {"mu_r": 0.0, "mu_r_wall": None, "column_aspect": None, "packing": None, "orientation": None,
             "reference": "gravity", "size_spread": 0.0, "size_classes": 8, "replicas": 1, "law": "quasi_inelastic",
             "restitution": None, "floor": "smooth", "floor_grain": None, "floor_length": None, "gate": "instant",
-            "gate_speed": 1.0}
+            "gate_speed": None}
 RUN_KEYS_CHANGEABLE = ("dt", "tol", "stop", "method", "max_iter", "relaxation", "no_mass_split", "reference")
 
 

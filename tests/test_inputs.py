@@ -121,6 +121,7 @@ def run_cli(*args):
     (["collapse", "--out", "."], "is a directory"),
     (["collapse", "--floor-grain", "0.004"], "they shape a glued floor; add --floor glued"),
     (["collapse", "--floor", "glued", "--floor-length", "0.01"], "--floor-length: 0.01 m is shorter than the column"),
+    (["collapse", "--gate-speed", "2"], "--gate-speed: 2 m/s lifts a gate; add --gate lift"),
     (["collapse", "--restitution", "0.5"], "--restitution: 0.5 needs --law restitution"),
     (["collapse", "--law", "restitution", "--restitution", "1.5"], "--restitution: must be in [0, 1], got 1.5"),
     (["bench", "--sizes", "abc"], "--sizes: 'abc' is not an integer"),
