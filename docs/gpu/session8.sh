@@ -15,8 +15,10 @@ echo "tests rc $? at $(( $(date +%s) - t0 )) s" >> $O/times.txt
 timeout 150 python3 docs/gpu/iteration_cost.py --device cuda:0 --grains 20000 --L0 0.4 --width 0.1 \
     --settle-max 0.4 --quiet --json $O/iteration_cost_20k.json > $O/iteration_cost_20k.txt 2>&1
 echo "iteration cost rc $? at $(( $(date +%s) - t0 )) s" >> $O/times.txt
-OUT=$O/bench TREES="747e621 ." SIZES=1e4,1e5 REPS=5 DEADLINE_S=$(( ${DEADLINE_S:-570} - ($(date +%s) - t0) )) \
-    sh docs/gpu/bench_trees.sh > $O/bench_trees.txt 2>&1
-echo "bench done at $(( $(date +%s) - t0 )) s" >> $O/times.txt
+if [ "${BENCH:-1}" = 1 ]; then
+  OUT=$O/bench TREES="747e621 ." SIZES=1e4,1e5 REPS=5 DEADLINE_S=$(( ${DEADLINE_S:-570} - ($(date +%s) - t0) )) \
+      sh docs/gpu/bench_trees.sh > $O/bench_trees.txt 2>&1
+  echo "bench done at $(( $(date +%s) - t0 )) s" >> $O/times.txt
+fi
 tar czf ${OUT:-results}/all.tgz -C $O .
 cat $O/times.txt; tail -n 4 $O/*.txt
