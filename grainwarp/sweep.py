@@ -493,18 +493,26 @@ def plot(path, spec, pts, scols, sdata):
     group = pl.get("group") if pl.get("group") in keys and pl.get("group") != x else None
     ys = pl["y"]
     fig, axes = plt.subplots(1, len(ys), figsize=(4.2 * len(ys), 3.4), squeeze=False)
+    values = list(dict.fromkeys(r[x] for r in sdata))
+    numeric = all(_scalar(v) is not None for v in values)
+
+    def at(v):  # a categorical x (shapes, methods): its place in the list
+        return float(v) if numeric else float(values.index(v))
+
     for ax, q in zip(axes[0], ys):
         by = {}
         for r in sdata:
             by.setdefault(r[group] if group else None, []).append(r)
         for g, members in by.items():
-            members = [m for m in members if _scalar(m[x]) is not None and m.get(f"{q}_n", 0)]
-            members.sort(key=lambda m: float(m[x]))
+            members = [m for m in members if m.get(f"{q}_n", 0)]
+            members.sort(key=lambda m: at(m[x]))
             if not members:
                 continue
-            xs = [float(m[x]) for m in members]
-            ax.errorbar(xs, [m[f"{q}_mean"] for m in members], yerr=[m[f"{q}_std"] for m in members], marker="o",
-                        capsize=3, label=None if g is None else f"{group} = {g}")
+            ax.errorbar([at(m[x]) for m in members], [m[f"{q}_mean"] for m in members],
+                        yerr=[m[f"{q}_std"] for m in members], marker="o", capsize=3,
+                        label=None if g is None else f"{group} = {g}")
+        if not numeric:
+            ax.set_xticks(range(len(values)), [str(v) for v in values])
         ax.set_xlabel(x)
         ax.set_ylabel(q)
         if pl.get("log_x"):

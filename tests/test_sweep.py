@@ -257,3 +257,25 @@ def test_print_example_is_a_valid_sweep_file(tmp_path, capsys):
     spec = sweep.load(str(path))
     pts = sweep.points(spec)
     assert len(pts) == 6 and len(sweep.check_points(pts)) == 6
+
+
+def test_the_summary_pools_seeds_and_replicas_and_plots_a_categorical_key(tmp_path):
+    """The summary of points differing by seed pools their values with each replica's;
+    a failed point counts as failed and adds no value; a key of words (grain shapes) is
+    plotted at its place in the list."""
+    def point(shape, seed, status="complete", runout=None, replicas=None):
+        res = {"status": status, "results": {} if runout is None else {"runout": runout}}
+        if replicas is not None:
+            res["replicas"] = {"runout": replicas}
+        return sweep.Point(values={"grains.shape": shape, "run.seed": seed}, argv=[], key=f"{shape}{seed}", result=res)
+
+    pts = [point("rod", 0, runout=1.0), point("rod", 1, runout=3.0), point("rod", 2, status="failed"),
+           point("spheroid", 0, runout=9.0, replicas=[1.0, 2.0, 3.0])]
+    cols, data = sweep.summary(pts, ["runout"])
+    rod, sph = data
+    assert (rod["points"], rod["failed"], rod["runout_n"], rod["runout_mean"]) == (3, 1, 2, 2.0)
+    assert rod["runout_std"] == pytest.approx(np.sqrt(2.0)) and rod["runout_sem"] == pytest.approx(1.0)
+    assert (sph["runout_n"], sph["runout_mean"], sph["runout_std"]) == (3, 2.0, 1.0)  # the replicas, not the mean
+    spec = {"plot": {"y": ["runout"], "log_x": False, "log_y": False}}
+    path = sweep.plot(str(tmp_path / "s.png"), spec, pts, cols, data)
+    assert os.path.getsize(path) > 1000
