@@ -399,7 +399,12 @@ def main(argv=None):
     png = os.path.splitext(a.out)[0] + ".png"
     st0 = run["settled_state"]
     plot_summary(png, model, st0, sim.state.numpy(), a, results["H0"], fits["ext"], fits["orient0"], fits["orient"])
-    print(f"wrote {a.out} and {png}")
+    if a.settle_only:
+        print(f"wrote {a.out} and {png}")
+    else:
+        from . import runplots
+
+        print(f"wrote {a.out}, {png} and {runplots.series(a.out, a.L0, run['phase_start'])}")
     print(json.dumps({k: results[k] for k in ("runout", "H_inf_over_L0", "orientation_a_final", "steps_per_second")}))
     return results
 

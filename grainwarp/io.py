@@ -186,6 +186,7 @@ class RunWriter:
         g["sphere_offset"] = m.sphere_offset.numpy()
         g["sphere_radius"] = m.sphere_radius.numpy()
         g["body_mass"] = m.body_mass_host
+        g["body_fixed"] = m.body_fixed.astype(np.uint8)  # 1: a fixed grain (glued floor, lifted gate)
         g.attrs["templates"] = ",".join(t.name for t in m.templates)
         g.attrs["dim"] = int(m.dim)
         f.create_dataset("progress", data=np.zeros(3))

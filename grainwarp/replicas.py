@@ -35,7 +35,7 @@ import time
 
 import numpy as np
 
-from . import analysis
+from . import analysis, runplots
 from .checks import InputError
 from .ensemble import spread
 from .io import RunWriter
@@ -53,11 +53,7 @@ MEASURES = ("runout", "H_inf_over_L0", "H0_over_L0", "packing_fraction", "t_sett
 def profile(x: np.ndarray, r: np.ndarray, L0: float) -> np.ndarray:
     """h(x) / L0: the highest sphere top in each of PROFILE_BINS bins of x / L0 over
     [0, PROFILE_X) (0 where no sphere centre falls)."""
-    b = np.floor(x[:, 0] / L0 / PROFILE_X * PROFILE_BINS).astype(np.int64)
-    ok = (b >= 0) & (b < PROFILE_BINS)
-    h = np.zeros(PROFILE_BINS)
-    np.maximum.at(h, b[ok], (x[ok, -1] + r[ok]) / L0)
-    return h
+    return runplots.profile(x, r, L0, PROFILE_BINS, PROFILE_X)
 
 
 def shifts(a, n: int) -> np.ndarray:

@@ -27,6 +27,7 @@ def test_main_job_runs_and_writes_its_results(dim, tmp_path):
         args += ["--L0", "0.05"]
     res = collapse.main(args)
     assert res["H0"] > 0 and np.isfinite(res["runout"]) and res["orientation_n"] == n
+    assert os.path.getsize(str(tmp_path / "col_series.png")) > 10000  # profiles, L(t), a(t), network
     steps = res["steps"]
     with h5py.File(out) as f:
         assert f["model"].attrs["dim"] == dim
@@ -34,6 +35,7 @@ def test_main_job_runs_and_writes_its_results(dim, tmp_path):
         assert f["frames/sphere_x"].shape[1:] == (3 * n, 3)
         assert len(f["stats/iterations"]) == steps
         assert f.attrs["grains"] == n and "runout" in f["results"].attrs
+        assert f["model/body_fixed"][()].sum() == 0
         assert f["final/q"].shape == ((n, 4) if dim == 3 else (n,))
         assert f["final/w"].shape == ((n, 3) if dim == 3 else (n,))
         if dim == 2:
