@@ -164,7 +164,46 @@ def parse(argv=None):
         a.grains = grains_for_aspect(a)
         if a.grains > 10**9:
             p.error(f"argument --column-aspect: {a.column_aspect:g} asks for {a.grains} grains (at most 10^9)")
+    check_room(p, a)
     return a
+
+
+# bytes a run holds per sphere (device arrays of bodies, spheres and contacts, measured: 435,200
+# rods of 3 spheres held 2.9 GB on the GPU, BENCHMARKS "ensemble throughput"), with a margin
+BYTES_PER_SPHERE = 4000
+
+
+def check_room(p, a):
+    """Refuse, before any work, a column whose grains cannot stand in it (L0, or the
+    channel's width in 3D, shorter than one grain on the rain lattice) or whose spheres
+    would not fit the device's memory."""
+    if a.shape == "rod":
+        length = max(a.aspect, 1.0) * a.diameter * (1.0 + a.size_spread)
+        room = length * (1.02 if a.aspect > 1 else 1.1)
+        if a.L0 < room:
+            p.error(f"argument --L0: {a.L0:g} m holds no grain of length {length:g} m on the rain lattice "
+                    f"(at least {room:.4g} m)")
+        if a.dim == 3 and a.width < room:
+            p.error(f"argument --width: {a.width:g} m holds no grain of length {length:g} m on the rain lattice "
+                    f"(at least {room:.4g} m)")
+    spheres = a.grains * a.spheres * a.replicas
+    need = spheres * BYTES_PER_SPHERE
+    have = device_memory(a.device)
+    if have and need > have:
+        p.error(f"argument --grains: {a.grains} grains x {a.spheres} spheres x {a.replicas} replicas need about "
+                f"{need / 1e9:.3g} GB; {a.device} has {have / 1e9:.3g} GB")
+
+
+def device_memory(device: str) -> int:
+    """Total memory of the Warp device (the host's RAM for the CPU), bytes; 0 if unknown."""
+    try:
+        if device.startswith("cuda"):
+            import warp as wp
+
+            return int(wp.get_device(device).total_memory)
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return 0
 
 
 def grain_size(a) -> float:
