@@ -115,6 +115,8 @@ def parser() -> Parser:
                         "copied each frame)")
     p.add_argument("--checkpoint-every", type=cli_int(0), default=10,
                    help="frames between checkpoints (OUT.ckpt.h5; 0: only when interrupted)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace --out if it exists (a finished run's file is kept otherwise)")
     p.add_argument("--resume", action="store_true",
                    help="go on with the interrupted or killed run at --out from its checkpoint (the same options)")
     p.add_argument("--set", metavar="SECTION.KEY=VALUE", action="append",
@@ -132,6 +134,8 @@ def parse(argv=None):
         check_output(a.out)
     except InputError as e:
         p.error(str(e))
+    if os.path.exists(a.out) and not (a.overwrite or a.resume):
+        p.error(f"argument --out: {a.out!r} exists; give --overwrite to replace it, or another --out")
     if a.frame_every < a.dt:
         p.error(f"argument --frame-every: must be >= --dt = {a.dt:g}, got {a.frame_every:g}")
     if a.L0 is None:

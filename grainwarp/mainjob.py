@@ -161,7 +161,7 @@ def checkpoint_path(out: str) -> str:
 # the options a resumed run must share with the one it continues; the time step and the
 # solver's may change (after a failure, say: the run goes on from its last checkpoint with
 # the new ones, so it is no longer the same bits as an uninterrupted run)
-RUN_KEYS_FREE = ("out", "quiet", "device", "resume", "checkpoint_every", "no_network")
+RUN_KEYS_FREE = ("out", "quiet", "device", "resume", "overwrite", "checkpoint_every", "no_network")
 # options added later: a checkpoint without them had these (packing: its dimension's default)
 DEFAULTS = {"mu_r": 0.0, "mu_r_wall": None, "column_aspect": None, "packing": None, "orientation": None,
             "reference": "gravity", "size_spread": 0.0, "size_classes": 8, "replicas": 1, "law": "quasi_inelastic",

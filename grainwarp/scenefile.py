@@ -30,7 +30,7 @@ SECTIONS = {
     "run": ("settle_max", "run_max", "rest", "frame_every", "settle_only", "seed", "replicas", "device"),
     "output": ("out", "quiet", "no_network", "checkpoint_every"),
 }
-NOT_IN_FILES = ("resume", "set", "print_defaults")  # what a run is asked to do, not what the scene is
+NOT_IN_FILES = ("resume", "overwrite", "set", "print_defaults")  # what a run is asked to do, not what the scene is
 
 
 def _actions(parser: argparse.ArgumentParser) -> dict:

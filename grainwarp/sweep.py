@@ -216,7 +216,7 @@ def check_points(pts: list, local_device: bool = True) -> list:
 
     parsed = []
     for i, p in enumerate(pts):
-        argv = list(p.argv) + ["--out", os.path.join("sweep-check", "run.h5")]
+        argv = list(p.argv) + ["--out", os.path.join("sweep-check", "run.h5"), "--overwrite"]
         if not local_device:  # the workers' devices are not this machine's: check the rest on the CPU
             argv = [x if not x.startswith("run.device=") else 'run.device="cpu"' for x in argv] + ["--device", "cpu"]
         err = io.StringIO()
@@ -329,7 +329,7 @@ def run_point(argv: list, folder: str, key: str) -> dict:
 
     os.makedirs(folder, exist_ok=True)
     out = os.path.join(folder, "run.h5")
-    argv = _worker_device(list(argv)) + ["--out", out, "--quiet"]
+    argv = _worker_device(list(argv)) + ["--out", out, "--quiet", "--overwrite"]  # the point's own file
     ckpt = collapse.checkpoint_path(out)
     resumed = os.path.isfile(ckpt)
     if resumed:

@@ -124,6 +124,7 @@ def run_cli(*args):
     (["collapse", "--width", "0.004"], "--width: 0.004 m holds no grain of length 0.015 m"),
     (["collapse", "--dim", "2", "--L0", "0.01"], "--L0: 0.01 m holds no grain of length 0.015 m"),
     (["collapse", "--grains", "100000000"], "need about 1.2e+03 GB; cpu has"),
+    (["collapse", "--out", "README.md"], "'README.md' exists; give --overwrite to replace it"),
     (["collapse", "--gate-speed", "2"], "--gate-speed: 2 m/s lifts a gate; add --gate lift"),
     (["collapse", "--restitution", "0.5"], "--restitution: 0.5 needs --law restitution"),
     (["collapse", "--law", "restitution", "--restitution", "1.5"], "--restitution: must be in [0, 1], got 1.5"),

@@ -129,7 +129,7 @@ def test_a_killed_or_stopped_main_job_resumes_to_the_same_bits(how, tmp_path):
     with open(out, "wb") as f:
         f.write(b"an older result")
     sig = getattr(signal, how)
-    code, err = run_main_job(out, wait_frames=8, sig=sig)
+    code, err = run_main_job(out, extra=["--overwrite"], wait_frames=8, sig=sig)
     assert code == (-9 if how == "SIGKILL" else 143)
     assert open(out, "rb").read() == b"an older result"
     with open_run(out + ".partial") as f:

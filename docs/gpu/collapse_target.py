@@ -37,7 +37,7 @@ def main(argv=None):
                 out = val
     if settings is None:
         raise SystemExit("collapse_target: --settings STOP:TOL:CAP[:METHOD]=SECONDS,... is required")
-    a = collapse.parse(argv)
+    a = collapse.parse(argv + ["--overwrite"])  # the scene only: this script writes no run file
     sim, gate = collapse.build(a)
     rest_e = collapse.rest_energy(a.rest, [sim.model.templates[t].mass for t in sim.model.body_template], a.diameter)
     chunk = max(1, int(round(a.frame_every / a.dt)))
