@@ -181,14 +181,14 @@ def check_room(p, a):
     """Refuse, before any work, a column whose grains cannot stand in it (L0, or the
     channel's width in 3D, shorter than one grain on the rain lattice) or whose spheres
     would not fit the device's memory."""
-    if a.shape == "rod":
-        length = max(a.aspect, 1.0) * a.diameter * (1.0 + a.size_spread)
-        room = length * (1.02 if a.aspect > 1 else 1.1)
+    if a.shape != "sh":  # (a set of fitted shapes is not built just to check its size)
+        setup = column_setup(a)
+        length, room = setup.grain_length(), setup.lattice_room()
         if a.L0 < room:
-            p.error(f"argument --L0: {a.L0:g} m holds no grain of length {length:g} m on the rain lattice "
+            p.error(f"argument --L0: {a.L0:g} m holds no grain of length {length:.4g} m on the rain lattice "
                     f"(at least {room:.4g} m)")
         if a.dim == 3 and a.width < room:
-            p.error(f"argument --width: {a.width:g} m holds no grain of length {length:g} m on the rain lattice "
+            p.error(f"argument --width: {a.width:g} m holds no grain of length {length:.4g} m on the rain lattice "
                     f"(at least {room:.4g} m)")
     spheres = a.grains * a.spheres * a.replicas
     need = spheres * BYTES_PER_SPHERE
@@ -269,9 +269,9 @@ def sphere_world(model, st):
     return model.sphere_world(st["x"], st["q"])
 
 
-def orientation(model, st):
-    """P(theta) fit of the free grains' long axes (a glued floor's grains left out)."""
-    return analysis.fit_orientation(analysis.orientation_angles(free_grains(model, st)["axes"]))
+def orientation(grains: dict):
+    """P(theta) fit of the free grains' long axes (`free_grains`: fixed grains left out)."""
+    return analysis.fit_orientation(analysis.orientation_angles(grains["axes"]))
 
 
 def plot_summary(path, model, st0, st, a, H0, ext, orient0, orient):
@@ -460,13 +460,13 @@ def summarize(sim, run, a, chunk, rest_e, wall):
     r = model.sphere_radius.numpy()
     g0 = free_grains(model, st0, r=r)
     H0 = analysis.deposit_extent(g0["x"], g0["r"])["height"]
-    orient0 = orientation(model, st0)
+    orient0 = orientation(g0)
     settled_stats = run["settled_stats"]
     st = sim.state.numpy()
     g = free_grains(model, st, r=r)
     ext = analysis.deposit_extent(g["x"], g["r"])
     surface = analysis.surface_angle(g["x"], g["r"], front=ext["front"])
-    orient = orientation(model, st)
+    orient = orientation(g)
     stats = sim.stats.arrays()
     contact_iters = float(np.sum(stats["contacts"].astype(np.float64) * stats["iterations"]))
     results = {

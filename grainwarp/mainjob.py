@@ -61,15 +61,19 @@ def simulation(a, model) -> Simulation:
                       law=a.law, restitution=float(a.restitution or 0.0))
 
 
-def free_grains(model, st: dict, scene: int | None = None, r: np.ndarray | None = None) -> dict:
+def free_grains(model, st: dict, scene: int | None = None, r: np.ndarray | None = None,
+                sx: np.ndarray | None = None) -> dict:
     """What the main job measures, of the free grains (the glued floor's fixed grains left
     out) of the run or of one scene: sphere positions with heights from the top of the
     glued layer (the mean top of its spheres; 0 on a smooth floor), their radii, the
-    grains' long axes and body ids. A lifted gate's spheres are fixed grains too: left out."""
+    grains' long axes and body ids. A lifted gate's spheres are fixed grains too: left out.
+    r, sx: every sphere's radius and world position, when the caller has them (one
+    transform per frame for all the scenes of an ensemble)."""
     bo = model.scene_bodies(scene) if scene is not None else slice(None)
     sp = model.scene_spheres(scene) if scene is not None else slice(None)
     r = model.sphere_radius.numpy() if r is None else r
-    sx, rs = model.sphere_world(st["x"], st["q"])[sp], r[sp]
+    sx = model.sphere_world(st["x"], st["q"]) if sx is None else sx
+    sx, rs = sx[sp], r[sp]
     fs, fb = model.sphere_fixed[sp], model.body_fixed[bo]
     names = np.array([t.name for t in model.templates])
     floor = fs & (names[model.body_template[model.sphere_body_host[sp]]] == "floor")  # not a lifted gate's

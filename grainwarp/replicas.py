@@ -113,15 +113,16 @@ def run(a) -> dict:
 
     def measure(st):
         out = dict(front=np.zeros(n), height=np.zeros(n), a=np.zeros(n), profile=np.zeros((n, PROFILE_BINS)), ext=[])
+        sx = model.sphere_world(st["x"], st["q"])
         for k in range(n):
-            g = mainjob.free_grains(model, st, k, r)  # a glued floor's grains left out
+            g = mainjob.free_grains(model, st, k, r, sx)  # a glued floor's grains left out
             ext = analysis.deposit_extent(g["x"], g["r"])
             fit = analysis.fit_orientation(analysis.orientation_angles(g["axes"]))
             out["front"][k] = (ext["front"] - a.L0) / a.L0
             out["height"][k] = ext["height"] / a.L0
             out["a"][k] = fit["a"]
             out["profile"][k] = profile(g["x"], g["r"], a.L0)
-            out["ext"].append((ext, fit))
+            out["ext"].append((ext, fit, g))
         return out
 
     t0 = time.perf_counter() - run["wall"]
@@ -153,7 +154,7 @@ def run(a) -> dict:
                     at_rest, over = mainjob.phase_end(sim.time - start[k], ke[k], rest[k], t_max, a.dt)
                     if not over:
                         continue
-                    ext, fit = m["ext"][k]
+                    ext, fit, g = m["ext"][k]
                     elapsed = sim.time - start[k]
                     if phase[k] == 0:
                         H0 = ext["height"]
@@ -165,7 +166,6 @@ def run(a) -> dict:
                         rec[k]["t_gate"] = sim.time
                     else:
                         net = analysis.device_network_measures(sim)[k]
-                        g = mainjob.free_grains(model, st, k, r)
                         rec[k].update(surface_angle_final=analysis.surface_angle(g["x"], g["r"], front=ext["front"])["angle"])
                         rec[k].update(t_run=elapsed, runout=(ext["front"] - a.L0) / a.L0,
                                       H_inf_over_L0=ext["height"] / a.L0, at_rest=bool(at_rest),

@@ -112,6 +112,10 @@ class ColumnSetup:
             return 2.0 * max(s.bounding_radius for s in self.grain_shapes())
         return self.aspect_ratio * self.max_diameter()
 
+    def lattice_room(self):
+        """The least L0 (and 3D channel width) that holds one grain on the rain lattice."""
+        return self.grain_length() * (1.02 if self.shape is None and self.aspect_ratio > 1 else 1.1)
+
     def max_diameter(self):
         """The largest size class's diameter (the rain lattice's)."""
         return self.diameter * float(self.size_scales().max())
@@ -306,7 +310,7 @@ def column_collapse(setup: ColumnSetup):
     (floor, back, side0, side1, gate)."""
     if setup.n_grains < 1:
         raise ValueError(f"n_grains must be >= 1, got {setup.n_grains}")
-    room = setup.grain_length() * (1.02 if setup.shape is None and setup.aspect_ratio > 1 else 1.1)
+    room = setup.lattice_room()
     if setup.L0 < room:
         raise ValueError(f"L0 must hold at least one grain on the rain lattice ({room:g} m), got {setup.L0}")
     if setup.dim not in (2, 3):
