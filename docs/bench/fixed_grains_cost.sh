@@ -1,6 +1,6 @@
 #!/bin/sh
 # CPU before/after of the fixed-grain hot-path changes (detection, free velocities): the tree
-# before them (.base/e01fe80: git archive e01fe80 grainwarp kernels | tar -x -C .base/e01fe80) and
+# before them (.base/e01fe80: git archive e01fe80 grainwarp kernels | tar -x -C .base/e01fe80, then ln -s ../kernels .base/e01fe80/grainwarp/kernels) and
 # this one, alternated twice; then: grainwarp study bench_compare OUT/before.1.json,OUT/before.2.json OUT/after.1.json,OUT/after.2.json
 mkdir -p ${OUT:-results/bench_fixed_grains}
 cd /work/main
