@@ -107,8 +107,9 @@ def test_masses_that_leave_float32_are_refused_at_finalize():
         b.finalize("cpu")
 
 
-def run_cli(*args):
-    p = subprocess.run([sys.executable, "-m", "grainwarp.cli", *args], capture_output=True, text=True, timeout=120)
+def run_cli(*args, cwd=None):
+    p = subprocess.run([sys.executable, "-m", "grainwarp.cli", *args], capture_output=True, text=True, timeout=120,
+                       cwd=cwd)
     return p.returncode, p.stderr.strip()
 
 
@@ -124,7 +125,7 @@ def run_cli(*args):
     (["collapse", "--width", "0.004"], "--width: 0.004 m holds no grain of length 0.015 m"),
     (["collapse", "--dim", "2", "--L0", "0.01"], "--L0: 0.01 m holds no grain of length 0.015 m"),
     (["collapse", "--grains", "100000000"], "need about 1.2e+03 GB; cpu has"),
-    (["collapse", "--out", "README.md"], "'README.md' exists; give --overwrite to replace it"),
+    (["collapse", "--out", os.path.abspath(__file__)], "exists; give --overwrite to replace it"),
     (["collapse", "--gate-speed", "2"], "--gate-speed: 2 m/s lifts a gate; add --gate lift"),
     (["collapse", "--restitution", "0.5"], "--restitution: 0.5 needs --law restitution"),
     (["collapse", "--law", "restitution", "--restitution", "1.5"], "--restitution: must be in [0, 1], got 1.5"),
@@ -133,9 +134,11 @@ def run_cli(*args):
     (["fclib", "x.dat", "--tol", "-1"], "--tol: must be >= 0"),
 ])
 def test_command_lines_refuse_bad_values_in_one_line(args, match, tmp_path):
-    code, err = run_cli(*args)
+    # in a fresh folder: the default --out (results/column_collapse.h5) of a main job run in
+    # the checkout must not stand in the way
+    code, err = run_cli(*args, cwd=tmp_path)
     assert code == 2 and match in err and len(err.splitlines()) == 1 and "Traceback" not in err
-    assert not os.path.exists("results/column_collapse.h5.partial")
+    assert not os.path.exists(tmp_path / "results" / "column_collapse.h5.partial")
 
 
 @pytest.mark.parametrize("centers,radii,match", [

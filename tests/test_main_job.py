@@ -306,11 +306,13 @@ def test_example_is_the_readme_snippet_and_runs(name, monkeypatch, capsys):
     assert capsys.readouterr().out.strip(), f"examples/{name} printed nothing"
 
 
-def test_a_scene_file_sets_every_option_and_refuses_unknown_keys(tmp_path, capsys):
+def test_a_scene_file_sets_every_option_and_refuses_unknown_keys(tmp_path, capsys, monkeypatch):
     """grainwarp collapse SCENE.toml: the printed defaults read back to the defaults; a
     file's keys, the options after it and --set apply in that order; unknown tables, keys
     and bad values are refused by name, in one line, before any work."""
     from grainwarp import collapse, scenefile
+
+    monkeypatch.chdir(tmp_path)  # the default --out: not a main job's results in the checkout
 
     p_defaults = collapse.parse([])
     with pytest.raises(SystemExit) as e:
@@ -369,10 +371,12 @@ def test_the_column_aspect_sets_the_grain_count_and_the_packing_is_reported(dim,
     assert 1.0 < res["column_aspect_H0_over_L0"] < 1.5  # looser than the assumed packing: taller than a = 1
 
 
-def test_the_size_spread_option_sets_the_grain_count_from_the_mean_size(tmp_path, capsys):
+def test_the_size_spread_option_sets_the_grain_count_from_the_mean_size(tmp_path, capsys, monkeypatch):
     """--size-spread w with --column-aspect counts grains by the classes' mean volume, and
     is refused for shapes it does not scale (one line, exit 2)."""
     from grainwarp import collapse
+
+    monkeypatch.chdir(tmp_path)  # the default --out: not a main job's results in the checkout
 
     args = ["--column-aspect", "1.0", "--L0", "0.03", "--aspect", "1", "--spheres", "1"]
     one = collapse.parse(args)
