@@ -127,3 +127,30 @@ def test_cuda_sweep_runs_a_point_per_gpu_and_equals_the_run_alone(tmp_path):
         ref = collapse.main(argv + ["--out", str(tmp_path / "ref.h5"), "--quiet"])
         seed1 = [r for r in recs if 'run.seed=1' in r["argv"]][0]
         assert seed1["results"]["runout"] == ref["runout"]
+
+
+@requires_cuda
+@pytest.mark.parametrize("dim", [3, 2])
+def test_cuda_glued_floor_stays_put_and_graph_matches_eager(dim):
+    """Fixed grains (a glued floor) on the device: the captured step gives the eager loop's
+    bits run after run, and the glued grains do not move by one bit while the column
+    rains onto them and collapses over them."""
+    runs = []
+    for use_graph in (True, True, False):
+        setup = ColumnSetup(n_grains=80, diameter=0.005, L0=0.05, width=0.032, dim=dim, floor="glued")
+        b, walls = column_collapse(setup)
+        model = b.finalize("cuda:0")
+        sim = gw.Simulation(model, dt=2e-4, solver=gw.SolverSettings(tol=1e-3, max_iter=50), use_graph=use_graph)
+        x0 = sim.state.numpy()["x"]
+        sim.step(300)
+        sim.remove_wall(walls["gate"])
+        sim.step(100)
+        runs.append(sim.state.numpy())
+        fixed = np.asarray(model.body_fixed, dtype=bool)
+        assert fixed.sum() > 10
+        np.testing.assert_array_equal(runs[-1]["x"][fixed], x0[fixed])
+        assert not np.any(runs[-1]["v"][fixed])
+        assert runs[-1]["x"][~fixed][:, -1].min() > 0.0  # free grains rest on the glued layer, not in it
+    for k in ("x", "q", "v", "w"):
+        np.testing.assert_array_equal(runs[0][k], runs[1][k])
+        np.testing.assert_array_equal(runs[0][k], runs[2][k])

@@ -24,13 +24,19 @@ import numpy as np  # noqa: E402
 
 
 def read(paths):
+    """One record per run: a run file of replicas, or each point of a file that
+    docs/gpu/gather_points.py wrote (group /points/p-HASH)."""
     runs = []
     for path in paths:
         with h5py.File(path, "r") as f:
-            t = f["replicas"]
-            runs.append(dict(a=t["H0_over_L0"][()], r=t["runout"][()], h=t["H_inf_over_L0"][()],
-                             rest=t["at_rest"][()], path=path, dim=int(f.attrs["dim"]),
-                             mu_r=float(f.attrs["mu_r"])))
+            groups = [(f"{path}:{k}", g) for k, g in f["points"].items()] if "points" in f else [(path, f)]
+            for name, g in groups:
+                if "replicas" not in g:
+                    continue
+                t = g["replicas"]
+                runs.append(dict(a=t["H0_over_L0"][()], r=t["runout"][()], h=t["H_inf_over_L0"][()],
+                                 rest=t["at_rest"][()], path=name, dim=int(g.attrs["dim"]),
+                                 mu_r=float(g.attrs["mu_r"])))
     runs.sort(key=lambda x: x["a"].mean())
     return runs
 

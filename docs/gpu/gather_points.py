@@ -1,0 +1,42 @@
+"""Gathers a sweep's per-point results into one small HDF5 file (no frames): for each
+point folder OUT/points/p-HASH/, its run.h5's root attributes and /replicas table and its
+result.json's argv and status, as group /points/p-HASH. `docs/bench/runout_fit.py` reads
+the gathered file like the run files themselves.
+
+    python docs/gpu/gather_points.py results/validation_3d gathered_3d.h5
+"""
+
+import argparse
+import json
+from pathlib import Path
+
+import h5py
+
+
+def gather(sweep_dir: Path, dest: Path) -> int:
+    n = 0
+    with h5py.File(dest, "w") as out:
+        grp = out.create_group("points")
+        for point in sorted((sweep_dir / "points").glob("p-*")):
+            run, res = point / "run.h5", point / "result.json"
+            if not run.exists() or not res.exists():
+                continue
+            rec = json.loads(res.read_text())
+            g = grp.create_group(point.name)
+            g.attrs["argv"] = json.dumps(rec.get("argv", []))
+            g.attrs["status"] = rec.get("status", "")
+            with h5py.File(run, "r") as f:
+                for k, v in f.attrs.items():
+                    g.attrs[k] = v
+                if "replicas" in f:
+                    f.copy("replicas", g)
+            n += 1
+    return n
+
+
+if __name__ == "__main__":
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("sweep_dir", type=Path)
+    p.add_argument("dest", type=Path)
+    a = p.parse_args()
+    print(f"{gather(a.sweep_dir, a.dest)} points gathered into {a.dest}")
