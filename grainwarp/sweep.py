@@ -168,6 +168,21 @@ def load(path: str) -> dict:
     return spec
 
 
+def apply_sets(spec: dict, items: list):
+    """--set SECTION.KEY=VALUE items into the file's [set] (later ones win); a swept key
+    is refused (the lists decide it)."""
+    from .scenefile import parse_set
+
+    for text in items:
+        ((section, kv),) = parse_set(text).items()
+        ((key, value),) = kv.items()
+        k = f"{section}.{key}"
+        _check_key(k, "--set")
+        if k in spec["product"] or k in spec["table"]:
+            raise InputError(f"--set {text!r}: {k} is swept by the file ([product] or [table]); set it there")
+        spec["set"][k] = value
+
+
 def points(spec: dict) -> list:
     """The sweep's points in order: table rows (outer) x product combinations (inner)."""
     table = spec["table"]
@@ -552,6 +567,8 @@ def parser() -> Parser:
     p.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler (default: a local cluster)")
     p.add_argument("--workers", type=cli_int(1, 4096), default=None,
                    help="local cluster's workers (default: one per CPU core; with CUDA points one per GPU)")
+    p.add_argument("--set", metavar="SECTION.KEY=VALUE", action="append", default=[],
+                   help="a scene key for every point, over the file's [set] (repeatable; not a swept key)")
     p.add_argument("--retry-failed", action="store_true", help="run the failed points again")
     p.add_argument("--overwrite", action="store_true", help="replace what --out holds if it is not this sweep's")
     p.add_argument("--dry-run", action="store_true", help="check the points and list them; run nothing")
@@ -569,6 +586,7 @@ def main(argv=None) -> dict:
     if a.file is None:
         p.error("the sweep file is missing: grainwarp sweep SWEEP.toml (--print-example writes one)")
     spec = load(a.file)
+    apply_sets(spec, a.set)
     out = a.out or spec.get("out") or os.path.join("results", "sweep")
     pts = points(spec)
     parsed = check_points(pts, local_device=a.scheduler is None)

@@ -65,6 +65,24 @@ def test_points_are_the_table_rows_times_the_product(tmp_path):
     assert sweep.base_key(spec) == sweep.base_key(spec2)
 
 
+def test_set_on_the_command_line_overrides_the_files_set_but_not_a_swept_key(tmp_path, capsys):
+    path = write_sweep(tmp_path / "s.toml", product={"grains.aspect": [1.0, 2.0]})
+    spec = sweep.load(path)
+    sweep.apply_sets(spec, ["run.seed=7", "materials.mu=0.25", "run.device=cpu"])
+    parsed = sweep.check_points(sweep.points(spec))
+    assert [(p.seed, p.mu, p.aspect) for p in parsed] == [(7, 0.25, 1.0), (7, 0.25, 2.0)]
+    assert str(parsed[0].device) == "cpu" and parsed[0].grains == BASE["grains.grains"]
+    # the points' folders follow their options: another --set, other folders
+    plain = {sweep.point_key(p.argv) for p in sweep.points(sweep.load(path))}
+    assert plain.isdisjoint(sweep.point_key(p.argv) for p in sweep.points(spec))
+    with pytest.raises(InputError, match="grains.aspect is swept by the file"):
+        sweep.apply_sets(sweep.load(path), ["grains.aspect=3"])
+    assert cli(["sweep", path, "--set", "run.seed", "--dry-run"]) == 2
+    assert "write section.key=value" in capsys.readouterr().err
+    assert cli(["sweep", path, "--set", "run.sead=3", "--dry-run", "--out", str(tmp_path / "o")]) == 2
+    assert "unknown key run.sead" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("product,table,set_,plot,extra,message", [
     ({"grains.aspect": [1.0]}, None, None, None, 'outt = "x"\n', "unknown key(s) outt"),
     ({"grains.aspect": []}, None, None, None, "", "grains.aspect must be a non-empty list"),
