@@ -28,8 +28,11 @@ def gather(sweep_dir: Path, dest: Path) -> int:
             with h5py.File(run, "r") as f:
                 for k, v in f.attrs.items():
                     g.attrs[k] = v
-                if "replicas" in f:
-                    f.copy("replicas", g)
+                if "replicas" in f:  # the per-replica scalars (not the finished scenes' grain states)
+                    t = g.create_group("replicas")
+                    for k, v in f["replicas"].items():
+                        if isinstance(v, h5py.Dataset) and v.ndim <= 1:
+                            t[k] = v[()]
             n += 1
     return n
 
