@@ -48,9 +48,14 @@ def parser() -> Parser:
     p.add_argument("--sh-set", type=cli_int(1, 1000), default=8, help="distinct grains in the sh set (used in turn)")
     p.add_argument("--aspect", type=cli_real(1.0, 100.0), default=3.0, help="rod aspect ratio length/diameter (1: spheres)")
     p.add_argument("--spheres", type=cli_int(1, 200), default=3, help="spheres (2D: disks) per grain")
-    p.add_argument("--orientation", choices=("lying", "flow", "across", "standing", "isotropic"), default=None,
+    p.add_argument("--orientation", choices=("lying", "flow", "across", "standing", "isotropic", "given"), default=None,
                    help="how rods rain: lying (random azimuth; 3D default), along the flow, across it (3D), "
-                        "standing, or isotropic (2D default); within 5 degrees")
+                        "standing, or isotropic (2D default), within 5 degrees; or given: axes in the flow plane "
+                        "at angles from P(theta) = (1 + A cos 2(theta - T)) / pi (--orientation-a, --orientation-theta)")
+    p.add_argument("--orientation-a", type=cli_real(0.0, 1.0), default=None,
+                   help="A of --orientation given's P(theta), in [0, 1] (0: uniform in the plane; default 0)")
+    p.add_argument("--orientation-theta", type=cli_real(0.0, 180.0, hi_open=True), default=None,
+                   help="T of --orientation given's P(theta): the preferred angle from the flow direction, degrees (default 0)")
     p.add_argument("--diameter", type=cli_real(0.0, lo_open=True), default=0.005, help="rod diameter, m")
     p.add_argument("--size-spread", type=cli_real(0.0, 0.5), default=0.0,
                    help="grain sizes uniform in [1 - w, 1 + w] x --diameter (length too, same aspect; --shape rod)")
@@ -143,7 +148,9 @@ def parse(argv=None):
     if a.shape == "sh" and a.dim == 2:
         p.error("--shape sh is 3D only (2D grains from outlines: grainwarp.fitting.from_polygon)")
     if a.dim == 2 and a.orientation == "across":
-        p.error("argument --orientation: 'across' needs a channel (3D); 2D takes lying, flow, standing, isotropic")
+        p.error("argument --orientation: 'across' needs a channel (3D); 2D takes lying, flow, standing, isotropic, given")
+    if a.orientation != "given" and (a.orientation_a is not None or a.orientation_theta is not None):
+        p.error("arguments --orientation-a / --orientation-theta: they shape the given P(theta); add --orientation given")
     if a.packing is None:
         a.packing = 0.58 if a.dim == 3 else 0.80
     if a.floor == "smooth" and (a.floor_grain is not None or a.floor_length is not None):

@@ -218,6 +218,7 @@ class RunWriter:
             lo, hi = lo + ws, hi + ws
             offset = offset + np.sum(normal * ws, axis=1).astype(offset.dtype)
             g["scene_shift"] = self.shift
+            g["scene_body_start"] = np.asarray(m.scene_body_start, dtype=np.int64)  # scene k: bodies [s_k, s_k+1)
         g["wall_normal"], g["wall_lo"], g["wall_hi"], g["wall_offset"] = normal, lo, hi, offset
         return f
 

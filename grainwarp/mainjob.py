@@ -46,7 +46,9 @@ def column_setup(a, seed=None) -> ColumnSetup:
     return ColumnSetup(n_grains=a.grains, aspect_ratio=a.aspect, diameter=a.diameter, n_spheres=a.spheres,
                        L0=a.L0, width=a.width, mu=a.mu, mu_wall=a.mu_wall, mu_r=a.mu_r,
                        mu_r_wall=a.mu_r if a.mu_r_wall is None else a.mu_r_wall, seed=a.seed if seed is None else seed,
-                       dim=a.dim, shape=grain_shapes(a), orientation=a.orientation, size_spread=a.size_spread,
+                       dim=a.dim, shape=grain_shapes(a), orientation=a.orientation,
+                       orientation_a=a.orientation_a or 0.0, orientation_theta=a.orientation_theta or 0.0,
+                       size_spread=a.size_spread,
                        size_classes=a.size_classes, floor=a.floor, floor_grain=a.floor_grain,
                        floor_length=a.floor_length, gate=a.gate)
 
@@ -170,7 +172,7 @@ RUN_KEYS_FREE = ("out", "quiet", "device", "resume", "overwrite", "checkpoint_ev
 DEFAULTS = {"mu_r": 0.0, "mu_r_wall": None, "column_aspect": None, "packing": None, "orientation": None,
             "reference": "gravity", "size_spread": 0.0, "size_classes": 8, "replicas": 1, "law": "quasi_inelastic",
             "restitution": None, "floor": "smooth", "floor_grain": None, "floor_length": None, "gate": "instant",
-            "gate_speed": None}
+            "gate_speed": None, "orientation_a": None, "orientation_theta": None}
 RUN_KEYS_CHANGEABLE = ("dt", "tol", "stop", "method", "max_iter", "relaxation", "no_mass_split", "reference")
 
 

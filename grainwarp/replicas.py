@@ -21,6 +21,7 @@ Output (OUT.h5, through `io.RunWriter`; the layout of the main job's file, plus)
     /results                   attrs: <measure>_mean, _std, _sem over the replicas
     /model/scene_shift         (N, 3) where ParaView shows each replica (scene k moved by
         k x 1.25 widths across the channel; 2D: k x 3 L0 in depth), /frames/x and /final unmoved
+    /model/scene_body_start    (N + 1,) replica k's grains are bodies [s_k, s_k+1)
 
 Checkpoints as the main job's (OUT.ckpt.h5, every --checkpoint-every frames and when
 stopped at a frame): `--resume` goes on from the last one with every replica's phase,

@@ -23,7 +23,8 @@ except ModuleNotFoundError:  # pragma: no cover
 from .checks import InputError
 
 SECTIONS = {
-    "grains": ("dim", "grains", "shape", "sh_set", "aspect", "spheres", "diameter", "size_spread", "size_classes", "orientation"),
+    "grains": ("dim", "grains", "shape", "sh_set", "aspect", "spheres", "diameter", "size_spread", "size_classes", "orientation",
+               "orientation_a", "orientation_theta"),
     "column": ("L0", "width", "column_aspect", "packing", "floor", "floor_grain", "floor_length", "gate", "gate_speed"),
     "materials": ("mu", "mu_wall", "mu_r", "mu_r_wall", "law", "restitution"),
     "solver": ("dt", "tol", "stop", "method", "max_iter", "relaxation", "no_mass_split", "reference"),

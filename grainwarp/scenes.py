@@ -28,8 +28,12 @@ class ColumnSetup:
 
     orientation (rods): how they rain. "lying": horizontal, random azimuth (3D default);
     "flow": lying along the flow (x); "across": lying across it (y, 3D); "standing":
-    upright; each within 5 degrees. "isotropic": uniformly random (2D default). None: the
-    dimension's default.
+    upright; each within 5 degrees. "isotropic": uniformly random (2D default). "given":
+    axes in the plane of the flow (2D: the plane; 3D: x-z, azimuth within 5 degrees of it)
+    at angles theta from the flow drawn from P(theta) = (1 + A cos 2(theta - T)) / pi on
+    [0, pi), A = orientation_a in [0, 1], T = orientation_theta in degrees (the density the
+    main job fits, `analysis.fit_orientation`), on the isotropic start's lattice. None:
+    the dimension's default.
 
     size_spread (rod family and spheres, shape None): grain sizes spread uniformly over
     [1 - w, 1 + w] times diameter (and length, at the same aspect ratio), in size_classes
@@ -51,6 +55,8 @@ class ColumnSetup:
     dim: int = 3
     shape: object = None
     orientation: str | None = None
+    orientation_a: float = 0.0  # orientation "given": A of P(theta) = (1 + A cos 2(theta - T)) / pi
+    orientation_theta: float = 0.0  # orientation "given": T, degrees
     size_spread: float = 0.0
     size_classes: int = 8
     floor: str = "smooth"  # "glued": a layer of fixed spheres (disks) on the floor (`glued_floor`)
@@ -58,7 +64,7 @@ class ColumnSetup:
     floor_length: float | None = None  # the glued layer's length along x from the back wall (None: 12 L0)
     gate: str = "instant"  # "lift": a plate of fixed spheres to be lifted (`gate_plate`) instead of the gate plane
 
-    ORIENTATIONS = ("lying", "flow", "across", "standing", "isotropic")
+    ORIENTATIONS = ("lying", "flow", "across", "standing", "isotropic", "given")
 
     def rod_orientation(self) -> str:
         o = self.orientation or ("lying" if self.dim == 3 else "isotropic")
@@ -66,6 +72,19 @@ class ColumnSetup:
             valid = [x for x in self.ORIENTATIONS if self.dim == 3 or x != "across"]
             raise ValueError(f"orientation must be one of {valid} in {self.dim}D, got {o!r}")
         return o
+
+    def given_angles(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """n angles in [0, pi) from P(theta) = (1 + A cos 2(theta - T)) / pi (orientation
+        "given"), by rejection from the uniform density."""
+        A, T = float(self.orientation_a), np.deg2rad(float(self.orientation_theta))
+        if not 0.0 <= A <= 1.0:
+            raise ValueError(f"orientation_a must lie in [0, 1] (a density), got {self.orientation_a!r}")
+        out = np.empty(0)
+        while len(out) < n:
+            th = rng.uniform(0.0, np.pi, 2 * n)
+            keep = rng.uniform(0.0, 1.0 + A, 2 * n) < 1.0 + A * np.cos(2.0 * (th - T))
+            out = np.concatenate([out, th[keep]])
+        return out[:n]
 
     def size_scales(self) -> np.ndarray:
         """The size classes' scale factors (one 1.0 without a spread)."""
@@ -243,6 +262,13 @@ def rain_positions(setup: ColumnSetup, rng: np.random.Generator):
     o = setup.rod_orientation()
     if o == "isotropic":
         return rain_positions_shape(setup, rng)
+    if o == "given":  # the isotropic lattice, axes at the drawn angles in the x-z plane
+        pos, _ = rain_positions_shape(setup, rng)
+        psi = -setup.given_angles(len(pos), rng)  # the rod axis (x) turned about y to (cos t, 0, sin t)
+        phi = np.deg2rad(5.0) * rng.uniform(-1.0, 1.0, len(pos))
+        qz = np.stack([np.zeros_like(phi), np.zeros_like(phi), np.sin(phi / 2), np.cos(phi / 2)], 1)
+        qy = np.stack([np.zeros_like(psi), np.sin(psi / 2), np.zeros_like(psi), np.cos(psi / 2)], 1)
+        return pos, quat_mul_np(qz, qy)
     d = setup.max_diameter()
     length = setup.aspect_ratio * d
     tilt = np.deg2rad(5.0)
@@ -294,6 +320,8 @@ def rain_positions_2d(setup: ColumnSetup, rng: np.random.Generator):
         pos = np.stack([x0 + ix * pitch, 0.5 * dy + iy * dy], 1)
         if o == "isotropic":
             return pos, rng.uniform(0, np.pi, setup.n_grains)
+        if o == "given":
+            return pos, setup.given_angles(setup.n_grains, rng)
         base = 0.5 * np.pi if o == "standing" else 0.0
         return pos, base + rng.uniform(-tilt, tilt, setup.n_grains)
     D = setup.grain_length()

@@ -204,6 +204,32 @@ def test_rods_rain_in_the_orientation_asked_for(dim, orientation):
         assert nematic(model.body_axes(model.q0))["S"] < 0.15 and up.max() > 0.9 and up.min() < 0.1
 
 
+@pytest.mark.parametrize("dim", [3, 2])
+@pytest.mark.parametrize("A,T", [(0.6, 30.0), (1.0, 120.0), (0.0, 0.0)])
+def test_rods_rain_from_a_given_p_theta(dim, A, T):
+    """orientation "given": the rained axes lie in the flow plane, and the main job's fit
+    of P(theta) = (1 + a cos 2(theta - theta*)) / pi gives back A and T within its
+    standard error (sqrt(2 / n) for a); no two grains in contact at the start."""
+    from grainwarp.analysis import fit_orientation, orientation_angles
+    from grainwarp.scenes import ColumnSetup, column_collapse
+
+    n = 2000
+    setup = ColumnSetup(n_grains=n, diameter=0.005, L0=0.06, width=0.032, dim=dim, orientation="given",
+                        orientation_a=A, orientation_theta=T)
+    model = column_collapse(setup)[0].finalize("cpu", overlap_tol=0.0)
+    ax = model.body_axes(model.q0)
+    if dim == 3:
+        assert np.abs(ax[:, 1]).max() <= np.sin(np.deg2rad(5.0)) + 1e-9  # in the x-z plane, within 5 degrees
+    fit = fit_orientation(orientation_angles(ax))
+    se = np.sqrt(2.0 / n)
+    assert fit["n"] == n and abs(fit["a"] - A) < 4 * se + (0.02 if A == 0 else 0.0)
+    if A > 0.3:
+        d = (np.degrees(fit["theta_star"]) - T + 90.0) % 180.0 - 90.0
+        assert abs(d) < 3.0
+    with pytest.raises(ValueError, match="orientation_a must lie in"):
+        column_collapse(ColumnSetup(n_grains=4, dim=dim, orientation="given", orientation_a=1.5))
+
+
 def test_orientation_is_checked():
     from grainwarp.scenes import ColumnSetup, column_collapse
 

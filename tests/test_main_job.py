@@ -419,6 +419,7 @@ def test_replicas_are_the_main_job_of_each_seed_with_their_spread(dim, tmp_path,
         assert f["frames/replica_front"].shape == (n, 2) and f["frames/replica_profile"].shape[:2] == (n, 2)
         assert f["frames/replica_phase"][-1].tolist() == [2, 2] and f["frames/replica_phase"][0].tolist() == [0, 0]
         assert f["model/scene_shift"].shape == (2, 3) and f["stats/iterations"].shape[1] == 2
+        assert f["model/scene_body_start"][()].tolist() == [0, 40, 80]
     assert (tmp_path / "rep.png").exists() and (tmp_path / "rep.xmf").exists()
     assert "2 replicas (seeds 5..6)" in capsys.readouterr().out
 
