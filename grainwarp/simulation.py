@@ -199,9 +199,10 @@ class Simulation(RunChecks):
         wp.copy(self.scratch.step_counter, self._backup_counter)
 
     def allocated_bytes(self) -> int:
-        """Bytes of every Warp array the model, state, contacts, scratch and snapshots hold
-        (the hash grid's own buffers excluded): what the run needs, independent of the
-        memory pool."""
+        """Bytes of every Warp array the model, state, contacts, scratch and snapshots hold,
+        and the hash grid's cell table (a start and an end, 4 bytes each, per cell; its
+        per-point sort buffers excluded): what the run needs, independent of the memory
+        pool."""
         seen, total = set(), 0
         objs = (self.model, self.state, self._backup, self.contacts, self.scratch, self._backup_warm,
                 {"counter": self._backup_counter})
@@ -211,7 +212,7 @@ class Simulation(RunChecks):
                 if isinstance(x, wp.array) and id(x) not in seen:
                     seen.add(id(x))
                     total += x.capacity
-        return int(total)
+        return int(total + 8 * np.prod(self.scratch.grid_shape))
 
     # ------------------------------------------------------------------ public
     @property

@@ -172,7 +172,8 @@ class Scratch:
     scene_shift (n_scenes,) vec3, `grainwarp.ensemble.grid_shifts`);
     v_free, w_free (N,): free velocities; inv_I_world (N,): world inverse inertia (mat33;
     2D float); body_dv, body_dw (N,): atomic-scatter increments (accumulate="atomic" only,
-    else None); grid: the wp.HashGrid (grid_id its typed id), cells cell_width wide; step_counter (1,): steps
+    else None); grid: the wp.HashGrid (grid_id its typed id), cells cell_width wide, of
+    grid_shape cells (`grid_dims`); step_counter (1,): steps
     since the start (device clock); wall_remove_at (n_walls,): this run's removal times;
     per scene s, from 4 s (`kernels/scenes.py`): iter_state (4 n_scenes,) int: sweeps done,
     done flag, exact law check armed, whole sweep done; iter_max (4 n_scenes,): max |dP|
@@ -196,6 +197,7 @@ class Scratch:
     grid: wp.HashGrid
     grid_id: object  # wp.uint64(grid.id), made once: a generic launch needs the typed value
     cell_width: float
+    grid_shape: tuple
     grid_z: float
     step_counter: wp.array
     wall_remove_at: wp.array
@@ -217,28 +219,25 @@ class Scratch:
         # Hash-grid cells are h = 2.002 R wide (R: the query radius), not R: a query's
         # range [x - R, x + R] then spans at most 2 cells per axis, 2 x 2 x 2 cells in 3D
         # instead of 3 x 3 x 3. Cell visits, not candidate pairs, dominate a query
-        # (`grainwarp study grid_cells`). 3D: about 8 cells per sphere, at most 256^3 (a
-        # hashed grid: more cells than that only shortens the bucket chains). 2D: one
-        # layer deep, the disks at z = h / 2: a query's z range [h/2 - R, h/2 + R] stays
-        # inside layer 0, so it visits at most 2 x 2 cells.
+        # (`grainwarp study grid_cells`). The grid's dimensions follow the start's box
+        # (`grid_dims`: Warp's grid is periodic, and an axis shorter than the box aliases
+        # far cells onto near ones). 2D: one layer deep, the disks at z = h / 2: a query's
+        # z range [h/2 - R, h/2 + R] stays inside layer 0, so it visits at most 2 x 2 cells.
         # An ensemble's scenes are shifted apart in the grid (2D: one layer each).
         from .ensemble import grid_shifts
 
         cell_width = 2.002 * settings.query_radius
         k = m.n_scenes
+        shifts = grid_shifts(m, cell_width) if k > 1 else np.zeros((1, 3))
+        shape = grid_dims(m.n_spheres, m.dim, k, grid_bounds(m, shifts, settings.query_radius), cell_width)
         with wp.ScopedDevice(m.device):
-            if m.dim == 3:
-                g = int(np.clip(np.ceil(2.0 * m.n_spheres ** (1.0 / 3.0)), 8, 256))
-                grid = wp.HashGrid(g, g, g)
-            else:
-                g = int(np.clip(np.ceil(np.sqrt(m.n_spheres / k)), 8, 2048))
-                grid = wp.HashGrid(g, g, min(k, 256))
+            grid = wp.HashGrid(*shape)
             atomic = settings.solver.accumulate == "atomic"
             sphere_x = wp.zeros(m.n_spheres, dtype=wp.vec3)
             return Scratch(
                 sphere_x=sphere_x,
                 grid_x=wp.zeros(m.n_spheres, dtype=wp.vec3) if k > 1 else sphere_x,
-                scene_shift=wp.array(grid_shifts(m, cell_width).astype(np.float32) if k > 1 else np.zeros((0, 3), np.float32),
+                scene_shift=wp.array(shifts.astype(np.float32) if k > 1 else np.zeros((0, 3), np.float32),
                                      dtype=wp.vec3),
                 v_free=wp.zeros(m.n_bodies, dtype=t["vec"]),
                 w_free=wp.zeros(m.n_bodies, dtype=t["ang"]),
@@ -248,6 +247,7 @@ class Scratch:
                 grid=grid,
                 grid_id=wp.uint64(grid.id),
                 cell_width=cell_width,
+                grid_shape=shape,
                 grid_z=0.5 * cell_width if m.dim == 2 else 0.0,
                 step_counter=wp.zeros(1, dtype=int),
                 wall_remove_at=wp.clone(m.wall_remove_at),
@@ -275,6 +275,48 @@ class Scratch:
 
 
 # ---------------------------------------------------------------------- detection
+GRID_CELLS_PER_SPHERE = 4  # the hash grid's cells at most, per sphere (8 bytes each: cell start and end)
+GRID_MAX_CELLS = 1 << 28
+
+
+def grid_bounds(model: Model, shifts: np.ndarray, reach: float) -> tuple:
+    """(lo, hi) of the hash grid's points at the start (the model's initial spheres, each
+    scene moved by its grid shift), widened by `reach`. 2D: the plane's two axes."""
+    if model.n_spheres == 0:
+        return np.zeros(3), np.zeros(3)
+    x = model.sphere_world(model.x0, model.q0)
+    if model.dim == 2:
+        x = np.concatenate([x, np.zeros((len(x), 1))], axis=1)
+    else:
+        x = x + shifts[np.repeat(np.arange(model.n_scenes), np.diff(model.scene_sphere_start))] if model.n_scenes > 1 else x
+    return x.min(0) - reach, x.max(0) + reach
+
+
+def grid_dims(n_spheres: int, dim: int, n_scenes: int, bounds: tuple, cell_width: float) -> tuple:
+    """The hash grid's (dim_x, dim_y, dim_z). Warp's grid is periodic: cells dim_x apart
+    along x share a bucket (likewise y, z), and a query reads every point of the cells
+    aliased onto those it visits, so a grid narrower than the points' box along an axis
+    costs time (never a wrong contact). Each axis gets the cells the start's box spans
+    (`grid_bounds`, plus two), all axes are then stretched by one factor up to
+    GRID_CELLS_PER_SPHERE cells per sphere in all (room for the flow to spread before its
+    cells alias), at least 8 a side; a box too large for that budget is shrunk by one
+    factor. 2D: the plane's two axes, dim_z = the scenes (one layer each, at most 256)."""
+    lo, hi = np.asarray(bounds[0], dtype=np.float64), np.asarray(bounds[1], dtype=np.float64)
+    axes = 3 if dim == 3 else 2
+    layers = 1 if dim == 3 else int(min(max(n_scenes, 1), 256))
+    budget = float(np.clip(GRID_CELLS_PER_SPHERE * n_spheres, 512, GRID_MAX_CELLS)) / layers
+    ext = np.maximum(np.ceil((hi[:axes] - lo[:axes]) / cell_width) + 2.0, 8.0)
+    dims, free = np.full(axes, 8.0), np.ones(axes, bool)
+    while free.any():  # one factor for the axes above 8 cells; those it would take below 8 stay at 8
+        f = (budget / np.prod(dims[~free]) / np.prod(ext[free])) ** (1.0 / free.sum())
+        low = free & (ext * f < 8.0)
+        if not low.any():
+            dims[free] = np.floor(ext[free] * f)
+            break
+        free &= ~low
+    return tuple(int(d) for d in dims) + ((layers,) if dim == 2 else ())
+
+
 def sphere_positions(model: Model, state: State, contacts: Contacts, scratch: Scratch, settings: StepSettings):
     """Sphere centres in the world (hash-grid points) from the bodies' poses."""
     m = model

@@ -171,3 +171,40 @@ def test_alert_distance_decides_what_is_a_contact(dim):
     assert len(gw.Simulation(b.finalize("cpu"), dt=1e-4, alert=2e-4).detect()["gap"]) == 0
     c = gw.Simulation(b.finalize("cpu"), dt=1e-4, alert=4e-4).detect()
     assert len(c["gap"]) == 1 and abs(c["gap"][0] - 3e-4) < 1e-7
+
+
+def test_grid_dims_span_the_start_box_within_the_cell_budget():
+    """stages.grid_dims: every axis at least the cells the start's box spans (Warp's grid
+    is periodic: a narrower axis aliases cells onto each other), stretched by one factor
+    to GRID_CELLS_PER_SPHERE cells per sphere; 2D: one z layer per scene."""
+    h = 0.01
+    n = 1_000_000
+    dims = stages.grid_dims(n, 3, 1, (np.zeros(3), np.array([0.8, 0.2, 15.0])), h)
+    ext = np.ceil(np.array([0.8, 0.2, 15.0]) / h) + 2
+    assert np.all(np.array(dims) >= ext) and np.prod(dims) <= stages.GRID_CELLS_PER_SPHERE * n
+    assert np.prod(dims) > 0.9 * stages.GRID_CELLS_PER_SPHERE * n
+    r = np.array(dims) / ext
+    assert r.max() / r.min() < 1.1  # one stretch factor for all axes
+    # a box larger than the budget: shrunk by one factor, never below 8 a side
+    small = stages.grid_dims(1000, 3, 1, (np.zeros(3), np.array([10.0, 0.05, 10.0])), h)
+    assert small[1] == 8 and small[0] == small[2] < 1002 and small[0] * small[2] <= stages.GRID_CELLS_PER_SPHERE * 1000
+    d2 = stages.grid_dims(5000, 2, 3, (np.zeros(3), np.array([1.0, 0.3, 0.0])), h)
+    assert d2[2] == 3 and d2[0] >= 102 and d2[1] >= 32 and d2[0] * d2[1] * 3 <= 4 * 5000
+
+
+def test_a_tall_column_gets_a_grid_as_tall_and_the_contacts_of_the_old_one(monkeypatch):
+    """A column 500 layers tall: the grid spans its height (the old cubic grid of
+    2 S^(1/3) a side wrapped it) and finds the same contacts, in the same order."""
+    b, _, geo = packed_column(2000, width_rods=2, length_rods=2)
+    model = b.finalize("cpu")
+    sim = gw.Simulation(model, dt=2e-4)
+    height_cells = geo["height"] / sim.scratch.cell_width
+    dims = stages.grid_dims(model.n_spheres, 3, 1, stages.grid_bounds(model, np.zeros((1, 3)), sim.settings.query_radius),
+                            sim.scratch.cell_width)
+    g_old = int(np.ceil(2.0 * model.n_spheres ** (1.0 / 3.0)))
+    assert dims[2] > height_cells > 2 * g_old
+    new = sim.detect()
+    monkeypatch.setattr(stages, "grid_dims", lambda n, dim, k, bounds, h: (g_old, g_old, g_old))
+    old = gw.Simulation(model, dt=2e-4).detect()
+    for k in ("sphere_a", "partner", "gap", "normal"):
+        np.testing.assert_array_equal(new[k], old[k])
