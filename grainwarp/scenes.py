@@ -393,6 +393,26 @@ def _column_collapse_2d(setup: ColumnSetup, rng):
     return b, walls
 
 
+def packed_column_positions(n_grains, aspect_ratio=3.0, diameter=0.005, width_rods=40, length_rods=50, gap=0.02,
+                            seed=0, shuffle=False):
+    """The rod centres of `packed_column` (n_grains, 3), rods along x, and each rod's layer."""
+    if n_grains < 1 or width_rods < 1 or length_rods < 1:
+        raise ValueError("n_grains, width_rods and length_rods must be >= 1")
+    if not 0 < gap < 0.05:
+        raise ValueError(f"gap must be in (0, 0.05) (a fraction of the diameter), got {gap}")
+    length = aspect_ratio * diameter
+    px, py, pz = (1 + gap) * length, (1 + gap) * diameter, (1 + gap) * diameter
+    rng = np.random.default_rng(seed)
+    k = np.arange(n_grains)
+    ix, iy, iz = k % length_rods, (k // length_rods) % width_rods, k // (length_rods * width_rods)
+    rows = (iz.max() + 1) * width_rods
+    shift = rng.uniform(0.0, 0.5 * px, rows)[iz * width_rods + iy]
+    pos = np.stack([0.5 * px + ix * px + shift, 0.5 * py + iy * py, 0.5 * pz + iz * pz], 1)
+    if shuffle:
+        pos = pos[rng.permutation(n_grains)]
+    return pos, iz
+
+
 def packed_column(n_grains: int, aspect_ratio: float = 3.0, diameter: float = 0.005, n_spheres: int = 5,
                   width_rods: int = 40, length_rods: int = 50, gap: float = 0.02, density: float = 2500.0,
                   mu: float = 0.4, mu_wall: float = 0.4, seed: int = 0, shuffle: bool = False):
@@ -406,21 +426,10 @@ def packed_column(n_grains: int, aspect_ratio: float = 3.0, diameter: float = 0.
     a contact from the first step. shuffle=True numbers the grains in random order (as a
     long mixed flow leaves them) instead of lattice order. Returns (builder, walls,
     geometry dict)."""
-    if n_grains < 1 or width_rods < 1 or length_rods < 1:
-        raise ValueError("n_grains, width_rods and length_rods must be >= 1")
-    if not 0 < gap < 0.05:
-        raise ValueError(f"gap must be in (0, 0.05) (a fraction of the diameter), got {gap}")
     rod = shapes.rod(aspect_ratio, diameter, n_spheres=n_spheres)
+    pos, iz = packed_column_positions(n_grains, aspect_ratio, diameter, width_rods, length_rods, gap, seed, shuffle)
     length = aspect_ratio * diameter
     px, py, pz = (1 + gap) * length, (1 + gap) * diameter, (1 + gap) * diameter
-    rng = np.random.default_rng(seed)
-    k = np.arange(n_grains)
-    ix, iy, iz = k % length_rods, (k // length_rods) % width_rods, k // (length_rods * width_rods)
-    rows = (iz.max() + 1) * width_rods
-    shift = rng.uniform(0.0, 0.5 * px, rows)[iz * width_rods + iy]
-    pos = np.stack([0.5 * px + ix * px + shift, 0.5 * py + iy * py, 0.5 * pz + iz * pz], 1)
-    if shuffle:
-        pos = pos[rng.permutation(n_grains)]
     L0 = (length_rods + 0.5) * px + gap * diameter
     width = width_rods * py + gap * diameter
     b = ModelBuilder(dim=3, mu=mu)

@@ -21,22 +21,16 @@ import json
 import numpy as np
 
 from grainwarp import shapes
+from grainwarp.scenes import packed_column_positions
 from grainwarp.stages import grid_dims
 
 ORIGIN = 1 << 20
 
 
-def column_spheres(n_rods, d=0.005, aspect=3.0, n_spheres=5, width_rods=40, length_rods=50, gap=0.02, seed=0):
+def column_spheres(n_rods, d=0.005, aspect=3.0, n_spheres=5):
     """Sphere centres (float32) of `scenes.packed_column(n_rods)`, rods along x."""
     rod = shapes.rod(aspect, d, n_spheres=n_spheres)
-    length = aspect * d
-    px, py, pz = (1 + gap) * length, (1 + gap) * d, (1 + gap) * d
-    rng = np.random.default_rng(seed)
-    k = np.arange(n_rods)
-    ix, iy, iz = k % length_rods, (k // length_rods) % width_rods, k // (length_rods * width_rods)
-    rows = (iz.max() + 1) * width_rods
-    shift = rng.uniform(0.0, 0.5 * px, rows)[iz * width_rods + iy]
-    pos = np.stack([0.5 * px + ix * px + shift, 0.5 * py + iy * py, 0.5 * pz + iz * pz], 1)
+    pos, _ = packed_column_positions(n_rods, aspect, d)
     return (pos[:, None, :] + rod.centers[None, :, :]).reshape(-1, 3).astype(np.float32), float(rod.radii.max())
 
 
