@@ -208,3 +208,30 @@ def test_a_tall_column_gets_a_grid_as_tall_and_the_contacts_of_the_old_one(monke
     old = gw.Simulation(model, dt=2e-4).detect()
     for k in ("sphere_a", "partner", "gap", "normal"):
         np.testing.assert_array_equal(new[k], old[k])
+
+
+@DIMS
+def test_a_collapse_is_bit_identical_with_the_old_cubic_grid(dim, monkeypatch):
+    """The grid's dimensions change which buckets a query reads, not the contacts or their
+    order: a column's rain and collapse end with the same bits as with the old cubic grid."""
+    from grainwarp.scenes import ColumnSetup, column_collapse
+
+    def run():
+        b, walls = column_collapse(ColumnSetup(n_grains=60, diameter=0.005, L0=0.04, width=0.032, dim=dim))
+        sim = gw.Simulation(b.finalize("cpu"), dt=2e-4, solver=gw.SolverSettings(tol=1e-3, max_iter=30))
+        sim.step(250)
+        sim.remove_wall(walls["gate"])
+        sim.step(100)
+        return sim.state.numpy(), sim.scratch.grid_shape
+
+    new, shape = run()
+
+    def cubic(n, d, k, bounds, h):
+        g = int(np.clip(np.ceil(2.0 * n ** (1.0 / 3.0)), 8, 256))
+        return (g, g, g) if d == 3 else (g, g, min(k, 256))
+
+    monkeypatch.setattr(stages, "grid_dims", cubic)
+    old, old_shape = run()
+    assert shape != old_shape
+    for k in ("x", "q", "v", "w"):
+        np.testing.assert_array_equal(new[k], old[k])
