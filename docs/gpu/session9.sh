@@ -5,6 +5,7 @@
 #   the sweeps of $SWEEPS (default: docs/gpu/validation_3d.toml, then docs/gpu/repose_3d.toml) until
 #   the call's deadline. A later call on the same warm machine goes on with them: a sweep skips its
 #   finished points and resumes its cut ones from their checkpoints in /tmp.
+#   BENCH_TREES="4423931 .": first `grainwarp bench` of those trees (.base/NAME carried) at BENCH_SIZES.
 # Each call ends by gathering what finished (docs/gpu/gather_points.py) into $OUT.
 [ -e grainwarp/kernels ] || ln -s ../kernels grainwarp/kernels
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1
@@ -16,6 +17,11 @@ if [ "${PART:-1}" = 1 ]; then
   timeout ${TESTS_S:-170} python3 -m pytest -q -p no:cacheprovider tests/test_cuda.py tests/test_checkpoint.py -k cuda \
       > $O/tests_cuda.txt 2>&1
   echo "tests rc $? at $(( $(date +%s) - t0 )) s" >> $O/times.txt
+fi
+if [ -n "${BENCH_TREES:-}" ]; then  # e.g. BENCH_TREES="4423931 ." (the tree before the box-fitted hash grid)
+  OUT=$O/bench TREES="$BENCH_TREES" SIZES=${BENCH_SIZES:-1e6,3e6} REPS=3 DEADLINE_S=${BENCH_S:-200} \
+      sh docs/gpu/bench_trees.sh > $O/bench_trees.txt 2>&1
+  echo "bench done at $(( $(date +%s) - t0 )) s" >> $O/times.txt
 fi
 for name in ${SWEEPS:-validation_3d repose_3d}; do
   [ "$(left)" -gt 60 ] || break
