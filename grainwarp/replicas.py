@@ -14,6 +14,7 @@ Output (OUT.h5, through `io.RunWriter`; the layout of the main job's file, plus)
     /frames/replica_profile    (n_frames, N, bins) the deposit's height h(x) / L0 over
         x / L0 in [0, PROFILE_X) (the highest sphere top per bin; 0 where empty)
     /replicas/<measure>        (N,) each replica's results (runout, H_inf_over_L0, H0_over_L0,
+        front_on_glued_floor (1, 0; NaN on a smooth floor),
         packing_fraction, times, the gate's opening time t_gate, orientation fits, the deposit's
         network measures, seed)
     /replicas/x_done, q_done   (n_bodies, ...) each replica's grains when it was done (the
@@ -48,7 +49,7 @@ PROFILE_X = 16.0  # the profile's range in L0
 MEASURES = ("runout", "H_inf_over_L0", "H0_over_L0", "packing_fraction", "t_settle", "t_run",
             "orientation_a_settled", "orientation_theta_star_settled", "orientation_a_final",
             "orientation_theta_star_final", "z_final", "z_no_rattlers_final", "fabric_anisotropy_final",
-            "sliding_fraction_final", "surface_angle_final", "at_rest")
+            "sliding_fraction_final", "surface_angle_final", "at_rest", "front_on_glued_floor")
 
 
 def profile(x: np.ndarray, r: np.ndarray, L0: float) -> np.ndarray:
@@ -168,7 +169,8 @@ def run(a) -> dict:
                     else:
                         net = analysis.device_network_measures(sim)[k]
                         rec[k].update(surface_angle_final=analysis.surface_angle(g["x"], g["r"], front=ext["front"])["angle"])
-                        rec[k].update(t_run=elapsed, runout=(ext["front"] - a.L0) / a.L0,
+                        on_floor = ext["front"] <= (a.floor_length or 12.0 * a.L0) if a.floor == "glued" else np.nan
+                        rec[k].update(t_run=elapsed, runout=(ext["front"] - a.L0) / a.L0, front_on_glued_floor=on_floor,
                                       H_inf_over_L0=ext["height"] / a.L0, at_rest=bool(at_rest),
                                       orientation_a_final=fit["a"], orientation_theta_star_final=fit["theta_star"],
                                       **{f"{q}_final": float(net[q]) for q in
@@ -236,7 +238,10 @@ def summary_text(a, model, res) -> str:
         f"settled column H0/L0 = {pm('H0_over_L0')}, packing fraction {pm('packing_fraction')}",
         f"orientation a: settled {pm('orientation_a_settled')}, final {pm('orientation_a_final')}; deposit "
         f"coordination {pm('z_final', '.2f')}",
-        f"at rest at the end: {int(round(res['at_rest_mean'] * n))} of {n}; {res['steps']} steps in "
+        f"at rest at the end: {int(round(res['at_rest_mean'] * n))} of {n}"
+        + (f"; front on the glued floor: {int(round(res['front_on_glued_floor_mean'] * n))} of {n}"
+           if a.floor == "glued" and np.isfinite(res.get("front_on_glued_floor_mean", np.nan)) else "")
+        + f"; {res['steps']} steps in "
         f"{res['wall_seconds']:.1f} s ({res['steps_per_second']:.1f} steps/s, {res['grain_steps_per_second']:.3g} "
         f"grain-steps/s); steps at the cap (scene-steps): {res['unconverged_steps']}",
     ])

@@ -420,6 +420,7 @@ def test_replicas_are_the_main_job_of_each_seed_with_their_spread(dim, tmp_path,
         assert f["frames/replica_phase"][-1].tolist() == [2, 2] and f["frames/replica_phase"][0].tolist() == [0, 0]
         assert f["model/scene_shift"].shape == (2, 3) and f["stats/iterations"].shape[1] == 2
         assert f["model/scene_body_start"][()].tolist() == [0, 40, 80]
+        assert np.all(np.isnan(t["front_on_glued_floor"][()]))  # a smooth floor: not applicable
     assert (tmp_path / "rep.png").exists() and (tmp_path / "rep.xmf").exists()
     assert "2 replicas (seeds 5..6)" in capsys.readouterr().out
 
@@ -463,6 +464,22 @@ def test_the_main_jobs_contact_law_reaches_the_grains(law, tmp_path):
         assert 0.6 < (z[impact:impact + 25].max() - z[impact]) / drop < 0.72
     else:
         assert np.all(np.abs(z[impact:]) < 1e-7)
+
+
+def test_replicas_on_a_glued_floor_say_whether_their_fronts_stayed_on_it(tmp_path, capsys):
+    import h5py
+
+    from grainwarp import collapse
+
+    small = ["--dim", "2", "--grains", "40", "--settle-max", "0.1", "--run-max", "0.06", "--no-network",
+             "--floor", "glued", "--replicas", "2"]
+    res = collapse.main(small + ["--out", str(tmp_path / "on.h5")])
+    assert res["front_on_glued_floor_mean"] == 1.0
+    assert "front on the glued floor: 2 of 2" in capsys.readouterr().out
+    # a floor just longer than the column: the fronts leave it
+    res = collapse.main(small + ["--floor-length", "0.121", "--quiet", "--out", str(tmp_path / "off.h5")])
+    with h5py.File(tmp_path / "off.h5") as f:
+        assert f["replicas/front_on_glued_floor"][()].tolist() == [0.0, 0.0]
 
 
 @pytest.mark.parametrize("dim", [3, 2])
