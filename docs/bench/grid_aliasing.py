@@ -47,14 +47,9 @@ def visits(x, R, h, dims, chunk=2_000_000):
     bucket = lambda c: (((c[..., 2] + ORIGIN) % dims[2]) * dims[1] + (c[..., 1] + ORIGIN) % dims[1]) * dims[0] \
         + (c[..., 0] + ORIGIN) % dims[0]  # noqa: E731
     counts = np.bincount(bucket(cell), minlength=int(np.prod(dims)))
-    # the unaliased count: points per distinct cell
-    keys, inv = np.unique(cell, axis=0, return_inverse=True)
-    per_cell = np.bincount(inv.ravel(), minlength=len(keys))
-    order = np.lexsort((keys[:, 0], keys[:, 1], keys[:, 2]))
-    skeys = keys[order]
-    sc = per_cell[order]
+    # the unaliased count: points per distinct cell (cells keyed by 21 bits an axis)
     flat = lambda c: (c[..., 2] * (1 << 21) + c[..., 1]) * (1 << 21) + c[..., 0]  # noqa: E731
-    sflat = flat(skeys + ORIGIN)
+    sflat, sc = np.unique(flat(cell + ORIGIN), return_counts=True)
     total, true = 0.0, 0.0
     for s in range(0, len(x), chunk):
         xs = x[s:s + chunk]
