@@ -132,6 +132,11 @@ def main(argv=None):
                      f"theta* {t['final']['theta_star_deg']:.0f}", fontsize=7)
         ax.set_yticklabels([])
         ax.tick_params(labelsize=6)
+    used = {(aspects.index(t["aspect"]), starts.index(t["start"])) for t in table}
+    for i in range(len(aspects)):
+        for j in range(len(starts)):
+            if (i, j) not in used:
+                axes[i, j].set_axis_off()
     axes[0, 0].legend(fontsize=6, loc="lower left")
     fig.tight_layout()
     fig.savefig(a.out, dpi=110)
