@@ -275,8 +275,8 @@ class Scratch:
 
 
 # ---------------------------------------------------------------------- detection
-GRID_CELLS_PER_SPHERE = 4  # the hash grid's cells at most, per sphere (8 bytes each: cell start and end)
-GRID_MAX_CELLS = 1 << 28
+GRID_CELLS_PER_SPHERE = 8  # the hash grid's cells at most, per sphere (8 bytes each: cell start and end)
+GRID_MAX_CELLS = 1 << 27  # 1 GiB of cell table
 
 
 def grid_bounds(model: Model, shifts: np.ndarray, reach: float) -> tuple:
@@ -296,24 +296,38 @@ def grid_dims(n_spheres: int, dim: int, n_scenes: int, bounds: tuple, cell_width
     """The hash grid's (dim_x, dim_y, dim_z). Warp's grid is periodic: cells dim_x apart
     along x share a bucket (likewise y, z), and a query reads every point of the cells
     aliased onto those it visits, so a grid narrower than the points' box along an axis
-    costs time (never a wrong contact). Each axis gets the cells the start's box spans
-    (`grid_bounds`, plus two), all axes are then stretched by one factor up to
-    GRID_CELLS_PER_SPHERE cells per sphere in all (room for the flow to spread before its
-    cells alias), at least 8 a side; a box too large for that budget is shrunk by one
-    factor. 2D: the plane's two axes, dim_z = the scenes (one layer each, at most 256)."""
+    costs time (never a wrong contact). Each axis gets at least the cells the start's box
+    spans (`grid_bounds`, plus two, at least 8); the rest of the budget (GRID_CELLS_PER_SPHERE
+    cells per sphere, at most GRID_MAX_CELLS) raises the shortest axes to a common length
+    (water-filling: a column's flow spreads along its short axes, and a tall column's
+    height is already covered); a box larger than the budget is shrunk by one factor
+    (never below 8 a side). 2D: the plane's two axes, dim_z = the scenes (one layer each,
+    at most 256), the budget shared among the layers."""
     lo, hi = np.asarray(bounds[0], dtype=np.float64), np.asarray(bounds[1], dtype=np.float64)
     axes = 3 if dim == 3 else 2
     layers = 1 if dim == 3 else int(min(max(n_scenes, 1), 256))
     budget = float(np.clip(GRID_CELLS_PER_SPHERE * n_spheres, 512, GRID_MAX_CELLS)) / layers
     ext = np.maximum(np.ceil((hi[:axes] - lo[:axes]) / cell_width) + 2.0, 8.0)
-    dims, free = np.full(axes, 8.0), np.ones(axes, bool)
-    while free.any():  # one factor for the axes above 8 cells; those it would take below 8 stay at 8
-        f = (budget / np.prod(dims[~free]) / np.prod(ext[free])) ** (1.0 / free.sum())
-        low = free & (ext * f < 8.0)
-        if not low.any():
-            dims[free] = np.floor(ext[free] * f)
-            break
-        free &= ~low
+    if np.prod(ext) > budget:  # shrink: one factor for the axes above 8 cells
+        dims, free = np.full(axes, 8.0), np.ones(axes, bool)
+        while free.any():
+            f = (budget / np.prod(dims[~free]) / np.prod(ext[free])) ** (1.0 / free.sum())
+            low = free & (ext * f < 8.0)
+            if not low.any():
+                dims[free] = np.floor(ext[free] * f)
+                break
+            free &= ~low
+    else:  # grow: raise the k shortest axes to one level L, L^k x (the others) = budget
+        order = np.argsort(ext, kind="stable")
+        v = ext[order]
+        dims_sorted = v.copy()
+        for k in range(1, axes + 1):
+            level = (budget / np.prod(v[k:])) ** (1.0 / k)
+            if k == axes or level <= v[k]:
+                dims_sorted[:k] = np.maximum(np.floor(level), v[:k])
+                break
+        dims = np.empty(axes)
+        dims[order] = dims_sorted
     return tuple(int(d) for d in dims) + ((layers,) if dim == 2 else ())
 
 

@@ -175,21 +175,24 @@ def test_alert_distance_decides_what_is_a_contact(dim):
 
 def test_grid_dims_span_the_start_box_within_the_cell_budget():
     """stages.grid_dims: every axis at least the cells the start's box spans (Warp's grid
-    is periodic: a narrower axis aliases cells onto each other), stretched by one factor
-    to GRID_CELLS_PER_SPHERE cells per sphere; 2D: one z layer per scene."""
+    is periodic: a narrower axis aliases cells onto each other); the rest of the budget
+    (GRID_CELLS_PER_SPHERE cells per sphere) raises the shortest axes to one common length;
+    a box beyond the budget shrinks, never below 8 a side; 2D: one z layer per scene."""
     h = 0.01
     n = 1_000_000
-    dims = stages.grid_dims(n, 3, 1, (np.zeros(3), np.array([0.8, 0.2, 15.0])), h)
+    budget = stages.GRID_CELLS_PER_SPHERE * n
+    dims = np.array(stages.grid_dims(n, 3, 1, (np.zeros(3), np.array([0.8, 0.2, 15.0])), h))
     ext = np.ceil(np.array([0.8, 0.2, 15.0]) / h) + 2
-    assert np.all(np.array(dims) >= ext) and np.prod(dims) <= stages.GRID_CELLS_PER_SPHERE * n
-    assert np.prod(dims) > 0.9 * stages.GRID_CELLS_PER_SPHERE * n
-    r = np.array(dims) / ext
-    assert r.max() / r.min() < 1.1  # one stretch factor for all axes
-    # a box larger than the budget: shrunk by one factor, never below 8 a side
+    assert np.all(dims >= ext) and 0.95 * budget < np.prod(dims) <= budget
+    raised = dims > ext
+    assert raised.tolist() == [False, True, False]  # the shortest axis took the rest, up to the next one's length
+    dims = np.array(stages.grid_dims(n, 3, 1, (np.zeros(3), np.array([0.5, 0.2, 1.0])), h))  # room for all three
+    assert np.all(dims > np.ceil(np.array([0.5, 0.2, 1.0]) / h) + 2) and np.ptp(dims) <= 1
+    # a box larger than the budget: shrunk, the thin axis kept at 8
     small = stages.grid_dims(1000, 3, 1, (np.zeros(3), np.array([10.0, 0.05, 10.0])), h)
-    assert small[1] == 8 and small[0] == small[2] < 1002 and small[0] * small[2] <= stages.GRID_CELLS_PER_SPHERE * 1000
+    assert small[1] == 8 and small[0] == small[2] < 1002 and np.prod(small) <= stages.GRID_CELLS_PER_SPHERE * 1000
     d2 = stages.grid_dims(5000, 2, 3, (np.zeros(3), np.array([1.0, 0.3, 0.0])), h)
-    assert d2[2] == 3 and d2[0] >= 102 and d2[1] >= 32 and d2[0] * d2[1] * 3 <= 4 * 5000
+    assert d2[2] == 3 and d2[0] >= 102 and d2[1] >= 32 and d2[0] * d2[1] * 3 <= stages.GRID_CELLS_PER_SPHERE * 5000
 
 
 def test_a_tall_column_gets_a_grid_as_tall_and_the_contacts_of_the_old_one(monkeypatch):
