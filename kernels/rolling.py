@@ -102,6 +102,21 @@ def plane_block(A: wp.mat33, t: wp.vec3, s: wp.vec3):
 
 
 @wp.func
+def hypot(x: float, y: float):
+    """sqrt(x^2 + y^2) without the squares' underflow (or overflow): a moment of 1e-23 has
+    a square below float32's smallest number, and its unit direction would be 0 / 0."""
+    q = x * x + y * y
+    if q > 1.0e-30 and q < 1.0e30:  # the squares are exact enough: the plain formula (its bits)
+        return wp.sqrt(q)
+    m = wp.max(wp.abs(x), wp.abs(y))
+    if m == 0.0:
+        return float(0.0)
+    u = x / m
+    v = y / m
+    return m * wp.sqrt(u * u + v * v)
+
+
+@wp.func
 def rolling_solve(A: wp.mat33, n: wp.vec3, t: wp.vec3, w0: wp.vec3, g: float):
     """The exact rolling impulse (world, in the tangent plane) for omega_r = P_T (w0 + A M),
     |M| <= g (module docstring). Computed on the tangent block normalised by its mean
@@ -124,10 +139,10 @@ def rolling_solve(A: wp.mat33, n: wp.vec3, t: wp.vec3, w0: wp.vec3, g: float):
         return zero
     m0 = -(p2 * b0 - p1 * b1) / det  # stick
     m1 = -(p0 * b1 - p1 * b0) / det
-    nm = wp.sqrt(m0 * m0 + m1 * m1)
+    nm = hypot(m0, m1)
     if nm <= g:
         return m0 * t + m1 * s
-    nb = wp.sqrt(b0 * b0 + b1 * b1)
+    nb = hypot(b0, b1)
     if nb > 1.0e6 * g:  # the bound is tiny against the stick moment: M = -g b / |b| to 1e-6
         return (-g / nb) * (b0 * t + b1 * s)
     # slide: M(lam) = -(P + lam I)^-1 b with |M| = g; the root lies in
@@ -143,7 +158,7 @@ def rolling_solve(A: wp.mat33, n: wp.vec3, t: wp.vec3, w0: wp.vec3, g: float):
         de = e00 * e11 - e01 * e01
         m0 = -c * (e11 * b0 - e01 * b1) / de
         m1 = -c * (e00 * b1 - e01 * b0) / de
-        nm = wp.sqrt(m0 * m0 + m1 * m1)
+        nm = hypot(m0, m1)
         if wp.abs(nm - g) <= 1.0e-7 * g:
             break
         # Newton on 1/|M| - 1/g, scale-free: step = (1 - |M| / g) / (u^T (P + lam I)^-1 u), u = M / |M|

@@ -177,10 +177,12 @@ def rolling_reference(A, n, w0, g):
     return T @ (m * g / np.linalg.norm(m))
 
 
-@pytest.mark.parametrize("scale", [1.0, 1e-12, 1e12])
+@pytest.mark.parametrize("scale", [1.0, 1e-12, 1e12, 1e-23])
 def test_the_rolling_solve_matches_a_float64_reference(rng, scale):
     """Random SPD blocks (condition up to 1e3, as a rod's inverse inertia gives), spins and
-    bounds, stick and slide, at impulse scales far from 1 (tiny grains)."""
+    bounds, stick and slide, at impulse scales far from 1 (tiny grains). At 1e-23 a
+    moment's square underflows float32 (a contact just closing on a 5 mm sphere in a
+    corner gave such moments, and 0 / 0 a NaN that took the whole column)."""
     from grainwarp.local import solve_rolling
 
     N = 300
