@@ -14,9 +14,14 @@ t0=$(date +%s)
 left() { echo $(( ${DEADLINE_S:-560} - ($(date +%s) - t0) )); }
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv > $O/gpu.txt 2>&1
 if [ "${PART:-1}" = 1 ]; then
-  timeout ${TESTS_S:-170} python3 -m pytest -q -p no:cacheprovider tests/test_cuda.py tests/test_checkpoint.py -k cuda \
-      > $O/tests_cuda.txt 2>&1
-  echo "tests rc $? at $(( $(date +%s) - t0 )) s" >> $O/times.txt
+  if [ "${TESTS_BG:-0}" = 1 ]; then  # the tests beside the sweeps (one GPU shared), when time is short
+    (timeout ${TESTS_S:-170} python3 -m pytest -q -p no:cacheprovider tests/test_cuda.py tests/test_checkpoint.py -k cuda \
+        > $O/tests_cuda.txt 2>&1; echo "tests rc $? at $(( $(date +%s) - t0 )) s" >> $O/times.txt) &
+  else
+    timeout ${TESTS_S:-170} python3 -m pytest -q -p no:cacheprovider tests/test_cuda.py tests/test_checkpoint.py -k cuda \
+        > $O/tests_cuda.txt 2>&1
+    echo "tests rc $? at $(( $(date +%s) - t0 )) s" >> $O/times.txt
+  fi
 fi
 if [ -n "${BENCH_TREES:-}" ]; then  # e.g. BENCH_TREES="4423931 ." (the tree before the box-fitted hash grid)
   OUT=$O/bench TREES="$BENCH_TREES" SIZES=${BENCH_SIZES:-1e6,3e6} REPS=3 DEADLINE_S=${BENCH_S:-200} \
@@ -29,6 +34,7 @@ for name in ${SWEEPS:-validation_3d repose_3d}; do
       --workers ${WORKERS:-2} >> $O/sweep_$name.txt 2>&1
   echo "sweep $name rc $? at $(( $(date +%s) - t0 )) s" >> $O/times.txt
 done
+wait
 for name in validation_3d repose_3d validation_2d; do
   [ -d /tmp/$name ] || continue
   python3 docs/gpu/gather_points.py /tmp/$name $O/points_$name.h5 >> $O/times.txt 2>&1
