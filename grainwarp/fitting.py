@@ -343,7 +343,7 @@ def _long_axis(J):
     return R[:, int(np.argmin(w))] if len(w) == 3 else R[:, int(np.argmax(w))]
 
 
-def _fit(interior, dist_fn, target, n_max, cov, min_radius, mass, report, t0, build):
+def _fit(interior, dist_fn, target, n_max, cov, min_radius, mass, report, t0, build, n_surface=20000):
     """Greedy cover, polish, mass properties and report: the common part of from_mesh
     and from_polygon. build(centers, radii, (volume, centroid, inertia), axis) -> shape."""
     chosen, frac = _greedy_cover(interior, n_max, cov, min_radius)
@@ -355,31 +355,34 @@ def _fit(interior, dist_fn, target, n_max, cov, min_radius, mass, report, t0, bu
     shape.mass_method = f"{mass} (fitted clump)"
     shape.fit_report = None
     if report:
-        rep = shape_error(centers, radii, target, mass=props)
+        rep = shape_error(centers, radii, target, n_surface=n_surface, mass=props)
         rep.coverage, rep.seconds = float(frac[-1]), seconds
         shape.fit_report = rep
     return shape
 
 
 def from_mesh(mesh, n_spheres: int | None = None, coverage: float | None = None, min_radius: float = 0.0,
-              n_samples: int = 30000, mass: str = "mesh", report: bool = True, name: str = "mesh-clump") -> Shape:
+              n_samples: int = 30000, mass: str = "mesh", report: bool = True, name: str = "mesh-clump",
+              n_surface: int = 20000) -> Shape:
     """A clump of overlapping spheres inscribed in a closed trimesh.Trimesh by greedy
     maximal-ball cover (module docstring). Stops at n_spheres balls or once a fraction
     `coverage` of the interior is covered (0.95 when neither is given).
 
     mass="mesh" (default) gives the grain the mesh's own volume, centroid and inertia
     (the clump is the contact geometry only); mass="clump" uses the union of the spheres.
-    The Shape carries `fit_report` (a FitReport against the mesh) unless report=False."""
+    The Shape carries `fit_report` (a FitReport against the mesh, from n_surface points on
+    each surface) unless report=False."""
     n_max, cov = _check_fit_args(n_spheres, coverage, min_radius, n_samples, mass, ("mesh", "clump"))
     check_mesh(mesh)
     t0 = time.perf_counter()
     return _fit(_mesh_interior(mesh, n_samples), _mesh_distance(mesh), MeshTarget(mesh), n_max, cov, min_radius,
                 mass, report, t0, lambda c, r, g, ax: Shape(c, r, volume=g[0], centroid=g[1], inertia=g[2], name=name,
-                                                            axis=ax))
+                                                            axis=ax), n_surface)
 
 
 def from_polygon(vertices, n_disks: int | None = None, coverage: float | None = None, min_radius: float = 0.0,
-                 n_samples: int = 20000, mass: str = "polygon", report: bool = True, name: str = "polygon-clump") -> Shape2D:
+                 n_samples: int = 20000, mass: str = "polygon", report: bool = True, name: str = "polygon-clump",
+                 n_surface: int = 20000) -> Shape2D:
     """The 2D twin of `from_mesh`: a cluster of overlapping disks inscribed in a simple
     polygon (vertices (k, 2)). mass="polygon" (default) uses the polygon's exact area,
     centroid and second moment; mass="clump" the union of the disks."""
@@ -388,7 +391,8 @@ def from_polygon(vertices, n_disks: int | None = None, coverage: float | None = 
     t0 = time.perf_counter()
     return _fit(_polygon_interior(v, n_samples), lambda p: polygon_distance(v, p), PolygonTarget(v), n_max, cov,
                 min_radius, mass, report, t0,
-                lambda c, r, g, ax: Shape2D(c, r, area=g[0], centroid=g[1], second_moment=g[2], name=name, axis=ax))
+                lambda c, r, g, ax: Shape2D(c, r, area=g[0], centroid=g[1], second_moment=g[2], name=name, axis=ax),
+                n_surface)
 
 
 def fit_curve(solid, counts, n_samples: int = 30000, min_radius: float = 0.0, n_surface: int = 20000):

@@ -130,10 +130,19 @@ def test_shape_cost(tmp_path):
 
 def test_shape_fit(tmp_path):
     out = studies.run("shape_fit", ["--samples", "2000", "--samples-2d", "4000", "--set", "2", "--counts", "1,3", "--family-counts", "2,5",
-                                    "--set-counts", "3", "--out", str(tmp_path)])
-    rods = [r for r in out["families"] if r["family"] == "rod"]
-    # more spheres, smaller volume error against the capsule
-    assert abs(rods[-1]["volume_error"]) < abs(rods[0]["volume_error"])
+                                    "--set-counts", "3", "--surface", "2000", "--out", str(tmp_path)])
+    for fam in ("rod", "rod_2d", "spheroid", "ellipse_2d"):  # more spheres, closer to the exact solid
+        rows = [r for r in out["families"] if r["family"] == fam]
+        assert abs(rows[-1]["volume_error"]) < abs(rows[0]["volume_error"]), fam
+        assert rows[-1]["surface_mean"] < rows[0]["surface_mean"], fam
+    rod5 = [r for r in out["families"] if r["family"] == "rod" and r["n_spheres"] == 5][0]
+    assert rod5["volume_error"] == pytest.approx(-1 / 16, abs=2e-3)  # analytic: 0.625 pi against the capsule's 2 pi / 3
+    by_target = {}
+    for r in out["fits"]:  # every greedy fit is inscribed (volume below the target's) and improves with count
+        assert r["volume_error"] < 0
+        by_target.setdefault(r["family"], []).append(r)
+    for fam, rows in by_target.items():
+        assert rows[-1]["volume_error"] > rows[0]["volume_error"], fam
     assert (tmp_path / "shape_fit.png").exists()
 
 

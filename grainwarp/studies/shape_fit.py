@@ -19,7 +19,7 @@ import time
 import numpy as np
 import trimesh
 
-from ..checks import Parser
+from ..checks import Parser, cli_int
 from .. import fitting, harmonics, shapes, shapes2d, targets
 
 FAMILY_COUNTS = (1, 2, 3, 5, 9, 17, 33)
@@ -33,7 +33,7 @@ def ellipse_polygon(a, b, k):
     return np.stack([a * np.cos(t), b * np.sin(t)], 1)
 
 
-def families(aspect, counts=FAMILY_COUNTS):
+def families(aspect, counts=FAMILY_COUNTS, n_surface=20000):
     """Rows for the rod and spheroid families (3D) and their 2D twins."""
     d = 1.0
     span = (aspect - 1) * d
@@ -47,7 +47,7 @@ def families(aspect, counts=FAMILY_COUNTS):
         cases.append(("spheroid", shapes.spheroid(aspect, d, n), targets.Ellipsoid(aspect / 2, 0.5, 0.5)))
         cases.append(("ellipse_2d", shapes2d.ellipse_2d(aspect, d, n), targets.PolygonTarget(ell_poly)))
         for fam, s, tgt in cases:
-            rep = fitting.shape_error(s.centers, s.radii, tgt)
+            rep = fitting.shape_error(s.centers, s.radii, tgt, n_surface=n_surface)
             rows.append(dict(family=fam, aspect=aspect, **rep.row()))
     return rows
 
@@ -62,7 +62,7 @@ def outline_2d(seed=0, k=256):
     return np.stack([r * np.cos(phi), r * np.sin(phi)], 1)
 
 
-def mesh_fits(n_samples, n_samples_2d, seed, counts=None):
+def mesh_fits(n_samples, n_samples_2d, seed, counts=None, n_surface=20000):
     grain = harmonics.random_grains(1, elongation=0.7, flatness=0.8, roughness=0.05, seed=seed).meshes[0]
     solids = {
         "box 1 x 0.7 x 0.4": trimesh.creation.box((1.0, 0.7, 0.4)),
@@ -77,23 +77,23 @@ def mesh_fits(n_samples, n_samples_2d, seed, counts=None):
     rows = []
     for name, m in solids.items():
         t0 = time.perf_counter()
-        for rep in fitting.fit_curve(m, counts or FIT_COUNTS, n_samples=n_samples):
+        for rep in fitting.fit_curve(m, counts or FIT_COUNTS, n_samples=n_samples, n_surface=n_surface):
             rows.append(dict(family=name, dim=3, **rep.row()))
         print(f"  fitted {name} in {time.perf_counter() - t0:.1f} s", flush=True)
     for name, v in polys.items():
-        for rep in fitting.fit_curve(v, counts or FIT_COUNTS_2D, n_samples=n_samples_2d):
+        for rep in fitting.fit_curve(v, counts or FIT_COUNTS_2D, n_samples=n_samples_2d, n_surface=n_surface):
             rows.append(dict(family=name, dim=2, **rep.row()))
     return rows
 
 
-def sh_set(n, counts, seed, n_samples):
+def sh_set(n, counts, seed, n_samples, n_surface=20000):
     gs = harmonics.random_grains(n, elongation=0.7, flatness=0.8, roughness=0.05, beta=1.6, degree=12, seed=seed)
     summary = gs.summary()
     fits = {}
     for k in counts:
         reps, secs = [], []
         for m in gs.meshes:
-            s = fitting.from_mesh(m, n_spheres=k, n_samples=n_samples)
+            s = fitting.from_mesh(m, n_spheres=k, n_samples=n_samples, n_surface=n_surface)
             reps.append(s.fit_report)
             secs.append(s.fit_report.seconds)
         fits[k] = {f: dict(mean=float(np.mean([getattr(r, f) for r in reps])), std=float(np.std([getattr(r, f) for r in reps], ddof=1)))
@@ -154,15 +154,16 @@ def main(argv=None):
     p.add_argument("--family-counts", default=",".join(map(str, FAMILY_COUNTS)),
                    help="sphere counts of the rod and spheroid families")
     p.add_argument("--set-counts", default="10,30", help="sphere counts of the spherical-harmonic set fits")
+    p.add_argument("--surface", type=cli_int(100, 10**7), default=20000, help="points on each surface for the surface distances")
     a = p.parse_args(argv)
     os.makedirs(a.out, exist_ok=True)
     t0 = time.perf_counter()
-    fam = families(a.aspect, tuple(int(x) for x in a.family_counts.split(",")))
+    fam = families(a.aspect, tuple(int(x) for x in a.family_counts.split(",")), a.surface)
     table(fam, f"Families (aspect {a.aspect:g}) against their exact solids")
     counts = tuple(int(x) for x in a.counts.split(",")) if a.counts else None
-    fits = mesh_fits(a.samples, a.samples_2d, a.seed, counts)
+    fits = mesh_fits(a.samples, a.samples_2d, a.seed, counts, a.surface)
     table(fits, "Greedy inscribed fits against meshes (3D) and polygons (2D)")
-    sh = sh_set(a.set, tuple(int(x) for x in a.set_counts.split(",")), a.seed + 1, a.samples)
+    sh = sh_set(a.set, tuple(int(x) for x in a.set_counts.split(",")), a.seed + 1, a.samples, a.surface)
     s = sh["summary"]
     print(f"\nSpherical-harmonic set of {a.set}: requested elongation 0.7, flatness 0.8, roughness D_n = 0.05 (n/3)^-1.6")
     for k in ("elongation", "flatness", "sphericity"):
