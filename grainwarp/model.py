@@ -115,6 +115,10 @@ class Model:
             self.sphere_scene = dev(sphere_scene)  # (n_spheres,) int, or no entries
             self.scene_sphere_start_dev = dev(self.scene_sphere_start)  # (n_scenes + 1,), or no entries
             self.scene_wall_start_dev = dev(self.scene_wall_start)  # (n_scenes + 1,), or no entries
+            # (n_mobile,) int: the bodies each sweep's gather updates (a fixed grain's velocity
+            # is its free one), or no entries when no grain is fixed (every body)
+            mobile = np.flatnonzero(~self.body_fixed) if self.body_fixed.any() else np.zeros(0)
+            self.solve_bodies = wp.array(mobile.astype(np.int32), dtype=int)
 
     @property
     def n_scenes(self) -> int:

@@ -416,8 +416,10 @@ def gather(model, state, contacts, scratch, settings, final: bool = False, every
     """u = u_free + M^-1 H^T P from each body's entries (fixed order); final: also once the
     iterations are done; every > 0: only at the start of every every-th sweep."""
     m, c, s = model, contacts, scratch
-    s.launch(kj.body_gather, m.n_bodies, [every, s.no_stop if final else s.iter_state, m.body_inv_mass, s.inv_I_world, c.body_start, c.body_count,
-             c.entry_f, c.entry_tau, s.v_free, s.w_free, state.body_v, state.body_w, m.body_scene])
+    n = m.solve_bodies.shape[0] or m.n_bodies
+    s.launch(kj.body_gather, n, [every, s.no_stop if final else s.iter_state, m.solve_bodies, m.body_inv_mass,
+             s.inv_I_world, c.body_start, c.body_count, c.entry_f, c.entry_tau, s.v_free, s.w_free, state.body_v,
+             state.body_w, m.body_scene])
 
 
 def sweep(model, state, contacts, scratch, settings):

@@ -1,11 +1,14 @@
 """Contact detection: hash-grid sphere pairs and sphere-wall pairs (2D and 3D).
 
-Deterministic list build in three passes of one kernel: each sphere i counts its contacts
-(spheres j > i of another grain, and of its scene, with gap below the alert distance, then
-the active walls of its scene), an exclusive scan gives each sphere its first slot, and
-the write pass fills the slots in the same order; `order_sphere_contacts` then sorts each
-sphere's pair contacts by partner, so the list is the same whatever order the grid's
-cells are visited in.
+Deterministic list build in three passes of one kernel: each sphere i of a mobile grain
+counts its contacts (spheres of another grain and of its scene with gap below the alert
+distance: those of mobile grains if j > i, those of fixed grains whatever their index;
+then the active walls of its scene), an exclusive scan gives each sphere its first slot,
+and the write pass fills the slots in the same order; `order_sphere_contacts` then sorts
+each sphere's pair contacts by partner, so the list is the same whatever order the grid's
+cells are visited in. A fixed grain's sphere owns no contact and skips its query, so a
+dense glued floor or gate plate costs one test per sphere, not a query among its
+neighbours.
 Entries past the capacity are not written; `needed` records how many were asked for so
 the host can regrow and redo the step (no contact is ever dropped silently).
 
@@ -99,15 +102,18 @@ def sphere_contacts(
     ri = sphere_radius[i]
     bi = sphere_body[i]
     si = scene_of(i, sphere_scene)
-    mobile_i = body_inv_mass[bi] > 0.0
+    if body_inv_mass[bi] == 0.0:  # a fixed grain's sphere owns no contact (nor queries)
+        if write == 0:
+            sphere_count[i] = 0
+        return
     slot = int(0)
     if write != 0:
         slot = sphere_start[i]
     query = wp.hash_grid_query(grid, grid_x[i], query_radius)
     j = int(0)
     while wp.hash_grid_query_next(query, j):
-        if j > i and sphere_body[j] != bi and scene_of(j, sphere_scene) == si and (
-                mobile_i or body_inv_mass[sphere_body[j]] > 0.0):
+        if sphere_body[j] != bi and scene_of(j, sphere_scene) == si and (
+                j > i or body_inv_mass[sphere_body[j]] == 0.0):
             dx = grid_point(sphere_x[j], c_point) - xi
             dist = wp.length(dx)
             d = dist - ri - sphere_radius[j]
@@ -133,8 +139,6 @@ def sphere_contacts(
                 slot += 1
     t = time[0]
     w_lo, w_hi = scene_range(si, scene_wall_start, n_walls)
-    if not mobile_i:
-        w_hi = w_lo
     for w in range(w_lo, w_hi):
         if wall_active(wall_remove_at[w], t):
             d, n = wall_gap(wall_kind[w], wall_normal[w], wall_offset[w], wall_lo[w], wall_hi[w], xi, ri)

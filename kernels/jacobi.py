@@ -512,6 +512,7 @@ def body_gather(
     every: int,
     iter_state: wp.array(dtype=int),
     # Model:
+    solve_bodies: wp.array(dtype=int),  # the mobile bodies; no entries: every body (thread b)
     body_inv_mass: wp.array(dtype=float),
     inv_I_world: wp.array(dtype=Any),
     # Body-contact list:
@@ -529,8 +530,11 @@ def body_gather(
 ):
     """v = v_free + M^-1 H^T P, summed over the body's own contiguous entries in their
     fixed (sorted) order: deterministic, and each body reads one run of memory instead
-    of gathering normal, tangent, lever arm and impulse from scattered contacts."""
+    of gathering normal, tangent, lever arm and impulse from scattered contacts. A fixed
+    grain is left out (`Model.solve_bodies`): its velocity stays its free one."""
     b = wp.tid()
+    if solve_bodies.shape[0] > 0:
+        b = solve_bodies[b]
     o = scene_base(b, body_scene)
     if iter_state[o + 1] != 0:
         return
