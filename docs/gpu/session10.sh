@@ -10,7 +10,7 @@ O=/tmp/o10; mkdir -p $O
 t0=$(date +%s)
 D=${DEADLINE_S:-520}
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv > $O/gpu.txt 2>&1
-(timeout ${TESTS_S:-200} python3 -m pytest -q -p no:cacheprovider tests/test_cuda.py tests/test_checkpoint.py -k cuda \
+(timeout ${TESTS_S:-200} python3 -m pytest -q -o addopts=-ra -p no:cacheprovider tests/test_cuda.py tests/test_checkpoint.py -k cuda \
     > $O/tests_cuda.txt 2>&1; echo "tests rc $? at $(( $(date +%s) - t0 )) s" >> $O/times.txt) &
 sw() {  # name workers
   timeout $(( D - 30 )) python3 -m grainwarp.cli sweep docs/gpu/$1.toml --out /tmp/$1 --workers $2 \
