@@ -180,6 +180,7 @@ def run_size(n_grains: int, device, sweeps: int = 50, steps: int = 20, reps: int
     sim.step(1)
     wp.synchronize_device(dev)
     first = time.perf_counter() - t0
+    sim.fit_capacity()  # the buffers sized from the contacts measured (as the main job does once settled)
     t0 = time.perf_counter()
     sim.step(2)
     wp.synchronize_device(dev)
@@ -191,7 +192,7 @@ def run_size(n_grains: int, device, sweeps: int = 50, steps: int = 20, reps: int
     mem = (free0 - dev.free_memory) if dev.is_cuda else None
     S, N, C = _counts(sim)
     return dict(n_grains=n_grains, n_spheres=S, contacts=C, capacity=sim.contacts.capacity, shuffled=shuffle,
-                allocated_bytes=sim.allocated_bytes(),
+                allocated_bytes=sim.allocated_bytes(), memory_bytes=sim.memory_bytes(),
                 geometry={k: float(v) for k, v in geo.items()}, build_seconds=build, first_step_seconds=first,
                 graph_capture_seconds=capture, device_memory_bytes=mem, settled=settled, collapsing=collapsing,
                 stages=stages, sweeps_per_step=sweeps)
@@ -265,6 +266,9 @@ def _print(r, bw):
     print(f"\n{r['n_grains']} rods{' (shuffled numbering)' if r['shuffled'] else ''}: {r['n_spheres']} spheres, "
           f"{r['contacts']} contacts; build {r['build_seconds']:.1f} s, first step {r['first_step_seconds']:.1f} s, "
           f"arrays {r['allocated_bytes'] / 2**30:.2f} GiB (contact capacity {r['capacity']:,})")
+    mem = r.get("memory_bytes", {})
+    print("  memory per rod: " + ", ".join(f"{k} {v / r['n_grains']:.0f} B" for k, v in mem.items())
+          + f"; {r['allocated_bytes'] / r['n_grains'] * 1e6 / 2**30:.2f} GiB per million rods")
     for k in ("settled", "collapsing"):
         s = r[k]
         print(f"  {k:10s}: {s['steps_per_second']:8.2f} steps/s, {s['contact_iterations_per_second']:.3g} "

@@ -103,7 +103,9 @@ def packing_fraction(a, model, H0: float, bodies=slice(None)) -> float:
 def open_gate(a, sim, walls: dict) -> dict:
     """Open a column's gate now: remove its plane (--gate instant), or start lifting its
     plate at --gate-speed; returns the lift's record for `lift_step` (when the plate's
-    lowest point will have passed the highest grain: it stops there)."""
+    lowest point will have passed the highest grain: it stops there). The settled
+    column's contacts size the contact buffers (`Simulation.fit_capacity`)."""
+    sim.fit_capacity()
     if a.gate == "instant":
         sim.remove_wall(walls["gate"])
         return {}

@@ -169,12 +169,18 @@ class Simulation(RunChecks):
         m = self.model
         c = Contacts.allocate(capacity, m.n_spheres, m.n_bodies, self.device, m.dim,
                               method=self.settings.solver.method, rolling=self.rolling, scenes=m.n_scenes > 1)
-        if keep is not None:  # carry the warm-start data into the larger buffers
-            n = keep.capacity
-            for name in ("prev_partner", "prev_P_world", "prev_M_world"):
-                _copy(getattr(c, name), getattr(keep, name), count=n)
-            wp.copy(c.prev_sphere_start, keep.prev_sphere_start)
-            wp.copy(c.prev_sphere_count, keep.prev_sphere_count)
+        if keep is not None:  # carry every array into the new buffers: the warm start, and the
+            n = min(keep.capacity, c.capacity)  # last step's contacts that measures read (a
+            for name, new in vars(c).items():  # resize keeps capacity >= the count)
+                old = getattr(keep, name)
+                if not isinstance(new, wp.array) or not new.shape[0] or not old.shape[0]:
+                    continue
+                if new.shape == old.shape:  # per sphere, per body, counters
+                    wp.copy(new, old)
+                elif old.shape[0] == keep.capacity:  # per contact
+                    wp.copy(new, old, count=n)
+                elif old.shape[0] == 2 * keep.capacity:  # per body-list entry
+                    wp.copy(new, old, count=2 * n)
         else:
             c.prev_partner.fill_(-1)
         self.contacts = c
@@ -202,17 +208,37 @@ class Simulation(RunChecks):
         """Bytes of every Warp array the model, state, contacts, scratch and snapshots hold,
         and the hash grid's cell table (a start and an end, 4 bytes each, per cell; its
         per-point sort buffers excluded): what the run needs, independent of the memory
-        pool."""
-        seen, total = set(), 0
-        objs = (self.model, self.state, self._backup, self.contacts, self.scratch, self._backup_warm,
-                {"counter": self._backup_counter})
-        for obj in objs:
+        pool. `memory_bytes()` splits it."""
+        return int(sum(self.memory_bytes().values()))
+
+    def memory_bytes(self) -> dict:
+        """`allocated_bytes` by holder: model, state, contacts, scratch, grid (the hash grid's
+        cell table) and snapshot (the batch's copy of the state and warm start, for a redo)."""
+        seen, out = set(), {}
+        objs = (("model", self.model), ("state", self.state), ("contacts", self.contacts), ("scratch", self.scratch),
+                ("snapshot", self._backup), ("snapshot", self._backup_warm), ("snapshot", {"c": self._backup_counter}))
+        for name, obj in objs:
             items = obj.values() if isinstance(obj, dict) else vars(obj).values()
             for x in items:
                 if isinstance(x, wp.array) and id(x) not in seen:
                     seen.add(id(x))
-                    total += x.capacity
-        return int(total + 8 * np.prod(self.scratch.grid_shape))
+                    out[name] = out.get(name, 0) + int(x.capacity)
+        out["grid"] = int(8 * np.prod(self.scratch.grid_shape))
+        return out
+
+    def fit_capacity(self, headroom: float = 1.25) -> int:
+        """Size the contact buffers from the contacts measured: headroom x the largest count
+        asked for since the buffers were last sized (at least 64 + 16), e.g. once a column
+        has settled; the default capacity, 8 per sphere, is a guess made before any contact
+        is known (40 per rod of 5 spheres, where a packed column holds under 9). Keeps the
+        warm start; the next step recaptures the graph; a later excess still regrows the
+        buffers (x 1.5, the batch redone), so no contact is lost. Returns the capacity."""
+        h = real("headroom", headroom, lo=1.0)
+        used = max(int(self.contacts.needed.numpy()[0]), int(self.contacts.count.numpy()[0]))
+        cap = max(64, int(h * used)) + 16
+        if cap != self.contacts.capacity:
+            self._allocate_contacts(cap, keep=self.contacts)
+        return cap
 
     # ------------------------------------------------------------------ public
     @property

@@ -144,6 +144,39 @@ def test_capacity_regrowth_drops_nothing(dim):
     np.testing.assert_array_equal(big.stats.contacts, small.stats.contacts)
 
 
+@DIMS
+def test_fitted_capacity_keeps_the_bits_and_regrows_when_the_flow_needs_more(dim):
+    """fit_capacity sizes the buffers to 1.25 x the largest count measured (+ 16): a run
+    fitted after 100 steps of its rain, when few grains touch, needs more later and regrows
+    (a batch redone), a run fitted after it settled is much smaller than the 8-per-sphere
+    guess (and resized again at once, stays so); both are bit-identical to the run never
+    resized, and its memory split adds up."""
+    ref, _ = small_column(dim)
+    ref.step(600)
+    early, _ = small_column(dim)
+    early.step(100)
+    early_used = int(early.contacts.needed.numpy()[0])
+    cap = early.fit_capacity()
+    assert cap == max(64, int(1.25 * early_used)) + 16 == early.contacts.capacity
+    early.step(500)
+    assert early.contacts.capacity > cap  # regrown: the settling column touches more
+    late, _ = small_column(dim)
+    late.step(300)
+    guess = late.contacts.capacity
+    fitted = late.fit_capacity()
+    assert late.contacts.capacity < 0.5 * guess
+    assert late.fit_capacity() == fitted  # a second resize before any step measures the same (the warm start kept)
+    late.step(300)
+    for sim in (early, late):
+        for k in ("x", "q", "v", "w"):
+            np.testing.assert_array_equal(ref.state.numpy()[k], sim.state.numpy()[k])
+        np.testing.assert_array_equal(ref.stats.contacts, sim.stats.contacts)
+    mem = late.memory_bytes()
+    assert sum(mem.values()) == late.allocated_bytes() and mem["contacts"] < ref.memory_bytes()["contacts"]
+    with pytest.raises(ValueError, match="headroom"):
+        late.fit_capacity(0.5)
+
+
 def test_sphere_positions_stage_places_the_shape_by_pos_and_quat():
     model, _, expect = posed_clump()
     sim = gw.Simulation(model, dt=1e-3)
