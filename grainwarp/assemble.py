@@ -102,6 +102,4 @@ def _assemble_2d(sim, name):
 
 def diag_blocks(sim, mass_split: bool = True) -> np.ndarray:
     """The (nc, d, d) blocks the engine's sweep solves with: W_s or W_cc."""
-    nc = int(sim.contacts.count.numpy()[0])
-    arr = sim.contacts.Ws if mass_split else sim.contacts.W
-    return arr.numpy()[:nc].astype(np.float64)
+    return sim.contacts.blocks("Ws" if mass_split else "W").astype(np.float64)

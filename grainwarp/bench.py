@@ -29,7 +29,7 @@ from . import stages
 from .scenes import packed_column
 from .simulation import Simulation, SolverSettings
 
-F, I, V3, Q, M33 = 4, 4, 12, 16, 36  # bytes of float32, int32, vec3, quat, mat33
+F, I, V3, Q, M33, S6 = 4, 4, 12, 16, 36, 24  # bytes of float32, int32, vec3, quat, mat33, symmetric 3x3 (W, Ws)
 
 # Least bytes per stage for (spheres S, bodies N, contacts C), 3D. Each term names arrays.
 STAGE_BYTES = {
@@ -49,10 +49,10 @@ STAGE_BYTES = {
     # x, v, w, inverse mass, world inverse inertia once per body
     "assembly": lambda S, N, C: (C * (2 * I + 2 * I + 2 * I + 2 * I + 2 * 2 * V3) + N * 3 * I
                                  + C * (2 * I + V3 + F + V3 + 2 * I + 2 * I + I + V3)
-                                 + C * (V3 + 2 * V3 + 2 * M33 + F + V3) + N * (3 * V3 + F + M33)),
+                                 + C * (V3 + 2 * V3 + 2 * S6 + F + V3) + N * (3 * V3 + F + M33)),
     # body_a, body_b, normal, tangent, r_a, r_b, Ws, mu, bias, P, slot_a, slot_b in; P, code
     # and the two sides' list entries (impulse, angular impulse) out; v, w once per body
-    "sweep": lambda S, N, C: (C * (2 * I + 4 * V3 + M33 + 2 * F + V3 + 2 * I) + C * (V3 + I + 2 * 2 * V3)
+    "sweep": lambda S, N, C: (C * (2 * I + 4 * V3 + S6 + 2 * F + V3 + 2 * I) + C * (V3 + I + 2 * 2 * V3)
                               + N * 2 * V3),
     # each body's run of entries (impulse, angular impulse; 2 per contact); per body start,
     # count, v_free, w_free, inverse mass, world inverse inertia in, v, w out

@@ -259,8 +259,8 @@ class Contacts:
     point: wp.array  # (C,) vec3, contact point (mid-gap), L
     r_a: wp.array  # (C,) vec3, lever arm from body a's centre of mass, L
     r_b: wp.array  # (C,) vec3
-    W: wp.array  # (C,) mat33, Delassus block in (n, t, s), 1/M
-    Ws: wp.array  # (C,) mat33, the block the sweep solves with (mass-split or W), 1/M
+    W: wp.array  # (C,) Delassus block in (n, t, s), 1/M, symmetric, stored once: vec6 (2D: vec3), `blocks()`
+    Ws: wp.array  # (C,) the block the sweep solves with (mass-split or W), 1/M, stored as W
     mu: wp.array  # (C,) float
     bias: wp.array  # (C,) float, normal velocity term of the law (q_n = U_n + bias), L/T
     P: wp.array  # (C,) vec3, impulse in (n, t, s), M L/T
@@ -302,6 +302,16 @@ class Contacts:
     entry_f: wp.array  # (2C,) vec3, each list entry's signed world impulse, M L/T
     entry_tau: wp.array  # (2C,) vec3, its angular impulse r x P about the body's centre (2D: float)
 
+    def blocks(self, name: str = "W") -> np.ndarray:
+        """The symmetric blocks `name` ("W" or "Ws") of the contacts written (count[0] of
+        them) as full (n, 3, 3) (2D: (n, 2, 2)) float32 matrices."""
+        from .kernels.dim import sym_unpack_np
+
+        if name not in ("W", "Ws"):
+            raise ValueError(f"name must be 'W' or 'Ws', got {name!r}")
+        n = min(int(self.count.numpy()[0]), self.capacity)
+        return sym_unpack_np(getattr(self, name).numpy()[:n])
+
     @staticmethod
     def allocate(capacity: int, n_spheres: int, n_bodies: int, device, dim: int = 3,
                  method: str = "jacobi", rolling: bool = False, scenes: bool = False) -> "Contacts":
@@ -316,7 +326,9 @@ class Contacts:
         Cc = C if K else 0
         Cr = C if rolling else 0
         ang = wp.vec3 if dim == 3 else float
-        vec, mat = (wp.vec3, wp.mat33) if dim == 3 else (wp.vec2, wp.mat22)
+        from .kernels.dim import TYPES
+
+        vec, sym = TYPES[dim]["vec"], TYPES[dim]["sym"]
         with wp.ScopedDevice(device):
             return Contacts(
                 capacity=C,
@@ -334,8 +346,8 @@ class Contacts:
                 point=wp.zeros(C, dtype=vec),
                 r_a=wp.zeros(C, dtype=vec),
                 r_b=wp.zeros(C, dtype=vec),
-                W=wp.zeros(C, dtype=mat),
-                Ws=wp.zeros(C, dtype=mat),
+                W=wp.zeros(C, dtype=sym),
+                Ws=wp.zeros(C, dtype=sym),
                 mu=wp.zeros(C, dtype=float),
                 bias=wp.zeros(C, dtype=float),
                 P=wp.zeros(C, dtype=vec),

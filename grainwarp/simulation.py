@@ -362,7 +362,9 @@ class Simulation(RunChecks):
         n = min(int(c.count.numpy()[0]), c.capacity)
         names = list(fields) if scene is None else sorted(set(fields) | {"body_a"})
         # copies: on the CPU device .numpy() aliases the live buffers
-        out = {name: getattr(c, name).numpy()[:n].copy() for name in names}
+        out = {name: getattr(c, name).numpy()[:n].copy() for name in names if name != "W"}
+        if "W" in names:  # stored once (symmetric): the full blocks
+            out["W"] = c.blocks("W")[:n].copy()
         if "P" in fields:
             out["path"] = c.code.numpy()[:n] & Code.PATH_MASK
         if scene is None:

@@ -18,7 +18,7 @@ from typing import Any
 
 import warp as wp
 
-from .dim import frame, instantiate, point_mobility, point_velocity, tangent, zero
+from .dim import frame, instantiate, point_mobility, point_velocity, sym_pack, tangent, zero
 from .rolling import tangential
 from .enums import Law
 
@@ -116,8 +116,8 @@ def prepare_contacts(
     c_tangent[c] = t
     c_ra[c] = ra
     c_rb[c] = rb
-    c_W[c] = W
-    c_Ws[c] = Ws
+    c_W[c] = sym_pack(W)
+    c_Ws[c] = sym_pack(Ws)
     un0 = wp.dot(n, relative_velocity(ba, bb, ra, rb, body_v, body_w))
     c_bias[c] = normal_bias(law, restitution, dt, c_gap[c], un0)
     # warm start: same sphere pair last step, impulse re-expressed in the new frame

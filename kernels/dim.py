@@ -22,9 +22,13 @@ import warp as wp
 
 from .enums import Wall
 
+# a symmetric block stored once (contacts' W and W_s): 3D (a00, a01, a02, a11, a12, a22),
+# 2D (a00, a01, a11); `sym_pack` / `sym_unpack` (exact: the blocks are symmetrised bit for bit)
+vec6 = wp.types.vector(length=6, dtype=wp.float32)
+
 TYPES = {
-    3: dict(vec=wp.vec3, rot=wp.quat, ang=wp.vec3, inertia=wp.vec3, inv_I=wp.mat33, mat=wp.mat33),
-    2: dict(vec=wp.vec2, rot=float, ang=float, inertia=float, inv_I=float, mat=wp.mat22),
+    3: dict(vec=wp.vec3, rot=wp.quat, ang=wp.vec3, inertia=wp.vec3, inv_I=wp.mat33, mat=wp.mat33, sym=vec6),
+    2: dict(vec=wp.vec2, rot=float, ang=float, inertia=float, inv_I=float, mat=wp.mat22, sym=wp.vec3),
 }
 
 # generic argument name -> quantity (names shared by every kernel that takes them)
@@ -35,7 +39,7 @@ ROLES = {
     "gravity": "vec", "sphere_offset": "vec",
     "wall_normal": "vec", "wall_lo": "vec", "wall_hi": "vec",
     "c_normal": "vec", "c_tangent": "vec", "c_point": "vec", "c_ra": "vec", "c_rb": "vec",
-    "c_W": "mat", "c_Ws": "mat", "c_P": "vec", "c_X": "vec", "prev_P_world": "vec",
+    "c_W": "sym", "c_Ws": "sym", "c_P": "vec", "c_X": "vec", "prev_P_world": "vec",
     "entry_f": "vec", "entry_tau": "ang", "c_M": "ang", "c_MX": "ang", "prev_M_world": "ang",
     "roll_A": "inv_I", "roll_n": "vec", "roll_w0": "ang", "roll_M": "ang",
     # assembled problems and local-solver batches
@@ -63,6 +67,38 @@ def instantiate(kernel):
 
 
 # ---------------------------------------------------------------------- small algebra
+@wp.func
+def sym_pack(a: wp.mat33):
+    return vec6(a[0, 0], a[0, 1], a[0, 2], a[1, 1], a[1, 2], a[2, 2])
+
+
+@wp.func
+def sym_pack(a: wp.mat22):  # noqa: F811
+    return wp.vec3(a[0, 0], a[0, 1], a[1, 1])
+
+
+@wp.func
+def sym_unpack(v: vec6):
+    return wp.mat33(v[0], v[1], v[2], v[1], v[3], v[4], v[2], v[4], v[5])
+
+
+@wp.func
+def sym_unpack(v: wp.vec3):  # noqa: F811
+    return wp.mat22(v[0], v[1], v[1], v[2])
+
+
+def sym_unpack_np(a):
+    """Host twin of `sym_unpack`: (C, 6) -> (C, 3, 3), (C, 3) -> (C, 2, 2)."""
+    import numpy as np
+
+    a = np.asarray(a)
+    if a.shape[-1] == 6:
+        i = np.array([[0, 1, 2], [1, 3, 4], [2, 4, 5]])
+    else:
+        i = np.array([[0, 1], [1, 2]])
+    return a[..., i]
+
+
 @wp.func
 def skew(a: wp.vec3):
     return wp.mat33(0.0, -a[2], a[1], a[2], 0.0, -a[0], -a[1], a[0], 0.0)

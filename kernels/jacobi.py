@@ -21,7 +21,7 @@ from typing import Any
 import warp as wp
 
 from .contact_frame import relative_velocity
-from .dim import along_normal, finite, frame, ill_posed, instantiate, magnitude, moment, zero
+from .dim import along_normal, finite, frame, ill_posed, instantiate, magnitude, moment, sym_unpack, zero
 from .enums import Code, EngineMethod, FStat, Stat, Stop
 from .local_solver import contact_update, law_residual
 from .rolling import (inverse_inertias, relative_spin, rolling_block, rolling_moment, rolling_on, rolling_residual,
@@ -114,7 +114,7 @@ def local_step(
     `record_law`). Returns the frame, the new impulse and its code."""
     F = frame(c_normal[c], c_tangent[c])
     U = wp.transpose(F) * relative_velocity(ba, bb, c_ra[c], c_rb[c], body_v, body_w)
-    W = c_W[c]
+    W = sym_unpack(c_W[c])
     q = U - W * P_start + along_normal(c_bias[c], P_start)
     if law != 0:
         record_law(iter_max, o, W, U + along_normal(c_bias[c], P_start), P_start, c_mu[c])
@@ -581,7 +581,7 @@ def contact_law_residual_at(
     ba = c_body_a[c]
     bb = c_body_b[c]
     u = wp.transpose(F) * relative_velocity(ba, bb, c_ra[c], c_rb[c], body_v, body_w)
-    r = law_residual(c_W[c], u + along_normal(c_bias[c], P), P, c_mu[c])
+    r = law_residual(sym_unpack(c_W[c]), u + along_normal(c_bias[c], P), P, c_mu[c])
     return wp.max(r, rolling_residual_at(c, ba, bb, n, t, P[0], inv_I_world, body_w, c_roll, c_M))
 
 
@@ -792,7 +792,7 @@ def contact_stats(
     sc = scene_of(c, c_scene)
     wp.atomic_add(stats_int, slot, sc, Stat.PATH0 + (c_code[c] & Code.PATH_MASK), 1)
     # well-posedness of the true block (the sweep may solve with a mass-split one)
-    if ill_posed(c_W[c], c_mu[c]):
+    if ill_posed(sym_unpack(c_W[c]), c_mu[c]):
         wp.atomic_add(stats_int, slot, sc, Stat.ILL_POSED, 1)
     p = c_P[c]
     if not finite(p):

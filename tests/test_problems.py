@@ -269,7 +269,7 @@ def test_delassus_blocks_match_the_assembled_h_m_h(dim, rng):
     d = dim
     Wd = p.W.toarray()
     blocks = np.stack([Wd[d * c: d * c + d, d * c: d * c + d] for c in range(p.n_contacts)])
-    W = sim.contacts.W.numpy()[: p.n_contacts].astype(np.float64)
+    W = sim.contacts.blocks("W")[: p.n_contacts].astype(np.float64)
     np.testing.assert_allclose(W, blocks, rtol=1e-4, atol=1e-6 * np.abs(blocks).max())
     assert np.abs(blocks[:, 0, 1:]).max() > 1e-3 * np.abs(blocks[:, 0, 0]).max()
     # the engine's sweep solves this problem: its impulses from the step are near a solution

@@ -45,7 +45,7 @@ for it in range(100):
         ub = (v[bb] + np.cross(w[bb], rb)) if bb >= 0 else 0
         ua = v[ba] + np.cross(w[ba], ra)
         U = F.T @ (ub - ua)
-        Ws = c.Ws.numpy()[k]; W = c.W.numpy()[k]
+        Ws = c.blocks("Ws")[k]; W = c.blocks("W")[k]
         bias = c.bias.numpy()[k]; mu = c.mu.numpy()[k]
         q = U.astype(np.float64) - Ws @ P[k] + np.array([bias, 0, 0]) * 1.0
         print("sweep", it, "contact", k, "bodies", ba, bb, "gap", c.gap.numpy()[k], "ill_posed", bool(code[k] & Code.ILL_POSED), "newton iters", code[k] >> Code.ITER_SHIFT)
