@@ -89,6 +89,44 @@ def test_detection_matches_brute_force(dim, rng):
     assert c["normal"].shape[1] == dim and set(c) == set(DETECTION_FIELDS)  # nothing stale from a step
 
 
+@DIMS
+def test_fixed_grains_meet_the_mobile_ones_and_never_each_other_or_walls(dim, rng):
+    """Grains fixed at random indices among mobile ones: detection finds every brute-force
+    pair with a mobile side, each once and owned by its mobile sphere (side a, normal from
+    it), and no fixed-fixed or fixed-wall pair (a fixed sphere queries nothing)."""
+    b = gw.ModelBuilder(dim=dim, mu=0.3)
+    t = b.add_shape(random_clump(rng, dim, 3), 2000.0)
+    n = 150 if dim == 3 else 300
+    pos = rng.uniform(-0.1, 0.0, size=(n, dim))
+    fixed = rng.random(n) < 0.4
+    for i in range(n):
+        pose = dict(quat=rng.normal(size=4)) if dim == 3 else dict(angle=rng.uniform(0, 2 * np.pi))
+        b.add_grain(t, pos[i], fixed=bool(fixed[i]), **pose)
+    add_wall(b, vec(dim, 0.0, 1.0), vec(dim, 0.0, -0.09), mu=0.2)
+    model = b.finalize("cpu", overlap_tol=np.inf)
+    alert = 0.004
+    c = gw.Simulation(model, dt=1e-4, alert=alert).detect()
+    sb = model.sphere_body.numpy()
+    fixed_sphere = fixed[sb]
+    ref, sx, _ = brute_force(model, alert)
+    want = {}
+    for (i, j), d in ref.items():
+        wall = j >= model.n_spheres
+        if fixed_sphere[i] and (wall or fixed_sphere[j]):
+            continue  # fixed-wall, fixed-fixed: never a contact
+        if not wall and fixed_sphere[i]:
+            i, j = j, i  # the mobile sphere owns it
+        want[(i, j)] = d
+    assert sum(fixed_sphere[j] for _, j in want if j < model.n_spheres) > 20
+    found = list(zip(c["sphere_a"].tolist(), c["partner"].tolist()))
+    assert len(set(found)) == len(found) and not np.any(fixed_sphere[c["sphere_a"]])
+    for pair in set(found) ^ set(want):
+        assert abs(want.get(pair, alert) - alert) < 1e-6, f"pair {pair} missed or spurious"
+    pa = c["partner"] < model.n_spheres
+    d = sx[c["partner"][pa]] - sx[c["sphere_a"][pa]]
+    assert np.all(np.einsum("ij,ij->i", c["normal"][pa], d) > 0)  # from the owner to its partner
+
+
 def test_detection_is_ordered_and_repeatable(rng):
     b = gw.ModelBuilder()
     t = b.add_shape(gw.shapes.sphere(0.01), 1000.0)

@@ -209,3 +209,25 @@ def test_the_local_solver_does_not_depend_on_the_velocity_scale(rng, kind):
                     worst = max(worst, np.linalg.norm(res.P[k] - ref) / max(np.linalg.norm(ref), 1e-300))
                     n += 1
     assert n > 500 and worst < 1e-4
+
+
+@pytest.mark.parametrize("kind", ["spheres", "clumps"])
+def test_tangential_parts_whose_squares_underflow_give_finite_impulses(rng, kind):
+    """A contact whose tangential velocity is 1e-23 of its normal one (its squares are below
+    float32's smallest number, as the rolling moments of stop 25's NaN were): the cone
+    projection and the stick test see |P_T| = 0 and never divide by it; the impulse is
+    finite, inside the cone, and its normal part the float64 answer."""
+    W, q, mu = reference.random_problems(rng, 40, kind)
+    qq = np.zeros_like(q)
+    qq[:, 0] = -np.abs(q[:, 0]) - 0.1
+    qq[:, 1:] = 1e-23 * rng.uniform(-1.0, 1.0, (len(q), 2))
+    res = local.solve_3d(W, qq, mu)
+    assert np.all(np.isfinite(res.P)) and not np.any((res.path == 4) & ~res.ill_posed)
+    m = np.broadcast_to(mu, (len(W),))
+    assert np.all(np.hypot(res.P[:, 1], res.P[:, 2]) <= m * res.P[:, 0] * (1 + 1e-5) + 1e-30)
+    for k in range(len(W)):
+        if res.ill_posed[k]:
+            continue
+        sols = reference.enumerate_3d(W[k], qq[k], float(m[k]))[0]
+        if len(sols) == 1:
+            assert abs(res.P[k, 0] - sols[0][0]) <= 1e-5 * abs(sols[0][0])
