@@ -193,6 +193,7 @@ def run_size(n_grains: int, device, sweeps: int = 50, steps: int = 20, reps: int
     S, N, C = _counts(sim)
     return dict(n_grains=n_grains, n_spheres=S, contacts=C, capacity=sim.contacts.capacity, shuffled=shuffle,
                 allocated_bytes=sim.allocated_bytes(), memory_bytes=sim.memory_bytes(),
+                host_memory_bytes=sim.memory_bytes(host=True),
                 geometry={k: float(v) for k, v in geo.items()}, build_seconds=build, first_step_seconds=first,
                 graph_capture_seconds=capture, device_memory_bytes=mem, settled=settled, collapsing=collapsing,
                 stages=stages, sweeps_per_step=sweeps)

@@ -185,9 +185,11 @@ class Simulation(RunChecks):
             c.prev_partner.fill_(-1)
         self.contacts = c
         self.scratch.launch.clear()
-        # the batch snapshot keeps only the warm-start data (not a second full Contacts)
-        with wp.ScopedDevice(self.device):
-            self._backup_warm = {name: wp.empty_like(getattr(c, name)) for name in WARM_FIELDS}
+        # the batch snapshot keeps only the warm-start data (not a second full Contacts), in
+        # host memory (pinned) on a GPU: it is read back only to redo a batch
+        cuda = self.device.is_cuda
+        self._backup_warm = {name: wp.empty(getattr(c, name).shape, dtype=getattr(c, name).dtype, device="cpu",
+                                            pinned=cuda) for name in WARM_FIELDS}
         self._graph = None
 
     def _snapshot(self):
@@ -211,19 +213,23 @@ class Simulation(RunChecks):
         pool. `memory_bytes()` splits it."""
         return int(sum(self.memory_bytes().values()))
 
-    def memory_bytes(self) -> dict:
+    def memory_bytes(self, host: bool = False) -> dict:
         """`allocated_bytes` by holder: model, state, contacts, scratch, grid (the hash grid's
-        cell table) and snapshot (the batch's copy of the state and warm start, for a redo)."""
+        cell table) and snapshot (the batch's copy of the state, for a redo). The batch's
+        copy of the warm start lives in host memory on a GPU: `host=True` gives it
+        (snapshot_warm), on the CPU device it is counted too."""
         seen, out = set(), {}
         objs = (("model", self.model), ("state", self.state), ("contacts", self.contacts), ("scratch", self.scratch),
-                ("snapshot", self._backup), ("snapshot", self._backup_warm), ("snapshot", {"c": self._backup_counter}))
+                ("snapshot", self._backup), ("snapshot_warm", self._backup_warm),
+                ("snapshot", {"c": self._backup_counter}))
         for name, obj in objs:
             items = obj.values() if isinstance(obj, dict) else vars(obj).values()
             for x in items:
-                if isinstance(x, wp.array) and id(x) not in seen:
+                if isinstance(x, wp.array) and id(x) not in seen and (x.device == self.device) != host:
                     seen.add(id(x))
                     out[name] = out.get(name, 0) + int(x.capacity)
-        out["grid"] = int(8 * np.prod(self.scratch.grid_shape))
+        if not host:
+            out["grid"] = int(8 * np.prod(self.scratch.grid_shape))
         return out
 
     def fit_capacity(self, headroom: float = 1.25) -> int:

@@ -154,3 +154,24 @@ def test_cuda_glued_floor_stays_put_and_graph_matches_eager(dim):
     for k in ("x", "q", "v", "w"):
         np.testing.assert_array_equal(runs[0][k], runs[1][k])
         np.testing.assert_array_equal(runs[0][k], runs[2][k])
+
+
+@requires_cuda
+def test_cuda_regrowth_and_fitted_capacity_keep_the_bits_with_the_snapshot_in_host_memory():
+    """On a GPU the batch's warm-start copy is pinned host memory: a run that starts with
+    room for 16 contacts (regrowths, batches redone from that copy) and is fitted once
+    settled gives the bits of one with room to spare; the copy is not device memory."""
+    runs = []
+    for capacity in (100000, 16):
+        base, walls = column_sim("cuda:0", True, dim=3)
+        sim = gw.Simulation(base.model, dt=base.dt, solver=base.solver, capacity=capacity)
+        sim.step(300)
+        if capacity == 16:
+            assert sim.contacts.capacity > 16
+            sim.fit_capacity()
+            assert "snapshot_warm" not in sim.memory_bytes() and sim.memory_bytes(host=True)["snapshot_warm"] > 0
+        sim.remove_wall(walls["gate"])
+        sim.step(100)
+        runs.append(sim.state.numpy())
+    for k in ("x", "q", "v", "w", "L"):
+        np.testing.assert_array_equal(runs[0][k], runs[1][k])

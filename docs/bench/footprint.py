@@ -1,7 +1,8 @@
 """Device memory of the benchmark column (`grainwarp bench`'s packed rods of 5 spheres) by
 holder and by array, per rod: what `Simulation.memory_bytes` counts, after one step and
 `fit_capacity` (as the bench and the main job do). The bytes do not depend on the device
-(the same contacts on the CPU and a GPU), so the CPU measures the GPU's footprint.
+(the same contacts on the CPU and a GPU), so the CPU measures the GPU's footprint: all of
+it but the batch's warm-start copy (snapshot_warm), which a GPU keeps in host memory.
 
     python docs/bench/footprint.py 20000 200000 --out docs/bench/footprint.json
 """
@@ -26,15 +27,17 @@ def footprint(n: int) -> dict:
     contacts = int(sim.contacts.count.numpy()[0])
     arrays = {}
     for holder, obj in (("model", sim.model), ("state", sim.state), ("contacts", sim.contacts),
-                        ("scratch", sim.scratch), ("snapshot", sim._backup), ("snapshot", sim._backup_warm)):
+                        ("scratch", sim.scratch), ("snapshot", sim._backup), ("snapshot_warm", sim._backup_warm)):
         items = obj.items() if isinstance(obj, dict) else vars(obj).items()
         for k, x in items:
             if isinstance(x, wp.array):
                 arrays[f"{holder}.{k}"] = arrays.get(f"{holder}.{k}", 0) + int(x.capacity)
     mem = sim.memory_bytes()
+    gpu = sum(v for k, v in mem.items() if k != "snapshot_warm")
     return dict(rods=n, spheres=m.n_spheres, contacts=contacts, capacity=sim.contacts.capacity,
                 memory_bytes=mem, total=sum(mem.values()), before_fit_total=sum(guess.values()),
-                gib_per_million_rods=sum(mem.values()) / n * 1e6 / 2**30, arrays=arrays)
+                gpu_device_bytes=gpu, gib_per_million_rods=sum(mem.values()) / n * 1e6 / 2**30,
+                gpu_gib_per_million_rods=gpu / n * 1e6 / 2**30, arrays=arrays)
 
 
 def main():
@@ -47,7 +50,9 @@ def main():
         n = r["rods"]
         print(f"{n} rods, {r['contacts']} contacts ({r['contacts'] / n:.2f} per rod), capacity {r['capacity']}: "
               f"{r['total'] / n:.0f} B per rod = {r['gib_per_million_rods']:.2f} GiB per million rods "
-              f"(at 3 contacts per sphere of capacity: {r['before_fit_total'] / n:.0f} B per rod)")
+              f"(at 3 contacts per sphere of capacity: {r['before_fit_total'] / n:.0f} B per rod); on a GPU "
+              f"(warm-start copy in host memory) {r['gpu_device_bytes'] / n:.0f} B per rod = "
+              f"{r['gpu_gib_per_million_rods']:.2f} GiB per million rods")
         print("  " + ", ".join(f"{k} {v / n:.0f}" for k, v in r["memory_bytes"].items()))
         top = sorted(r["arrays"].items(), key=lambda kv: -kv[1])[:12]
         print("  largest arrays (B per rod): " + ", ".join(f"{k} {v / n:.0f}" for k, v in top))
