@@ -305,12 +305,12 @@ class Contacts:
     def blocks(self, name: str = "W") -> np.ndarray:
         """The symmetric blocks `name` ("W" or "Ws") of the contacts written (count[0] of
         them) as full (n, 3, 3) (2D: (n, 2, 2)) float32 matrices."""
-        from .kernels.dim import sym_unpack_np
-
         if name not in ("W", "Ws"):
             raise ValueError(f"name must be 'W' or 'Ws', got {name!r}")
         n = min(int(self.count.numpy()[0]), self.capacity)
-        return sym_unpack_np(getattr(self, name).numpy()[:n])
+        a = getattr(self, name).numpy()[:n]  # the order of kernels.dim.sym_pack
+        i = np.array([[0, 1, 2], [1, 3, 4], [2, 4, 5]]) if a.shape[-1] == 6 else np.array([[0, 1], [1, 2]])
+        return a[..., i]
 
     @staticmethod
     def allocate(capacity: int, n_spheres: int, n_bodies: int, device, dim: int = 3,

@@ -218,18 +218,26 @@ class Simulation(RunChecks):
         cell table) and snapshot (the batch's copy of the state, for a redo). The batch's
         copy of the warm start lives in host memory on a GPU: `host=True` gives it
         (snapshot_warm), on the CPU device it is counted too."""
+        out = {}
+        for key, n in self.memory_by_array(host).items():
+            holder = key.split(".")[0]
+            out[holder] = out.get(holder, 0) + n
+        return out
+
+    def memory_by_array(self, host: bool = False) -> dict:
+        """`memory_bytes` array by array: "holder.name" -> bytes (each array counted once)."""
         seen, out = set(), {}
         objs = (("model", self.model), ("state", self.state), ("contacts", self.contacts), ("scratch", self.scratch),
                 ("snapshot", self._backup), ("snapshot_warm", self._backup_warm),
-                ("snapshot", {"c": self._backup_counter}))
-        for name, obj in objs:
-            items = obj.values() if isinstance(obj, dict) else vars(obj).values()
-            for x in items:
+                ("snapshot", {"counter": self._backup_counter}))
+        for holder, obj in objs:
+            items = obj.items() if isinstance(obj, dict) else vars(obj).items()
+            for name, x in items:
                 if isinstance(x, wp.array) and id(x) not in seen and (x.device == self.device) != host:
                     seen.add(id(x))
-                    out[name] = out.get(name, 0) + int(x.capacity)
+                    out[f"{holder}.{name}"] = int(x.capacity)
         if not host:
-            out["grid"] = int(8 * np.prod(self.scratch.grid_shape))
+            out["grid.cells"] = int(8 * np.prod(self.scratch.grid_shape))
         return out
 
     def fit_capacity(self, headroom: float = 1.25) -> int:
@@ -369,8 +377,8 @@ class Simulation(RunChecks):
         names = list(fields) if scene is None else sorted(set(fields) | {"body_a"})
         # copies: on the CPU device .numpy() aliases the live buffers
         out = {name: getattr(c, name).numpy()[:n].copy() for name in names if name != "W"}
-        if "W" in names:  # stored once (symmetric): the full blocks
-            out["W"] = c.blocks("W")[:n].copy()
+        if "W" in names:  # stored once (symmetric): the full blocks (a new array)
+            out["W"] = c.blocks("W")
         if "P" in fields:
             out["path"] = c.code.numpy()[:n] & Code.PATH_MASK
         if scene is None:

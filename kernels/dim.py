@@ -87,18 +87,6 @@ def sym_unpack(v: wp.vec3):  # noqa: F811
     return wp.mat22(v[0], v[1], v[1], v[2])
 
 
-def sym_unpack_np(a):
-    """Host twin of `sym_unpack`: (C, 6) -> (C, 3, 3), (C, 3) -> (C, 2, 2)."""
-    import numpy as np
-
-    a = np.asarray(a)
-    if a.shape[-1] == 6:
-        i = np.array([[0, 1, 2], [1, 3, 4], [2, 4, 5]])
-    else:
-        i = np.array([[0, 1], [1, 2]])
-    return a[..., i]
-
-
 @wp.func
 def skew(a: wp.vec3):
     return wp.mat33(0.0, -a[2], a[1], a[2], 0.0, -a[0], -a[1], a[0], 0.0)

@@ -10,9 +10,6 @@ it but the batch's warm-start copy (snapshot_warm), which a GPU keeps in host me
 import argparse
 import json
 
-import numpy as np
-import warp as wp
-
 from grainwarp import Simulation, SolverSettings
 from grainwarp.scenes import packed_column
 
@@ -25,13 +22,7 @@ def footprint(n: int) -> dict:
     guess = sim.memory_bytes()
     sim.fit_capacity()
     contacts = int(sim.contacts.count.numpy()[0])
-    arrays = {}
-    for holder, obj in (("model", sim.model), ("state", sim.state), ("contacts", sim.contacts),
-                        ("scratch", sim.scratch), ("snapshot", sim._backup), ("snapshot_warm", sim._backup_warm)):
-        items = obj.items() if isinstance(obj, dict) else vars(obj).items()
-        for k, x in items:
-            if isinstance(x, wp.array):
-                arrays[f"{holder}.{k}"] = arrays.get(f"{holder}.{k}", 0) + int(x.capacity)
+    arrays = sim.memory_by_array()
     mem = sim.memory_bytes()
     gpu = sum(v for k, v in mem.items() if k != "snapshot_warm")
     return dict(rods=n, spheres=m.n_spheres, contacts=contacts, capacity=sim.contacts.capacity,
