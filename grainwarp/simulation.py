@@ -173,14 +173,14 @@ class Simulation(RunChecks):
             n = min(keep.capacity, c.capacity)  # last step's contacts that measures read (a
             for name, new in vars(c).items():  # resize keeps capacity >= the count)
                 old = getattr(keep, name)
-                if not isinstance(new, wp.array) or not new.shape[0] or not old.shape[0]:
+                if not isinstance(new, wp.array):
                     continue
                 if new.shape == old.shape:  # per sphere, per body, counters
-                    wp.copy(new, old)
+                    _copy(new, old)
                 elif old.shape[0] == keep.capacity:  # per contact
-                    wp.copy(new, old, count=n)
+                    _copy(new, old, count=n)
                 elif old.shape[0] == 2 * keep.capacity:  # per body-list entry
-                    wp.copy(new, old, count=2 * n)
+                    _copy(new, old, count=2 * n)
         else:
             c.prev_partner.fill_(-1)
         self.contacts = c
