@@ -175,12 +175,17 @@ def run_size(n_grains: int, device, sweeps: int = 50, steps: int = 20, reps: int
     b, walls, geo = packed_column(n_grains, seed=seed, shuffle=shuffle)
     model = b.finalize(dev, overlap_tol=float("inf"))
     build = time.perf_counter() - t0
-    sim = Simulation(model, dt=2e-4, solver=SolverSettings(tol=0.0, max_iter=sweeps, stop="change"), capacity=3 * model.n_spheres)
+    # a first guess near the packed column's 1.7 contacts per sphere (it regrows if short):
+    # at 10^7 rods the guess and the fitted buffers could not be held side by side
+    sim = Simulation(model, dt=2e-4, solver=SolverSettings(tol=0.0, max_iter=sweeps, stop="change"),
+                     capacity=int(2.2 * model.n_spheres) + 64)
     t0 = time.perf_counter()
     sim.step(1)
     wp.synchronize_device(dev)
     first = time.perf_counter() - t0
-    sim.fit_capacity()  # the buffers sized from the contacts measured (as the main job does once settled)
+    used = int(sim.contacts.needed.numpy()[0])
+    if sim.contacts.capacity > 1.05 * (1.25 * used + 16):
+        sim.fit_capacity()  # the buffers sized from the contacts measured (as the main job does once settled)
     t0 = time.perf_counter()
     sim.step(2)
     wp.synchronize_device(dev)
@@ -189,6 +194,14 @@ def run_size(n_grains: int, device, sweeps: int = 50, steps: int = 20, reps: int
     stages = stage_times(sim, reps, bandwidth)
     sim.remove_wall(walls["gate"])
     collapsing = step_rate(sim, steps)
+    resorted = None
+    if shuffle:  # the same collapse re-sorted by cell (`Simulation.reorder`): back to lattice speed?
+        wp.synchronize_device(dev)
+        t0 = time.perf_counter()
+        sim.reorder()
+        t_sort = time.perf_counter() - t0
+        sim.step(2)  # re-capture
+        resorted = dict(reorder_seconds=t_sort, collapsing=step_rate(sim, steps), stages=stage_times(sim, reps, bandwidth))
     mem = (free0 - dev.free_memory) if dev.is_cuda else None
     S, N, C = _counts(sim)
     return dict(n_grains=n_grains, n_spheres=S, contacts=C, capacity=sim.contacts.capacity, shuffled=shuffle,
@@ -196,7 +209,7 @@ def run_size(n_grains: int, device, sweeps: int = 50, steps: int = 20, reps: int
                 host_memory_bytes=sim.memory_bytes(host=True),
                 geometry={k: float(v) for k, v in geo.items()}, build_seconds=build, first_step_seconds=first,
                 graph_capture_seconds=capture, device_memory_bytes=mem, settled=settled, collapsing=collapsing,
-                stages=stages, sweeps_per_step=sweeps)
+                stages=stages, sweeps_per_step=sweeps, resorted=resorted)
 
 
 def reproducibility(device, n_grains: int = 10000, steps: int = 50) -> dict:
@@ -274,6 +287,11 @@ def _print(r, bw):
         s = r[k]
         print(f"  {k:10s}: {s['steps_per_second']:8.2f} steps/s, {s['contact_iterations_per_second']:.3g} "
               f"contact-iterations/s, {s['simulated_per_wall']:.4f} simulated s per wall s")
+    if r.get("resorted"):
+        s = r["resorted"]
+        print(f"  re-sorted by cell in {s['reorder_seconds']:.2f} s: collapsing {s['collapsing']['steps_per_second']:.2f} "
+              f"steps/s; sweep {1e6 * s['stages']['sweep']['seconds']:.1f} us, gather "
+              f"{1e6 * s['stages']['gather']['seconds']:.1f} us, detection {1e6 * s['stages']['detection']['seconds']:.1f} us")
     for name, s in r["stages"].items():
         extra = ""
         if s.get("bytes"):

@@ -10,7 +10,9 @@ Layout (format "grainwarp checkpoint", version 1):
                  restitution, alert, solver, t0, per_color, cell_order, use_graph),
                  run (JSON: energy-check and warning state)
     /model/...   every device array of the Model (float32/int32 bits), templates, walls
-    /state/...   body_x, body_q, body_v, body_w, body_L, time
+    /state/...   body_x, body_q, body_v, body_w, body_L, time, body_id (the numbering of a
+                 re-sorted run, `Simulation.reorder`: /model holds the renumbered model;
+                 absent from older files: the identity)
     /warm/...    the warm start: prev_sphere_start, prev_sphere_count, prev_partner,
                  prev_P_world (capacity entries), attrs capacity
     /clock       step_counter (1,), wall_remove_at (n_walls,)
@@ -203,6 +205,7 @@ def save(sim, path: str, extra: dict | None = None):
         s = f.create_group("state")
         for name in STATE_FIELDS:
             s[name] = getattr(sim.state, name).numpy()
+        s["body_id"] = sim.body_id
         w = f.create_group("warm")
         w.attrs["capacity"] = sim.contacts.capacity
         for name in WARM_FIELDS:
@@ -263,6 +266,12 @@ def load(simulation_class, path: str, device=None, model=None):
     from .stages import SolverSettings
 
     with _open(path) as f:
+        body_id = f["state"]["body_id"][()] if "body_id" in f["state"] else None
+        if model is not None and body_id is not None and not np.array_equal(body_id, np.arange(body_id.shape[0])):
+            if body_id.shape[0] != model.n_bodies:
+                raise CheckpointError(f"checkpoint {path!r} is for another model: n_bodies {body_id.shape[0]} "
+                                      f"!= {model.n_bodies}")
+            model = model.permuted(body_id)  # a re-sorted run stores its renumbered model
         if model is not None:
             diff = same_model(f["model"], model)
             if diff:
@@ -288,4 +297,6 @@ def load(simulation_class, path: str, device=None, model=None):
         sim.stats.set_raw(f["stats"]["int"][()], f["stats"]["float"][()])
         sim.set_warning_state(json.loads(f.attrs["run"]))
         sim.checkpoint_extra = _read_extra(f["extra"])
+        if body_id is not None:
+            sim.body_id = body_id.astype(np.int64)
     return sim

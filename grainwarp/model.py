@@ -14,6 +14,7 @@ blocks and vec2 impulses. Masses in 2D are per unit depth (density is M/L^2).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -181,6 +182,58 @@ class Model:
         if self.dim == 2:
             return rotate_2d_np(q, ax)
         return quat_rotate_np(q, ax)
+
+    def sphere_permutation(self, order) -> np.ndarray:
+        """The sphere renumbering that goes with the body renumbering `order` (body k of the
+        new numbering is body order[k]): (n_spheres,) int64, new sphere -> old sphere, each
+        body's spheres kept together in their order."""
+        order = self._body_order(order)
+        counts = self.body_sphere_count.numpy().astype(np.int64)[order]
+        old_start = self.body_sphere_start.numpy().astype(np.int64)[order]
+        new_start = np.concatenate(([0], np.cumsum(counts)[:-1]))
+        return np.repeat(old_start - new_start, counts) + np.arange(self.n_spheres, dtype=np.int64)
+
+    def _body_order(self, order) -> np.ndarray:
+        from .checks import InputError
+
+        order = np.asarray(order)
+        n = self.n_bodies
+        if order.shape != (n,) or order.dtype.kind not in "iu" or not np.array_equal(np.sort(order), np.arange(n)):
+            raise InputError(f"order must be a permutation of the {n} body ids (shape ({n},), integers), got "
+                             f"shape {order.shape}, dtype {order.dtype}")
+        scene = np.repeat(np.arange(self.n_scenes), np.diff(self.scene_body_start))
+        if self.n_scenes > 1 and not np.array_equal(scene[order], scene):
+            k = int(np.flatnonzero(scene[order] != scene)[0])
+            raise InputError(f"order must keep each scene's bodies in their scene: new body {k} (scene {scene[k]}) "
+                             f"would be body {int(order[k])} of scene {scene[order[k]]}")
+        return order.astype(np.int64)
+
+    def permuted(self, order) -> "Model":
+        """The same scene with its bodies renumbered: body k of the result is body order[k]
+        of this one, its spheres follow it (`sphere_permutation`), walls, templates and
+        scenes unchanged (order must keep every scene's bodies in the scene). A new Model
+        on the same device; this one is left as it is (it may be shared)."""
+        order = self._body_order(order)
+        sph = self.sphere_permutation(order)
+        counts = self.body_sphere_count.numpy()[order]
+        starts = np.concatenate(([0], np.cumsum(counts)[:-1])).astype(np.int32)
+
+        def take(a, idx):
+            return wp.array(a.numpy()[idx], dtype=a.dtype, device=self.device)
+
+        fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        fields.update(
+            body_inv_mass=take(self.body_inv_mass, order), body_inertia=take(self.body_inertia, order),
+            body_inv_inertia=take(self.body_inv_inertia, order),
+            body_sphere_start=wp.array(starts, dtype=int, device=self.device),
+            body_sphere_count=wp.array(counts.astype(np.int32), dtype=int, device=self.device),
+            body_template=np.asarray(self.body_template)[order], body_mass_host=np.asarray(self.body_mass_host)[order],
+            sphere_body=wp.array(np.repeat(np.arange(self.n_bodies, dtype=np.int32), counts), dtype=int,
+                                 device=self.device),
+            sphere_offset=take(self.sphere_offset, sph), sphere_radius=take(self.sphere_radius, sph),
+            x0=self.x0[order], q0=self.q0[order], v0=self.v0[order], w0=self.w0[order],
+            scene_body_start=self.scene_body_start.copy(), scene_wall_start=self.scene_wall_start.copy())
+        return Model(**fields)
 
     def sphere_world(self, x: np.ndarray, q: np.ndarray) -> np.ndarray:
         """World centres of all spheres (disks), float64 on the host."""

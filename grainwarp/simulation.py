@@ -119,6 +119,9 @@ class Simulation(RunChecks):
         self._energy_scale = 0.0
         self._eager_done = False
         self.checkpoint_extra = {}  # the caller's data of the checkpoint this run was loaded from
+        # (n_bodies,) int64: body k of self.model is body body_id[k] of the model the run was
+        # built with (`reorder`; the identity until then)
+        self.body_id = np.arange(model.n_bodies, dtype=np.int64)
 
     @staticmethod
     def _reference_velocity(solver: SolverSettings, g: np.ndarray, dt: float) -> float:
@@ -439,6 +442,7 @@ class Simulation(RunChecks):
             _copy(dst, src, count=min(src.shape[0], dst.shape[0]))
         wp.copy(new.scratch.wall_remove_at, self.scratch.wall_remove_at)
         new.settings.t0 = self.time  # the clock goes on from here (t = t0 + k dt)
+        new.body_id = self.body_id.copy()
         if history:  # the same step count on the host and the device: t = t0 + k dt with k counted on
             n = self.steps_done
             new.stats.set_raw(*self.stats.raw())
@@ -446,6 +450,44 @@ class Simulation(RunChecks):
             new.settings.t0 = self.time - n * new.settings.dt
             new.set_warning_state(self.warning_state())
         return new
+
+    def reorder(self, order=None) -> np.ndarray:
+        """Renumber the bodies by the cell of their centre (`grainwarp.reorder`), between
+        steps: a long mixed flow then reads memory as a freshly built column does. The run
+        gets its own renumbered Model (`self.model`; the one it shared is left as it was),
+        its state and warm start renumbered with it; `body_id` maps the new numbers to the
+        bodies of the model the run was built with, and `state_in_build_order()` gives the
+        state in those. The next step re-captures the graph. order: a given renumbering
+        (new body -> current body, within scenes) instead of the cell order. Returns the
+        order used. The same physics to float32 round-off (the sums over a body's
+        contacts change order), not the same bits."""
+        from . import reorder as ro
+
+        wp.synchronize_device(self.device)
+        old = self.model
+        if order is None:
+            order = ro.cell_order(old, self.state.body_x.numpy(), self.scratch.cell_width)
+        new = old.permuted(order)
+        order = np.asarray(order, dtype=np.int64)
+        sph_new_of_old = ro.inverse(old.sphere_permutation(order))
+        ro.permute_state(self.state, order)
+        ro.remap_warm_start(self.contacts, sph_new_of_old, new.sphere_fixed)
+        ro.relabel_contacts(self.contacts, ro.inverse(order), sph_new_of_old, old.n_spheres)
+        self.model = new
+        self.body_id = self.body_id[order]
+        self.scratch.launch.clear()
+        self._graph = None
+        self._eager_done = False
+        wp.synchronize_device(self.device)
+        return order
+
+    def state_in_build_order(self) -> dict:
+        """`state.numpy()` with its rows in the numbering of the model the run was built
+        with (the same as `state.numpy()` until a `reorder`)."""
+        st = self.state.numpy()
+        inv = np.empty_like(self.body_id)
+        inv[self.body_id] = np.arange(self.body_id.shape[0])
+        return {k: (v[inv] if k != "time" else v) for k, v in st.items()}
 
     # ------------------------------------------------------------------ checkpoints
     RUN_STATE = ("_overlap_warned", "_ill_posed_warned", "_energy_warned", "_energy_min", "_energy_last",

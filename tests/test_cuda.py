@@ -175,3 +175,25 @@ def test_cuda_regrowth_and_fitted_capacity_keep_the_bits_with_the_snapshot_in_ho
         runs.append(sim.state.numpy())
     for k in ("x", "q", "v", "w", "L"):
         np.testing.assert_array_equal(runs[0][k], runs[1][k])
+
+
+@requires_cuda
+@pytest.mark.parametrize("dim", [3, 2])
+def test_cuda_resorted_run_replays_its_graph_like_eager_and_keeps_the_contacts(dim):
+    """A re-sort between batches on the GPU: the re-captured graph gives the eager bits,
+    reruns are identical, and the contacts found are the unsorted run's (as a count)."""
+    runs = []
+    for use_graph in (True, True, False):
+        sim, walls = column_sim("cuda:0", use_graph, dim=dim)
+        sim.step(200)
+        sim.remove_wall(walls["gate"])
+        sim.step(50)
+        n0 = int(sim.detect()["sphere_a"].shape[0])
+        sim.reorder(np.random.default_rng(3).permutation(sim.model.n_bodies))
+        sim.reorder()
+        assert int(sim.detect()["sphere_a"].shape[0]) == n0
+        sim.step(50)
+        runs.append(sim.state_in_build_order())
+    for k in ("x", "q", "v", "w", "L"):
+        np.testing.assert_array_equal(runs[0][k], runs[1][k])
+        np.testing.assert_array_equal(runs[0][k], runs[2][k])
