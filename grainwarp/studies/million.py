@@ -42,6 +42,8 @@ def main(argv=None):
                    help="fixed: --sweeps sweeps (--tol); default: SolverSettings()")
     p.add_argument("--reorder-every", type=int, default=0, help="re-sort the grains by cell every N steps (0: never)")
     p.add_argument("--halo-slabs", default="", help="slab counts whose halos are measured per chunk, e.g. 2,4,8")
+    p.add_argument("--wall-limit", type=float, default=0.0,
+                   help="stop at the first chunk end past this many wall seconds (0: run every step)")
     p.add_argument("--device", default="cuda:0")
     p.add_argument("--out", default="results/million")
     a = p.parse_args(argv)
@@ -67,7 +69,8 @@ def main(argv=None):
     chunks = []
     reorder_wall = 0.0
     done = 1
-    while done < a.steps:
+    t_run = time.perf_counter()
+    while done < a.steps and not (a.wall_limit and time.perf_counter() - t_run > a.wall_limit):
         k = min(a.chunk, a.steps - done)
         t0 = time.perf_counter()
         sim.step(k)
@@ -96,6 +99,8 @@ def main(argv=None):
         print(f"step {done:5d}  t = {c['time']:.4f} s  {c['seconds_per_step'] * 1e3:7.1f} ms/step "
               f"({1 / c['seconds_per_step']:.2f} steps/s)  {c['contacts']:.3g} contacts  {c['sweeps']:.0f} sweeps  "
               f"front {(c['front'] - geo['L0']) / geo['L0']:+.3f} L0", flush=True)
+        with open(os.path.join(a.out, "million_chunks.json"), "w") as f:  # what a cut run keeps
+            json.dump(dict(device=dev.name, grains=a.grains, solver=a.solver, chunks=chunks), f, indent=1)
     mem = (free0 - dev.free_memory) if dev.is_cuda else None
     alloc = sim.allocated_bytes()
     steady = chunks[1:] or chunks
