@@ -118,6 +118,9 @@ def parser() -> Parser:
     p.add_argument("--no-network", action="store_true",
                    help="skip the per-frame contact-network measures (reduced on the device, a few numbers per grain "
                         "copied each frame)")
+    p.add_argument("--reorder-every", type=cli_int(0), default=0,
+                   help="frames between re-sorts of the grains by cell (Simulation.reorder: a long mixed flow "
+                        "then reads memory as a freshly built column does; outputs keep the build numbering); 0: never")
     p.add_argument("--checkpoint-every", type=cli_int(0), default=10,
                    help="frames between checkpoints (OUT.ckpt.h5; 0: only when interrupted)")
     p.add_argument("--overwrite", action="store_true",
@@ -354,7 +357,7 @@ def advance(sim, run, a, chunk, rest_e, gate):
     if run["phase"] == "settle":
         run.update(phase="collapse" if not a.settle_only else "done", t_settle=elapsed, phase_start=sim.time,
                    settle_steps=sim.steps_done, settled_stats=sim.stats.summary(last=chunk),
-                   settled_state=sim.state.numpy())
+                   settled_state=sim.state_in_build_order())
         if not a.settle_only:
             run["lift"] = open_gate(a, sim, walls)
     else:
@@ -374,7 +377,7 @@ def main(argv=None):
     else:
         sim, gate = build(a)
         run = dict(phase="settle", phase_start=0.0, frames=0, wall=0.0, gate=gate, t_settle=0.0, t_run=0.0)
-    model = sim.model
+    model = sim.build_model  # what the output holds: bodies in the build numbering
     m_grain = float(np.mean([model.templates[t].mass for t in model.body_template]))
     rest_e = rest_energy(a.rest, free_masses(model), a.diameter)
     chunk = max(1, int(round(a.frame_every / a.dt)))
@@ -392,7 +395,7 @@ def main(argv=None):
     with Interrupts() as stop, RunWriter(a.out, model, params, resume=run["frames"] if a.resume else None) as out:
         def frame():
             with stop.critical():
-                st = sim.state.numpy()
+                st = sim.state_in_build_order()
                 net = None
                 if sim.steps_done and not a.no_network:
                     net = analysis.device_network_measures(sim)[0]  # reduced on the device: no contact copy
@@ -414,6 +417,8 @@ def main(argv=None):
                 if was == "settle" and run["phase"] != "settle":
                     run["settle_wall"] = run["wall"]
                 frame()
+                if a.reorder_every and out.frames % a.reorder_every == 0 and run["phase"] != "done":
+                    sim.reorder()  # after the frame: its measures read the last step's contacts
                 if bar is not None:
                     bar.set_description(run["phase"])
                     bar.update(chunk)
@@ -442,13 +447,13 @@ def main(argv=None):
         wall = time.perf_counter() - wall0
         with stop.critical():
             results, fits, text = summarize(sim, run, a, chunk, rest_e, wall)
-            out.finish(sim.state.numpy(), sim.stats.arrays(), results)
+            out.finish(sim.state_in_build_order(), sim.stats.arrays(), results)
             if os.path.exists(ckpt):
                 os.remove(ckpt)
     print(text)
     png = os.path.splitext(a.out)[0] + ".png"
     st0 = run["settled_state"]
-    plot_summary(png, model, st0, sim.state.numpy(), a, results["H0"], fits["ext"], fits["orient0"], fits["orient"])
+    plot_summary(png, model, st0, sim.state_in_build_order(), a, results["H0"], fits["ext"], fits["orient0"], fits["orient"])
     if a.settle_only:
         print(f"wrote {a.out} and {png}")
     else:
@@ -462,14 +467,14 @@ def main(argv=None):
 def summarize(sim, run, a, chunk, rest_e, wall):
     """(results dictionary, the deposit's extent and orientation fits, printed summary) of
     a finished run."""
-    model = sim.model
+    model = sim.build_model  # the settled state and st below are in its numbering
     st0 = run["settled_state"]
     r = model.sphere_radius.numpy()
     g0 = free_grains(model, st0, r=r)
     H0 = analysis.deposit_extent(g0["x"], g0["r"])["height"]
     orient0 = orientation(g0)
     settled_stats = run["settled_stats"]
-    st = sim.state.numpy()
+    st = sim.state_in_build_order()
     g = free_grains(model, st, r=r)
     ext = analysis.deposit_extent(g["x"], g["r"])
     surface = analysis.surface_angle(g["x"], g["r"], front=ext["front"])

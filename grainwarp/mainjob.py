@@ -110,7 +110,7 @@ def open_gate(a, sim, walls: dict) -> dict:
         sim.remove_wall(walls["gate"])
         return {}
     m = sim.model
-    ids = np.asarray(walls["gate_bodies"])
+    ids = sim.current_index(walls["gate_bodies"])  # (re-sorted runs: `Simulation.reorder`)
     st = sim.state.numpy()
     top = float(np.max(m.sphere_world(st["x"], st["q"])[~m.sphere_fixed, -1]))
     bottom = float(np.min(st["x"][ids, -1])) - m.r_max
@@ -125,7 +125,7 @@ def lift_step(a, sim, walls: dict, lift: dict):
     """Stop a lifting gate once it has cleared the column (its velocity to zero)."""
     if a.gate != "lift" or not lift or lift.get("stopped") or sim.time < lift["lift_until"]:
         return
-    ids = np.asarray(walls["gate_bodies"])
+    ids = sim.current_index(walls["gate_bodies"])
     v = sim.state.body_v.numpy()
     v[ids] = 0.0
     sim.state.set_velocities(sim.model, v=v)
@@ -152,7 +152,7 @@ def close_stopped(sim, out, e, stop, hint: str, **record) -> dict:
     failed = isinstance(e, FloatingPointError)
     status = "failed" if failed else "interrupted"
     with stop.critical():
-        st = sim.state.numpy()
+        st = sim.state_in_build_order()
         out.finish(st, sim.stats.arrays(), dict(status=status, **record, steps=sim.steps_done, time=st["time"],
                    frames=out.frames, error=str(e) if failed else ""), status=status)
     why = f"failed ({e})" if failed else f"stopped by {stop.name}"
@@ -174,7 +174,7 @@ RUN_KEYS_FREE = ("out", "quiet", "device", "resume", "overwrite", "checkpoint_ev
 DEFAULTS = {"mu_r": 0.0, "mu_r_wall": None, "column_aspect": None, "packing": None, "orientation": None,
             "reference": "gravity", "size_spread": 0.0, "size_classes": 8, "replicas": 1, "law": "quasi_inelastic",
             "restitution": None, "floor": "smooth", "floor_grain": None, "floor_length": None, "gate": "instant",
-            "gate_speed": None, "orientation_a": None, "orientation_theta": None}
+            "gate_speed": None, "orientation_a": None, "orientation_theta": None, "reorder_every": 0}
 RUN_KEYS_CHANGEABLE = ("dt", "tol", "stop", "method", "max_iter", "relaxation", "no_mass_split", "reference")
 
 

@@ -73,6 +73,9 @@ def run(a) -> dict:
     from . import mainjob
 
     n = a.replicas
+    if getattr(a, "reorder_every", 0):
+        raise InputError(f"reorder_every = {a.reorder_every}: re-sorting runs a single column (replicas = 1); "
+                         f"with replicas = {n} leave it at 0")
     seeds = [a.seed + k for k in range(n)]
     ckpt = mainjob.checkpoint_path(a.out)
     if a.resume:

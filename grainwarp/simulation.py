@@ -481,6 +481,26 @@ class Simulation(RunChecks):
         wp.synchronize_device(self.device)
         return order
 
+    @property
+    def build_model(self) -> Model:
+        """The model in the numbering the run was built with: `model` until a `reorder`,
+        then the model the run was built with (rebuilt from the renumbered one once, for a
+        run loaded from a checkpoint)."""
+        if np.array_equal(self.body_id, np.arange(self.body_id.shape[0])):
+            return self.model
+        cached = getattr(self, "_build_model", None)
+        if cached is None or cached[0] is not self.model:
+            inv = np.empty_like(self.body_id)
+            inv[self.body_id] = np.arange(self.body_id.shape[0])
+            self._build_model = (self.model, self.model.permuted(inv))
+        return self._build_model[1]
+
+    def current_index(self, ids) -> np.ndarray:
+        """The current numbers of bodies given by their numbers in the build model."""
+        inv = np.empty_like(self.body_id)
+        inv[self.body_id] = np.arange(self.body_id.shape[0])
+        return inv[np.asarray(ids, dtype=np.int64)]
+
     def state_in_build_order(self) -> dict:
         """`state.numpy()` with its rows in the numbering of the model the run was built
         with (the same as `state.numpy()` until a `reorder`)."""

@@ -158,6 +158,27 @@ def test_a_killed_or_stopped_main_job_resumes_to_the_same_bits(how, tmp_path):
         assert b.attrs["status"] == "complete" and a["results"].attrs["runout"] == b["results"].attrs["runout"]
 
 
+def test_a_resorted_main_job_stopped_and_resumed_gives_the_uninterrupted_bits(tmp_path):
+    """--reorder-every 2: a run stopped by SIGTERM after a few re-sorts resumes from its
+    checkpoint (the renumbered model and the numbering) to the uninterrupted re-sorted
+    run's frames and result, bit for bit, in the build numbering."""
+    import signal
+
+    extra = ["--reorder-every", "2"]
+    ref = str(tmp_path / "ref.h5")
+    assert run_main_job(ref, extra=extra)[0] == 0
+    out = str(tmp_path / "run.h5")
+    code, err = run_main_job(out, extra=extra, wait_frames=9, sig=signal.SIGTERM)
+    assert code == 143, err
+    code, err = run_main_job(out, extra=[*extra, "--resume"])
+    assert code == 0, err
+    with h5py.File(ref) as a, h5py.File(out) as b:
+        for name in ("final/x", "final/q", "frames/x", "frames/q", "stats/iterations"):
+            np.testing.assert_array_equal(a[name][()], b[name][()], err_msg=name)
+        z = a["frames/x"][:, :, -1]
+        assert np.all(z[1] < z[0])  # every grain of the rain fell between the first frames (same grain, same row)
+
+
 def test_a_stopped_main_job_resumes_with_a_smaller_time_step(tmp_path):
     """After a stop (a failure, say) the run can go on from its checkpoint with another dt
     or solver: said on stderr, the clock and step count go on, the result is complete."""
@@ -512,16 +533,23 @@ def test_a_glued_floor_holds_still_slows_the_runout_and_is_left_out_of_the_measu
 
 
 @pytest.mark.parametrize("dim", [3, 2])
-def test_a_lifted_gate_rises_at_its_speed_and_stops_above_the_column(dim, tmp_path):
+@pytest.mark.parametrize("reorder", [0, 3], ids=["built", "resorted"])
+def test_a_lifted_gate_rises_at_its_speed_and_stops_above_the_column(dim, reorder, tmp_path, monkeypatch):
     """--gate lift --gate-speed V: until the column has settled the plate stands still; then
     each of its spheres rises at V (never moving along the flow) until the plate's lowest
     point has passed the column's top, where it stops; the grains leave under it and run
-    out; the plate's spheres are left out of the measures."""
+    out; the plate's spheres are left out of the measures. The same with the grains
+    re-sorted by cell every 3 frames (--reorder-every): the frames keep the build numbering
+    (the plate's bodies stay the last ones) and the lift finds its plate."""
     out = str(tmp_path / "l.h5")
     n, v = 40, 0.5
+    sorts = []
+    real_reorder = gw.Simulation.reorder
+    monkeypatch.setattr(gw.Simulation, "reorder", lambda sim, *a: sorts.append(sim.steps_done) or real_reorder(sim, *a))
     res = collapse.main(["--dim", str(dim), "--grains", str(n), "--L0", "0.03" if dim == 3 else "0.06",
                          "--gate", "lift", "--gate-speed", str(v), "--settle-max", "0.15", "--run-max", "0.3",
-                         "--frame-every", "0.01", "--out", out, "--quiet"])
+                         "--frame-every", "0.01", "--out", out, "--quiet", "--reorder-every", str(reorder)])
+    assert (len(sorts) > 5) == bool(reorder) and (not reorder or sorts[:2] == [100, 250])  # frames 3 and 6 (0: the start)
     assert res["n_grains"] == n and res["orientation_n"] == n and res["runout"] > 0.05
     with h5py.File(out) as f:
         x, t = f["frames/x"][()], f["frames/time"][()]

@@ -16,8 +16,8 @@ PYTHONPATH=/tmp/site:$PWD timeout 60 python3 docs/gpu/exchange_cost.py $O/exchan
 echo "exchange rc $? at $(( $(date +%s) - t0 )) s" >> $O/times.txt
 for t in 4423931 7675588 .; do
   n=$( [ $t = . ] && echo head || echo $t ); d=$( [ $t = . ] && echo . || echo .base/$t )
-  (cd $d && PYTHONPATH=/tmp/site:$PWD timeout 120 python3 -m grainwarp.cli bench --device cuda:0 --sizes 1e5 \
-     --steps 20 --reps 5 --out $ABS/tree_$n.json) > $O/tree_$n.txt 2>&1
+  (cd $d && PYTHONPATH=/tmp/site:$PWD timeout 90 python3 -m grainwarp.cli bench --device cuda:0 --sizes 1e5 \
+     --steps 10 --reps 3 --out $ABS/tree_$n.json) > $O/tree_$n.txt 2>&1
   echo "tree $n rc $? at $(( $(date +%s) - t0 )) s" >> $O/times.txt
 done
 PYTHONPATH=/tmp/site:$PWD timeout 150 python3 -m grainwarp.cli bench --device cuda:0 --sizes 1e6 --shuffle-at 1e6 \
