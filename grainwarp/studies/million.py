@@ -125,7 +125,7 @@ def main(argv=None):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    st = sim.state.numpy()
+    st = sim.state_in_build_order()  # model's numbering (re-sorted runs)
     sx = model.sphere_world(st["x"], st["q"])
     pick = np.random.default_rng(0).choice(len(sx), size=min(len(sx), 200_000), replace=False)
     fig, ax = plt.subplots(figsize=(10, 5))
