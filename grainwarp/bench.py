@@ -191,6 +191,10 @@ def run_size(n_grains: int, device, sweeps: int = 50, steps: int = 20, reps: int
     wp.synchronize_device(dev)
     capture = time.perf_counter() - t0
     settled = step_rate(sim, steps)
+    print(f"  {n_grains} rods settled: {settled['steps_per_second']:.3f} steps/s, arrays "
+          f"{sim.allocated_bytes() / 2**30:.2f} GiB ({sim.allocated_bytes() / n_grains * 1e6 / 2**30:.2f} GiB per "
+          f"million), {int(sim.contacts.count.numpy()[0])} contacts (capacity {sim.contacts.capacity}); build "
+          f"{build:.1f} s, first step {first:.1f} s", flush=True)  # what a run cut during the stages keeps
     stages = stage_times(sim, reps, bandwidth)
     sim.remove_wall(walls["gate"])
     collapsing = step_rate(sim, steps)
