@@ -478,6 +478,7 @@ class Simulation(RunChecks):
         self.scratch.launch.clear()
         self._graph = None
         self._eager_done = False
+        self.fit_grid()
         wp.synchronize_device(self.device)
         return order
 
@@ -500,6 +501,31 @@ class Simulation(RunChecks):
         inv = np.empty_like(self.body_id)
         inv[self.body_id] = np.arange(self.body_id.shape[0])
         return inv[np.asarray(ids, dtype=np.int64)]
+
+    def fit_grid(self) -> tuple:
+        """Size the hash grid to where the spheres are now (`stages.grid_dims` of the
+        current box, instead of the start's): a flow that has spread far beyond its start
+        keeps its cells from aliasing. The contacts and their order do not depend on the
+        grid's size, so the run keeps its bits (tests); the next step re-captures the
+        graph if the size changed. `reorder` calls it. Returns the grid's dimensions."""
+        from .ensemble import grid_shifts
+
+        m, sc = self.model, self.scratch
+        shifts = grid_shifts(m, sc.cell_width) if m.n_scenes > 1 else np.zeros((1, 3))
+        bounds = stages.grid_bounds(m, shifts, self.settings.query_radius, state=self.state.numpy())
+        if not (np.isfinite(bounds[0]).all() and np.isfinite(bounds[1]).all()):
+            raise FloatingPointError("fit_grid: sphere positions are not finite")
+        shape = stages.grid_dims(m.n_spheres, m.dim, m.n_scenes, bounds, sc.cell_width)
+        if shape != sc.grid_shape:
+            wp.synchronize_device(self.device)
+            with wp.ScopedDevice(self.device):
+                sc.grid = wp.HashGrid(*shape)
+            sc.grid_id = wp.uint64(sc.grid.id)
+            sc.grid_shape = shape
+            sc.launch.clear()
+            self._graph = None
+            self._eager_done = False
+        return shape
 
     def state_in_build_order(self) -> dict:
         """`state.numpy()` with its rows in the numbering of the model the run was built

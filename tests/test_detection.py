@@ -309,3 +309,32 @@ def test_a_collapse_is_bit_identical_with_the_old_cubic_grid(dim, monkeypatch):
     assert shape != old_shape
     for k in ("x", "q", "v", "w"):
         np.testing.assert_array_equal(new[k], old[k])
+
+
+@DIMS
+def test_a_grid_refitted_to_the_flow_keeps_the_bits_and_spans_where_the_grains_went(dim):
+    """Simulation.fit_grid sizes the hash grid from where the spheres are now: after the
+    gate opens and the column spreads, the refitted grid spans the deposit's box, and the
+    run keeps the bits of the run that kept its start grid (the grid's size never changes
+    the contacts)."""
+    from grainwarp.scenes import ColumnSetup, column_collapse
+
+    def run(refit):
+        b, walls = column_collapse(ColumnSetup(n_grains=60, diameter=0.005, L0=0.04, width=0.032, dim=dim))
+        sim = gw.Simulation(b.finalize("cpu"), dt=2e-4, solver=gw.SolverSettings(tol=1e-3, max_iter=30))
+        sim.step(250)
+        sim.remove_wall(walls["gate"])
+        for _ in range(3):
+            sim.step(60)
+            if refit:
+                sim.fit_grid()
+        return sim
+
+    a, b = run(False), run(True)
+    for k in ("x", "q", "v", "w"):
+        np.testing.assert_array_equal(a.state.numpy()[k], b.state.numpy()[k])
+    lo, hi = stages.grid_bounds(b.model, np.zeros((1, 3)), b.settings.query_radius, state=b.state.numpy())
+    span = np.ceil((hi - lo)[:dim] / b.scratch.cell_width)
+    assert np.all(np.asarray(b.scratch.grid_shape[:dim]) >= span)
+    assert b.scratch.grid_shape != a.scratch.grid_shape  # the box moved: the grid followed it
+    assert b.memory_bytes()["grid"] == 8 * int(np.prod(b.scratch.grid_shape))
