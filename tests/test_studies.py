@@ -287,3 +287,21 @@ def test_study_command_line_lists_and_runs(capsys):
     assert "problems per family" in capsys.readouterr().out
     with pytest.raises(SystemExit):
         cli(["study", "no_such_study"])
+
+
+def test_million_study_at_the_default_solver_resorts_and_measures_halos(tmp_path):
+    """`grainwarp study million` small on the CPU with the default solver, a re-sort every
+    10 steps and the halos of 2 and 4 slabs per chunk: every grain owned by one slab, the
+    re-sorts timed, the time to an answer reported, the side view written."""
+    res = studies.run("million", ["--device", "cpu", "--grains", "600", "--steps", "31", "--chunk", "10",
+                                  "--solver", "default", "--reorder-every", "10", "--halo-slabs", "2,4",
+                                  "--out", str(tmp_path)])
+    assert res["steps"] == 31 and res["solver"] == "default" and res["reorder_seconds"] > 0
+    assert finite(res["simulated_per_wall"]) and res["simulated_per_wall"] > 0
+    for c in res["chunks"]:
+        assert [h["n_slabs"] for h in c["halos"]] == [2, 4]
+        for h in c["halos"]:
+            assert sum(h["owned"]) == 600 and h["halo_max"] > 0 and h["far_contacts"] == 0
+            assert h["bytes_per_sweep_max"] == 24 * h["halo_max"]
+        assert c["max_sweeps"] <= 200 and 0.0 <= c["capped"] <= 1.0
+    assert os.path.exists(tmp_path / "million.png") and os.path.exists(tmp_path / "million_chunks.json")

@@ -116,7 +116,8 @@ def main(argv=None):
         * sim.dt / (res["wall_seconds"] + reorder_wall)
     print(f"{a.grains} rods, {model.n_spheres} spheres on {dev.name}: scene {t_scene:.1f} s + finalize {t_final:.1f} s, "
           f"first step {t_first:.1f} s, arrays {alloc / 2**30:.2f} GiB (device memory used {mem / 2**30 if mem else float('nan'):.2f} GiB), "
-          f"{res['steps_per_second']:.2f} steps/s at {a.sweeps} sweeps/step")
+          f"{res['steps_per_second']:.2f} steps/s (" + (f"{a.sweeps} sweeps/step" if a.solver == "fixed" else
+          "the default solver") + f"), {res['simulated_per_wall']:.4f} simulated s per wall s")
     with open(os.path.join(a.out, "million.json"), "w") as f:
         json.dump(res, f, indent=1)
     # side view of a subsample of spheres
