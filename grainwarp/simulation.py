@@ -508,11 +508,13 @@ class Simulation(RunChecks):
         keeps its cells from aliasing. The contacts and their order do not depend on the
         grid's size, so the run keeps its bits (tests); the next step re-captures the
         graph if the size changed. `reorder` calls it. Returns the grid's dimensions."""
-        from .ensemble import grid_shifts
-
         m, sc = self.model, self.scratch
-        shifts = grid_shifts(m, sc.cell_width) if m.n_scenes > 1 else np.zeros((1, 3))
-        bounds = stages.grid_bounds(m, shifts, self.settings.query_radius, state=self.state.numpy())
+        if m.n_spheres == 0:
+            return sc.grid_shape
+        stages.sphere_positions(*self.stage_args)  # the grid's points now (the next step's first stage)
+        x = sc.grid_x.numpy()
+        reach = self.settings.query_radius
+        bounds = (x.min(0) - reach, x.max(0) + reach)  # 2D: grid_dims reads the plane's two axes only
         if not (np.isfinite(bounds[0]).all() and np.isfinite(bounds[1]).all()):
             raise FloatingPointError("fit_grid: sphere positions are not finite")
         shape = stages.grid_dims(m.n_spheres, m.dim, m.n_scenes, bounds, sc.cell_width)
