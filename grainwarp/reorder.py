@@ -66,17 +66,26 @@ def remap_warm_start(contacts, sphere_new_of_old: np.ndarray, fixed: np.ndarray)
     rolling = c.prev_M_world.shape[0] > 0
     M_all = c.prev_M_world.numpy() if rolling else None
     total = int(count.sum())
-    # the entries of each sphere's run, in sphere order
-    idx = np.repeat(start - np.concatenate(([0], np.cumsum(count)[:-1])), count) + np.arange(total)
-    owner = sphere_new_of_old[np.repeat(np.arange(S), count)]
-    p = partner_all[idx].astype(np.int64)
+    new_of_old = sphere_new_of_old.astype(np.int32)
+    scan = np.concatenate(([0], np.cumsum(count)[:-1]))
+    # the entries of each sphere's run, in sphere order (contiguous from 0 unless truncated)
+    take = slice(0, total) if np.array_equal(start, scan) else np.repeat(start - scan, count) + np.arange(total)
+    owner = np.repeat(new_of_old, count)
+    p = partner_all[take]
     sphere = (p >= 0) & (p < S)
-    partner = np.where(sphere, sphere_new_of_old[np.clip(p, 0, S - 1)], p)
-    swap = sphere & (partner < owner) & ~fixed[np.clip(partner, 0, S - 1)]
-    owner, partner = np.where(swap, partner, owner), np.where(swap, owner, partner)
-    sign = np.where(swap, -1.0, 1.0).astype(np.float32)
-    P = P_all[idx] * (sign[:, None] if P_all.ndim == 2 else sign)
-    M = None if M_all is None else M_all[idx] * (sign[:, None] if M_all.ndim == 2 else sign)
+    partner = p.copy()
+    partner[sphere] = new_of_old[p[sphere]]
+    swap = sphere.copy()
+    swap[sphere] = (partner[sphere] < owner[sphere]) & ~fixed[partner[sphere]]
+    lower = partner[swap]
+    partner[swap] = owner[swap]
+    owner[swap] = lower
+    P = P_all[take].copy()
+    P[swap] *= -1.0
+    M = None
+    if M_all is not None:
+        M = M_all[take].copy()
+        M[swap] *= -1.0
     keep = np.argsort(owner, kind="stable")
     new_count = np.bincount(owner, minlength=S).astype(np.int32)
     new_start = np.concatenate(([0], np.cumsum(new_count)[:-1])).astype(np.int32)

@@ -160,3 +160,34 @@ def test_cell_order_sorts_by_the_slowest_axis_last_and_keeps_ties_in_order():
     for name in ("body_inv_mass", "body_sphere_start", "sphere_body", "sphere_offset", "sphere_radius"):
         np.testing.assert_array_equal(getattr(back, name).numpy(), getattr(model, name).numpy())
     np.testing.assert_array_equal(back.x0, model.x0)
+
+
+@DIMS
+def test_a_resorted_column_with_rolling_resistance_keeps_its_moment_warm_start(dim, rng):
+    """With rolling resistance the warm start also holds each contact's moment impulse; a
+    random renumbering (many pairs swap owner: impulse and moment negated) leaves the next
+    step's sweeps those of the unsorted run, and its moments those of the unsorted run to
+    round-off."""
+    setup = ColumnSetup(n_grains=40, diameter=0.005, L0=0.05 if dim == 3 else 0.08, width=0.032, dim=dim, mu_r=0.2)
+    b, _ = column_collapse(setup)
+    ref = gw.Simulation(b.finalize("cpu"), dt=2e-4, solver=gw.SolverSettings(tol=1e-4, max_iter=300))
+    ref.step(400)
+    sim = ref.fork(history=True)
+    sim.reorder(rng.permutation(ref.model.n_bodies))
+    ref.step(1)
+    sim.step(1)
+    assert abs(int(sim.stats.iterations[-1]) - int(ref.stats.iterations[-1])) <= 1
+    def moments(s):
+        c = s.contact_arrays(("sphere_a", "partner"))
+        sph = ref.model.sphere_permutation(s.body_id)
+        M = s.contacts.M.numpy()[: c["sphere_a"].shape[0]]
+        S = ref.model.n_spheres
+        out = {}
+        for a, p, m in zip(c["sphere_a"], c["partner"], M):
+            a0, p0 = int(sph[a]), (int(sph[p]) if p < S else int(p))
+            out[(a0, p0) if p >= S or a0 < p0 else (p0, a0)] = np.asarray(m) * (1 if p >= S or a0 < p0 else -1)
+        return out
+    ma, mb = moments(ref), moments(sim)
+    assert ma.keys() == mb.keys()
+    scale = max(float(np.max(np.abs(np.asarray(list(ma.values()))))), 1e-30)
+    assert max(float(np.max(np.abs(ma[k] - mb[k]))) for k in ma) < 1e-3 * scale
