@@ -62,6 +62,39 @@ STAGE_BYTES = {
 }
 
 
+# Which stage's output each array is ("holder.name" -> stage; a holder alone: all its
+# arrays): the memory a stage adds to a run. Model, state and their batch snapshot are
+# the scene itself; the warm start is what carries one step's impulses into the next.
+STAGE_ARRAYS = {
+    "grid.cells": "grid_build",
+    "scratch.sphere_x": "positions", "scratch.grid_x": "positions",
+    **{f"contacts.{k}": "detection" for k in ("sphere_count", "sphere_start", "sphere_a", "partner", "body_a",
+                                            "body_b", "normal", "gap", "point", "mu", "count", "needed", "scene")},
+    "scratch.v_free": "free_velocities", "scratch.w_free": "free_velocities", "scratch.inv_I_world": "free_velocities",
+    **{f"contacts.{k}": "assembly" for k in ("tangent", "r_a", "r_b", "W", "Ws", "bias", "roll", "body_count",
+                                           "body_start", "body_fill", "body_list", "slot_a", "slot_b")},
+    **{f"contacts.{k}": "sweep" for k in ("P", "code", "P_accepted", "M", "MX", "entry_f", "entry_tau")},
+    **{f"contacts.{k}": "warm_start" for k in ("prev_sphere_start", "prev_sphere_count", "prev_partner",
+                                             "prev_P_world", "prev_M_world")},
+    "snapshot_warm": "warm_start",
+    "model": "scene", "state": "scene", "snapshot": "scene",
+}
+
+
+def memory_by_stage(sim, host: bool = False) -> dict:
+    """`Simulation.memory_by_array` summed by the stage whose output each array is
+    (`STAGE_ARRAYS`; the rest of the scratch: "solver"): bytes per stage."""
+    out = {}
+    for key, n in sim.memory_by_array(host).items():
+        stage = STAGE_ARRAYS.get(key) or STAGE_ARRAYS.get(key.split(".")[0])
+        if stage is None and key.startswith("contacts.color"):
+            stage = "coloring"  # method="gauss_seidel" (no entries otherwise)
+        if stage is None:
+            stage = "solver" if key.startswith("scratch.") else "other"
+        out[stage] = out.get(stage, 0) + n
+    return out
+
+
 def copy_bandwidth(device, mib: int = 1024, reps: int = 10) -> float:
     """Device-to-device copy bandwidth in bytes/s (read + write), median of reps."""
     n = mib * (1 << 20) // 4
@@ -210,6 +243,7 @@ def run_size(n_grains: int, device, sweeps: int = 50, steps: int = 20, reps: int
     S, N, C = _counts(sim)
     return dict(n_grains=n_grains, n_spheres=S, contacts=C, capacity=sim.contacts.capacity, shuffled=shuffle,
                 allocated_bytes=sim.allocated_bytes(), memory_bytes=sim.memory_bytes(),
+                memory_by_stage=memory_by_stage(sim),
                 host_memory_bytes=sim.memory_bytes(host=True),
                 geometry={k: float(v) for k, v in geo.items()}, build_seconds=build, first_step_seconds=first,
                 graph_capture_seconds=capture, device_memory_bytes=mem, settled=settled, collapsing=collapsing,
@@ -287,6 +321,9 @@ def _print(r, bw):
     mem = r.get("memory_bytes", {})
     print("  memory per rod: " + ", ".join(f"{k} {v / r['n_grains']:.0f} B" for k, v in mem.items())
           + f"; {r['allocated_bytes'] / r['n_grains'] * 1e6 / 2**30:.2f} GiB per million rods")
+    if r.get("memory_by_stage"):
+        print("  memory per stage, per rod: " + ", ".join(f"{k} {v / r['n_grains']:.0f} B"
+                                                        for k, v in r["memory_by_stage"].items()))
     for k in ("settled", "collapsing"):
         s = r[k]
         print(f"  {k:10s}: {s['steps_per_second']:8.2f} steps/s, {s['contact_iterations_per_second']:.3g} "

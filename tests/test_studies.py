@@ -33,6 +33,16 @@ def test_every_study_module_is_listed_and_has_main():
         studies.load("nope")
 
 
+def test_bench_memory_per_stage_adds_up_to_the_run(bench_json):
+    """The bench's memory per stage covers every array once: it sums to the run's total,
+    with no array left unassigned, and the contact-sized stages hold most of it."""
+    r = json.load(open(bench_json))["sizes"][0]
+    by = r["memory_by_stage"]
+    assert sum(by.values()) == r["allocated_bytes"] and "other" not in by
+    assert {"detection", "assembly", "sweep", "warm_start", "grid_build", "scene"} <= set(by)
+    assert by["assembly"] + by["sweep"] + by["detection"] + by["warm_start"] > 0.7 * r["allocated_bytes"]
+
+
 def test_bench_compare(bench_json):
     out = studies.run("bench_compare", [bench_json, bench_json, "--markdown"])
     assert out["rows"] and all(r["ratio"] == 1.0 for r in out["rows"])
