@@ -187,7 +187,9 @@ class Model:
         """The sphere renumbering that goes with the body renumbering `order` (body k of the
         new numbering is body order[k]): (n_spheres,) int64, new sphere -> old sphere, each
         body's spheres kept together in their order."""
-        order = self._body_order(order)
+        return self._sphere_permutation(self._body_order(order))
+
+    def _sphere_permutation(self, order: np.ndarray) -> np.ndarray:
         counts = self.body_sphere_count.numpy().astype(np.int64)[order]
         old_start = self.body_sphere_start.numpy().astype(np.int64)[order]
         new_start = np.concatenate(([0], np.cumsum(counts)[:-1]))
@@ -214,7 +216,7 @@ class Model:
         scenes unchanged (order must keep every scene's bodies in the scene). A new Model
         on the same device; this one is left as it is (it may be shared)."""
         order = self._body_order(order)
-        sph = self.sphere_permutation(order)
+        sph = self._sphere_permutation(order)
         counts = self.body_sphere_count.numpy()[order]
         starts = np.concatenate(([0], np.cumsum(counts)[:-1])).astype(np.int32)
 

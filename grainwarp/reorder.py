@@ -24,7 +24,6 @@ Functions:
 from __future__ import annotations
 
 import numpy as np
-import warp as wp
 
 __all__ = ["cell_order", "inverse", "permute_state", "relabel_contacts", "remap_warm_start"]
 
@@ -137,4 +136,3 @@ def permute_state(state, order: np.ndarray):
     for name in ("body_x", "body_q", "body_v", "body_w", "body_L"):
         a = getattr(state, name)
         a.assign(a.numpy()[order].copy())
-    wp.synchronize_device(state.body_x.device)

@@ -18,6 +18,7 @@ from .guards import RunChecks
 from .kernels.coloring import MAX_COLORS
 from .kernels.enums import Code, FStat, Law, Stat
 from .model import Contacts, Model
+from . import reorder as ro
 from .stages import Scratch, SolverSettings, StepSettings
 from .stats import StepStats
 
@@ -461,15 +462,13 @@ class Simulation(RunChecks):
         (new body -> current body, within scenes) instead of the cell order. Returns the
         order used. The same physics to float32 round-off (the sums over a body's
         contacts change order), not the same bits."""
-        from . import reorder as ro
-
         wp.synchronize_device(self.device)
         old = self.model
         if order is None:
             order = ro.cell_order(old, self.state.body_x.numpy(), self.scratch.cell_width)
-        new = old.permuted(order)
+        new = old.permuted(order)  # checks the order (InputError)
         order = np.asarray(order, dtype=np.int64)
-        sph_new_of_old = ro.inverse(old.sphere_permutation(order))
+        sph_new_of_old = ro.inverse(old._sphere_permutation(order))
         ro.permute_state(self.state, order)
         ro.remap_warm_start(self.contacts, sph_new_of_old, new.sphere_fixed)
         ro.relabel_contacts(self.contacts, ro.inverse(order), sph_new_of_old, old.n_spheres)
@@ -491,16 +490,12 @@ class Simulation(RunChecks):
             return self.model
         cached = getattr(self, "_build_model", None)
         if cached is None or cached[0] is not self.model:
-            inv = np.empty_like(self.body_id)
-            inv[self.body_id] = np.arange(self.body_id.shape[0])
-            self._build_model = (self.model, self.model.permuted(inv))
+            self._build_model = (self.model, self.model.permuted(ro.inverse(self.body_id)))
         return self._build_model[1]
 
     def current_index(self, ids) -> np.ndarray:
         """The current numbers of bodies given by their numbers in the build model."""
-        inv = np.empty_like(self.body_id)
-        inv[self.body_id] = np.arange(self.body_id.shape[0])
-        return inv[np.asarray(ids, dtype=np.int64)]
+        return ro.inverse(self.body_id)[np.asarray(ids, dtype=np.int64)]
 
     def fit_grid(self) -> tuple:
         """Size the hash grid to where the spheres are now (`stages.grid_dims` of the
@@ -532,10 +527,8 @@ class Simulation(RunChecks):
     def state_in_build_order(self) -> dict:
         """`state.numpy()` with its rows in the numbering of the model the run was built
         with (the same as `state.numpy()` until a `reorder`)."""
-        st = self.state.numpy()
-        inv = np.empty_like(self.body_id)
-        inv[self.body_id] = np.arange(self.body_id.shape[0])
-        return {k: (v[inv] if k != "time" else v) for k, v in st.items()}
+        inv = ro.inverse(self.body_id)
+        return {k: (v[inv] if k != "time" else v) for k, v in self.state.numpy().items()}
 
     # ------------------------------------------------------------------ checkpoints
     RUN_STATE = ("_overlap_warned", "_ill_posed_warned", "_energy_warned", "_energy_min", "_energy_last",
