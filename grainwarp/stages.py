@@ -281,13 +281,12 @@ GRID_CELLS_PER_SPHERE = 4  # the hash grid's cells at most, per sphere (8 bytes 
 GRID_MAX_CELLS = 1 << 27  # 1 GiB of cell table
 
 
-def grid_bounds(model: Model, shifts: np.ndarray, reach: float, state: dict | None = None) -> tuple:
+def grid_bounds(model: Model, shifts: np.ndarray, reach: float) -> tuple:
     """(lo, hi) of the hash grid's points at the start (the model's initial spheres, each
-    scene moved by its grid shift), or of `state` (a `State.numpy()` dict: where the
-    spheres are now), widened by `reach`. 2D: the plane's two axes."""
+    scene moved by its grid shift), widened by `reach`. 2D: the plane's two axes."""
     if model.n_spheres == 0:
         return np.zeros(3), np.zeros(3)
-    x = model.sphere_world(model.x0, model.q0) if state is None else model.sphere_world(state["x"], state["q"])
+    x = model.sphere_world(model.x0, model.q0)
     if model.dim == 2:
         x = np.concatenate([x, np.zeros((len(x), 1))], axis=1)
     else:

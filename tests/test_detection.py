@@ -333,8 +333,9 @@ def test_a_grid_refitted_to_the_flow_keeps_the_bits_and_spans_where_the_grains_w
     a, b = run(False), run(True)
     for k in ("x", "q", "v", "w"):
         np.testing.assert_array_equal(a.state.numpy()[k], b.state.numpy()[k])
-    lo, hi = stages.grid_bounds(b.model, np.zeros((1, 3)), b.settings.query_radius, state=b.state.numpy())
-    span = np.ceil((hi - lo)[:dim] / b.scratch.cell_width)
+    st = b.state.numpy()
+    x = b.model.sphere_world(st["x"], st["q"])  # on the host, apart from fit_grid's own positions
+    span = np.ceil((x.max(0) - x.min(0) + 2 * b.settings.query_radius) / b.scratch.cell_width)
     assert np.all(np.asarray(b.scratch.grid_shape[:dim]) >= span)
     assert b.scratch.grid_shape != a.scratch.grid_shape  # the box moved: the grid followed it
     assert b.memory_bytes()["grid"] == 8 * int(np.prod(b.scratch.grid_shape))
