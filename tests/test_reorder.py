@@ -38,6 +38,7 @@ def test_a_resorted_pile_finds_the_same_contacts_keeps_its_warm_start_and_its_ph
     ref = settling_pile(dim, rng)
     ref.step(400)
     model0 = ref.model
+    x0_before, offsets_before = model0.x0.copy(), model0.sphere_offset.numpy().copy()
     sim = ref.fork(history=True)
     cold = ref.fork(history=True)
     cold.contacts.prev_partner.fill_(-1)
@@ -47,7 +48,10 @@ def test_a_resorted_pile_finds_the_same_contacts_keeps_its_warm_start_and_its_ph
     np.testing.assert_array_equal(sim.body_id, shuffle)
     order = sim.reorder()
     assert not np.array_equal(order, np.arange(model0.n_bodies))
-    assert sim.model is not model0 and np.array_equal(model0.x0, ref.model.x0)  # the shared model untouched
+    assert sim.model is not model0 and ref.model is model0  # the shared model untouched:
+    np.testing.assert_array_equal(model0.x0, x0_before)
+    np.testing.assert_array_equal(model0.sphere_offset.numpy(), offsets_before)
+    assert not np.array_equal(sim.model.x0, x0_before)  # the run's own model is renumbered
     np.testing.assert_array_equal(sim.state_in_build_order()["x"], ref.state.numpy()["x"])
     assert pair_gaps(sim, model0) == pair_gaps(ref, model0)
     for s in (ref, sim, cold):
