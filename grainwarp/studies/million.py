@@ -112,8 +112,8 @@ def main(argv=None):
                wall_seconds=float(sum(c["wall"] for c in chunks)),
                seconds_per_step=float(np.median([c["seconds_per_step"] for c in steady])), chunks=chunks)
     res["steps_per_second"] = 1.0 / res["seconds_per_step"]
-    res["simulated_per_wall"] = sum(c["steps"] - (chunks[i - 1]["steps"] if i else 1) for i, c in enumerate(chunks)) \
-        * sim.dt / (res["wall_seconds"] + reorder_wall)
+    # the timed chunks' steps (all but the first, untimed step) over their wall time and the re-sorts'
+    res["simulated_per_wall"] = (done - 1) * sim.dt / (res["wall_seconds"] + reorder_wall)
     print(f"{a.grains} rods, {model.n_spheres} spheres on {dev.name}: scene {t_scene:.1f} s + finalize {t_final:.1f} s, "
           f"first step {t_first:.1f} s, arrays {alloc / 2**30:.2f} GiB (device memory used {mem / 2**30 if mem else float('nan'):.2f} GiB), "
           f"{res['steps_per_second']:.2f} steps/s (" + (f"{a.sweeps} sweeps/step" if a.solver == "fixed" else
