@@ -216,8 +216,7 @@ def run_size(n_grains: int, device, sweeps: int = 50, steps: int = 20, reps: int
     sim.step(1)
     wp.synchronize_device(dev)
     first = time.perf_counter() - t0
-    used = int(sim.contacts.needed.numpy()[0])
-    if sim.contacts.capacity > 1.05 * (1.25 * used + 16):
+    if sim.contacts.capacity > 1.05 * sim.fitted_capacity():
         sim.fit_capacity()  # the buffers sized from the contacts measured (as the main job does once settled)
     t0 = time.perf_counter()
     sim.step(2)

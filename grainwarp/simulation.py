@@ -251,12 +251,16 @@ class Simulation(RunChecks):
         is known (40 per rod of 5 spheres, where a packed column holds under 9). Keeps the
         warm start; the next step recaptures the graph; a later excess still regrows the
         buffers (x 1.5, the batch redone), so no contact is lost. Returns the capacity."""
-        h = real("headroom", headroom, lo=1.0)
-        used = max(int(self.contacts.needed.numpy()[0]), int(self.contacts.count.numpy()[0]))
-        cap = max(64, int(h * used)) + 16
+        cap = self.fitted_capacity(headroom)
         if cap != self.contacts.capacity:
             self._allocate_contacts(cap, keep=self.contacts)
         return cap
+
+    def fitted_capacity(self, headroom: float = 1.25) -> int:
+        """The capacity `fit_capacity(headroom)` would size the buffers to (nothing changed)."""
+        h = real("headroom", headroom, lo=1.0)
+        used = max(int(self.contacts.needed.numpy()[0]), int(self.contacts.count.numpy()[0]))
+        return max(64, int(h * used)) + 16
 
     # ------------------------------------------------------------------ public
     @property
