@@ -52,6 +52,7 @@ class ModelBuilder:
         self._w: list[np.ndarray] = []
         self._fixed: list[np.ndarray] = []
         self.walls: list[dict] = []
+        self.fluid = None
         self._scenes = None  # (bodies, walls) per scene of an ensemble (`combine`)
 
     @classmethod
@@ -83,6 +84,9 @@ class ModelBuilder:
                 raise InputError(f"builders[{k}] has no grains: every scene needs at least one")
         out = cls(builders[0].dim, builders[0].mu, builders[0].mu_r)
         for b in builders:
+            if b.fluid is not None:
+                raise InputError("ModelBuilder.combine: an ensemble of immersed scenes is not supported (each scene "
+                                 "would need its own fluid); run the immersed scenes one by one")
             first = len(out.templates)
             out.templates.extend(b.templates)
             out._grain_template.extend(t + first for t in b._grain_template)
@@ -323,6 +327,24 @@ class ModelBuilder:
             raise ValueError("add_line is for 2D builders; use add_plane in 3D")
         return self.add_plane(normal, point, mu=mu, remove_at=remove_at, name=name, mu_r=mu_r)
 
+    # ------------------------------------------------------------------ fluid
+    def add_fluid(self, density: float, viscosity: float, spacing: float, lo, hi, sides: dict | None = None,
+                  inflow: dict | None = None, drag: str = "di_felice", every: int = 1, tol: float = 1e-6,
+                  max_iter: int = 400):
+        """Immerse the scene in a fluid filling the box [lo, hi] (3D only): `grainwarp.fluid.Fluid`
+        says what each argument is. The grains must lie inside the box (checked by
+        `Simulation`, with the cells' width against the grains' size). Returns the Fluid."""
+        from .fluid import Fluid
+
+        if self.dim != 3:
+            raise InputError("add_fluid: immersed grains are 3D only (the drag laws are those of spheres); this "
+                             "builder is 2D")
+        if self.fluid is not None:
+            raise InputError("add_fluid: the scene already has a fluid")
+        self.fluid = Fluid(density=density, viscosity=viscosity, spacing=spacing, lo=lo, hi=hi, sides=dict(sides or {}),
+                           inflow=dict(inflow or {}), drag=drag, every=every, tol=tol, max_iter=max_iter).check()
+        return self.fluid
+
     def _vector(self, name, a):
         a = _finite(name, a)
         if a.shape != (self.dim,):
@@ -425,6 +447,7 @@ class ModelBuilder:
                 w0=np.concatenate(self._w),
                 scene_body_start=body_start,
                 scene_wall_start=wall_start,
+                fluid=self.fluid,
             )
         return model
 

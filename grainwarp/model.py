@@ -91,6 +91,8 @@ class Model:
     # entries for one scene: its kernels read nothing more than before.
     scene_body_start: np.ndarray | None = None
     scene_wall_start: np.ndarray | None = None
+    # grainwarp.fluid.Fluid of an immersed scene (`ModelBuilder.add_fluid`), else None
+    fluid: object = None
 
     def __post_init__(self):
         if self.scene_body_start is None:

@@ -8,6 +8,8 @@ regrowth with a redo of the batch, snapshots, CUDA-graph capture, statistics.
 from __future__ import annotations
 
 
+import warnings
+
 import numpy as np
 import warp as wp
 
@@ -28,6 +30,9 @@ WARM_FIELDS = ("prev_sphere_start", "prev_sphere_count", "prev_partner", "prev_P
 # what detection alone computes, and what a step adds
 DETECTION_FIELDS = ("sphere_a", "partner", "body_a", "body_b", "normal", "point", "gap", "mu")
 STEP_FIELDS = DETECTION_FIELDS + ("tangent", "W", "P")
+
+
+FLUID_FIELDS = ("vel", "p", "phi", "eps", "eps_prev", "exchange", "exchange_sum")  # an immersed run's snapshot
 
 
 def _copy(dst, src, count=0):
@@ -109,9 +114,21 @@ class Simulation(RunChecks):
         self.stats.guards = dict(overlap=self.OVERLAP_WARN * 2.0 * model.r_min, dt=dt, alert=alert, reach=self.reach)
         self._check_scales()
         self.scratch = Scratch.allocate(model, self.settings)
+        if model.fluid is not None:
+            from .fluid import FluidRun
+
+            self.scratch.fluid = FluidRun(model, model.fluid, dt, g)
+            # the run's own model: its body_inv_mass holds each step's mobility 1 / (m + dt B)
+            # (the drag taken implicitly in the contact solve, `grainwarp.fluid.couple`)
+            import dataclasses
+
+            self.model = model = dataclasses.replace(model, body_inv_mass=wp.clone(model.body_inv_mass))
+            if not self.device.is_cuda:  # the CPU's pressure solve checks its residual on the host
+                self.use_graph = False
         cap = capacity if capacity is not None else max(64, 8 * model.n_spheres)
         self._allocate_contacts(int(cap))
         self._graph = None
+        self._fluid_graphs, self._fluid_eager = {}, set()
         self._overlap_warned = False
         self._ill_posed_warned = False
         self._energy_warned = False
@@ -195,6 +212,7 @@ class Simulation(RunChecks):
         self._backup_warm = {name: wp.empty(getattr(c, name).shape, dtype=getattr(c, name).dtype, device="cpu",
                                             pinned=cuda) for name in WARM_FIELDS}
         self._graph = None
+        self._fluid_graphs, self._fluid_eager = {}, set()
 
     def _snapshot(self):
         self._backup.copy_from(self.state)
@@ -202,6 +220,10 @@ class Simulation(RunChecks):
         for name in WARM_FIELDS:
             _copy(b[name], getattr(c, name))
         wp.copy(self._backup_counter, self.scratch.step_counter)
+        fr = self.scratch.fluid
+        if fr is not None:
+            self._backup_fluid = {k: wp.clone(getattr(fr, k)) for k in FLUID_FIELDS}
+            self._backup_fluid_first = fr._first
 
     def _restore(self):
         self.state.copy_from(self._backup)
@@ -209,6 +231,11 @@ class Simulation(RunChecks):
         for name in WARM_FIELDS:
             _copy(getattr(c, name), b[name])
         wp.copy(self.scratch.step_counter, self._backup_counter)
+        fr = self.scratch.fluid
+        if fr is not None:
+            for k in FLUID_FIELDS:
+                wp.copy(getattr(fr, k), self._backup_fluid[k])
+            fr._first = self._backup_fluid_first
 
     def allocated_bytes(self) -> int:
         """Bytes of every Warp array the model, state, contacts, scratch and snapshots hold,
@@ -289,6 +316,10 @@ class Simulation(RunChecks):
     def _run_batch(self, k: int):
         committed = len(self.stats)
         self._snapshot()
+        fr = self.scratch.fluid
+        if fr is not None:
+            fr.stats.zero_()
+            fr.host_iters, fr.host_unconverged = 0, 0
         try:
             self._launch_batch(k)
             slots = (committed + np.arange(k)) % self.HISTORY
@@ -296,6 +327,8 @@ class Simulation(RunChecks):
             sf3 = self.scratch.stats_float.numpy()[slots]
             si, sf = merge_scenes(si3, sf3) if self.model.n_scenes > 1 else (si3[:, 0], sf3[:, 0])
             self._check_batch(si, sf, committed, si3, sf3)
+            if fr is not None:
+                self._check_fluid(committed, k)
             self.stats.append(si3, sf3)  # the commit: steps_done follows from it
         except BaseException:
             if len(self.stats) == committed:
@@ -310,7 +343,12 @@ class Simulation(RunChecks):
     def _launch_batch(self, k: int):
         """k steps from the snapshot; redone from it with larger buffers on overflow."""
         while True:
-            for _ in range(k):
+            fr = self.scratch.fluid
+            first = len(self.stats)
+            for i in range(k):
+                if fr is not None and fr.spec.every > 1:  # the fluid steps after every every-th grain step
+                    self._step_once(fluid_step=(first + i + 1) % fr.spec.every == 0)
+                    continue
                 if self.use_graph and self._graph is None and self._eager_done:
                     # capture after one eager step, once every buffer has its size
                     with wp.ScopedCapture(device=self.device) as cap:
@@ -328,6 +366,53 @@ class Simulation(RunChecks):
             self._allocate_contacts(int(needed * 1.5) + 16, keep=self.contacts)
             self.contacts.needed.zero_()
             self._snapshot()
+
+    def _check_fluid(self, start: int, k: int):
+        """An immersed batch: non-finite fluid cells or a fluid CFL number above 1 raise
+        (the batch is rolled back); unconverged pressure solves are counted
+        (`stats.fluid`) and warned about once."""
+        fr = self.scratch.fluid
+        st = fr.stats.numpy()
+        iters = max(int(st[5]), fr.host_iters)
+        unconverged = int(st[4]) + fr.host_unconverged
+        rec = self.stats.__dict__.setdefault("fluid", dict(max_cfl=0.0, max_solid=0.0, max_continuity=0.0,
+                                                            max_cg_iterations=0, unconverged_solves=0,
+                                                            max_stiffness=0.0))
+        rec["max_stiffness"] = max(rec["max_stiffness"], float(st[6]))
+        if st[3] > 0:
+            raise FloatingPointError(f"steps {start}..{start + k - 1}: {int(st[3])} fluid cells hold non-finite "
+                                     f"velocities: the fluid diverged; lower dt (now {self.dt:g}) or Fluid.every "
+                                     f"(the simulation is back at step {start})")
+        if st[0] > 1.0:
+            raise FloatingPointError(f"steps {start}..{start + k - 1}: the fluid's CFL number |u| dt_f / h reached "
+                                     f"{st[0]:.3g} (> 1): the explicit advection is unstable; lower dt (now "
+                                     f"{self.dt:g}) or Fluid.every, or use wider cells (the simulation is back at "
+                                     f"step {start})")
+        rec["max_cfl"] = max(rec["max_cfl"], float(st[0]))
+        rec["max_solid"] = max(rec["max_solid"], float(st[1]))
+        rec["max_continuity"] = max(rec["max_continuity"], float(st[2]))
+        rec["max_cg_iterations"] = max(rec["max_cg_iterations"], iters)
+        rec["unconverged_solves"] += unconverged
+        if unconverged and "fluid_cg" not in self._warned:
+            self._warned.add("fluid_cg")
+            warnings.warn(f"steps {start}..{start + k - 1}: {unconverged} pressure solves stopped at "
+                          f"Fluid.max_iter = {fr.spec.max_iter} above Fluid.tol = {fr.spec.tol:g}: raise max_iter "
+                          "(sim.stats.fluid counts them)", RuntimeWarning, stacklevel=3)
+
+    def _step_once(self, fluid_step: bool):
+        """One step of an immersed run whose fluid steps every few grain steps: one graph
+        with the fluid's step and one without (each captured after its eager step)."""
+        graphs = self.__dict__.setdefault("_fluid_graphs", {})
+        key = bool(fluid_step)
+        if self.use_graph and key not in graphs and key in self.__dict__.setdefault("_fluid_eager", set()):
+            with wp.ScopedCapture(device=self.device) as cap:
+                stages.step(*self.stage_args, capturing=True, fluid_step=key)
+            graphs[key] = cap.graph
+        if key in graphs:
+            wp.capture_launch(graphs[key])
+        else:
+            stages.step(*self.stage_args, fluid_step=key)
+            self._fluid_eager.add(key)
 
     def _rollback(self):
         """Back to the batch's snapshot after an exception, once the device is idle (a
@@ -431,6 +516,9 @@ class Simulation(RunChecks):
         For comparing settings from one prepared packing; the two runs share nothing
         afterwards (the model is shared, and read only). history=True: the fork also keeps
         the statistics and the step count (a run that goes on with another dt or solver)."""
+        if self.scratch.fluid is not None:
+            raise InputError("fork: an immersed run (a model with a fluid) cannot be forked yet (the fluid's "
+                             "fields are not carried over)")
         st = self.settings
         kw = dict(dt=st.dt, gravity=tuple(float(x) for x in st.gravity), law=Law(st.law).name.lower(),
                   restitution=st.restitution, alert=st.alert, solver=st.solver, capacity=self.contacts.capacity,
@@ -466,6 +554,8 @@ class Simulation(RunChecks):
         (new body -> current body, within scenes) instead of the cell order. Returns the
         order used. The same physics to float32 round-off (the sums over a body's
         contacts change order), not the same bits."""
+        if self.scratch.fluid is not None:
+            raise InputError("reorder: an immersed run (a model with a fluid) cannot be re-sorted yet")
         wp.synchronize_device(self.device)
         old = self.model
         if order is None:
@@ -480,6 +570,7 @@ class Simulation(RunChecks):
         self.body_id = self.body_id[order]
         self.scratch.launch.clear()
         self._graph = None
+        self._fluid_graphs, self._fluid_eager = {}, set()
         self._eager_done = False
         self.fit_grid()
         wp.synchronize_device(self.device)
@@ -525,6 +616,7 @@ class Simulation(RunChecks):
             sc.grid_shape = shape
             sc.launch.clear()
             self._graph = None
+            self._fluid_graphs, self._fluid_eager = {}, set()
             self._eager_done = False
         return shape
 
@@ -558,6 +650,9 @@ class Simulation(RunChecks):
         strings, arrays, dicts of arrays), given back as `checkpoint_extra` on load."""
         from . import checkpoint
 
+        if self.scratch.fluid is not None:
+            raise InputError("save_checkpoint: checkpoints of immersed runs (a model with a fluid) are not written "
+                             "yet: the fluid's fields would be lost")
         checkpoint.save(self, path, extra)
 
     @classmethod

@@ -212,6 +212,7 @@ class Scratch:
     speed_sum: wp.array
     v_ref: wp.array
     launch: Launcher = field(repr=False)
+    fluid: object = None  # grainwarp.fluid.FluidRun of an immersed model (else None)
 
     @staticmethod
     def allocate(model: Model, settings: StepSettings) -> "Scratch":
@@ -623,14 +624,25 @@ def finish(model, state, contacts, scratch, settings):
         stage(model, state, contacts, scratch, settings)
 
 
-def step(model, state, contacts, scratch, settings, capturing: bool = False):
+def step(model, state, contacts, scratch, settings, capturing: bool = False, fluid_step: bool = True):
     """One Moreau-Jean step: the list of stages. Allocates nothing; when capturing, reads
-    nothing back."""
+    nothing back. An immersed model (scratch.fluid) adds the coupling after the free
+    velocities, the drag's exchange after the step and, when fluid_step (every
+    Fluid.every-th step), the fluid's own step at the end
+    (`grainwarp.fluid`)."""
     args = (model, state, contacts, scratch, settings)
     clear_step_stats(*args)
     reference_velocity(*args)
     detect(*args)
     free_velocities(*args)
+    if scratch.fluid is not None:
+        from . import fluid
+
+        fluid.couple(*args)
     prepare_contacts(*args)
     solve(*args, capturing=capturing)
     finish(*args)
+    if scratch.fluid is not None:
+        fluid.exchange(*args)
+        if fluid_step:
+            fluid.advance(*args)

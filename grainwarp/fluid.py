@@ -1,0 +1,321 @@
+"""Immersed grains: a volume-averaged fluid on a regular grid, two-way coupled to the grains.
+
+`Fluid` declares the fluid (`ModelBuilder.add_fluid`); a Simulation of a model that has one
+allocates a `FluidRun` (its fields and work arrays) and runs two more stages each step:
+
+    detect -> couple (porosity, the fluid's force on each sphere, the grains' velocity and
+    angular momentum kicked by it, its opposite deposited for the fluid) -> the grain step
+    (free velocities, contacts, solve, integrate) -> advance (the fluid's predictor with the
+    exchanged momentum, the pressure solve, the projection)
+
+Formulation (docs/immersed.md): Set I of Zhou et al. (2010) ("model A": the fluid carries
+-eps grad p, each grain feels -V grad p and the drag law), on a MAC grid, explicit
+upwind advection and viscosity, a projection onto div(eps u) = -d eps / dt whose
+variable-coefficient Poisson problem is solved matrix-free by Warp's conjugate gradient
+(`warp.optim.linear.cg`, Jacobi preconditioner) inside the step's graph. 3D only.
+
+Field shapes (n = (nx, ny, nz) cells of `spacing` h, C = nx ny nz):
+    vel (3, nx + 1, ny + 1, nz + 1) float: face velocities (component a on the a-faces)
+    p, eps, eps_prev (C,) float: pressure (Pa, gauge: 0 on open sides), porosity now and a step ago
+    cells are ordered (i ny + j) nz + k.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import warp as wp
+import warp.optim.linear as wpl
+
+from .checks import InputError, choice, count, real
+from .kernels import fluid as kf
+
+SIDES = ("x_lo", "x_hi", "y_lo", "y_hi", "z_lo", "z_hi")
+KINDS = {"wall": 0, "slip": 1, "open": 2, "inflow": 3}
+DRAGS = {"di_felice": 0, "gidaspow": 1, "stokes": 2}
+MIN_CELL_DIAMETERS = 2.0  # a cell at least this many grain diameters wide (unresolved coupling)
+
+
+@dataclass
+class Fluid:
+    """A Newtonian fluid filling the box [lo, hi] (3D), on cells `spacing` wide.
+
+    density (M/L^3) and viscosity (dynamic, M/(L T)) > 0; spacing: the cell width h; the
+    box must hold a whole number of cells along each axis (to 1e-6 h) and contain every
+    grain; sides: the condition of each side, {"x_lo": "wall", ...}, from "wall" (no slip,
+    the default), "slip", "open" (pressure 0: a free top; the fluid may leave or enter)
+    and "inflow" (a given superficial velocity into the domain, `inflow`, and no slip along
+    the side: a distributor plate); drag: "di_felice" (default), "gidaspow" (Ergun below
+    eps = 0.8, Wen and Yu above) or "stokes" (3 pi mu d U, the creeping-flow limit); every:
+    the fluid steps once every `every` grain steps (its time step every * dt); tol and
+    max_iter: the pressure solve's relative residual and cap.
+    """
+
+    density: float
+    viscosity: float
+    spacing: float
+    lo: tuple
+    hi: tuple
+    sides: dict = field(default_factory=dict)
+    inflow: dict = field(default_factory=dict)
+    drag: str = "di_felice"
+    every: int = 1
+    tol: float = 1e-6
+    max_iter: int = 400
+
+    def check(self):
+        self.density = real("Fluid.density", self.density, lo=0.0, lo_open=True)
+        self.viscosity = real("Fluid.viscosity", self.viscosity, lo=0.0, lo_open=True)
+        self.spacing = real("Fluid.spacing", self.spacing, lo=0.0, lo_open=True)
+        lo = np.asarray(self.lo, dtype=np.float64)
+        hi = np.asarray(self.hi, dtype=np.float64)
+        if lo.shape != (3,) or hi.shape != (3,) or not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+            raise InputError(f"Fluid.lo and Fluid.hi must be 3 finite numbers each, got {self.lo!r} and {self.hi!r}")
+        cells = (hi - lo) / self.spacing
+        n = np.rint(cells)
+        if np.any(n < 1) or np.any(np.abs(cells - n) > 1e-6 * np.maximum(n, 1)):
+            raise InputError(f"Fluid: the box {lo.tolist()} .. {hi.tolist()} must hold a whole number (>= 1) of "
+                             f"cells of spacing {self.spacing:g} along each axis; it holds {cells.tolist()}")
+        self.lo, self.hi = tuple(lo), tuple(hi)
+        self.shape = tuple(int(x) for x in n)
+        bad = set(self.sides) - set(SIDES)
+        if bad:
+            raise InputError(f"Fluid.sides: unknown side {sorted(bad)[0]!r}; the sides are {list(SIDES)}")
+        for s in SIDES:
+            choice(f"Fluid.sides[{s!r}]", self.sides.get(s, "wall"), list(KINDS))
+        bad = set(self.inflow) - {s for s in SIDES if self.sides.get(s) == "inflow"}
+        if bad:
+            raise InputError(f"Fluid.inflow: side {sorted(bad)[0]!r} is not an inflow side (Fluid.sides)")
+        for s, v in self.inflow.items():
+            real(f"Fluid.inflow[{s!r}]", v)
+        choice("Fluid.drag", self.drag, list(DRAGS))
+        self.every = count("Fluid.every", self.every, 1, 10**6)
+        self.tol = real("Fluid.tol", self.tol, lo=0.0, lo_open=True, hi=1.0)
+        self.max_iter = count("Fluid.max_iter", self.max_iter, 1, 10**6)
+        return self
+
+    @property
+    def bc(self) -> np.ndarray:
+        return np.array([KINDS[self.sides.get(s, "wall")] for s in SIDES], dtype=np.int32)
+
+    def check_model(self, model, sphere_x: np.ndarray, sphere_r: np.ndarray, grain_d: np.ndarray):
+        """Refuse a fluid the grains do not fit: 2D models, grains outside the box, and
+        cells narrower than MIN_CELL_DIAMETERS grain diameters (the unresolved drag and
+        porosity need several grains in a cell)."""
+        if model.dim != 3:
+            raise InputError("Fluid: immersed grains are 3D only (the drag laws are those of spheres); this model "
+                             "is 2D")
+        lo, hi = np.asarray(self.lo), np.asarray(self.hi)
+        out = np.any((sphere_x - sphere_r[:, None] < lo - 1e-9) | (sphere_x + sphere_r[:, None] > hi + 1e-9), axis=1)
+        if out.any():
+            k = int(np.argmax(out))
+            raise InputError(f"Fluid: the fluid box {lo.tolist()} .. {hi.tolist()} must contain the grains; sphere "
+                             f"{k} (centre {np.round(sphere_x[k], 6).tolist()}, radius {sphere_r[k]:g}) is not inside")
+        d = float(np.max(grain_d))
+        if self.spacing < MIN_CELL_DIAMETERS * d:
+            raise InputError(f"Fluid.spacing = {self.spacing:g} is below {MIN_CELL_DIAMETERS:g} grain diameters "
+                             f"({MIN_CELL_DIAMETERS * d:.4g}, volume-equivalent diameter {d:.4g}): the unresolved "
+                             "coupling averages over several grains a cell; use cells at least that wide")
+
+
+def sphere_volumes(model) -> np.ndarray:
+    """(n_spheres,) each sphere's share of its grain's union volume (the template's
+    mass / density, shared in proportion to r^3): the porosity counts overlaps once."""
+    r = model.sphere_radius.numpy().astype(np.float64)
+    body = model.sphere_body_host
+    vol = np.array([t.mass / t.density for t in model.templates])[model.body_template]
+    r3 = r**3
+    tot = np.bincount(body, weights=r3, minlength=model.n_bodies)
+    return vol[body] * r3 / tot[body]
+
+
+class FluidRun:
+    """The fluid's fields (`vel`, `p`, `eps`, `eps_prev`, `phi`) and work arrays for one
+    Simulation; `stats` (4,) the last fluid step's [max CFL, max solid fraction, max
+    continuity residual, non-finite cells] (`kernels/fluid.fluid_stats`)."""
+
+    def __init__(self, model, spec: Fluid, dt: float, gravity):
+        spec.check()
+        self.spec = spec
+        self.model = model
+        sv = sphere_volumes(model)
+        x = model.sphere_world(model.x0, model.q0)
+        spec.check_model(model, x, model.sphere_radius.numpy(), (6.0 * np.bincount(model.sphere_body_host, sv)
+                                                               / np.pi) ** (1.0 / 3.0))
+        self.dt_grain = float(dt)
+        self.dt = float(dt) * spec.every
+        h = spec.spacing
+        nu = spec.viscosity / spec.density
+        if nu * self.dt / h**2 > 1.0 / 6.0:
+            raise InputError(f"Fluid: the explicit viscous step needs nu dt_f / h^2 <= 1/6; nu = {nu:g}, dt_f = "
+                             f"{self.dt:g} (every {spec.every} grain steps), h = {h:g} give {nu * self.dt / h**2:.3g}: "
+                             "lower Fluid.every or dt, or use wider cells")
+        self.n = wp.vec3i(*spec.shape)
+        self.cells = int(np.prod(spec.shape))
+        nx, ny, nz = spec.shape
+        self.lo = wp.vec3(*np.asarray(spec.lo, np.float32))
+        self.h = float(h)
+        self.rho = float(spec.density)
+        self.mu = float(spec.viscosity)
+        self.nu = float(nu)
+        self.gravity = wp.vec3(*np.asarray(gravity, np.float32))
+        self.law = DRAGS[spec.drag]
+        bc = spec.bc
+        self.pin = 0.0 if np.any(bc == KINDS["open"]) else 1.0
+        inflow = np.zeros(6, np.float32)
+        for s, v in spec.inflow.items():
+            inflow[SIDES.index(s)] = v
+        C, S, N = self.cells, model.n_spheres, model.n_bodies
+        with wp.ScopedDevice(model.device):
+            self.bc = wp.array(bc, dtype=int)
+            self.inflow = wp.array(inflow, dtype=float)
+            self.vel = wp.zeros((3, nx + 1, ny + 1, nz + 1), dtype=float)
+            self.vel_star = wp.zeros_like(self.vel)
+            self.p = wp.zeros(C, dtype=float)
+            self.phi = wp.zeros(C, dtype=float)
+            self.rhs = wp.zeros(C, dtype=float)
+            self.inv_diag = wp.zeros(C, dtype=float)
+            self.eps = wp.ones(C, dtype=float)
+            self.eps_prev = wp.ones(C, dtype=float)
+            self.solid = wp.zeros(C, dtype=wp.int64)
+            self.exchange = wp.zeros((3, C), dtype=wp.int64)
+            self.stiff = wp.zeros(C, dtype=wp.int64)
+            self.exchange_sum = wp.zeros(1, dtype=wp.vec3d)
+            self.cell_u = wp.zeros(C, dtype=wp.vec3)
+            self.cell_grad_p = wp.zeros(C, dtype=wp.vec3)
+            self.sphere_volume = wp.array(sv.astype(np.float32), dtype=float)
+            self.sphere_beta = wp.zeros(S, dtype=float)
+            self.sphere_target = wp.zeros(S, dtype=wp.vec3)
+            self.sphere_pressure = wp.zeros(S, dtype=wp.vec3)
+            # the grains' own inverse masses; the run's model holds 1 / (m + dt B) instead
+            self.inv_mass0 = wp.clone(model.body_inv_mass)
+            self.stats = wp.zeros(7, dtype=float)
+        dev = model.device
+        A = wpl.LinearOperator((C, C), float, dev, self._matvec)
+        M = wpl.LinearOperator((C, C), float, dev, self._precondition)
+        # on a GPU the solve loops on the device (check_every=0: a conditional node in the
+        # step's graph); on the CPU the residual is read every 10 iterations
+        every = 0 if dev.is_cuda else 10
+        # atol: Warp takes max(tol |b|, atol), with atol = tol when not given: tol is relative here
+        self.cg = wpl.cg(A, self.rhs, self.phi, tol=spec.tol, atol=1e-30, maxiter=spec.max_iter, M=M, check_every=every,
+                         use_cuda_graph=dev.is_cuda, run=False)
+        self.host_iters = 0
+        self.host_unconverged = 0
+        self._first = True
+
+    def _matvec(self, x, y, z, alpha, beta):
+        wp.launch(kf.poisson_matvec, dim=self.model_shape, inputs=[self.n, self.bc, self.pin, self.eps, self.stiff, x, y,
+                  float(alpha), float(beta), z], device=self.model.device)
+
+    def _precondition(self, x, y, z, alpha, beta):
+        wp.launch(kf.jacobi_precondition, dim=self.cells, inputs=[self.inv_diag, x, y, float(alpha), float(beta), z],
+                  device=self.model.device)
+
+    @property
+    def model_shape(self):
+        return self.spec.shape
+
+    # ------------------------------------------------------------------ fields on the host
+    def fields(self) -> dict:
+        """Host copies: eps, p (nx, ny, nz); u (nx, ny, nz, 3) cell-centred velocity;
+        vel (3, nx + 1, ny + 1, nz + 1) face velocities."""
+        shape = self.spec.shape
+        vel = self.vel.numpy()
+        nx, ny, nz = shape
+        u = np.stack([0.5 * (vel[0, :-1, :ny, :nz] + vel[0, 1:, :ny, :nz]),
+                      0.5 * (vel[1, :nx, :-1, :nz] + vel[1, :nx, 1:, :nz]),
+                      0.5 * (vel[2, :nx, :ny, :-1] + vel[2, :nx, :ny, 1:])], axis=-1)
+        return dict(eps=self.eps.numpy().reshape(shape), p=self.p.numpy().reshape(shape), u=u, vel=vel)
+
+    def cell_centres(self) -> np.ndarray:
+        """(nx, ny, nz, 3) the cells' centres."""
+        h, lo = self.h, np.asarray(self.spec.lo)
+        ax = [lo[a] + h * (np.arange(n) + 0.5) for a, n in enumerate(self.spec.shape)]
+        return np.stack(np.meshgrid(*ax, indexing="ij"), axis=-1)
+
+    def fluid_momentum(self) -> np.ndarray:
+        """(3,) rho sum over the interior faces of eps_f u_f h^3 (float64 on the host)."""
+        f = self.fields()
+        eps = np.maximum(f["eps"], 0.2)
+        vel = f["vel"]
+        nx, ny, nz = self.spec.shape
+        out = np.zeros(3)
+        for a in range(3):
+            e = np.moveaxis(eps, a, 0)
+            ef = 0.5 * (e[:-1] + e[1:])
+            v = np.moveaxis(vel[a][:nx + (a == 0), :ny + (a == 1), :nz + (a == 2)], a, 0)[1:-1]
+            out[a] = self.rho * self.h**3 * float(np.sum(ef * v))
+        return out
+
+
+# ---------------------------------------------------------------------- stages
+def porosity(fr: FluidRun, sphere_x):
+    fr.solid.zero_()
+    wp.launch(kf.deposit_volume, dim=fr.model.n_spheres, inputs=[fr.lo, fr.h, fr.n, sphere_x, fr.sphere_volume,
+              fr.solid], device=fr.model.device)
+    wp.launch(kf.porosity, dim=fr.cells, inputs=[fr.solid, fr.eps], device=fr.model.device)
+
+
+def couple(model, state, contacts, scratch, settings):
+    """After the free velocities: the porosity, each sphere's fluid (velocity, pressure
+    gradient, drag coefficient; the cells' sum of them, for the fluid's implicit drag),
+    then each grain's free velocity, angular momentum and
+    mobility for the contact solve (`kernels/fluid.body_fluid_impulse`)."""
+    fr = scratch.fluid
+    m, dev = model, model.device
+    porosity(fr, scratch.sphere_x)
+    if fr._first:  # the first step: no history of eps (d eps / dt = 0)
+        wp.copy(fr.eps_prev, fr.eps)
+        fr._first = False
+    wp.launch(kf.cell_fields, dim=fr.spec.shape, inputs=[fr.n, fr.h, fr.rho, fr.gravity, fr.bc, fr.vel, fr.p,
+              fr.cell_u, fr.cell_grad_p], device=dev)
+    wp.launch(kf.sphere_drag, dim=m.n_spheres, inputs=[fr.law, fr.rho, fr.mu, fr.lo, fr.h, fr.n, m.sphere_body,
+              fr.sphere_volume, scratch.sphere_x, state.body_x, state.body_v, state.body_w, fr.eps, fr.cell_u,
+              fr.cell_grad_p, fr.sphere_beta, fr.sphere_target, fr.sphere_pressure], device=dev)
+    fr.stiff.zero_()
+    wp.launch(kf.deposit_stiffness, dim=m.n_spheres, inputs=[fr.dt, fr.rho, fr.lo, fr.h, fr.n, scratch.sphere_x,
+              fr.sphere_beta, fr.stiff], device=dev)
+    wp.launch(kf.body_fluid_impulse, dim=m.n_bodies, inputs=[settings.dt, fr.inv_mass0, m.body_sphere_start,
+              m.body_sphere_count, scratch.sphere_x, fr.sphere_beta, fr.sphere_target, fr.sphere_pressure,
+              state.body_x, state.body_v, scratch.inv_I_world, scratch.v_free, scratch.w_free, state.body_L,
+              m.body_inv_mass], device=dev)
+
+
+def exchange(model, state, contacts, scratch, settings):
+    """After the step: each sphere's drag impulse at the end velocities, opposite, into the
+    fluid's exchange buffer (every grain step; the fluid takes it at its next step)."""
+    fr = scratch.fluid
+    m = model
+    wp.launch(kf.deposit_momentum, dim=m.n_spheres, inputs=[settings.dt, fr.rho, fr.lo, fr.h, fr.n, m.sphere_body,
+              scratch.sphere_x, fr.sphere_beta, fr.sphere_target, state.body_v, fr.exchange, fr.exchange_sum],
+              device=m.device)
+
+
+def advance(model, state, contacts, scratch, settings):
+    """The fluid's step: u* (advection, viscosity, gravity, the exchanged momentum), the
+    pressure solve A phi = b by conjugate gradients, u = u* - grad phi, p = rho phi / dt,
+    the step's statistics; the exchange buffer is cleared for the next step."""
+    fr = scratch.fluid
+    dev = model.device
+    shape = fr.spec.shape
+    faces = (3, shape[0] + 1, shape[1] + 1, shape[2] + 1)
+    wp.launch(kf.predict, dim=faces, inputs=[fr.dt, fr.h, fr.nu, fr.rho, fr.n, fr.gravity, fr.bc, fr.inflow, fr.eps,
+              fr.stiff, fr.vel, fr.exchange, fr.vel_star], device=dev)
+    wp.launch(kf.divergence_rhs, dim=shape, inputs=[fr.dt, fr.h, fr.n, fr.eps, fr.eps_prev, fr.vel_star, fr.rhs],
+              device=dev)
+    wp.launch(kf.poisson_diagonal, dim=shape, inputs=[fr.n, fr.bc, fr.pin, fr.eps, fr.stiff, fr.inv_diag], device=dev)
+    res = fr.cg()
+    if isinstance(res[0], wp.array):  # device-side loop: counted on the device
+        wp.launch(kf.solve_check, dim=1, inputs=[res[0], res[1], res[2], fr.spec.max_iter, fr.stats], device=dev)
+    else:  # the CPU's host-checked loop
+        fr.host_iters = max(fr.host_iters, int(res[0]))
+        if res[1] > res[2] and int(res[0]) >= fr.spec.max_iter:
+            fr.host_unconverged += 1
+    wp.launch(kf.project, dim=faces, inputs=[fr.dt, fr.h, fr.rho, fr.n, fr.bc, fr.eps, fr.stiff, fr.phi, fr.vel_star, fr.vel],
+              device=dev)
+    wp.launch(kf.pressure_from_phi, dim=fr.cells, inputs=[fr.dt, fr.rho, fr.phi, fr.p], device=dev)
+    wp.launch(kf.fluid_stats, dim=shape, inputs=[fr.dt, fr.h, fr.n, fr.eps, fr.eps_prev, fr.vel, fr.stiff,
+              fr.stats], device=dev)
+    wp.copy(fr.eps_prev, fr.eps)
+    fr.exchange.zero_()

@@ -1,0 +1,668 @@
+"""Kernels of the volume-averaged fluid and its coupling to the grains (3D).
+
+The fluid lives on a regular MAC grid of cells h wide: cell (i, j, k) spans
+lo + h [i, i + 1] x [j, j + 1] x [k, k + 1]; the porosity eps, the pressure p and the
+exchanged momentum are cell values; velocity component a lives on the faces normal to a,
+in one padded array vel (3, nx + 1, ny + 1, nz + 1): vel[a, i, j, k] is the a-component
+on the lower a-face of cell (i, j, k) (index a runs 0..n_a, the others 0..n_b - 1).
+Formulation, boundaries, fixed-point deposits and the coupling: docs/immersed.md.
+
+Boundary codes, per side (2 a: the low side of axis a, 2 a + 1 the high side):
+WALL (no slip), SLIP (free slip), OPEN (p = 0, zero normal gradient), INFLOW (a given
+superficial normal velocity, no slip along it).
+"""
+
+import warp as wp
+
+WALL = wp.constant(0)
+SLIP = wp.constant(1)
+OPEN = wp.constant(2)
+INFLOW = wp.constant(3)
+EPS_MIN = wp.constant(0.2)  # the porosity the drag law and the fluid's 1/eps see at least
+VOL_UNITS = wp.constant(1099511627776.0)  # 2^40 fixed-point units of a cell's volume
+MOM_UNITS = wp.constant(1099511627776.0)  # 2^40 units of rho_f V_cell (m/s): 1e-12 m/s
+
+DRAG_DI_FELICE = wp.constant(0)
+DRAG_GIDASPOW = wp.constant(1)  # Ergun below eps 0.8, Wen-Yu above
+DRAG_STOKES = wp.constant(2)  # 3 pi mu d U (a test of the Stokes limit)
+
+
+@wp.func
+def cell_id(i: int, j: int, k: int, n: wp.vec3i):
+    return (i * n[1] + j) * n[2] + k
+
+
+@wp.func
+def clampi(i: int, n: int):
+    return wp.min(wp.max(i, 0), n - 1)
+
+
+@wp.func
+def cic(x: wp.vec3, lo: wp.vec3, h: float, n: wp.vec3i, corner: int):
+    """Cloud-in-cell: the cell (ids folded into the grid) and the weight of one of the 8
+    cell centres around x (corner bits: x, y, z upper). The weights of a point sum to 1
+    (a point beyond the last centre folds its weight onto the boundary cell), so that a
+    deposit keeps its total and the field it makes is continuous in x."""
+    s = (x - lo) / h - wp.vec3(0.5, 0.5, 0.5)
+    w = float(1.0)
+    c = wp.vec3i(0, 0, 0)
+    for a in range(3):
+        f = wp.floor(s[a])
+        t = s[a] - f
+        up = (corner >> a) & 1
+        i = int(f) + up
+        if up == 1:
+            w = w * t
+        else:
+            w = w * (1.0 - t)
+        c[a] = clampi(i, n[a])
+    return c, w
+
+
+@wp.func
+def deposit(x: wp.vec3, lo: wp.vec3, h: float, n: wp.vec3i, value: float, out: wp.array(dtype=wp.int64)):
+    """Add value (in fixed-point units) to the cells around x with its cloud-in-cell weights,
+    each share rounded to an integer: the same sums in any order."""
+    for corner in range(8):
+        c, w = cic(x, lo, h, n, corner)
+        q = wp.int64(wp.round(w * value))
+        if q != wp.int64(0):
+            wp.atomic_add(out, cell_id(c[0], c[1], c[2], n), q)
+
+
+# ---------------------------------------------------------------------- porosity
+@wp.kernel
+def deposit_volume(
+    lo: wp.vec3,
+    h: float,
+    n: wp.vec3i,
+    sphere_x: wp.array(dtype=wp.vec3),
+    sphere_volume: wp.array(dtype=float),  # each sphere's share of its grain's union volume
+    # Out (zero before):
+    solid: wp.array(dtype=wp.int64),  # (cells,) solid volume, VOL_UNITS per cell volume
+):
+    s = wp.tid()
+    deposit(sphere_x[s], lo, h, n, sphere_volume[s] / (h * h * h) * VOL_UNITS, solid)
+
+
+@wp.kernel
+def porosity(
+    solid: wp.array(dtype=wp.int64),
+    # Out:
+    eps: wp.array(dtype=float),
+):
+    c = wp.tid()
+    eps[c] = 1.0 - float(solid[c]) / VOL_UNITS
+
+
+@wp.func
+def eps_at(eps: wp.array(dtype=float), i: int, j: int, k: int, n: wp.vec3i):
+    return wp.max(eps[cell_id(clampi(i, n[0]), clampi(j, n[1]), clampi(k, n[2]), n)], EPS_MIN)
+
+
+@wp.func
+def face_eps(eps: wp.array(dtype=float), a: int, I: wp.vec3i, n: wp.vec3i):
+    """eps on the a-face I: the mean of its two cells (a boundary face: its one cell)."""
+    L = I
+    L[a] = I[a] - 1
+    R = I
+    R[a] = wp.min(I[a], n[a] - 1)
+    L[a] = wp.max(L[a], 0)
+    return 0.5 * (eps_at(eps, L[0], L[1], L[2], n) + eps_at(eps, R[0], R[1], R[2], n))
+
+
+@wp.func
+def cell_stiffness(stiff: wp.array(dtype=wp.int64), eps: wp.array(dtype=float), i: int, j: int, k: int,
+                   n: wp.vec3i):
+    c = cell_id(clampi(i, n[0]), clampi(j, n[1]), clampi(k, n[2]), n)
+    return float(stiff[c]) / MOM_UNITS / wp.max(eps[c], EPS_MIN)
+
+
+@wp.func
+def face_implicit(stiff: wp.array(dtype=wp.int64), eps: wp.array(dtype=float), a: int, I: wp.vec3i, n: wp.vec3i):
+    """1 + s on the a-face I (s the mean of its cells' drag stiffness): the fluid's drag is
+    implicit in its end velocity, so its increment and its pressure gradient are divided by
+    it (stable however light the fluid is against the grains' drag)."""
+    L = I
+    L[a] = wp.max(I[a] - 1, 0)
+    R = I
+    R[a] = wp.min(I[a], n[a] - 1)
+    return 1.0 + 0.5 * (cell_stiffness(stiff, eps, L[0], L[1], L[2], n) + cell_stiffness(stiff, eps, R[0], R[1], R[2], n))
+
+
+# ---------------------------------------------------------------------- coupling
+@wp.func
+def drag_coefficient(law: int, rho: float, mu: float, d: float, e: float, U: float):
+    """beta with F = beta U on one sphere of diameter d at porosity e, slip speed U
+    (interstitial): Di Felice 1994; Gidaspow (Ergun for e < 0.8, Wen and Yu above); Stokes."""
+    area = 0.25 * wp.pi * d * d
+    if law == DRAG_STOKES:
+        return 3.0 * wp.pi * mu * d
+    if law == DRAG_GIDASPOW and e < 0.8:
+        vol = wp.pi * d * d * d / 6.0
+        return vol * (150.0 * (1.0 - e) * mu / (e * d * d) + 1.75 * rho * U / d)
+    re = wp.max(rho * e * U * d / mu, 1.0e-12)
+    if law == DRAG_GIDASPOW:
+        cd = float(0.44)
+        if re < 1000.0:
+            cd = 24.0 / re * (1.0 + 0.15 * wp.pow(re, 0.687))
+        return 0.5 * cd * rho * area * wp.pow(e, -1.65) * U
+    cd = 0.63 + 4.8 / wp.sqrt(re)
+    cd = cd * cd
+    lg = 1.5 - wp.log10(re)
+    chi = 3.7 - 0.65 * wp.exp(-0.5 * lg * lg)
+    return 0.5 * cd * rho * area * e * e * wp.pow(e, -chi) * U
+
+
+@wp.func
+def cell_velocity(vel: wp.array4d(dtype=float), c: wp.vec3i):
+    return wp.vec3(
+        0.5 * (vel[0, c[0], c[1], c[2]] + vel[0, c[0] + 1, c[1], c[2]]),
+        0.5 * (vel[1, c[0], c[1], c[2]] + vel[1, c[0], c[1] + 1, c[2]]),
+        0.5 * (vel[2, c[0], c[1], c[2]] + vel[2, c[0], c[1], c[2] + 1]),
+    )
+
+
+@wp.kernel
+def cell_fields(
+    n: wp.vec3i,
+    h: float,
+    rho: float,
+    gravity: wp.vec3,
+    bc: wp.array(dtype=int),  # (6,)
+    vel: wp.array4d(dtype=float),
+    p: wp.array(dtype=float),
+    # Out:
+    cell_u: wp.array(dtype=wp.vec3),  # cell-centred fluid velocity
+    cell_grad_p: wp.array(dtype=wp.vec3),  # cell-centred pressure gradient
+):
+    """The velocity (mean of the two faces) and the pressure gradient (mean of the two
+    face gradients) at each cell centre. A wall-type face's gradient is the momentum
+    equation's there (rho g: the fluid at the wall does not accelerate normal to it); an
+    open face's is (0 - p) / (h / 2)."""
+    i, j, k = wp.tid()
+    I = wp.vec3i(i, j, k)
+    c = cell_id(i, j, k, n)
+    cell_u[c] = cell_velocity(vel, I)
+    g = wp.vec3(0.0, 0.0, 0.0)
+    for a in range(3):
+        s = float(0.0)
+        for side in range(2):
+            J = I
+            J[a] = I[a] - 1 + 2 * side
+            if J[a] < 0 or J[a] >= n[a]:
+                if bc[2 * a + side] == OPEN:
+                    if side == 1:
+                        s += -2.0 * p[c] / h
+                    else:
+                        s += 2.0 * p[c] / h
+                else:
+                    s += rho * gravity[a]
+            else:
+                dp = (p[cell_id(J[0], J[1], J[2], n)] - p[c]) / h
+                if side == 0:
+                    dp = -dp
+                s += dp
+        g[a] = 0.5 * s
+    cell_grad_p[c] = g
+
+
+@wp.kernel
+def sphere_drag(
+    law: int,
+    rho: float,
+    mu: float,
+    lo: wp.vec3,
+    h: float,
+    n: wp.vec3i,
+    sphere_body: wp.array(dtype=int),
+    sphere_volume: wp.array(dtype=float),
+    sphere_x: wp.array(dtype=wp.vec3),
+    body_x: wp.array(dtype=wp.vec3),
+    body_v: wp.array(dtype=wp.vec3),
+    body_w: wp.array(dtype=wp.vec3),
+    eps: wp.array(dtype=float),
+    cell_u: wp.array(dtype=wp.vec3),
+    cell_grad_p: wp.array(dtype=wp.vec3),
+    # Out:
+    sphere_beta: wp.array(dtype=float),  # the drag coefficient of the sphere (F = beta U)
+    sphere_target: wp.array(dtype=wp.vec3),  # u_f - w x r: the body velocity at which its drag vanishes
+    sphere_pressure: wp.array(dtype=wp.vec3),  # -V grad p (buoyancy and the dynamic part)
+):
+    """Each sphere's fluid: cloud-in-cell porosity, velocity u_f and pressure gradient at
+    its centre; its drag coefficient at the slip U = u_f - (v + w x r) of the start of the
+    step, for the volume-equivalent diameter of its share of the grain."""
+    s = wp.tid()
+    x = sphere_x[s]
+    e = float(0.0)
+    u = wp.vec3(0.0, 0.0, 0.0)
+    gp = wp.vec3(0.0, 0.0, 0.0)
+    for corner in range(8):
+        c, w = cic(x, lo, h, n, corner)
+        cc = cell_id(c[0], c[1], c[2], n)
+        e += w * wp.max(eps[cc], EPS_MIN)
+        u += w * cell_u[cc]
+        gp += w * cell_grad_p[cc]
+    b = sphere_body[s]
+    r = x - body_x[b]
+    target = u - wp.cross(body_w[b], r)
+    V = sphere_volume[s]
+    d = wp.pow(6.0 * V / wp.pi, 1.0 / 3.0)
+    sphere_beta[s] = drag_coefficient(law, rho, mu, d, wp.min(e, 1.0), wp.length(target - body_v[b]))
+    sphere_target[s] = target
+    sphere_pressure[s] = -V * gp
+
+
+@wp.kernel
+def deposit_stiffness(
+    dt: float,
+    rho: float,
+    lo: wp.vec3,
+    h: float,
+    n: wp.vec3i,
+    sphere_x: wp.array(dtype=wp.vec3),
+    sphere_beta: wp.array(dtype=float),
+    # Out (zero before):
+    stiff: wp.array(dtype=wp.int64),  # (cells,) dt_f sum(beta) / (rho V_cell), MOM_UNITS
+):
+    """The cells' drag coefficients, as the stiffness s = dt_f K / (rho eps V_cell) of the
+    fluid's drag (`face_implicit`) once divided by eps."""
+    s = wp.tid()
+    deposit(sphere_x[s], lo, h, n, dt * sphere_beta[s] / (rho * h * h * h) * MOM_UNITS, stiff)
+
+
+@wp.kernel
+def body_fluid_impulse(
+    dt: float,
+    body_inv_mass: wp.array(dtype=float),  # the grains' own 1 / m (0: fixed)
+    body_sphere_start: wp.array(dtype=int),
+    body_sphere_count: wp.array(dtype=int),
+    sphere_x: wp.array(dtype=wp.vec3),
+    sphere_beta: wp.array(dtype=float),
+    sphere_target: wp.array(dtype=wp.vec3),
+    sphere_pressure: wp.array(dtype=wp.vec3),
+    body_x: wp.array(dtype=wp.vec3),
+    body_v: wp.array(dtype=wp.vec3),
+    inv_I_world: wp.array(dtype=wp.mat33),
+    # In/out: the free velocities (gravity in), the angular momentum
+    v_free: wp.array(dtype=wp.vec3),
+    w_free: wp.array(dtype=wp.vec3),
+    body_L: wp.array(dtype=wp.vec3),
+    # Out: the mobility the contact solve uses this step
+    inv_mass_eff: wp.array(dtype=float),
+):
+    """Drag implicit in the step's end velocity, contacts included: with B = sum beta_s and
+    S = sum beta_s (u_s - w x r_s), m (v' - v) = dt (m g + S - B v' - V grad p) + P gives
+    v_free = (m (v + dt g) + dt S - dt V grad p) / (m + dt B) and the mobility
+    1 / (m + dt B) in place of 1 / m (so at rest on a floor the drag vanishes, and a
+    settling grain reaches the drag law's terminal velocity at any dt). The drag and
+    pressure torque is explicit, damped by 1 / (1 + dt sum beta_s |r_s|^2 |I^-1|) (no
+    overshoot of the spin), and enters L and w_free alike."""
+    b = wp.tid()
+    im = body_inv_mass[b]
+    if im <= 0.0:
+        inv_mass_eff[b] = 0.0
+        return
+    s0 = body_sphere_start[b]
+    B = float(0.0)
+    Br = float(0.0)
+    S = wp.vec3(0.0, 0.0, 0.0)
+    Fp = wp.vec3(0.0, 0.0, 0.0)
+    T = wp.vec3(0.0, 0.0, 0.0)
+    v = body_v[b]
+    for s in range(s0, s0 + body_sphere_count[b]):
+        beta = sphere_beta[s]
+        r = sphere_x[s] - body_x[b]
+        B += beta
+        Br += beta * wp.dot(r, r)
+        S += beta * sphere_target[s]
+        Fp += sphere_pressure[s]
+        T += wp.cross(r, beta * (sphere_target[s] - v) + sphere_pressure[s])
+    m = 1.0 / im
+    v_free[b] = (m * v_free[b] + dt * (S + Fp)) / (m + dt * B)
+    inv_mass_eff[b] = 1.0 / (m + dt * B)
+    Ai = inv_I_world[b]
+    lam = wp.max(wp.max(wp.length(Ai[0]), wp.length(Ai[1])), wp.length(Ai[2]))
+    dL = dt * T / (1.0 + dt * Br * lam)
+    body_L[b] = body_L[b] + dL
+    w_free[b] = w_free[b] + Ai * dL
+
+
+@wp.kernel
+def deposit_momentum(
+    dt: float,
+    rho: float,
+    lo: wp.vec3,
+    h: float,
+    n: wp.vec3i,
+    sphere_body: wp.array(dtype=int),
+    sphere_x: wp.array(dtype=wp.vec3),
+    sphere_beta: wp.array(dtype=float),
+    sphere_target: wp.array(dtype=wp.vec3),
+    body_v: wp.array(dtype=wp.vec3),  # the step's end velocities
+    # Out (zero before):
+    exchange: wp.array2d(dtype=wp.int64),  # (3, cells): the drag impulse on the fluid, MOM_UNITS
+    exchange_sum: wp.array(dtype=wp.vec3d),  # (1,): the sum of the unrounded impulses (for the balance check)
+):
+    """The equal and opposite drag impulse -J_s, J_s = dt beta_s (u_s - w x r_s - v'), of
+    each sphere (the grain's own drag of the step), spread over the cells with its
+    cloud-in-cell weights in integer units (any summation order gives the same sums)."""
+    s = wp.tid()
+    J = dt * sphere_beta[s] * (sphere_target[s] - body_v[sphere_body[s]])
+    q = 1.0 / (rho * h * h * h) * MOM_UNITS
+    for corner in range(8):
+        c, w = cic(sphere_x[s], lo, h, n, corner)
+        cc = cell_id(c[0], c[1], c[2], n)
+        for a in range(3):
+            m = wp.int64(wp.round(-w * J[a] * q))
+            if m != wp.int64(0):
+                wp.atomic_add(exchange, a, cc, m)
+    wp.atomic_add(exchange_sum, 0, wp.vec3d(wp.float64(-J[0]), wp.float64(-J[1]), wp.float64(-J[2])))
+
+
+# ---------------------------------------------------------------------- fluid step
+@wp.func
+def face_in(a: int, I: wp.vec3i, n: wp.vec3i):
+    ok = True
+    for b in range(3):
+        hi = n[b] - 1
+        if b == a:
+            hi = n[b]
+        if I[b] < 0 or I[b] > hi:
+            ok = False
+    return ok
+
+
+@wp.func
+def vel_ghost(vel: wp.array4d(dtype=float), bc: wp.array(dtype=int), a: int, I: wp.vec3i, n: wp.vec3i):
+    """Component a on face I, which may lie one cell beyond the grid along an axis b != a:
+    the ghost value that puts the side's condition on the boundary (no slip and inflow:
+    zero tangential velocity, -u; slip and open: zero gradient, +u)."""
+    J = I
+    sign = float(1.0)
+    for b in range(3):
+        if b != a:
+            side = int(-1)
+            if J[b] < 0:
+                J[b] = 0
+                side = 2 * b
+            elif J[b] >= n[b]:
+                J[b] = n[b] - 1
+                side = 2 * b + 1
+            if side >= 0:
+                t = bc[side]
+                if t == WALL or t == INFLOW:
+                    sign = -sign
+    return sign * vel[a, J[0], J[1], J[2]]
+
+
+@wp.kernel
+def predict(
+    dt: float,
+    h: float,
+    nu: float,
+    rho: float,
+    n: wp.vec3i,
+    gravity: wp.vec3,
+    bc: wp.array(dtype=int),
+    inflow: wp.array(dtype=float),  # (6,) superficial normal velocity of INFLOW sides (into the domain: +)
+    eps: wp.array(dtype=float),
+    stiff: wp.array(dtype=wp.int64),
+    vel: wp.array4d(dtype=float),
+    exchange: wp.array2d(dtype=wp.int64),
+    # Out:
+    vel_star: wp.array4d(dtype=float),
+):
+    """u* = u + [dt (-(u . grad) u + nu lap u + g) + (exchanged momentum) / (rho eps_f V)] / (1 + s)
+    on every interior face (first-order upwind advection; s the drag stiffness, `face_implicit`); boundary faces get their condition:
+    walls 0, inflow U / eps, open faces their own value plus dt g (the projection then corrects it)."""
+    a, i, j, k = wp.tid()
+    I = wp.vec3i(i, j, k)
+    if not face_in(a, I, n):
+        return
+    na = n[a]
+    if I[a] == 0 or I[a] == na:
+        side = 2 * a
+        inner = I
+        inner[a] = 1
+        sgn = float(1.0)
+        if I[a] == na:
+            side = 2 * a + 1
+            inner[a] = na - 1
+            sgn = -1.0
+        t = bc[side]
+        out = float(0.0)
+        if t == INFLOW:
+            out = sgn * inflow[side] / face_eps(eps, a, I, n)
+        elif t == OPEN:  # its own value and gravity: the projection sets what crosses it
+            out = vel[a, i, j, k] + dt * gravity[a]
+        vel_star[a, i, j, k] = out
+        return
+    u0 = vel[a, i, j, k]
+    adv = float(0.0)
+    lap = float(0.0)
+    for b in range(3):
+        Im = I
+        Im[b] = I[b] - 1
+        Ip = I
+        Ip[b] = I[b] + 1
+        um = vel_ghost(vel, bc, a, Im, n)
+        up = vel_ghost(vel, bc, a, Ip, n)
+        lap += up + um - 2.0 * u0
+        Ub = u0
+        if b != a:  # component b at this face: the mean of its 4 faces around it
+            J0 = I
+            J0[a] = I[a] - 1
+            J1 = J0
+            J1[b] = J0[b] + 1
+            J2 = I
+            J3 = I
+            J3[b] = I[b] + 1
+            Ub = 0.25 * (vel[b, J0[0], J0[1], J0[2]] + vel[b, J1[0], J1[1], J1[2]]
+                         + vel[b, J2[0], J2[1], J2[2]] + vel[b, J3[0], J3[1], J3[2]])
+        if Ub > 0.0:
+            adv += Ub * (u0 - um)
+        else:
+            adv += Ub * (up - u0)
+    # the exchanged momentum of the two cells, each cell's split between its two faces
+    # (a cell next to a boundary face gives all of it to its inner face)
+    L = I
+    L[a] = I[a] - 1
+    wl = float(0.5)
+    if L[a] == 0:
+        wl = 1.0
+    wr = float(0.5)
+    if I[a] == na - 1:
+        wr = 1.0
+    m = wl * float(exchange[a, cell_id(L[0], L[1], L[2], n)]) + wr * float(exchange[a, cell_id(i, j, k, n)])
+    ef = face_eps(eps, a, I, n)
+    inc = dt * (-adv / h + nu * lap / (h * h) + gravity[a]) + m / MOM_UNITS / ef
+    vel_star[a, i, j, k] = u0 + inc / face_implicit(stiff, eps, a, I, n)
+
+
+@wp.kernel
+def divergence_rhs(
+    dt: float,
+    h: float,
+    n: wp.vec3i,
+    eps: wp.array(dtype=float),
+    eps_prev: wp.array(dtype=float),
+    vel_star: wp.array4d(dtype=float),
+    # Out:
+    rhs: wp.array(dtype=float),
+):
+    """b = -h^2 (div(eps_f u*) + (eps - eps_prev) / dt): the right-hand side of
+    A phi = b, A = -h^2 div(eps_f grad) (`poisson_matvec`), phi = dt p / rho."""
+    i, j, k = wp.tid()
+    I = wp.vec3i(i, j, k)
+    c = cell_id(i, j, k, n)
+    div = float(0.0)
+    for a in range(3):
+        U = I
+        U[a] = I[a] + 1
+        div += face_eps(eps, a, U, n) * vel_star[a, U[0], U[1], U[2]] - face_eps(eps, a, I, n) * vel_star[a, i, j, k]
+    rhs[c] = -(h * div + h * h * (wp.max(eps[c], EPS_MIN) - wp.max(eps_prev[c], EPS_MIN)) / dt)
+
+
+@wp.func
+def poisson_row(n: wp.vec3i, bc: wp.array(dtype=int), pin: float, eps: wp.array(dtype=float),
+                stiff: wp.array(dtype=wp.int64), I: wp.vec3i, x: wp.array(dtype=float), apply: int):
+    """Row I of A: (A x)_I when apply, else the diagonal A_II (x unread)."""
+    c = cell_id(I[0], I[1], I[2], n)
+    xc = float(1.0)
+    if apply != 0:
+        xc = x[c]
+    s = float(0.0)
+    if c == 0:
+        s = pin * xc
+    for a in range(3):
+        for side in range(2):
+            J = I
+            J[a] = I[a] - 1 + 2 * side
+            F = I
+            F[a] = I[a] + side
+            coef = face_eps(eps, a, F, n) / face_implicit(stiff, eps, a, F, n)
+            if J[a] < 0 or J[a] >= n[a]:
+                if bc[2 * a + side] == OPEN:
+                    s += 2.0 * coef * xc
+            else:
+                xn = float(0.0)
+                if apply != 0:
+                    xn = x[cell_id(J[0], J[1], J[2], n)]
+                s += coef * (xc - xn)
+    return s
+
+
+@wp.kernel
+def poisson_matvec(
+    n: wp.vec3i,
+    bc: wp.array(dtype=int),
+    pin: float,  # added to cell 0's diagonal when no side is open (fixes the constant)
+    eps: wp.array(dtype=float),
+    stiff: wp.array(dtype=wp.int64),
+    x: wp.array(dtype=float),
+    y: wp.array(dtype=float),
+    alpha: float,
+    beta: float,
+    z: wp.array(dtype=float),
+):
+    """z = alpha A x + beta y, A x = sum over the cell's faces of a_f (x_c - x_nb),
+    a_f = eps_f / (1 + s_f): walls and inflow contribute nothing (Neumann), an open face
+    2 a_f x_c (p = 0 on it)."""
+    i, j, k = wp.tid()
+    c = cell_id(i, j, k, n)
+    s = poisson_row(n, bc, pin, eps, stiff, wp.vec3i(i, j, k), x, 1)
+    z[c] = alpha * s + beta * y[c]
+
+
+@wp.kernel
+def poisson_diagonal(
+    n: wp.vec3i,
+    bc: wp.array(dtype=int),
+    pin: float,
+    eps: wp.array(dtype=float),
+    stiff: wp.array(dtype=wp.int64),
+    # Out:
+    inv_diag: wp.array(dtype=float),
+):
+    i, j, k = wp.tid()
+    c = cell_id(i, j, k, n)
+    s = poisson_row(n, bc, pin, eps, stiff, wp.vec3i(i, j, k), inv_diag, 0)
+    inv_diag[c] = 1.0 / wp.max(s, 1.0e-12)
+
+
+@wp.kernel
+def jacobi_precondition(inv_diag: wp.array(dtype=float), x: wp.array(dtype=float), y: wp.array(dtype=float),
+                        alpha: float, beta: float, z: wp.array(dtype=float)):
+    c = wp.tid()
+    z[c] = alpha * inv_diag[c] * x[c] + beta * y[c]
+
+
+@wp.kernel
+def project(
+    dt: float,
+    h: float,
+    rho: float,
+    n: wp.vec3i,
+    bc: wp.array(dtype=int),
+    eps: wp.array(dtype=float),
+    stiff: wp.array(dtype=wp.int64),
+    phi: wp.array(dtype=float),
+    vel_star: wp.array4d(dtype=float),
+    # Out:
+    vel: wp.array4d(dtype=float),
+):
+    """u = u* - grad phi / (1 + s_f) on interior and open faces (walls and inflow keep u*)."""
+    a, i, j, k = wp.tid()
+    I = wp.vec3i(i, j, k)
+    if not face_in(a, I, n):
+        return
+    u = vel_star[a, i, j, k]
+    na = n[a]
+    L = I
+    L[a] = I[a] - 1
+    f = face_implicit(stiff, eps, a, I, n) * h
+    if I[a] == 0:
+        if bc[2 * a] == OPEN:
+            u = u - 2.0 * phi[cell_id(i, j, k, n)] / f
+    elif I[a] == na:
+        if bc[2 * a + 1] == OPEN:
+            u = u + 2.0 * phi[cell_id(L[0], L[1], L[2], n)] / f
+    else:
+        u = u - (phi[cell_id(i, j, k, n)] - phi[cell_id(L[0], L[1], L[2], n)]) / f
+    vel[a, i, j, k] = u
+
+
+@wp.kernel
+def solve_check(
+    cg_iter: wp.array(dtype=int),
+    r_norm_sq: wp.array(dtype=float),
+    atol_sq: wp.array(dtype=float),
+    max_iter: int,
+    # Out: [4] the fluid steps whose pressure solve stopped at max_iter unconverged, [5] the most iterations
+    out: wp.array(dtype=float),
+):
+    if r_norm_sq[0] > atol_sq[0] and cg_iter[0] >= max_iter:
+        out[4] = out[4] + 1.0
+    out[5] = wp.max(out[5], float(cg_iter[0]))
+
+
+@wp.kernel
+def pressure_from_phi(dt: float, rho: float, phi: wp.array(dtype=float), p: wp.array(dtype=float)):
+    c = wp.tid()
+    p[c] = rho * phi[c] / dt
+
+
+@wp.kernel
+def fluid_stats(
+    dt: float,
+    h: float,
+    n: wp.vec3i,
+    eps: wp.array(dtype=float),
+    eps_prev: wp.array(dtype=float),
+    vel: wp.array4d(dtype=float),
+    stiff: wp.array(dtype=wp.int64),
+    # Out (zero at the start of a batch): [max |u| dt / h, max (1 - eps), max |continuity
+    # residual| dt (a fraction of the cell's volume per step), non-finite cells, unconverged
+    # pressure solves, most CG iterations (`solve_check`), the coupling's stiffness s =
+    # dt sum(beta) / (rho eps V_cell) at most (`reduce_drag`)]
+    out: wp.array(dtype=float),
+):
+    i, j, k = wp.tid()
+    I = wp.vec3i(i, j, k)
+    c = cell_id(i, j, k, n)
+    u = cell_velocity(vel, I)
+    div = float(0.0)
+    for a in range(3):
+        U = I
+        U[a] = I[a] + 1
+        div += face_eps(eps, a, U, n) * vel[a, U[0], U[1], U[2]] - face_eps(eps, a, I, n) * vel[a, i, j, k]
+    res = div * dt / h + wp.max(eps[c], EPS_MIN) - wp.max(eps_prev[c], EPS_MIN)
+    cfl = wp.max(wp.max(wp.abs(u[0]), wp.abs(u[1])), wp.abs(u[2])) * dt / h
+    if cfl == cfl and div == div:
+        wp.atomic_max(out, 0, cfl)
+        wp.atomic_max(out, 2, wp.abs(res))
+    else:
+        wp.atomic_add(out, 3, 1.0)
+    wp.atomic_max(out, 1, 1.0 - eps[c])
+    wp.atomic_max(out, 6, float(stiff[c]) / MOM_UNITS / wp.max(eps[c], EPS_MIN))

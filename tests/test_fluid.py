@@ -1,0 +1,269 @@
+"""Immersed grains (grainwarp.fluid): the fluid at rest, the porosity, the momentum
+exchange, one settling sphere against Stokes, determinism, and bad input."""
+
+import numpy as np
+import pytest
+import warp as wp
+
+from grainwarp import fluid as gf
+from grainwarp import shapes
+from grainwarp.builder import ModelBuilder
+from grainwarp.checks import InputError
+from grainwarp.simulation import Simulation
+from grainwarp.union import solid_fraction
+
+from conftest import G, requires_cuda
+
+RHO_S, RHO_F = 2500.0, 1000.0
+
+
+def immersed(grains, h, n, sides=None, mu_f=1e-3, rho_f=RHO_F, drag="di_felice", floor=True, shape=None,
+             device="cpu", **fluid):
+    """A model of `shape` grains (default a sphere of diameter 2 mm) at the given
+    positions in a fluid box of n cells of width h from the origin."""
+    b = ModelBuilder(mu=0.3)
+    t = b.add_shape(shape or shapes.sphere(1e-3), RHO_S)
+    for x in grains:
+        b.add_grain(t, x)
+    if floor:
+        b.add_plane([0, 0, 1], [0, 0, 0])
+    b.add_fluid(rho_f, mu_f, h, [0, 0, 0], list(np.asarray(n) * h), sides=sides, drag=drag, **fluid)
+    return b.finalize(device)
+
+
+def test_fluid_at_rest_is_hydrostatic_and_a_resting_grain_weighs_its_buoyant_weight():
+    """Open top: p = rho_f g (H - z) at the cell centres, the fluid stays at rest, and a
+    sphere resting on the floor presses on it with (m - rho_f V) g dt per step."""
+    h, n = 0.006, (4, 4, 6)
+    d = 2e-3
+    m = immersed([[0.012, 0.012, d / 2]], h, n, sides={"z_hi": "open"})
+    sim = Simulation(m, 1e-3)
+    sim.step(30)
+    fr = sim.scratch.fluid
+    f = fr.fields()
+    z = fr.cell_centres()[..., 2]
+    p_exact = RHO_F * G * (n[2] * h - z)
+    assert np.max(np.abs(f["p"] - p_exact)) < 1e-4 * RHO_F * G * n[2] * h
+    assert np.max(np.abs(f["u"])) < 1e-3 * G * 1e-3  # to the pressure solve's tolerance
+    V = np.pi * d**3 / 6
+    c = sim.contact_arrays(("body_b", "P"))
+    floor = c["body_b"] < 0
+    assert floor.sum() == 1
+    np.testing.assert_allclose(c["P"][floor][0, 0], (RHO_S - RHO_F) * V * G * 1e-3, rtol=2e-3)
+    assert sim.stats.fluid["unconverged_solves"] == 0
+
+
+def test_closed_box_pressure_gradient_is_hydrostatic():
+    h, n = 0.006, (3, 3, 5)
+    m = immersed([[0.009, 0.009, 1e-3]], h, n)
+    sim = Simulation(m, 1e-3)
+    sim.step(10)
+    p = sim.scratch.fluid.fields()["p"]
+    np.testing.assert_allclose(np.diff(p, axis=2), -RHO_F * G * h, rtol=1e-4)
+    assert np.max(np.abs(np.diff(p, axis=0))) < 1e-5 * RHO_F * G * h
+
+
+def _rods(rng, count, box, d=1e-3, aspect=4, spheres=5):
+    """Non-overlapping rods of overlapping spheres at random positions and orientations
+    inside box (lo, hi)."""
+    rod = shapes.rod(aspect, d, spheres)
+    lo, hi = np.asarray(box[0]), np.asarray(box[1])
+    reach = 0.5 * aspect * d
+    placed, quats = [], []
+    for _ in range(100 * count):
+        if len(placed) == count:
+            break
+        x = rng.uniform(lo + reach, hi - reach)
+        if all(np.linalg.norm(x - y) > 2 * reach + 1e-4 for y in placed):
+            placed.append(x)
+            q = rng.normal(size=4)
+            quats.append(q / np.linalg.norm(q))
+    assert len(placed) == count, "the box is too small for that many rods"
+    return rod, np.array(placed), np.array(quats)
+
+
+def test_porosity_counts_overlaps_once_and_integrates_to_the_grains_union_volume(rng):
+    h, L = 0.004, 0.024
+    rod, x, q = _rods(rng, 40, ([0, 0, 0], [L] * 3), spheres=9)
+    b = ModelBuilder(mu=0.3)
+    t = b.add_shape(rod, RHO_S)
+    b.add_grains(t, x, quat=q)
+    b.add_fluid(RHO_F, 1e-3, h, [0, 0, 0], [L] * 3)
+    sim = Simulation(b.finalize("cpu"), 1e-4)
+    sim.step(1)
+    eps = sim.scratch.fluid.fields()["eps"]
+    solid = float(np.sum(1.0 - eps)) * h**3
+    tmpl = sim.model.templates[0]
+    union = 40 * tmpl.mass / tmpl.density
+    assert abs(solid - union) < 1e-6 * union
+    # the union volume itself, by an independent voxel count of the spheres' union
+    sx = sim.model.sphere_world(sim.model.x0, sim.model.q0)
+    r = sim.model.sphere_radius.numpy()
+    voxel = float(np.sum(solid_fraction(sx, r, [0, 0, 0], [L] * 3, (48, 48, 48), sub=4))) * (L / 48) ** 3
+    assert abs(voxel - union) < 0.01 * union
+    assert np.sum(4 / 3 * np.pi * r**3) > 1.5 * union  # the spheres' own volumes overlap
+
+
+def test_porosity_is_continuous_as_a_grain_crosses_a_cell_face():
+    """A sphere moved across a cell face in steps of h / 50: no cell's porosity jumps by
+    more than the kernel's slope allows (V / V_cell / 50), where a nearest-cell count
+    would jump by V / V_cell at the face."""
+    h, n = 0.006, (4, 4, 4)
+    m = immersed([[0.009, 0.009, 0.009]], h, n, floor=False)  # y, z at a cell centre
+    sim = Simulation(m, 1e-4, gravity=(0, 0, 0))
+    fr = sim.scratch.fluid
+    V = np.pi * (2e-3) ** 3 / 6
+    prev, jumps = None, []
+    for x in np.linspace(0.009, 0.015, 51):  # from the centre of cell 1 to the centre of cell 2
+        sim.state.body_x.assign(np.array([[x, 0.009, 0.009]], np.float32))
+        from grainwarp import stages
+
+        stages.sphere_positions(*sim.stage_args)
+        gf.porosity(fr, sim.scratch.sphere_x)
+        e = fr.eps.numpy().copy()
+        if prev is not None:
+            jumps.append(np.max(np.abs(e - prev)))
+        prev = e
+    assert max(jumps) < 1.05 * V / h**3 / 50
+    assert max(jumps) > 0.9 * V / h**3 / 50  # it does move
+
+
+def test_drag_impulse_on_the_grains_is_deposited_opposite_in_the_fluid():
+    """No gravity, a rod moving through a fluid at rest: the grain's momentum change over
+    a step equals minus what the fluid receives, to the float32 round-off of the velocities
+    it is measured from, and the integer deposit holds the same total to its quantum."""
+    h, n = 0.006, (5, 5, 5)
+    rod = shapes.rod(4, 1e-3, 5)
+    b = ModelBuilder(mu=0.3)
+    t = b.add_shape(rod, RHO_S)
+    b.add_grain(t, [0.015, 0.015, 0.015], vel=[0.05, -0.02, 0.03], omega=[3.0, 1.0, -2.0])
+    b.add_fluid(RHO_F, 1e-3, h, [0, 0, 0], [0.03] * 3)
+    sim = Simulation(b.finalize("cpu"), 1e-4, gravity=(0, 0, 0))
+    fr = sim.scratch.fluid
+    m = sim.model.body_mass_host[0]
+    for _ in range(3):
+        v0 = sim.state.body_v.numpy()[0].astype(np.float64)
+        fr.exchange_sum.zero_()
+        from grainwarp import fluid, stages
+
+        args = sim.stage_args
+        stages.clear_step_stats(*args)
+        stages.reference_velocity(*args)
+        stages.detect(*args)
+        stages.free_velocities(*args)
+        fluid.couple(*args)
+        stages.prepare_contacts(*args)
+        stages.solve(*args)
+        stages.finish(*args)
+        fluid.exchange(*args)
+        # the grain's momentum change less its pressure force (Set I: the fluid carries
+        # -eps grad p itself; only the drag is exchanged)
+        pressure = 1e-4 * fr.sphere_pressure.numpy().astype(np.float64).sum(axis=0)
+        dp_grain = m * (sim.state.body_v.numpy()[0].astype(np.float64) - v0) - pressure
+        to_fluid = fr.exchange_sum.numpy()[0]
+        assert np.linalg.norm(dp_grain) > 1e-9
+        ulp = m * 4 * np.finfo(np.float32).eps * np.max(np.abs(v0))  # of m (v1 - v0) in float32
+        np.testing.assert_allclose(to_fluid, -dp_grain, rtol=0, atol=ulp)
+        assert ulp < 1e-3 * np.linalg.norm(dp_grain)
+        q = RHO_F * h**3 / float(gf.kf.MOM_UNITS)
+        deposited = fr.exchange.numpy()[:3].sum(axis=1) * q
+        np.testing.assert_allclose(deposited, to_fluid, rtol=0, atol=5 * 8 * q)
+        fluid.advance(*args)
+
+
+def test_a_sphere_settles_at_the_stokes_velocity():
+    """Creeping flow (Re about 0.007), cells 10 diameters wide: the settling velocity is
+    the Stokes velocity (rho_s - rho_f) g d^2 / (18 mu) within 3 % (docs/immersed.md: the
+    error against h / d)."""
+    d, mu, rho_f = 2e-3, 1.0, 1260.0
+    h, n = 10 * d, (6, 6, 8)
+    m = immersed([[3 * h, 3 * h, 6 * h]], h, n, mu_f=mu, rho_f=rho_f, drag="stokes")
+    sim = Simulation(m, 1e-3)
+    sim.step(150)
+    u = -sim.state.body_v.numpy()[0, 2]
+    u_stokes = (RHO_S - rho_f) * G * d**2 / (18 * mu)
+    assert abs(u / u_stokes - 1) < 0.03
+    assert u / u_stokes > 1.0  # the fluid it drags along (docs/immersed.md)
+
+
+def test_immersed_runs_are_bit_for_bit_repeatable(rng):
+    rod, x, q = _rods(rng, 12, ([0, 0, 0.004], [0.018, 0.018, 0.018]))
+
+    def run():
+        b = ModelBuilder(mu=0.3)
+        t = b.add_shape(rod, RHO_S)
+        b.add_grains(t, x, quat=q)
+        b.add_plane([0, 0, 1], [0, 0, 0])
+        b.add_fluid(RHO_F, 1e-3, 0.006, [0, 0, 0], [0.018, 0.018, 0.024], sides={"z_hi": "open"})
+        sim = Simulation(b.finalize("cpu"), 2e-4)
+        sim.step(40)
+        return sim.state.body_x.numpy().copy(), sim.scratch.fluid.vel.numpy().copy()
+
+    (x1, v1), (x2, v2) = run(), run()
+    assert np.array_equal(x1, x2) and np.array_equal(v1, v2)
+    assert np.max(np.abs(v1)) > 0  # the grains stirred the fluid
+
+
+@pytest.mark.parametrize("change, match", [
+    (dict(rho_f=0.0), "Fluid.density"),
+    (dict(mu_f=-1.0), "Fluid.viscosity"),
+    (dict(h=0.003, n=(6, 6, 6)), "Fluid.spacing = 0.003 is below 2 grain diameters"),
+    (dict(sides={"top": "open"}), "unknown side 'top'"),
+    (dict(sides={"z_hi": "porous"}), "z_hi"),
+    (dict(every=1.5), "Fluid.every"),
+    (dict(inflow={"z_lo": 0.1}), "not an inflow side"),
+    (dict(drag="newton"), "Fluid.drag"),
+])
+def test_bad_fluid_input_names_the_parameter(change, match):
+    kw = dict(h=0.006, n=(3, 3, 3))
+    kw.update(change)
+    h = kw.pop("h")
+    with pytest.raises(InputError, match=match):
+        m = immersed([[0.009, 0.009, 0.009]], h, kw.pop("n"), **kw)
+        Simulation(m, 1e-3)
+
+
+def test_fluid_box_must_contain_the_grains_and_hold_whole_cells():
+    with pytest.raises(InputError, match="must contain the grains; sphere 0"):
+        Simulation(immersed([[0.0005, 0.009, 0.009]], 0.006, (3, 3, 3)), 1e-3)
+    b = ModelBuilder()
+    with pytest.raises(InputError, match="whole number"):
+        b.add_fluid(RHO_F, 1e-3, 0.006, [0, 0, 0], [0.02, 0.018, 0.018])
+    with pytest.raises(InputError, match="3D only"):
+        ModelBuilder(dim=2).add_fluid(RHO_F, 1e-3, 0.006, [0, 0, 0], [0.018] * 3)
+
+
+def test_explicit_viscous_limit_is_refused_with_the_numbers():
+    with pytest.raises(InputError, match="nu dt_f / h"):
+        Simulation(immersed([[0.009, 0.009, 0.009]], 0.006, (3, 3, 3), mu_f=100.0), 1e-3)
+
+
+def test_fluid_every_k_steps_matches_its_own_dt():
+    """every = 2 at dt equals, for the fluid at rest, every = 1 at 2 dt: the same hydrostatic
+    pressure; the run counts its fluid steps from the grain steps."""
+    h, n = 0.006, (3, 3, 4)
+    sim = Simulation(immersed([[0.009, 0.009, 1e-3]], h, n, sides={"z_hi": "open"}, every=2), 5e-4)
+    sim.step(9)
+    z = sim.scratch.fluid.cell_centres()[..., 2]
+    np.testing.assert_allclose(sim.scratch.fluid.fields()["p"], RHO_F * G * (n[2] * h - z), rtol=1e-4)
+    assert sim.scratch.fluid.dt == pytest.approx(1e-3)
+
+
+@requires_cuda
+def test_cuda_immersed_graph_equals_eager():
+    rng = np.random.default_rng(5)
+    rod, x, q = _rods(rng, 12, ([0, 0, 0.004], [0.018, 0.018, 0.018]))
+
+    def run(use_graph):
+        b = ModelBuilder(mu=0.3)
+        t = b.add_shape(rod, RHO_S)
+        b.add_grains(t, x, quat=q)
+        b.add_plane([0, 0, 1], [0, 0, 0])
+        b.add_fluid(RHO_F, 1e-3, 0.006, [0, 0, 0], [0.018, 0.018, 0.024], sides={"z_hi": "open"})
+        sim = Simulation(b.finalize("cuda:0"), 2e-4, use_graph=use_graph)
+        sim.step(30)
+        return sim.state.body_x.numpy().copy(), sim.scratch.fluid.vel.numpy().copy()
+
+    (x1, v1), (x2, v2) = run(True), run(False)
+    np.testing.assert_allclose(x1, x2, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(v1, v2, rtol=0, atol=1e-6)
