@@ -285,6 +285,11 @@ class ModelBuilder:
         return np.arange(first, first + n)
 
     @property
+    def grain_positions(self) -> np.ndarray:
+        """(n_bodies, dim) the centres of mass of the grains added so far."""
+        return np.concatenate(self._x) if self._x else np.zeros((0, self.dim))
+
+    @property
     def n_bodies(self) -> int:
         return int(sum(len(a) for a in self._x))
 

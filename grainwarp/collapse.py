@@ -127,6 +127,20 @@ def parser() -> Parser:
                    help="replace --out if it exists (a finished run's file is kept otherwise)")
     p.add_argument("--resume", action="store_true",
                    help="go on with the interrupted or killed run at --out from its checkpoint (the same options)")
+    p.add_argument("--fluid-density", type=cli_real(0.0), default=0.0,
+                   help="immerse the column in a fluid of this density, kg/m^3 (0: dry; 3D only; docs/immersed.md)")
+    p.add_argument("--fluid-viscosity", type=cli_real(0.0, lo_open=True), default=1e-3,
+                   help="the fluid's dynamic viscosity, Pa s (default water's 1e-3)")
+    p.add_argument("--fluid-cell", type=cli_real(2.0, 100.0), default=3.0,
+                   help="the fluid's cell width in grain diameters (volume-equivalent; at least 2)")
+    p.add_argument("--fluid-length", type=cli_real(0.0, lo_open=True), default=None,
+                   help="the fluid box's length along the flow from the back wall, m (default 6 L0): grains must "
+                        "stay inside it")
+    p.add_argument("--fluid-height", type=cli_real(0.0, lo_open=True), default=None,
+                   help="the fluid box's height, m (default 1.25 times the rained column's top)")
+    p.add_argument("--fluid-top", choices=("open", "wall"), default="open", help="the fluid box's top: open (p = 0) or a lid")
+    p.add_argument("--fluid-drag", choices=("di_felice", "gidaspow", "stokes"), default="di_felice",
+                   help="the drag law (Fluid.drag)")
     p.add_argument("--set", metavar="SECTION.KEY=VALUE", action="append",
                    help="set one key of the scene (after the scene file and the options; repeatable)")
     p.add_argument("--print-defaults", action="store_true", help="print a complete scene file of the defaults and exit")
@@ -174,6 +188,16 @@ def parse(argv=None):
     if a.size_spread > 0 and a.shape != "rod":
         p.error(f"argument --size-spread: sizes spread the rod family (--shape rod, spheres with --aspect 1), "
                 f"got --shape {a.shape}")
+    if a.fluid_density > 0:
+        if a.dim != 3:
+            p.error("argument --fluid-density: immersed columns are 3D only (add --dim 3)")
+        if a.replicas > 1:
+            p.error("argument --fluid-density: immersed columns run one replica at a time (--replicas 1)")
+        if a.reorder_every:
+            p.error("argument --reorder-every: an immersed run cannot be re-sorted yet (0)")
+        if a.resume:
+            p.error("argument --resume: immersed runs write no checkpoints yet; run again without --resume")
+        a.checkpoint_every = 0  # (none is written: Simulation.save_checkpoint refuses immersed runs)
     if a.column_aspect is not None:
         a.grains = grains_for_aspect(a)
         if a.grains > 10**9:
@@ -335,9 +359,29 @@ def plot_summary(path, model, st0, st, a, H0, ext, orient0, orient):
     plt.close(fig)
 
 
+def immerse(builder, a):
+    """--fluid-density > 0: the column's fluid, a box from the back wall (x = 0), the floor
+    and the channel's sides, --fluid-length long and --fluid-height high, cells
+    --fluid-cell grain diameters wide (rounded so that the box holds whole cells)."""
+    x = builder.grain_positions
+    reach = 0.5 * a.aspect * a.diameter
+    d_eq = a.diameter * (1.5 * a.aspect - 0.5) ** (1 / 3) if a.aspect > 1 else a.diameter  # volume-equivalent
+    h0 = a.fluid_cell * d_eq
+    ny = max(1, int(np.floor(a.width / h0)))
+    h = a.width / ny
+    length = a.fluid_length or 6 * a.L0
+    height = a.fluid_height or 1.25 * (float(x[:, 2].max()) + reach)
+    nx, nz = max(1, int(np.ceil(length / h))), max(1, int(np.ceil(height / h)))
+    sides = {"z_hi": a.fluid_top, "x_hi": "wall"}
+    builder.add_fluid(a.fluid_density, a.fluid_viscosity, h, [0.0, 0.0, 0.0], [nx * h, ny * h, nz * h], sides=sides,
+                      drag=a.fluid_drag)
+
+
 def build(a):
     """(simulation, the column's walls: wall ids, and a lifted gate's bodies) of a fresh run."""
     builder, walls = column_collapse(column_setup(a))
+    if a.fluid_density > 0:
+        immerse(builder, a)
     return simulation(a, builder.finalize(a.device)), walls
 
 
@@ -399,7 +443,8 @@ def main(argv=None):
                 net = None
                 if sim.steps_done and not a.no_network:
                     net = analysis.device_network_measures(sim)[0]  # reduced on the device: no contact copy
-                out.frame(st, sim.steps_done, sim.scratch.wall_remove_at.numpy(), net)
+                fl = sim.scratch.fluid.fields() if sim.scratch.fluid is not None else None
+                out.frame(st, sim.steps_done, sim.scratch.wall_remove_at.numpy(), net, fluid=fl)
                 run["frames"] = out.frames
                 run["frame_step"] = sim.steps_done
                 if a.checkpoint_every and out.frames % a.checkpoint_every == 0:

@@ -107,13 +107,14 @@ class Fluid:
             raise InputError("Fluid: immersed grains are 3D only (the drag laws are those of spheres); this model "
                              "is 2D")
         lo, hi = np.asarray(self.lo), np.asarray(self.hi)
-        out = np.any((sphere_x - sphere_r[:, None] < lo - 1e-9) | (sphere_x + sphere_r[:, None] > hi + 1e-9), axis=1)
+        slack = 0.1 * sphere_r[:, None]  # a grain resting on a wall at the box's face sinks into it a little
+        out = np.any((sphere_x - sphere_r[:, None] < lo - slack) | (sphere_x + sphere_r[:, None] > hi + slack), axis=1)
         if out.any():
             k = int(np.argmax(out))
             raise InputError(f"Fluid: the fluid box {lo.tolist()} .. {hi.tolist()} must contain the grains; sphere "
                              f"{k} (centre {np.round(sphere_x[k], 6).tolist()}, radius {sphere_r[k]:g}) is not inside")
         d = float(np.max(grain_d))
-        if self.spacing < MIN_CELL_DIAMETERS * d:
+        if self.spacing < MIN_CELL_DIAMETERS * d * (1 - 1e-5):  # (d from float32 volumes)
             raise InputError(f"Fluid.spacing = {self.spacing:g} is below {MIN_CELL_DIAMETERS:g} grain diameters "
                              f"({MIN_CELL_DIAMETERS * d:.4g}, volume-equivalent diameter {d:.4g}): the unresolved "
                              "coupling averages over several grains a cell; use cells at least that wide")
@@ -190,7 +191,7 @@ class FluidRun:
             self.sphere_pressure = wp.zeros(S, dtype=wp.vec3)
             # the grains' own inverse masses; the run's model holds 1 / (m + dt B) instead
             self.inv_mass0 = wp.clone(model.body_inv_mass)
-            self.stats = wp.zeros(7, dtype=float)
+            self.stats = wp.zeros(8, dtype=float)
         dev = model.device
         A = wpl.LinearOperator((C, C), float, dev, self._matvec)
         M = wpl.LinearOperator((C, C), float, dev, self._precondition)
@@ -253,7 +254,7 @@ class FluidRun:
 def porosity(fr: FluidRun, sphere_x):
     fr.solid.zero_()
     wp.launch(kf.deposit_volume, dim=fr.model.n_spheres, inputs=[fr.lo, fr.h, fr.n, sphere_x, fr.sphere_volume,
-              fr.solid], device=fr.model.device)
+              fr.solid, fr.stats], device=fr.model.device)
     wp.launch(kf.porosity, dim=fr.cells, inputs=[fr.solid, fr.eps], device=fr.model.device)
 
 

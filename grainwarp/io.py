@@ -29,6 +29,10 @@ Layout (all arrays float32 unless said, one file per run):
     /model/wall_kind, wall_normal, wall_offset, wall_lo, wall_hi   (n_walls, ...) the walls, 3
                              components (2D: z = 0)
     /final/x, q, v, w        (n_bodies, ...)             (2D: w is (n_bodies,)), at the end or the interruption
+    /fluid/eps, p            (n_frames, nz, ny, nx) an immersed run's porosity and pressure per
+                             cell (x fastest, as ParaView reads a regular grid); /fluid/u
+                             (n_frames, nz, ny, nx, 3) the cell-centred fluid velocity; /fluid
+                             attrs: lo (3,), spacing, shape (nx, ny, nz)
     /stats/<field>           (n_steps,)   per-step solver statistics
     /results                 attrs: runout, final height, orientation fit, ... (an interrupted run:
                              what exists: status, phase, steps, time)
@@ -208,6 +212,16 @@ class RunWriter:
         for name, shape in self.series.items():
             shape = tuple(shape)
             fr.create_dataset(name, shape=(0,) + shape, maxshape=(None,) + shape, dtype="f8", chunks=(64,) + shape)
+        fl = getattr(m, "fluid", None)
+        if fl is not None:  # an immersed run: the fluid's cell fields, per frame
+            g = f.create_group("fluid")
+            g.attrs["lo"] = np.asarray(fl.lo, dtype=np.float64)
+            g.attrs["spacing"] = float(fl.spacing)
+            g.attrs["shape"] = np.asarray(fl.shape, dtype=np.int64)
+            cells = tuple(int(x) for x in fl.shape[::-1])
+            for name, shape in (("eps", cells), ("p", cells), ("u", cells + (3,))):
+                g.create_dataset(name, shape=(0,) + shape, maxshape=(None,) + shape, dtype="f4", chunks=(1,) + shape)
+            g = f["model"]
         nw = m.n_walls
         fr.create_dataset("wall_active", shape=(0, nw), maxshape=(None, nw), dtype="u1", chunks=(64, nw))
         w3 = lambda a: pad3(a.numpy().reshape(nw, -1))  # noqa: E731
@@ -257,11 +271,12 @@ class RunWriter:
 
     # ------------------------------------------------------------------ frames
     def frame(self, state: dict, step: int = 0, wall_remove_at=None, network: dict | None = None,
-              series: dict | None = None):
+              series: dict | None = None, fluid: dict | None = None):
         """Append one frame and flush it to disk; /progress moves last. wall_remove_at: the
         run's wall removal times (Simulation.scratch.wall_remove_at), else the model's;
         network: `analysis.network_measures` of the frame (NaN where not given); series:
-        more per-frame arrays (name -> array of a fixed shape), each in /frames/NAME."""
+        more per-frame arrays (name -> array of a fixed shape), each in /frames/NAME; fluid:
+        an immersed run's `FluidRun.fields()` (required when the model has a fluid)."""
         fr = self.f["frames"]
         k = self.frames
         m = self.model
@@ -286,6 +301,15 @@ class RunWriter:
                 raise InputError(f"frame series {name!r} was not declared (RunWriter(series=...))")
             values[name] = v
             names.append(name)
+        if "fluid" in self.f:
+            if fluid is None:
+                raise InputError("RunWriter.frame: this model has a fluid; pass fluid=sim.scratch.fluid.fields()")
+            g = self.f["fluid"]
+            for name in ("eps", "p", "u"):
+                v = np.asarray(fluid[name], dtype=np.float32)
+                v = v.transpose(2, 1, 0, 3) if v.ndim == 4 else v.transpose(2, 1, 0)  # x fastest
+                g[name].resize(k + 1, axis=0)
+                g[name][k] = v
         for name in names:
             fr[name].resize(k + 1, axis=0)
             fr[name][k] = values[name]

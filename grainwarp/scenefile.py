@@ -31,6 +31,8 @@ SECTIONS = {
     "run": ("settle_max", "run_max", "rest", "frame_every", "settle_only", "seed", "replicas", "device",
             "reorder_every"),
     "output": ("out", "quiet", "no_network", "checkpoint_every"),
+    "fluid": ("fluid_density", "fluid_viscosity", "fluid_cell", "fluid_length", "fluid_height", "fluid_top",
+              "fluid_drag"),
 }
 NOT_IN_FILES = ("resume", "overwrite", "set", "print_defaults")  # what a run is asked to do, not what the scene is
 

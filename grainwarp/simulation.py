@@ -383,6 +383,10 @@ class Simulation(RunChecks):
             raise FloatingPointError(f"steps {start}..{start + k - 1}: {int(st[3])} fluid cells hold non-finite "
                                      f"velocities: the fluid diverged; lower dt (now {self.dt:g}) or Fluid.every "
                                      f"(the simulation is back at step {start})")
+        if st[7] > 0:
+            raise FloatingPointError(f"steps {start}..{start + k - 1}: spheres left the fluid's box "
+                                     f"{list(fr.spec.lo)} .. {list(fr.spec.hi)} (the porosity and drag would be "
+                                     f"wrong): make the box larger (the simulation is back at step {start})")
         if st[0] > 1.0:
             raise FloatingPointError(f"steps {start}..{start + k - 1}: the fluid's CFL number |u| dt_f / h reached "
                                      f"{st[0]:.3g} (> 1): the explicit advection is unstable; lower dt (now "

@@ -12,7 +12,9 @@ two move together):
   velocity `frames/sphere_v` and its grain's long axis;
 - grains: points at `frames/centre3` with velocity, spin and long axis (for glyphs);
 - walls: the walls present at the frame (`frames/wall_active`), planes as quads (2D:
-  lines) clipped to the run's bounding box, boxes as hexahedra (2D: quads), inline.
+  lines) clipped to the run's bounding box, boxes as hexahedra (2D: quads), inline;
+- fluid (an immersed run): the fluid's cells as a regular grid (3DCoRectMesh) with the
+  cell data eps, p and u (`/fluid`).
 
 In ParaView: open the .xmf, choose the Xdmf Reader, then Point Gaussian (radius) or
 Glyph (sphere, scale by radius) on "spheres".
@@ -49,6 +51,11 @@ def _slab(h5name: str, dataset: str, k: int, shape: tuple, n_all: int, number: s
             f'<DataItem Dimensions="3 {rank}" Format="XML">{start} {stride} {count}</DataItem>'
             f'<DataItem Dimensions="{n_all} {full}" NumberType="{number}" Precision="{precision}" Format="HDF">'
             f'{h5name}:/frames/{dataset}</DataItem></DataItem>')
+
+
+def _fluid_slab(h5name: str, dataset: str, k: int, shape: tuple, n_all: int) -> str:
+    """Frame k of /fluid/DATASET (`_slab` of the fluid group)."""
+    return _slab(h5name, dataset, k, shape, n_all).replace(f"{h5name}:/frames/{dataset}", f"{h5name}:/fluid/{dataset}")
 
 
 def _whole(h5name: str, path: str, shape: tuple, number: str, precision: int) -> str:
@@ -142,6 +149,14 @@ def write(h5_path: str, out: str | None = None) -> str:
         bounds = (lo, hi)
         n_all = int(f["frames/time"].shape[0])  # a killed run's datasets can hold one frame past /progress
         grids = {"spheres": [], "grains": [], "walls": []}
+        if "fluid" in f:
+            grids["fluid"] = []
+            fl = f["fluid"]
+            nxyz = [int(x) for x in fl.attrs["shape"]]
+            flo = [float(x) for x in fl.attrs["lo"]]
+            hsp = float(fl.attrs["spacing"])
+            cells = tuple(nxyz[::-1])
+            n_fl = int(fl["eps"].shape[0])
         for k in range(nf):
             t = float(times[k])
             body = _whole(rel, "/model/sphere_body", (ns,), "Int", 4)
@@ -163,6 +178,20 @@ def write(h5_path: str, out: str | None = None) -> str:
                 + _attribute("axis", "Node", "Vector", _slab(rel, "axis3", k, (nb, 3), n_all))
                 + "</Grid>")
             grids["walls"].append(_walls_grid(f, k, t, bounds, dim))
+            if "fluid" in grids and k < n_fl:
+                # dimensions, origin and spacing slowest first (z y x), as XDMF's CoRectMesh reads them
+                grids["fluid"].append(
+                    f'<Grid Name="fluid" GridType="Uniform"><Time Value="{t!r}"/>'
+                    f'<Topology TopologyType="3DCoRectMesh" Dimensions="{nxyz[2] + 1} {nxyz[1] + 1} {nxyz[0] + 1}"/>'
+                    f'<Geometry GeometryType="ORIGIN_DXDYDZ">'
+                    f'<DataItem Dimensions="3" NumberType="Float" Precision="8" Format="XML">{flo[2]!r} {flo[1]!r} '
+                    f'{flo[0]!r}</DataItem>'
+                    f'<DataItem Dimensions="3" NumberType="Float" Precision="8" Format="XML">{hsp!r} {hsp!r} '
+                    f'{hsp!r}</DataItem></Geometry>'
+                    + _attribute("porosity", "Cell", "Scalar", _fluid_slab(rel, "eps", k, cells, n_fl))
+                    + _attribute("pressure", "Cell", "Scalar", _fluid_slab(rel, "p", k, cells, n_fl))
+                    + _attribute("velocity", "Cell", "Vector", _fluid_slab(rel, "u", k, cells + (3,), n_fl))
+                    + "</Grid>")
     parts = ['<?xml version="1.0" ?>', '<Xdmf Version="2.0">', "<Domain>"]
     for name, gs in grids.items():
         parts.append(f'<Grid Name="{name}" GridType="Collection" CollectionType="Temporal">')

@@ -80,8 +80,13 @@ def deposit_volume(
     sphere_volume: wp.array(dtype=float),  # each sphere's share of its grain's union volume
     # Out (zero before):
     solid: wp.array(dtype=wp.int64),  # (cells,) solid volume, VOL_UNITS per cell volume
+    stats: wp.array(dtype=float),  # [7]: spheres whose centre left the fluid box (`fluid_stats`)
 ):
     s = wp.tid()
+    x = sphere_x[s]
+    for a in range(3):
+        if x[a] < lo[a] or x[a] > lo[a] + h * float(n[a]):
+            wp.atomic_add(stats, 7, 1.0)
     deposit(sphere_x[s], lo, h, n, sphere_volume[s] / (h * h * h) * VOL_UNITS, solid)
 
 
@@ -645,7 +650,7 @@ def fluid_stats(
     # Out (zero at the start of a batch): [max |u| dt / h, max (1 - eps), max |continuity
     # residual| dt (a fraction of the cell's volume per step), non-finite cells, unconverged
     # pressure solves, most CG iterations (`solve_check`), the coupling's stiffness s =
-    # dt sum(beta) / (rho eps V_cell) at most (`reduce_drag`)]
+    # dt sum(beta) / (rho eps V_cell) at most, spheres outside the box (`deposit_volume`)]
     out: wp.array(dtype=float),
 ):
     i, j, k = wp.tid()

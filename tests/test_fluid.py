@@ -1,6 +1,8 @@
 """Immersed grains (grainwarp.fluid): the fluid at rest, the porosity, the momentum
 exchange, one settling sphere against Stokes, determinism, and bad input."""
 
+import os
+
 import numpy as np
 import pytest
 import warp as wp
@@ -267,3 +269,67 @@ def test_cuda_immersed_graph_equals_eager():
     (x1, v1), (x2, v2) = run(True), run(False)
     np.testing.assert_allclose(x1, x2, rtol=0, atol=1e-6)
     np.testing.assert_allclose(v1, v2, rtol=0, atol=1e-6)
+
+
+def test_immersed_run_writes_its_fluid_fields_to_hdf5_with_an_xdmf_grid(tmp_path):
+    """RunWriter stores eps, p and u per frame (x fastest) and the sidecar has a fluid grid
+    of the cells' dimensions whose cell data are those datasets."""
+    import xml.etree.ElementTree as ET
+
+    import h5py
+
+    from grainwarp.io import RunWriter
+
+    h, n = 0.006, (3, 4, 5)
+    sim = Simulation(immersed([[0.009, 0.012, 0.009]], h, n, sides={"z_hi": "open"}), 1e-3)
+    path = str(tmp_path / "immersed.h5")
+    with RunWriter(path, sim.model, {"case": "immersed"}) as w:
+        for _ in range(2):
+            sim.step(5)
+            st = sim.state.numpy()
+            w.frame(st, step=sim.steps_done, fluid=sim.scratch.fluid.fields())
+        with pytest.raises(InputError, match="has a fluid"):
+            w.frame(st, step=sim.steps_done)
+        w.finish(st, {}, {})
+    f_last = sim.scratch.fluid.fields()
+    with h5py.File(path, "r") as f:
+        assert f["fluid/eps"].shape == (2, 5, 4, 3) and f["fluid/u"].shape == (2, 5, 4, 3, 3)
+        np.testing.assert_array_equal(f["fluid/p"][1], f_last["p"].transpose(2, 1, 0))
+        np.testing.assert_array_equal(f["fluid/u"][1], f_last["u"].transpose(2, 1, 0, 3))
+    root = ET.parse(w.sidecar).getroot()
+    fluid = [g for g in root.iter("Grid") if g.get("Name") == "fluid" and g.get("GridType") == "Uniform"]
+    assert len(fluid) == 2
+    assert fluid[0].find("Topology").get("Dimensions") == "6 5 4"
+    names = [a.get("Name") for a in fluid[1].findall("Attribute")]
+    assert names == ["porosity", "pressure", "velocity"]
+    assert "immersed.h5:/fluid/u" in ET.tostring(fluid[1], encoding="unicode")
+
+
+def test_the_main_job_runs_an_immersed_column_and_writes_the_fluid(tmp_path):
+    """`grainwarp collapse --fluid-density 1000`: the column settles and collapses in water,
+    the output holds the fluid's frames beside the grains' (no checkpoint is written)."""
+    import h5py
+
+    from grainwarp import collapse
+
+    out = str(tmp_path / "wet.h5")
+    res = collapse.main(["--grains", "30", "--aspect", "2", "--spheres", "2", "--diameter", "0.004", "--L0", "0.03",
+                         "--width", "0.016", "--settle-max", "0.02", "--run-max", "0.02", "--frame-every", "0.01",
+                         "--fluid-density", "1000", "--out", out, "--quiet"])
+    assert np.isfinite(res["runout"])
+    with h5py.File(out) as f:
+        frames = f["frames/time"].shape[0]
+        assert f["fluid/eps"].shape[0] == frames and f["fluid/u"].shape[-1] == 3
+        assert f["fluid/eps"][-1].min() < 0.95  # the column is in it
+        assert f.attrs["fluid_density"] == 1000.0 and f.attrs["checkpoint_every"] == 0
+    assert not os.path.exists(out + ".ckpt.h5") and not os.path.exists(str(tmp_path / "wet.ckpt.h5"))
+
+
+@pytest.mark.parametrize("extra, match", [(["--dim", "2"], "3D only"), (["--replicas", "2"], "one replica"),
+                                          (["--reorder-every", "2"], "re-sorted")])
+def test_immersed_main_job_refuses_what_it_cannot_do(extra, match, tmp_path, capsys):
+    from grainwarp import collapse
+
+    with pytest.raises(SystemExit):
+        collapse.parse(["--fluid-density", "1000", "--out", str(tmp_path / "x.h5")] + extra)
+    assert match in capsys.readouterr().err

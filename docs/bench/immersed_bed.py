@@ -5,7 +5,8 @@ per area.
     python docs/bench/immersed_bed.py docs/immersed/bed.json   (CPU, about 15 min)
 
 Glass spheres (d = 1 mm, 2500 kg/m^3) in water (1000 kg/m^3, 1e-3 Pa s), a box of 4 x 4
-cells of 3 d across and 12 cells high, fluid entering through the floor (a distributor:
+cells of 2 d across and 14 cells high (the settled bed about 5 cells deep: a bed of one or
+two cells is smeared by the porosity kernel and carries too little drag), fluid entering through the floor (a distributor:
 `inflow` side) and leaving through the open top; Gidaspow's drag (Ergun in the bed).
 The bed is rained on a jittered lattice and settled without flow, then the superficial
 velocity U is raised step by step, each held until the pressure is steady; the pressure
@@ -42,7 +43,7 @@ def u_mf(eps, d=D):
     return (-b + np.sqrt(b * b + 4 * a * W)) / (2 * a)
 
 
-def build(n_layers=6, hd=3, n=(4, 4, 12), fixed=False, seed=0, x=None):
+def build(n_layers=14, hd=2, n=(4, 4, 14), fixed=False, seed=0, x=None):
     h = hd * D
     box = np.array(n) * h
     if x is None:
@@ -84,7 +85,7 @@ def bed_state(sim, box):
     return top, 1.0 - vol / (box[0] * box[1] * top), vol / (box[0] * box[1])
 
 
-def run(fixed, x, ratios, dt=1e-4, hold=0.15):
+def run(fixed, x, ratios, dt=1e-4, hold=0.1):
     m, box, h = build(fixed=fixed, x=x)
     sim = Simulation(m, dt)
     fr = sim.scratch.fluid
@@ -116,7 +117,7 @@ def main(out):
     sim = Simulation(m, 1e-4)
     sim.step(1500)
     x = sim.state.body_x.numpy().astype(np.float64)
-    ratios = [0.25, 0.5, 0.75, 1.25, 1.75, 2.5]
+    ratios = [0.3, 0.6, 0.9, 1.5, 2.5]
     fixed_rows, info_f = run(True, x, ratios)
     free_rows, info = run(False, x, ratios)
     with open(out, "w") as f:

@@ -4,7 +4,7 @@ Richardson and Zaki (1954), U / u_t = eps^n, n about 4.65 at low Re.
     python docs/bench/immersed_hindered.py docs/immersed/hindered.json   (CPU, about 5 min)
 
 Glass spheres (d = 1 mm, 2500 kg/m^3) in a viscous liquid (1000 kg/m^3, 4 Pa s: the single
-sphere's Re about 0.05) at solid fractions 0.05 to 0.35 (0.4: see docs/immersed.md), in a closed box of 4 x 4 x 10 cells
+sphere's Re about 5e-5) at solid fractions 0.05 to 0.35 (0.4: see docs/immersed.md), in a closed box of 4 x 4 x 10 cells
 of 3 d (slip side walls, no-slip floor and lid), placed on a jittered cubic lattice that
 tiles the box. The
 suspension's settling velocity is the mean velocity of the spheres of the middle 60 % of
