@@ -162,8 +162,9 @@ class RunChecks:
         since the baseline by more than ENERGY_WARN times (the grains' weight times the
         smallest sphere diameter plus the kinetic energy of the baseline): the contact
         laws dissipate (or, at restitution 1, keep) energy, so a rise is a solver or
-        time-step failure. Checked after every batch of steps."""
-        if self._energy_warned:
+        time-step failure. Checked after every batch of steps. Not in an immersed run: the
+        fluid does work on the grains (a fluidised bed gains energy by design)."""
+        if self._energy_warned or getattr(self.scratch, "fluid", None) is not None:
             return
         e = self.energy()
         self._energy_last = e
