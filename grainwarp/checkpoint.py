@@ -19,6 +19,10 @@ Layout (format "grainwarp checkpoint", version 1):
     /stats       int (steps, columns), float (steps, columns): the per-step statistics
                  (an ensemble: (steps, scenes, columns); /model holds its scene bounds)
     /extra/...   the caller's own data (arrays as datasets, the rest as JSON)
+    /fluid/...   an immersed run: its Fluid (attrs spec, JSON), the fields vel, p, phi, eps,
+                 eps_prev, the exchange buffer and its sum, the inflow velocities (attrs
+                 first: no fluid step yet); /model/body_inv_mass holds the grains' own
+                 1 / m (the run's model holds the step's mobility 1 / (m + dt B))
 
 The engine draws no random numbers while stepping (the random packing is made before the
 first step), so there is no generator state to keep. A run of 2N steps and a run of N
@@ -52,6 +56,8 @@ MODEL_ARRAYS = {
 OPTIONAL = {"wall_mu_r", "prev_M_world"}  # absent from files written before rolling resistance: zeros
 MODEL_HOST = ("body_template", "body_mass_host", "x0", "q0", "v0", "w0")
 SCENE_HOST = ("scene_body_start", "scene_wall_start")  # absent from files written before ensembles: one scene
+FLUID_FIELDS = ("vel", "p", "phi", "eps", "eps_prev", "exchange", "exchange_sum")
+FLUID_SPEC = ("density", "viscosity", "spacing", "lo", "hi", "sides", "inflow", "drag", "every", "tol", "max_iter")
 STATE_FIELDS = ("body_x", "body_q", "body_v", "body_w", "body_L", "time")
 WARM_FIELDS = ("prev_sphere_start", "prev_sphere_count", "prev_partner", "prev_P_world", "prev_M_world")
 
@@ -118,6 +124,12 @@ def read_model(g: h5py.Group, device):
             elif k in ("remove_at", "offset", "mu", "mu_r"):
                 w[k] = float(_from_json_float(v))
     device = wp.get_device(device)
+    fluid = None
+    if "fluid" in g.file and g.name == "/model":
+        from .fluid import Fluid
+
+        spec = json.loads(g.file["fluid"].attrs["spec"])
+        fluid = Fluid(**spec).check()
     with wp.ScopedDevice(device):
         n_walls = int(g.attrs["n_walls"])
         arrays = {name: wp.array(g[name][()] if name in g else np.zeros(n_walls, np.float32), dtype=_dtype(kind, dim))
@@ -127,7 +139,7 @@ def read_model(g: h5py.Group, device):
                  mu_r=float(g.attrs.get("mu_r", 0.0)), templates=templates,
                  r_max=float(g.attrs["r_max"]), r_min=float(g.attrs["r_min"]), wall_host=walls,
                  **arrays, **{name: g[name][()] for name in MODEL_HOST},
-                 **{name: g[name][()] for name in SCENE_HOST if name in g})
+                 **{name: g[name][()] for name in SCENE_HOST if name in g}, fluid=fluid)
 
 
 def same_model(g: h5py.Group, model) -> str | None:
@@ -201,7 +213,18 @@ def save(sim, path: str, extra: dict | None = None):
                         per_color=st.per_color, cell_order=st.cell_order, use_graph=sim.use_graph)
         f.attrs["settings"] = json.dumps(settings)
         f.attrs["run"] = json.dumps(sim.warning_state(), default=_jsonable)
-        write_model(f.create_group("model"), sim.model)
+        fr = sim.scratch.fluid
+        model = sim.model
+        if fr is not None:  # the grains' own inverse masses, and the fluid's declaration
+            model = dataclasses.replace(sim.model, body_inv_mass=fr.inv_mass0)
+        write_model(f.create_group("model"), model)
+        if fr is not None:
+            g = f.create_group("fluid")
+            spec = {k: getattr(fr.spec, k) for k in FLUID_SPEC}
+            g.attrs["spec"] = json.dumps(spec, default=_jsonable)
+            g.attrs["first"] = int(fr._first)
+            for name in FLUID_FIELDS + ("inflow",):
+                g[name] = getattr(fr, name).numpy()
         s = f.create_group("state")
         for name in STATE_FIELDS:
             s[name] = getattr(sim.state, name).numpy()
@@ -297,6 +320,13 @@ def load(simulation_class, path: str, device=None, model=None):
         sim.stats.set_raw(f["stats"]["int"][()], f["stats"]["float"][()])
         sim.set_warning_state(json.loads(f.attrs["run"]))
         sim.checkpoint_extra = _read_extra(f["extra"])
+        if "fluid" in f:
+            fr = sim.scratch.fluid
+            if fr is None:
+                raise CheckpointError(f"checkpoint {path!r} holds a fluid, the model given has none")
+            for name in FLUID_FIELDS + ("inflow",):
+                getattr(fr, name).assign(f["fluid"][name][()])
+            fr._first = bool(f["fluid"].attrs["first"])
         if body_id is not None:
             sim.body_id = body_id.astype(np.int64)
     return sim

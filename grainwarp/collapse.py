@@ -195,9 +195,6 @@ def parse(argv=None):
             p.error("argument --fluid-density: immersed columns run one replica at a time (--replicas 1)")
         if a.reorder_every:
             p.error("argument --reorder-every: an immersed run cannot be re-sorted yet (0)")
-        if a.resume:
-            p.error("argument --resume: immersed runs write no checkpoints yet; run again without --resume")
-        a.checkpoint_every = 0  # (none is written: Simulation.save_checkpoint refuses immersed runs)
     if a.column_aspect is not None:
         a.grains = grains_for_aspect(a)
         if a.grains > 10**9:

@@ -258,8 +258,10 @@ class RunWriter:
                 f.close()
                 os.remove(new)
                 raise InputError(f"cannot resume: {self.tmp!r} holds {have} frames, the checkpoint knows of {keep}")
-            for name in (*FRAME_FIELDS, *self.series):
-                src, dst = old["frames"][name], f["frames"][name]
+            names = [f"frames/{n}" for n in (*FRAME_FIELDS, *self.series)]
+            names += [f"fluid/{n}" for n in ("eps", "p", "u") if "fluid" in f]
+            for name in names:
+                src, dst = old[name], f[name]
                 dst.resize(keep, axis=0)
                 for k in range(0, keep, 64):
                     dst[k:min(keep, k + 64)] = src[k:min(keep, k + 64)]

@@ -654,9 +654,6 @@ class Simulation(RunChecks):
         strings, arrays, dicts of arrays), given back as `checkpoint_extra` on load."""
         from . import checkpoint
 
-        if self.scratch.fluid is not None:
-            raise InputError("save_checkpoint: checkpoints of immersed runs (a model with a fluid) are not written "
-                             "yet: the fluid's fields would be lost")
         checkpoint.save(self, path, extra)
 
     @classmethod

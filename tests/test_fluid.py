@@ -305,24 +305,49 @@ def test_immersed_run_writes_its_fluid_fields_to_hdf5_with_an_xdmf_grid(tmp_path
     assert "immersed.h5:/fluid/u" in ET.tostring(fluid[1], encoding="unicode")
 
 
-def test_the_main_job_runs_an_immersed_column_and_writes_the_fluid(tmp_path):
+def test_the_main_job_runs_an_immersed_column_and_writes_the_fluid(tmp_path, monkeypatch):
     """`grainwarp collapse --fluid-density 1000`: the column settles and collapses in water,
-    the output holds the fluid's frames beside the grains' (no checkpoint is written)."""
+    the output holds the fluid's frames beside the grains'; stopped by SIGTERM-like
+    interruption and resumed, it ends with the uninterrupted run's bits."""
     import h5py
 
     from grainwarp import collapse
 
     out = str(tmp_path / "wet.h5")
-    res = collapse.main(["--grains", "30", "--aspect", "2", "--spheres", "2", "--diameter", "0.004", "--L0", "0.03",
-                         "--width", "0.016", "--settle-max", "0.02", "--run-max", "0.02", "--frame-every", "0.01",
-                         "--fluid-density", "1000", "--out", out, "--quiet"])
+    args = ["--grains", "30", "--aspect", "2", "--spheres", "2", "--diameter", "0.004", "--L0", "0.03",
+            "--width", "0.016", "--settle-max", "0.02", "--run-max", "0.02", "--frame-every", "0.01",
+            "--fluid-density", "1000", "--out", out, "--quiet"]
+    res = collapse.main(args)
     assert np.isfinite(res["runout"])
     with h5py.File(out) as f:
         frames = f["frames/time"].shape[0]
         assert f["fluid/eps"].shape[0] == frames and f["fluid/u"].shape[-1] == 3
         assert f["fluid/eps"][-1].min() < 0.95  # the column is in it
-        assert f.attrs["fluid_density"] == 1000.0 and f.attrs["checkpoint_every"] == 0
-    assert not os.path.exists(out + ".ckpt.h5") and not os.path.exists(str(tmp_path / "wet.ckpt.h5"))
+        assert f.attrs["fluid_density"] == 1000.0
+        final = f["final/x"][()]
+        fluid_last = f["fluid/u"][-1]
+    # the same run checkpointed every frame, killed after its second checkpoint, resumed
+    out2 = str(tmp_path / "wet2.h5")
+    args2 = args + ["--checkpoint-every", "1"]
+    args2[args2.index(out)] = out2
+    calls = {"n": 0}
+    real = collapse.save_checkpoint
+
+    def save_then_stop(*a, **k):
+        real(*a, **k)
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(collapse, "save_checkpoint", save_then_stop)
+    collapse.main(args2)
+    assert calls["n"] >= 2  # it was stopped
+    monkeypatch.setattr(collapse, "save_checkpoint", real)
+    collapse.main(args2 + ["--resume"])
+    with h5py.File(out2) as f:
+        assert np.array_equal(f["final/x"][()], final)
+        assert np.array_equal(f["fluid/u"][-1], fluid_last)
+        assert f["fluid/u"].shape[0] == f["frames/time"].shape[0]
 
 
 @pytest.mark.parametrize("extra, match", [(["--dim", "2"], "3D only"), (["--replicas", "2"], "one replica"),
@@ -333,3 +358,27 @@ def test_immersed_main_job_refuses_what_it_cannot_do(extra, match, tmp_path, cap
     with pytest.raises(SystemExit):
         collapse.parse(["--fluid-density", "1000", "--out", str(tmp_path / "x.h5")] + extra)
     assert match in capsys.readouterr().err
+
+
+def test_an_immersed_checkpoint_goes_on_with_the_same_bits(rng, tmp_path):
+    """2N steps, or N steps, a checkpoint, a Simulation loaded from it (from the file alone
+    and with the build model) and N more: the same grains and the same fluid, bit for bit."""
+    rod, x, q = _rods(rng, 10, ([0, 0, 0.004], [0.018, 0.018, 0.018]))
+    b = ModelBuilder(mu=0.3)
+    t = b.add_shape(rod, RHO_S)
+    b.add_grains(t, x, quat=q)
+    b.add_plane([0, 0, 1], [0, 0, 0])
+    b.add_fluid(RHO_F, 1e-3, 0.006, [0, 0, 0], [0.018, 0.018, 0.024], sides={"z_hi": "open"})
+    model = b.finalize("cpu")
+    whole = Simulation(model, 2e-4)
+    whole.step(40)
+    half = Simulation(model, 2e-4)
+    half.step(20)
+    path = str(tmp_path / "wet.ckpt.h5")
+    half.save_checkpoint(path)
+    for again in (Simulation.load_checkpoint(path), Simulation.load_checkpoint(path, model=model)):
+        again.step(20)
+        assert np.array_equal(again.state.body_x.numpy(), whole.state.body_x.numpy())
+        assert np.array_equal(again.scratch.fluid.vel.numpy(), whole.scratch.fluid.vel.numpy())
+        assert np.array_equal(again.scratch.fluid.p.numpy(), whole.scratch.fluid.p.numpy())
+        assert again.model.fluid.spacing == 0.006
