@@ -56,7 +56,6 @@ MODEL_ARRAYS = {
 OPTIONAL = {"wall_mu_r", "prev_M_world"}  # absent from files written before rolling resistance: zeros
 MODEL_HOST = ("body_template", "body_mass_host", "x0", "q0", "v0", "w0")
 SCENE_HOST = ("scene_body_start", "scene_wall_start")  # absent from files written before ensembles: one scene
-FLUID_FIELDS = ("vel", "p", "phi", "eps", "eps_prev", "exchange", "exchange_sum")
 FLUID_SPEC = ("density", "viscosity", "spacing", "lo", "hi", "sides", "inflow", "drag", "every", "tol", "max_iter")
 STATE_FIELDS = ("body_x", "body_q", "body_v", "body_w", "body_L", "time")
 WARM_FIELDS = ("prev_sphere_start", "prev_sphere_count", "prev_partner", "prev_P_world", "prev_M_world")
@@ -223,7 +222,7 @@ def save(sim, path: str, extra: dict | None = None):
             spec = {k: getattr(fr.spec, k) for k in FLUID_SPEC}
             g.attrs["spec"] = json.dumps(spec, default=_jsonable)
             g.attrs["first"] = int(fr._first)
-            for name in FLUID_FIELDS + ("inflow",):
+            for name in fr.FIELDS + ("inflow",):
                 g[name] = getattr(fr, name).numpy()
         s = f.create_group("state")
         for name in STATE_FIELDS:
@@ -324,7 +323,7 @@ def load(simulation_class, path: str, device=None, model=None):
             fr = sim.scratch.fluid
             if fr is None:
                 raise CheckpointError(f"checkpoint {path!r} holds a fluid, the model given has none")
-            for name in FLUID_FIELDS + ("inflow",):
+            for name in fr.FIELDS + ("inflow",):
                 getattr(fr, name).assign(f["fluid"][name][()])
             fr._first = bool(f["fluid"].attrs["first"])
         if body_id is not None:

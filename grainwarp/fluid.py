@@ -136,6 +136,9 @@ class FluidRun:
     Simulation; `stats` (4,) the last fluid step's [max CFL, max solid fraction, max
     continuity residual, non-finite cells] (`kernels/fluid.fluid_stats`)."""
 
+    # what a run's snapshot and a checkpoint keep of the fluid
+    FIELDS = ("vel", "p", "phi", "eps", "eps_prev", "exchange", "exchange_sum")
+
     def __init__(self, model, spec: Fluid, dt: float, gravity):
         spec.check()
         self.spec = spec
@@ -206,16 +209,12 @@ class FluidRun:
         self._first = True
 
     def _matvec(self, x, y, z, alpha, beta):
-        wp.launch(kf.poisson_matvec, dim=self.model_shape, inputs=[self.n, self.bc, self.pin, self.eps, self.stiff, x, y,
+        wp.launch(kf.poisson_matvec, dim=self.spec.shape, inputs=[self.n, self.bc, self.pin, self.eps, self.stiff, x, y,
                   float(alpha), float(beta), z], device=self.model.device)
 
     def _precondition(self, x, y, z, alpha, beta):
         wp.launch(kf.jacobi_precondition, dim=self.cells, inputs=[self.inv_diag, x, y, float(alpha), float(beta), z],
                   device=self.model.device)
-
-    @property
-    def model_shape(self):
-        return self.spec.shape
 
     # ------------------------------------------------------------------ fields on the host
     def fields(self) -> dict:
@@ -234,20 +233,6 @@ class FluidRun:
         h, lo = self.h, np.asarray(self.spec.lo)
         ax = [lo[a] + h * (np.arange(n) + 0.5) for a, n in enumerate(self.spec.shape)]
         return np.stack(np.meshgrid(*ax, indexing="ij"), axis=-1)
-
-    def fluid_momentum(self) -> np.ndarray:
-        """(3,) rho sum over the interior faces of eps_f u_f h^3 (float64 on the host)."""
-        f = self.fields()
-        eps = np.maximum(f["eps"], 0.2)
-        vel = f["vel"]
-        nx, ny, nz = self.spec.shape
-        out = np.zeros(3)
-        for a in range(3):
-            e = np.moveaxis(eps, a, 0)
-            ef = 0.5 * (e[:-1] + e[1:])
-            v = np.moveaxis(vel[a][:nx + (a == 0), :ny + (a == 1), :nz + (a == 2)], a, 0)[1:-1]
-            out[a] = self.rho * self.h**3 * float(np.sum(ef * v))
-        return out
 
 
 # ---------------------------------------------------------------------- stages
@@ -301,7 +286,7 @@ def advance(model, state, contacts, scratch, settings):
     dev = model.device
     shape = fr.spec.shape
     faces = (3, shape[0] + 1, shape[1] + 1, shape[2] + 1)
-    wp.launch(kf.predict, dim=faces, inputs=[fr.dt, fr.h, fr.nu, fr.rho, fr.n, fr.gravity, fr.bc, fr.inflow, fr.eps,
+    wp.launch(kf.predict, dim=faces, inputs=[fr.dt, fr.h, fr.nu, fr.n, fr.gravity, fr.bc, fr.inflow, fr.eps,
               fr.stiff, fr.vel, fr.exchange, fr.vel_star], device=dev)
     wp.launch(kf.divergence_rhs, dim=shape, inputs=[fr.dt, fr.h, fr.n, fr.eps, fr.eps_prev, fr.vel_star, fr.rhs],
               device=dev)
@@ -313,7 +298,7 @@ def advance(model, state, contacts, scratch, settings):
         fr.host_iters = max(fr.host_iters, int(res[0]))
         if res[1] > res[2] and int(res[0]) >= fr.spec.max_iter:
             fr.host_unconverged += 1
-    wp.launch(kf.project, dim=faces, inputs=[fr.dt, fr.h, fr.rho, fr.n, fr.bc, fr.eps, fr.stiff, fr.phi, fr.vel_star, fr.vel],
+    wp.launch(kf.project, dim=faces, inputs=[fr.h, fr.n, fr.bc, fr.eps, fr.stiff, fr.phi, fr.vel_star, fr.vel],
               device=dev)
     wp.launch(kf.pressure_from_phi, dim=fr.cells, inputs=[fr.dt, fr.rho, fr.phi, fr.p], device=dev)
     wp.launch(kf.fluid_stats, dim=shape, inputs=[fr.dt, fr.h, fr.n, fr.eps, fr.eps_prev, fr.vel, fr.stiff,

@@ -32,9 +32,6 @@ DETECTION_FIELDS = ("sphere_a", "partner", "body_a", "body_b", "normal", "point"
 STEP_FIELDS = DETECTION_FIELDS + ("tangent", "W", "P")
 
 
-FLUID_FIELDS = ("vel", "p", "phi", "eps", "eps_prev", "exchange", "exchange_sum")  # an immersed run's snapshot
-
-
 def _copy(dst, src, count=0):
     """wp.copy (count 0: all) that accepts arrays without entries (a feature the model does
     not use)."""
@@ -118,6 +115,8 @@ class Simulation(RunChecks):
             from .fluid import FluidRun
 
             self.scratch.fluid = FluidRun(model, model.fluid, dt, g)
+            self.stats.fluid = dict(max_cfl=0.0, max_solid=0.0, max_continuity=0.0, max_cg_iterations=0,
+                                    unconverged_solves=0, max_stiffness=0.0)
             # the run's own model: its body_inv_mass holds each step's mobility 1 / (m + dt B)
             # (the drag taken implicitly in the contact solve, `grainwarp.fluid.couple`)
             import dataclasses
@@ -222,7 +221,7 @@ class Simulation(RunChecks):
         wp.copy(self._backup_counter, self.scratch.step_counter)
         fr = self.scratch.fluid
         if fr is not None:
-            self._backup_fluid = {k: wp.clone(getattr(fr, k)) for k in FLUID_FIELDS}
+            self._backup_fluid = {k: wp.clone(getattr(fr, k)) for k in fr.FIELDS}
             self._backup_fluid_first = fr._first
 
     def _restore(self):
@@ -233,7 +232,7 @@ class Simulation(RunChecks):
         wp.copy(self.scratch.step_counter, self._backup_counter)
         fr = self.scratch.fluid
         if fr is not None:
-            for k in FLUID_FIELDS:
+            for k in fr.FIELDS:
                 wp.copy(getattr(fr, k), self._backup_fluid[k])
             fr._first = self._backup_fluid_first
 
@@ -375,9 +374,7 @@ class Simulation(RunChecks):
         st = fr.stats.numpy()
         iters = max(int(st[5]), fr.host_iters)
         unconverged = int(st[4]) + fr.host_unconverged
-        rec = self.stats.__dict__.setdefault("fluid", dict(max_cfl=0.0, max_solid=0.0, max_continuity=0.0,
-                                                            max_cg_iterations=0, unconverged_solves=0,
-                                                            max_stiffness=0.0))
+        rec = self.stats.fluid
         rec["max_stiffness"] = max(rec["max_stiffness"], float(st[6]))
         if st[3] > 0:
             raise FloatingPointError(f"steps {start}..{start + k - 1}: {int(st[3])} fluid cells hold non-finite "
@@ -406,9 +403,9 @@ class Simulation(RunChecks):
     def _step_once(self, fluid_step: bool):
         """One step of an immersed run whose fluid steps every few grain steps: one graph
         with the fluid's step and one without (each captured after its eager step)."""
-        graphs = self.__dict__.setdefault("_fluid_graphs", {})
+        graphs = self._fluid_graphs
         key = bool(fluid_step)
-        if self.use_graph and key not in graphs and key in self.__dict__.setdefault("_fluid_eager", set()):
+        if self.use_graph and key not in graphs and key in self._fluid_eager:
             with wp.ScopedCapture(device=self.device) as cap:
                 stages.step(*self.stage_args, capturing=True, fluid_step=key)
             graphs[key] = cap.graph

@@ -406,7 +406,6 @@ def predict(
     dt: float,
     h: float,
     nu: float,
-    rho: float,
     n: wp.vec3i,
     gravity: wp.vec3,
     bc: wp.array(dtype=int),
@@ -485,6 +484,17 @@ def predict(
     vel_star[a, i, j, k] = u0 + inc / face_implicit(stiff, eps, a, I, n)
 
 
+@wp.func
+def flux_difference(eps: wp.array(dtype=float), vel: wp.array4d(dtype=float), I: wp.vec3i, n: wp.vec3i):
+    """h div(eps_f u) of cell I: the net outflux of eps_f u over its faces."""
+    div = float(0.0)
+    for a in range(3):
+        U = I
+        U[a] = I[a] + 1
+        div += face_eps(eps, a, U, n) * vel[a, U[0], U[1], U[2]] - face_eps(eps, a, I, n) * vel[a, I[0], I[1], I[2]]
+    return div
+
+
 @wp.kernel
 def divergence_rhs(
     dt: float,
@@ -499,13 +509,8 @@ def divergence_rhs(
     """b = -h^2 (div(eps_f u*) + (eps - eps_prev) / dt): the right-hand side of
     A phi = b, A = -h^2 div(eps_f grad) (`poisson_matvec`), phi = dt p / rho."""
     i, j, k = wp.tid()
-    I = wp.vec3i(i, j, k)
     c = cell_id(i, j, k, n)
-    div = float(0.0)
-    for a in range(3):
-        U = I
-        U[a] = I[a] + 1
-        div += face_eps(eps, a, U, n) * vel_star[a, U[0], U[1], U[2]] - face_eps(eps, a, I, n) * vel_star[a, i, j, k]
+    div = flux_difference(eps, vel_star, wp.vec3i(i, j, k), n)
     rhs[c] = -(h * div + h * h * (wp.max(eps[c], EPS_MIN) - wp.max(eps_prev[c], EPS_MIN)) / dt)
 
 
@@ -585,9 +590,7 @@ def jacobi_precondition(inv_diag: wp.array(dtype=float), x: wp.array(dtype=float
 
 @wp.kernel
 def project(
-    dt: float,
     h: float,
-    rho: float,
     n: wp.vec3i,
     bc: wp.array(dtype=int),
     eps: wp.array(dtype=float),
@@ -657,11 +660,7 @@ def fluid_stats(
     I = wp.vec3i(i, j, k)
     c = cell_id(i, j, k, n)
     u = cell_velocity(vel, I)
-    div = float(0.0)
-    for a in range(3):
-        U = I
-        U[a] = I[a] + 1
-        div += face_eps(eps, a, U, n) * vel[a, U[0], U[1], U[2]] - face_eps(eps, a, I, n) * vel[a, i, j, k]
+    div = flux_difference(eps, vel, I, n)
     res = div * dt / h + wp.max(eps[c], EPS_MIN) - wp.max(eps_prev[c], EPS_MIN)
     cfl = wp.max(wp.max(wp.abs(u[0]), wp.abs(u[1])), wp.abs(u[2])) * dt / h
     if cfl == cfl and div == div:

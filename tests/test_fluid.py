@@ -46,7 +46,7 @@ def test_fluid_at_rest_is_hydrostatic_and_a_resting_grain_weighs_its_buoyant_wei
     z = fr.cell_centres()[..., 2]
     p_exact = RHO_F * G * (n[2] * h - z)
     assert np.max(np.abs(f["p"] - p_exact)) < 1e-4 * RHO_F * G * n[2] * h
-    assert np.max(np.abs(f["u"])) < 1e-3 * G * 1e-3  # to the pressure solve's tolerance
+    assert np.max(np.abs(f["u"])) < 1e-5 * G * 1e-3  # (measured 1.1e-6 g dt: the pressure solve's tolerance)
     V = np.pi * d**3 / 6
     c = sim.contact_arrays(("body_b", "P"))
     floor = c["body_b"] < 0
@@ -241,8 +241,8 @@ def test_explicit_viscous_limit_is_refused_with_the_numbers():
 
 
 def test_fluid_every_k_steps_matches_its_own_dt():
-    """every = 2 at dt equals, for the fluid at rest, every = 1 at 2 dt: the same hydrostatic
-    pressure; the run counts its fluid steps from the grain steps."""
+    """every = 2: the fluid's step is 2 dt, and after an odd number of grain steps (the
+    fluid stepped on every second one) its pressure is hydrostatic."""
     h, n = 0.006, (3, 3, 4)
     sim = Simulation(immersed([[0.009, 0.009, 1e-3]], h, n, sides={"z_hi": "open"}, every=2), 5e-4)
     sim.step(9)
