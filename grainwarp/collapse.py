@@ -148,6 +148,9 @@ def parser() -> Parser:
     p.add_argument("--fluid-coupling", choices=("mixture", "set_i"), default="mixture",
                    help="the grains' coupling to the fluid (Fluid.coupling; set_i diverges in packed beds once dt "
                         "passes the grains' drag response time)")
+    p.add_argument("--fluid-walls", choices=("on", "off"), default="on",
+                   help="on: the scene's walls inside the fluid's box are fluid boundaries too (the gate holds the "
+                        "liquid until it opens; Fluid.walls); off: the fluid passes through them")
     p.add_argument("--fluid-every", type=cli_int(1, 1000), default=1,
                    help="grain steps per fluid step (the fluid's time step: this times --dt)")
     p.add_argument("--set", metavar="SECTION.KEY=VALUE", action="append",
@@ -383,7 +386,7 @@ def immerse(builder, a):
     nx, nz = max(1, int(np.ceil(length / h))), max(1, int(np.ceil(height / h)))
     sides = {"z_hi": a.fluid_top, "x_hi": "wall"}
     builder.add_fluid(a.fluid_density, a.fluid_viscosity, h, [0.0, 0.0, 0.0], [nx * h, ny * h, nz * h], sides=sides,
-                      drag=a.fluid_drag, every=a.fluid_every, coupling=a.fluid_coupling)
+                      drag=a.fluid_drag, every=a.fluid_every, coupling=a.fluid_coupling, walls=a.fluid_walls == "on")
 
 
 def build(a):

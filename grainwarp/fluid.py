@@ -8,11 +8,13 @@ allocates a `FluidRun` (its fields and work arrays) and runs two more stages eac
     (free velocities, contacts, solve, integrate) -> advance (the fluid's predictor with the
     exchanged momentum, the pressure solve, the projection)
 
-Formulation (docs/immersed.md): Set I of Zhou et al. (2010) ("model A": the fluid carries
+Formulation (docs/immersed.md): the mixture coupling (set II of Zhou et al. 2010, the
+grains' drag implicit against the mixture's flux) or set I ("model A": the fluid carries
 -eps grad p, each grain feels -V grad p and the drag law), on a MAC grid, explicit
 upwind advection and viscosity, a projection onto div(eps u) = -d eps / dt whose
 variable-coefficient Poisson problem is solved matrix-free by Warp's conjugate gradient
-(`warp.optim.linear.cg`, Jacobi preconditioner) inside the step's graph. 3D only.
+(`warp.optim.linear.cg`, Jacobi preconditioner) inside the step's graph; the scene's walls
+inside the box block the cells wholly in their solid (`Fluid.walls`). 3D only.
 
 Field shapes (n = (nx, ny, nz) cells of `spacing` h, C = nx ny nz):
     vel (3, nx + 1, ny + 1, nz + 1) float: face velocities (component a on the a-faces)
@@ -66,7 +68,10 @@ class Fluid:
     -rho_f V g and the drag beta / eps^2 (u_mix - v) toward the mixture's volume flux,
     implicit in its velocity: a packed column held at dt B / m = 27) or "set_i" (the fluid
     carries -eps grad p, each grain -V grad p and beta (u_f - v): unstable in a packed bed
-    once dt B / m passes about 1; docs/immersed.md, sections 2 and 4).
+    once dt B / m passes about 1; docs/immersed.md, sections 2 and 4); walls: the scene's
+    walls are fluid boundaries too (the default): a cell wholly behind an active plane or
+    inside an active box is solid, its faces closed, until the wall is removed (a gate
+    holds the fluid as it holds the grains; walls on the box's sides block nothing).
     """
 
     density: float
@@ -81,6 +86,7 @@ class Fluid:
     tol: float = 1e-6
     max_iter: int = 400
     coupling: str = "mixture"
+    walls: bool = True
 
     def check(self):
         self.density = real("Fluid.density", self.density, lo=0.0, lo_open=True)
@@ -109,6 +115,9 @@ class Fluid:
             real(f"Fluid.inflow[{s!r}]", v)
         choice("Fluid.drag", self.drag, list(DRAGS))
         choice("Fluid.coupling", self.coupling, list(COUPLINGS))
+        if not isinstance(self.walls, (bool, np.bool_)):
+            raise InputError(f"Fluid.walls must be True or False, got {self.walls!r}")
+        self.walls = bool(self.walls)
         self.every = count("Fluid.every", self.every, 1, 10**6)
         self.tol = real("Fluid.tol", self.tol, lo=0.0, lo_open=True, hi=1.0)
         self.max_iter = count("Fluid.max_iter", self.max_iter, 1, 10**6)
@@ -240,8 +249,18 @@ class FluidRun:
             self.sphere_pressure = wp.zeros(S, dtype=wp.vec3)
             # the grains' own inverse masses; the run's model holds 1 / (m + dt B) instead
             self.inv_mass0 = wp.clone(model.body_inv_mass)
-            self.stats = wp.zeros(9, dtype=float)
+            self.stats = wp.zeros(10, dtype=float)
+            self.blocked = wp.zeros(C, dtype=int)
+            self.pin_cell = wp.zeros(1, dtype=int)
+            self.always_inf = wp.array([-np.inf], dtype=float)
         dev = model.device
+        # walls that can block a cell: only then is the mask made every step
+        self.blocking = False
+        if spec.walls and len(model.wall_host) > 0:
+            self.block(self.always_inf, model.wall_remove_at)
+            self.blocking = bool(self.blocked.numpy().any())
+            self.blocked.zero_()
+            self.pin_cell.zero_()
         if dev.is_cuda:
             A = wpl.LinearOperator((C, C), float, dev, self._matvec)
             M = wpl.LinearOperator((C, C), float, dev, self._precondition)
@@ -255,12 +274,21 @@ class FluidRun:
             with wp.ScopedDevice(dev):
                 self._hx, self._hz = wp.zeros(C, dtype=float), wp.zeros(C, dtype=float)
             self._host_mv = wp.launch(kf.poisson_matvec, dim=spec.shape, inputs=[
-                self.form, self.n, self.bc, self.pin, self.eps, self.stiff, self._hx, self._hz, 1.0, 0.0, self._hz],
+                self.form, self.n, self.bc, self.pin, self.pin_cell, self.blocked, self.eps, self.stiff, self._hx,
+                self._hz, 1.0, 0.0, self._hz],
                 device=dev, record_cmd=True)
             self._host_ops = self._host_operators()
         self.host_iters = 0
         self.host_unconverged = 0
         self._first = True
+
+    def block(self, time, wall_remove_at):
+        """The cells blocked by the walls active at time[0] (`kernels/fluid.block_cells`)."""
+        m = self.model
+        self.pin_cell.fill_(self.cells)
+        wp.launch(kf.block_cells, dim=self.spec.shape, inputs=[self.lo, self.h, self.n, int(self.spec.walls),
+                  m.wall_kind, m.wall_normal, m.wall_offset, m.wall_lo, m.wall_hi, wall_remove_at, time,
+                  len(m.wall_host), self.blocked, self.pin_cell], device=m.device)
 
     def permute(self, body_order: np.ndarray, sphere_order: np.ndarray):
         """Renumber the per-grain and per-sphere constants (new -> old orders, in place: a
@@ -308,8 +336,8 @@ class FluidRun:
         return iters[0], float(np.linalg.norm(b - A.matvec(sol))), float(self.spec.tol * np.linalg.norm(b))
 
     def _matvec(self, x, y, z, alpha, beta):
-        wp.launch(kf.poisson_matvec, dim=self.spec.shape, inputs=[self.form, self.n, self.bc, self.pin, self.eps, self.stiff, x, y,
-                  float(alpha), float(beta), z], device=self.model.device)
+        wp.launch(kf.poisson_matvec, dim=self.spec.shape, inputs=[self.form, self.n, self.bc, self.pin, self.pin_cell,
+                  self.blocked, self.eps, self.stiff, x, y, float(alpha), float(beta), z], device=self.model.device)
 
     def _precondition(self, x, y, z, alpha, beta):
         wp.launch(kf.jacobi_precondition, dim=self.cells, inputs=[self.inv_diag, x, y, float(alpha), float(beta), z],
@@ -318,14 +346,16 @@ class FluidRun:
     # ------------------------------------------------------------------ fields on the host
     def fields(self) -> dict:
         """Host copies: eps, p (nx, ny, nz); u (nx, ny, nz, 3) cell-centred velocity;
-        vel (3, nx + 1, ny + 1, nz + 1) face velocities."""
+        vel (3, nx + 1, ny + 1, nz + 1) face velocities; blocked (nx, ny, nz) bool: the
+        cells inside a wall's solid (`Fluid.walls`)."""
         shape = self.spec.shape
         vel = self.vel.numpy()
         nx, ny, nz = shape
         u = np.stack([0.5 * (vel[0, :-1, :ny, :nz] + vel[0, 1:, :ny, :nz]),
                       0.5 * (vel[1, :nx, :-1, :nz] + vel[1, :nx, 1:, :nz]),
                       0.5 * (vel[2, :nx, :ny, :-1] + vel[2, :nx, :ny, 1:])], axis=-1)
-        return dict(eps=self.eps.numpy().reshape(shape), p=self.p.numpy().reshape(shape), u=u, vel=vel)
+        return dict(eps=self.eps.numpy().reshape(shape), p=self.p.numpy().reshape(shape), u=u, vel=vel,
+                    blocked=self.blocked.numpy().reshape(shape).astype(bool))
 
     def cell_centres(self) -> np.ndarray:
         """(nx, ny, nz, 3) the cells' centres."""
@@ -338,7 +368,7 @@ class FluidRun:
 def porosity(fr: FluidRun, sphere_x):
     fr.solid.zero_()
     wp.launch(kf.deposit_volume, dim=fr.model.n_spheres, inputs=[fr.lo, fr.h, fr.n, sphere_x, fr.sphere_volume,
-              fr.solid, fr.stats], device=fr.model.device)
+              fr.blocked, fr.solid, fr.stats], device=fr.model.device)
     wp.launch(kf.porosity, dim=fr.cells, inputs=[fr.solid, fr.eps], device=fr.model.device)
 
 
@@ -349,6 +379,8 @@ def couple(model, state, contacts, scratch, settings):
     mobility for the contact solve (`kernels/fluid.body_fluid_impulse`)."""
     fr = scratch.fluid
     m, dev = model, model.device
+    if fr.blocking:
+        fr.block(state.time, scratch.wall_remove_at)
     porosity(fr, scratch.sphere_x)
     if fr._first:  # the first step: no history of eps (d eps / dt = 0)
         wp.copy(fr.eps_prev, fr.eps)
@@ -356,16 +388,16 @@ def couple(model, state, contacts, scratch, settings):
     if fr.form == kf.MIXTURE:
         fr.solid_flux.zero_()
         wp.launch(kf.deposit_solid_flux, dim=m.n_spheres, inputs=[fr.lo, fr.h, fr.n, scratch.sphere_x, fr.sphere_volume,
-                  m.sphere_body, state.body_x, state.body_v, state.body_w, fr.solid_flux], device=dev)
+                  m.sphere_body, state.body_x, state.body_v, state.body_w, fr.blocked, fr.solid_flux], device=dev)
     wp.launch(kf.cell_fields, dim=fr.spec.shape, inputs=[fr.form, fr.n, fr.h, fr.rho, fr.gravity, fr.bc, fr.vel, fr.p,
-              fr.eps, fr.solid_flux, fr.cell_u, fr.cell_grad_p], device=dev)
+              fr.eps, fr.solid_flux, fr.blocked, fr.cell_u, fr.cell_grad_p], device=dev)
     wp.launch(kf.sphere_drag, dim=m.n_spheres, inputs=[fr.form, fr.law, fr.gravity, fr.rho, fr.mu, fr.lo, fr.h, fr.n,
               m.sphere_body, fr.sphere_volume, scratch.sphere_x, state.body_x, state.body_v, state.body_w, fr.eps,
-              fr.cell_u, fr.cell_grad_p, fr.sphere_beta, fr.sphere_target, fr.sphere_pressure, fr.sphere_eps,
+              fr.cell_u, fr.cell_grad_p, fr.blocked, fr.sphere_beta, fr.sphere_target, fr.sphere_pressure, fr.sphere_eps,
               state.body_q, fr.grain_axes, fr.grain_sphericity, fr.grain_d], device=dev)
     fr.stiff.zero_()
     wp.launch(kf.deposit_stiffness, dim=m.n_spheres, inputs=[fr.dt, fr.rho, fr.lo, fr.h, fr.n, scratch.sphere_x,
-              fr.sphere_beta, fr.sphere_eps, fr.form, fr.stiff], device=dev)
+              fr.sphere_beta, fr.sphere_eps, fr.form, fr.blocked, fr.stiff], device=dev)
     wp.launch(kf.body_fluid_impulse, dim=m.n_bodies, inputs=[settings.dt, fr.inv_mass0, m.body_sphere_start,
               m.body_sphere_count, scratch.sphere_x, fr.sphere_beta, fr.sphere_target, fr.sphere_pressure,
               state.body_x, state.body_v, scratch.inv_I_world, scratch.v_free, scratch.w_free, state.body_L,
@@ -378,7 +410,7 @@ def exchange(model, state, contacts, scratch, settings):
     fr = scratch.fluid
     m = model
     wp.launch(kf.deposit_momentum, dim=m.n_spheres, inputs=[settings.dt, fr.rho, fr.lo, fr.h, fr.n, m.sphere_body,
-              scratch.sphere_x, fr.sphere_beta, fr.sphere_target, state.body_v, fr.exchange, fr.exchange_sum],
+              scratch.sphere_x, fr.sphere_beta, fr.sphere_target, state.body_v, fr.blocked, fr.exchange, fr.exchange_sum],
               device=m.device)
 
 
@@ -391,10 +423,11 @@ def advance(model, state, contacts, scratch, settings):
     shape = fr.spec.shape
     faces = (3, shape[0] + 1, shape[1] + 1, shape[2] + 1)
     wp.launch(kf.predict, dim=faces, inputs=[fr.form, fr.dt, fr.h, fr.nu, fr.n, fr.gravity, fr.bc, fr.inflow, fr.eps,
-              fr.stiff, fr.vel, fr.exchange, fr.vel_star], device=dev)
-    wp.launch(kf.divergence_rhs, dim=shape, inputs=[fr.dt, fr.h, fr.n, fr.eps, fr.eps_prev, fr.vel_star, fr.rhs],
+              fr.stiff, fr.vel, fr.exchange, fr.blocked, fr.vel_star], device=dev)
+    wp.launch(kf.divergence_rhs, dim=shape, inputs=[fr.dt, fr.h, fr.n, fr.eps, fr.eps_prev, fr.vel_star, fr.blocked, fr.rhs],
               device=dev)
-    wp.launch(kf.poisson_diagonal, dim=shape, inputs=[fr.form, fr.n, fr.bc, fr.pin, fr.eps, fr.stiff, fr.inv_diag], device=dev)
+    wp.launch(kf.poisson_diagonal, dim=shape, inputs=[fr.form, fr.n, fr.bc, fr.pin, fr.pin_cell, fr.blocked, fr.eps,
+              fr.stiff, fr.inv_diag], device=dev)
     res = fr.cg()
     if isinstance(res[0], wp.array):  # device-side loop: counted on the device
         wp.launch(kf.solve_check, dim=1, inputs=[res[0], res[1], res[2], fr.spec.max_iter, fr.stats], device=dev)
@@ -402,7 +435,8 @@ def advance(model, state, contacts, scratch, settings):
         fr.host_iters = max(fr.host_iters, int(res[0]))
         if res[1] > res[2] and int(res[0]) >= fr.spec.max_iter:
             fr.host_unconverged += 1
-    wp.launch(kf.project, dim=faces, inputs=[fr.form, fr.h, fr.n, fr.bc, fr.eps, fr.stiff, fr.phi, fr.vel_star, fr.vel],
+    wp.launch(kf.project, dim=faces, inputs=[fr.form, fr.h, fr.n, fr.bc, fr.eps, fr.stiff, fr.phi, fr.vel_star,
+              fr.blocked, fr.vel],
               device=dev)
     wp.launch(kf.pressure_from_phi, dim=fr.cells, inputs=[fr.dt, fr.rho, fr.phi, fr.p], device=dev)
     wp.launch(kf.fluid_stats, dim=shape, inputs=[fr.dt, fr.h, fr.n, fr.eps, fr.eps_prev, fr.vel, fr.stiff,

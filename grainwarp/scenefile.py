@@ -32,7 +32,7 @@ SECTIONS = {
             "reorder_every"),
     "output": ("out", "quiet", "no_network", "checkpoint_every"),
     "fluid": ("fluid_density", "fluid_viscosity", "fluid_cell", "fluid_length", "fluid_height", "fluid_top",
-              "fluid_drag", "fluid_coupling", "fluid_every"),
+              "fluid_drag", "fluid_coupling", "fluid_walls", "fluid_every"),
 }
 NOT_IN_FILES = ("resume", "overwrite", "set", "print_defaults")  # what a run is asked to do, not what the scene is
 

@@ -400,6 +400,11 @@ class Simulation(RunChecks):
             warnings.warn(f"steps {start}..{start + k - 1}: {unconverged} pressure solves stopped at "
                           f"Fluid.max_iter = {fr.spec.max_iter} above Fluid.tol = {fr.spec.tol:g}: raise max_iter "
                           "(sim.stats.fluid counts them)", RuntimeWarning, stacklevel=3)
+        if st[9] > 0 and "fluid_blocked" not in self._warned:
+            self._warned.add("fluid_blocked")
+            warnings.warn(f"steps {start}..{start + k - 1}: {int(st[9])} sphere centres lay in fluid cells wholly "
+                          "inside a wall's solid (a grain through a wall): their porosity and drag fold onto the "
+                          "nearest fluid cells", RuntimeWarning, stacklevel=3)
         from .fluid import COUPLING_LIMIT
 
         if fr.spec.coupling == "set_i" and st[8] > COUPLING_LIMIT and "fluid_coupling" not in self._warned:

@@ -10,9 +10,17 @@ Formulation, boundaries, fixed-point deposits and the coupling: docs/immersed.md
 Boundary codes, per side (2 a: the low side of axis a, 2 a + 1 the high side):
 WALL (no slip), SLIP (free slip), OPEN (p = 0, zero normal gradient), INFLOW (a given
 superficial normal velocity, no slip along it).
+
+Walls inside the box (`block_cells`): a cell lying wholly in the solid of an active wall
+(behind a plane, inside a box) is blocked: its faces are closed (zero velocity, no slip
+for the tangential velocity beside a solid region), its row of the pressure problem is
+the identity, and the cloud-in-cell weights of a sphere near it fold back onto the fluid
+cells (`cic_fluid`), as they do at the box's sides.
 """
 
 import warp as wp
+
+from .enums import Wall
 
 WALL = wp.constant(0)
 SLIP = wp.constant(1)
@@ -65,11 +73,104 @@ def cic(x: wp.vec3, lo: wp.vec3, h: float, n: wp.vec3i, corner: int):
 
 
 @wp.func
-def deposit(x: wp.vec3, lo: wp.vec3, h: float, n: wp.vec3i, value: float, out: wp.array(dtype=wp.int64)):
+def cic_fluid(x: wp.vec3, lo: wp.vec3, h: float, n: wp.vec3i, corner: int, blocked: wp.array(dtype=int)):
+    """`cic` with a corner inside a wall's solid (a blocked cell) moved, axis by axis, onto
+    the index of the cell holding x: the weight folds back onto the fluid side as it does
+    at the box's sides (continuous in x along a wall; totals kept)."""
+    c, w = cic(x, lo, h, n, corner)
+    if blocked[cell_id(c[0], c[1], c[2], n)] != 0:
+        s = (x - lo) / h
+        for a in range(3):
+            if blocked[cell_id(c[0], c[1], c[2], n)] != 0:
+                c[a] = clampi(int(wp.floor(s[a])), n[a])
+    return c, w
+
+
+@wp.func
+def face_closed(blocked: wp.array(dtype=int), a: int, I: wp.vec3i, n: wp.vec3i):
+    """Whether the a-face I (inside the grid) touches a blocked cell."""
+    closed = False
+    if I[a] > 0:
+        if blocked[cell_id(I[0] - wp.where(a == 0, 1, 0), I[1] - wp.where(a == 1, 1, 0), I[2] - wp.where(a == 2, 1, 0),
+                           n)] != 0:
+            closed = True
+    if I[a] < n[a]:
+        if blocked[cell_id(I[0], I[1], I[2], n)] != 0:
+            closed = True
+    return closed
+
+
+@wp.func
+def face_buried(blocked: wp.array(dtype=int), a: int, I: wp.vec3i, n: wp.vec3i):
+    """Whether the a-face I lies inside solid: both its cells blocked (or beyond the grid)."""
+    lo_solid = True
+    if I[a] > 0:
+        lo_solid = blocked[cell_id(I[0] - wp.where(a == 0, 1, 0), I[1] - wp.where(a == 1, 1, 0),
+                                   I[2] - wp.where(a == 2, 1, 0), n)] != 0
+    hi_solid = True
+    if I[a] < n[a]:
+        hi_solid = blocked[cell_id(I[0], I[1], I[2], n)] != 0
+    return lo_solid and hi_solid
+
+
+@wp.kernel
+def block_cells(
+    lo: wp.vec3,
+    h: float,
+    n: wp.vec3i,
+    use_walls: int,
+    wall_kind: wp.array(dtype=int),
+    wall_normal: wp.array(dtype=wp.vec3),
+    wall_offset: wp.array(dtype=float),
+    wall_lo: wp.array(dtype=wp.vec3),
+    wall_hi: wp.array(dtype=wp.vec3),
+    wall_remove_at: wp.array(dtype=float),
+    time: wp.array(dtype=float),
+    n_walls: int,
+    # Out (pin_cell set to the number of cells before):
+    blocked: wp.array(dtype=int),  # (cells,) 1: the cell lies wholly in an active wall's solid
+    pin_cell: wp.array(dtype=int),  # (1,) the first fluid cell (a closed box's pressure is pinned there)
+):
+    """Cells wholly behind an active plane (every corner at n . x <= offset, to 1e-3 h) or
+    inside an active box (to 1e-3 h) are blocked; a wall on the box's side blocks nothing."""
+    i, j, k = wp.tid()
+    c = cell_id(i, j, k, n)
+    b = int(0)
+    if use_walls != 0:
+        t = time[0]
+        c_lo = lo + h * wp.vec3(float(i), float(j), float(k))
+        c_hi = c_lo + wp.vec3(h, h, h)
+        tol = 1.0e-3 * h
+        for w in range(n_walls):
+            if t < wall_remove_at[w]:
+                if wall_kind[w] == int(Wall.PLANE):
+                    nn = wall_normal[w]
+                    far = float(0.0)  # the largest n . x over the cell's corners
+                    for a in range(3):
+                        far += nn[a] * wp.where(nn[a] > 0.0, c_hi[a], c_lo[a])
+                    if far <= wall_offset[w] + tol:
+                        b = 1
+                else:
+                    bl = wall_lo[w]
+                    bh = wall_hi[w]
+                    inside = True
+                    for a in range(3):
+                        if c_lo[a] < bl[a] - tol or c_hi[a] > bh[a] + tol:
+                            inside = False
+                    if inside:
+                        b = 1
+    blocked[c] = b
+    if b == 0:
+        wp.atomic_min(pin_cell, 0, c)
+
+
+@wp.func
+def deposit(x: wp.vec3, lo: wp.vec3, h: float, n: wp.vec3i, value: float, out: wp.array(dtype=wp.int64),
+            blocked: wp.array(dtype=int)):
     """Add value (in fixed-point units) to the cells around x with its cloud-in-cell weights,
     each share rounded to an integer: the same sums in any order."""
     for corner in range(8):
-        c, w = cic(x, lo, h, n, corner)
+        c, w = cic_fluid(x, lo, h, n, corner, blocked)
         q = wp.int64(wp.round(w * value))
         if q != wp.int64(0):
             wp.atomic_add(out, cell_id(c[0], c[1], c[2], n), q)
@@ -83,16 +184,25 @@ def deposit_volume(
     n: wp.vec3i,
     sphere_x: wp.array(dtype=wp.vec3),
     sphere_volume: wp.array(dtype=float),  # each sphere's share of its grain's union volume
+    blocked: wp.array(dtype=int),
     # Out (zero before):
     solid: wp.array(dtype=wp.int64),  # (cells,) solid volume, VOL_UNITS per cell volume
-    stats: wp.array(dtype=float),  # [7]: spheres whose centre left the fluid box (`fluid_stats`)
+    stats: wp.array(dtype=float),  # [7]: spheres whose centre left the fluid box, [9]: whose centre lies in a
+    # blocked cell (`fluid_stats`)
 ):
     s = wp.tid()
     x = sphere_x[s]
+    inside = True
     for a in range(3):
         if x[a] < lo[a] or x[a] > lo[a] + h * float(n[a]):
-            wp.atomic_add(stats, 7, 1.0)
-    deposit(sphere_x[s], lo, h, n, sphere_volume[s] / (h * h * h) * VOL_UNITS, solid)
+            inside = False
+    if not inside:
+        wp.atomic_add(stats, 7, 1.0)
+    else:
+        g = (x - lo) / h
+        if blocked[cell_id(clampi(int(g[0]), n[0]), clampi(int(g[1]), n[1]), clampi(int(g[2]), n[2]), n)] != 0:
+            wp.atomic_add(stats, 9, 1.0)
+    deposit(sphere_x[s], lo, h, n, sphere_volume[s] / (h * h * h) * VOL_UNITS, solid, blocked)
 
 
 @wp.kernel
@@ -116,6 +226,7 @@ def deposit_solid_flux(
     body_x: wp.array(dtype=wp.vec3),
     body_v: wp.array(dtype=wp.vec3),
     body_w: wp.array(dtype=wp.vec3),
+    blocked: wp.array(dtype=int),
     # Out (zero before):
     solid_flux: wp.array2d(dtype=wp.int64),  # (3, cells) sum of V_s u_s / V_cell, VOL_UNITS m/s
 ):
@@ -126,7 +237,7 @@ def deposit_solid_flux(
     u = body_v[b] + wp.cross(body_w[b], x - body_x[b])
     q = sphere_volume[s] / (h * h * h) * VOL_UNITS
     for corner in range(8):
-        c, w = cic(x, lo, h, n, corner)
+        c, w = cic_fluid(x, lo, h, n, corner, blocked)
         cc = cell_id(c[0], c[1], c[2], n)
         for a in range(3):
             m = wp.int64(wp.round(w * q * u[a]))
@@ -235,6 +346,7 @@ def cell_fields(
     p: wp.array(dtype=float),
     eps: wp.array(dtype=float),
     solid_flux: wp.array2d(dtype=wp.int64),  # (3, cells) the grains' volume flux, VOL_UNITS m/s (MIXTURE)
+    blocked: wp.array(dtype=int),
     # Out:
     cell_u: wp.array(dtype=wp.vec3),  # cell-centred fluid velocity (MIXTURE: eps u_f + the grains' flux)
     cell_grad_p: wp.array(dtype=wp.vec3),  # cell-centred pressure gradient (SET_I only)
@@ -258,7 +370,9 @@ def cell_fields(
         for side in range(2):
             J = I
             J[a] = I[a] - 1 + 2 * side
-            if J[a] < 0 or J[a] >= n[a]:
+            if J[a] >= 0 and J[a] < n[a] and blocked[cell_id(J[0], J[1], J[2], n)] != 0:
+                s += rho * gravity[a]  # a wall's solid: as at a wall side
+            elif J[a] < 0 or J[a] >= n[a]:
                 if bc[2 * a + side] == OPEN:
                     if side == 1:
                         s += -2.0 * p[c] / h
@@ -305,6 +419,7 @@ def sphere_drag(
     eps: wp.array(dtype=float),
     cell_u: wp.array(dtype=wp.vec3),
     cell_grad_p: wp.array(dtype=wp.vec3),
+    blocked: wp.array(dtype=int),
     # Out:
     sphere_beta: wp.array(dtype=float),  # the coefficient of the sphere's drag (F = beta (target - v))
     sphere_target: wp.array(dtype=wp.vec3),  # the body velocity at which its drag vanishes
@@ -331,7 +446,7 @@ def sphere_drag(
     u = wp.vec3(0.0, 0.0, 0.0)
     gp = wp.vec3(0.0, 0.0, 0.0)
     for corner in range(8):
-        c, w = cic(x, lo, h, n, corner)
+        c, w = cic_fluid(x, lo, h, n, corner, blocked)
         cc = cell_id(c[0], c[1], c[2], n)
         e += w * wp.max(eps[cc], EPS_MIN)
         u += w * cell_u[cc]
@@ -384,6 +499,7 @@ def deposit_stiffness(
     sphere_beta: wp.array(dtype=float),
     sphere_eps: wp.array(dtype=float),
     form: int,
+    blocked: wp.array(dtype=int),
     # Out (zero before):
     stiff: wp.array(dtype=wp.int64),  # (cells,) dt_f K / (rho V_cell), MOM_UNITS
 ):
@@ -395,7 +511,7 @@ def deposit_stiffness(
     k = sphere_beta[s]
     if form == MIXTURE:
         k = k * sphere_eps[s]
-    deposit(sphere_x[s], lo, h, n, dt * k / (rho * h * h * h) * MOM_UNITS, stiff)
+    deposit(sphere_x[s], lo, h, n, dt * k / (rho * h * h * h) * MOM_UNITS, stiff, blocked)
 
 
 @wp.kernel
@@ -470,6 +586,7 @@ def deposit_momentum(
     sphere_beta: wp.array(dtype=float),
     sphere_target: wp.array(dtype=wp.vec3),
     body_v: wp.array(dtype=wp.vec3),  # the step's end velocities
+    blocked: wp.array(dtype=int),
     # Out (zero before):
     exchange: wp.array2d(dtype=wp.int64),  # (3, cells): the drag impulse on the fluid, MOM_UNITS
     exchange_sum: wp.array(dtype=wp.vec3d),  # (1,): the sum of the unrounded impulses (for the balance check)
@@ -481,7 +598,7 @@ def deposit_momentum(
     J = dt * sphere_beta[s] * (sphere_target[s] - body_v[sphere_body[s]])
     q = 1.0 / (rho * h * h * h) * MOM_UNITS
     for corner in range(8):
-        c, w = cic(sphere_x[s], lo, h, n, corner)
+        c, w = cic_fluid(sphere_x[s], lo, h, n, corner, blocked)
         cc = cell_id(c[0], c[1], c[2], n)
         for a in range(3):
             m = wp.int64(wp.round(-w * J[a] * q))
@@ -540,15 +657,21 @@ def predict(
     stiff: wp.array(dtype=wp.int64),
     vel: wp.array4d(dtype=float),
     exchange: wp.array2d(dtype=wp.int64),
+    blocked: wp.array(dtype=int),
     # Out:
     vel_star: wp.array4d(dtype=float),
 ):
     """u* = u + [dt (-(u . grad) u + nu lap u + g) + (exchanged momentum) / (rho eps_f V)] / (1 + s)
     on every interior face (first-order upwind advection; s the drag stiffness, `face_implicit`); boundary faces get their condition:
-    walls 0, inflow U / eps, open faces their own value plus dt g (the projection then corrects it)."""
+    walls 0, inflow U / eps, open faces their own value plus dt g (the projection then corrects it);
+    faces touching a wall's solid (a blocked cell) 0, the tangential velocity beside a
+    solid region mirrored (-u: no slip on the solid's face)."""
     a, i, j, k = wp.tid()
     I = wp.vec3i(i, j, k)
     if not face_in(a, I, n):
+        return
+    if face_closed(blocked, a, I, n):
+        vel_star[a, i, j, k] = 0.0
         return
     na = n[a]
     if I[a] == 0 or I[a] == na:
@@ -581,6 +704,11 @@ def predict(
         Ip[b] = I[b] + 1
         um = vel_ghost(vel, bc, a, Im, n)
         up = vel_ghost(vel, bc, a, Ip, n)
+        if b != a:  # a neighbour inside a wall's solid: no slip on the solid's face
+            if Im[b] >= 0 and face_buried(blocked, a, Im, n):
+                um = -u0
+            if Ip[b] < n[b] and face_buried(blocked, a, Ip, n):
+                up = -u0
         lap += up + um - 2.0 * u0
         Ub = u0
         if b != a:  # component b at this face: the mean of its 4 faces around it
@@ -602,10 +730,12 @@ def predict(
     L = I
     L[a] = I[a] - 1
     wl = float(0.5)
-    if L[a] == 0:
+    if L[a] == 0 or face_closed(blocked, a, L, n):
         wl = 1.0
     wr = float(0.5)
-    if I[a] == na - 1:
+    R = I
+    R[a] = I[a] + 1
+    if I[a] == na - 1 or face_closed(blocked, a, R, n):
         wr = 1.0
     m = wl * float(exchange[a, cell_id(L[0], L[1], L[2], n)]) + wr * float(exchange[a, cell_id(i, j, k, n)])
     ef = face_eps(eps, a, I, n)
@@ -635,6 +765,7 @@ def divergence_rhs(
     eps: wp.array(dtype=float),
     eps_prev: wp.array(dtype=float),
     vel_star: wp.array4d(dtype=float),
+    blocked: wp.array(dtype=int),
     # Out:
     rhs: wp.array(dtype=float),
 ):
@@ -642,20 +773,27 @@ def divergence_rhs(
     A phi = b, A = -h^2 div(eps_f grad) (`poisson_matvec`), phi = dt p / rho."""
     i, j, k = wp.tid()
     c = cell_id(i, j, k, n)
+    if blocked[c] != 0:
+        rhs[c] = 0.0
+        return
     div = flux_difference(eps, vel_star, wp.vec3i(i, j, k), n)
     rhs[c] = -(h * div + h * h * (wp.max(eps[c], EPS_MIN) - wp.max(eps_prev[c], EPS_MIN)) / dt)
 
 
 @wp.func
-def poisson_row(form: int, n: wp.vec3i, bc: wp.array(dtype=int), pin: float, eps: wp.array(dtype=float),
-                stiff: wp.array(dtype=wp.int64), I: wp.vec3i, x: wp.array(dtype=float), apply: int):
-    """Row I of A: (A x)_I when apply, else the diagonal A_II (x unread)."""
+def poisson_row(form: int, n: wp.vec3i, bc: wp.array(dtype=int), pin: float, pin_cell: wp.array(dtype=int),
+                blocked: wp.array(dtype=int), eps: wp.array(dtype=float), stiff: wp.array(dtype=wp.int64),
+                I: wp.vec3i, x: wp.array(dtype=float), apply: int):
+    """Row I of A: (A x)_I when apply, else the diagonal A_II (x unread). A blocked
+    cell's row is the identity; a face to one is closed (Neumann)."""
     c = cell_id(I[0], I[1], I[2], n)
     xc = float(1.0)
     if apply != 0:
         xc = x[c]
+    if blocked[c] != 0:
+        return xc
     s = float(0.0)
-    if c == 0:
+    if c == pin_cell[0]:
         s = pin * xc
     for a in range(3):
         for side in range(2):
@@ -667,7 +805,7 @@ def poisson_row(form: int, n: wp.vec3i, bc: wp.array(dtype=int), pin: float, eps
             if J[a] < 0 or J[a] >= n[a]:
                 if bc[2 * a + side] == OPEN:
                     s += 2.0 * coef * xc
-            else:
+            elif blocked[cell_id(J[0], J[1], J[2], n)] == 0:
                 xn = float(0.0)
                 if apply != 0:
                     xn = x[cell_id(J[0], J[1], J[2], n)]
@@ -680,7 +818,9 @@ def poisson_matvec(
     form: int,
     n: wp.vec3i,
     bc: wp.array(dtype=int),
-    pin: float,  # added to cell 0's diagonal when no side is open (fixes the constant)
+    pin: float,  # added to the first fluid cell's diagonal when no side is open (fixes the constant)
+    pin_cell: wp.array(dtype=int),
+    blocked: wp.array(dtype=int),
     eps: wp.array(dtype=float),
     stiff: wp.array(dtype=wp.int64),
     x: wp.array(dtype=float),
@@ -694,7 +834,7 @@ def poisson_matvec(
     2 a_f x_c (p = 0 on it)."""
     i, j, k = wp.tid()
     c = cell_id(i, j, k, n)
-    s = poisson_row(form, n, bc, pin, eps, stiff, wp.vec3i(i, j, k), x, 1)
+    s = poisson_row(form, n, bc, pin, pin_cell, blocked, eps, stiff, wp.vec3i(i, j, k), x, 1)
     z[c] = alpha * s + beta * y[c]
 
 
@@ -704,6 +844,8 @@ def poisson_diagonal(
     n: wp.vec3i,
     bc: wp.array(dtype=int),
     pin: float,
+    pin_cell: wp.array(dtype=int),
+    blocked: wp.array(dtype=int),
     eps: wp.array(dtype=float),
     stiff: wp.array(dtype=wp.int64),
     # Out:
@@ -711,7 +853,7 @@ def poisson_diagonal(
 ):
     i, j, k = wp.tid()
     c = cell_id(i, j, k, n)
-    s = poisson_row(form, n, bc, pin, eps, stiff, wp.vec3i(i, j, k), inv_diag, 0)
+    s = poisson_row(form, n, bc, pin, pin_cell, blocked, eps, stiff, wp.vec3i(i, j, k), inv_diag, 0)
     inv_diag[c] = 1.0 / wp.max(s, 1.0e-12)
 
 
@@ -732,16 +874,20 @@ def project(
     stiff: wp.array(dtype=wp.int64),
     phi: wp.array(dtype=float),
     vel_star: wp.array4d(dtype=float),
+    blocked: wp.array(dtype=int),
     # Out:
     vel: wp.array4d(dtype=float),
 ):
     """u = u* - grad phi / (1 + s_f) (MIXTURE: / (eps_f (1 + s_f))) on interior and open
-    faces (walls and inflow keep u*)."""
+    faces (walls, inflow and faces touching a wall's solid keep u*)."""
     a, i, j, k = wp.tid()
     I = wp.vec3i(i, j, k)
     if not face_in(a, I, n):
         return
     u = vel_star[a, i, j, k]
+    if face_closed(blocked, a, I, n):
+        vel[a, i, j, k] = u
+        return
     na = n[a]
     L = I
     L[a] = I[a] - 1

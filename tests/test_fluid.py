@@ -354,6 +354,14 @@ def test_the_main_job_runs_an_immersed_column_and_writes_the_fluid(tmp_path, mon
         assert f.attrs["fluid_density"] == 1000.0
         final = f["final/x"][()]
         fluid_last = f["fluid/u"][-1]
+        # the gate (x = L0) holds the liquid while it stands: the cells wholly beyond it at rest
+        h, nx = float(f["fluid"].attrs["spacing"]), int(f["fluid"].attrs["shape"][0])
+        beyond = np.arange(nx) * h >= 0.03 - 1e-9
+        standing = f["frames/wall_active"][()].all(axis=1)
+        u = f["fluid/u"][()]
+        assert standing.any() and (~standing).any()
+        assert np.all(u[standing][..., beyond, :] == 0.0) and np.max(np.abs(u[standing][..., ~beyond, :])) > 0
+        assert np.max(np.abs(u[~standing][..., beyond, :])) > 0  # open: the liquid follows the grains
     # the same run checkpointed every frame, killed after its second checkpoint, resumed
     out2 = str(tmp_path / "wet2.h5")
     args2 = args + ["--checkpoint-every", "1"]

@@ -3,6 +3,7 @@ dense, with the dry columns of the same preparations for comparison, and immerse
 against dry ones (issue 17).
 
     python docs/bench/immersed_collapse.py OUT_DIR [--seeds 0 1 2] [--jobs 2] [--cases ...] [--plot-only]
+        [--fluid-walls on|off]
 
 Each case is one `grainwarp collapse` run per seed (its own process, --jobs at a time;
 a finished run's file is kept and not run again). Spheres (d = 2 mm +- 20 %, 2500 kg/m^3,
@@ -159,7 +160,13 @@ def main():
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--cases", nargs="+", default=[c for c in CASES if not c.startswith("rods")], choices=list(CASES))
     p.add_argument("--plot-only", action="store_true")
+    p.add_argument("--fluid-walls", choices=("on", "off"), default="on",
+                   help="the immersed runs' --fluid-walls (on: the gate holds the liquid until it opens; the runs "
+                        "of docs/immersed/collapse_gate_off.json were made before, with the fluid passing the gate)")
     a = p.parse_args()
+    for c in CASES:
+        if "immersed" in c:
+            CASES[c] = CASES[c] + ["--fluid-walls", a.fluid_walls]
     os.makedirs(a.out, exist_ok=True)
     if not a.plot_only:
         # immersed runs first (the longest), so that the pool ends with short dry ones
