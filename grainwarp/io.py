@@ -31,7 +31,9 @@ Layout (all arrays float32 unless said, one file per run):
     /final/x, q, v, w        (n_bodies, ...)             (2D: w is (n_bodies,)), at the end or the interruption
     /fluid/eps, p            (n_frames, nz, ny, nx) an immersed run's porosity and pressure per
                              cell (x fastest, as ParaView reads a regular grid); /fluid/u
-                             (n_frames, nz, ny, nx, 3) the cell-centred fluid velocity; /fluid
+                             (n_frames, nz, ny, nx, 3) the cell-centred fluid velocity; /fluid/solid
+                             (n_frames, nz, ny, nx) uint8: 1 in cells wholly inside a wall's solid
+                             (`Fluid.walls`; absent from files written before); /fluid
                              attrs: lo (3,), spacing, shape (nx, ny, nz)
     /stats/<field>           (n_steps,)   per-step solver statistics
     /results                 attrs: runout, final height, orientation fit, ... (an interrupted run:
@@ -61,6 +63,7 @@ from .runfile import open_run  # noqa: F401 (re-exported: grainwarp.io.open_run)
 NET_SCALARS = ("z", "z_with_walls", "z_no_rattlers", "rattler_fraction", "fabric_anisotropy", "sliding_fraction",
                "mean_force", "nematic_S", "orientation_a", "orientation_theta_star")
 NET_TENSORS = ("fabric", "nematic_Q")
+FLUID_FRAMES = ("eps", "p", "u", "solid")  # an immersed run's per-frame cell fields in /fluid
 FRAME_FIELDS = ("time", "step", "x", "q", "sphere_x", "centre3", "velocity3", "spin3", "axis3", "sphere_v",
                 "wall_active") + tuple(f"net_{k}" for k in NET_SCALARS + NET_TENSORS)
 
@@ -221,6 +224,7 @@ class RunWriter:
             cells = tuple(int(x) for x in fl.shape[::-1])
             for name, shape in (("eps", cells), ("p", cells), ("u", cells + (3,))):
                 g.create_dataset(name, shape=(0,) + shape, maxshape=(None,) + shape, dtype="f4", chunks=(1,) + shape)
+            g.create_dataset("solid", shape=(0,) + cells, maxshape=(None,) + cells, dtype="u1", chunks=(1,) + cells)
             g = f["model"]
         nw = m.n_walls
         fr.create_dataset("wall_active", shape=(0, nw), maxshape=(None, nw), dtype="u1", chunks=(64, nw))
@@ -259,7 +263,7 @@ class RunWriter:
                 os.remove(new)
                 raise InputError(f"cannot resume: {self.tmp!r} holds {have} frames, the checkpoint knows of {keep}")
             names = [f"frames/{n}" for n in (*FRAME_FIELDS, *self.series)]
-            names += [f"fluid/{n}" for n in ("eps", "p", "u") if "fluid" in f]
+            names += [f"fluid/{n}" for n in FLUID_FRAMES if "fluid" in f and f"fluid/{n}" in old]
             for name in names:
                 src, dst = old[name], f[name]
                 dst.resize(keep, axis=0)
@@ -307,8 +311,10 @@ class RunWriter:
             if fluid is None:
                 raise InputError("RunWriter.frame: this model has a fluid; pass fluid=sim.scratch.fluid.fields()")
             g = self.f["fluid"]
-            for name in ("eps", "p", "u"):
-                v = np.asarray(fluid[name], dtype=np.float32)
+            for name in FLUID_FRAMES:
+                if name not in g:  # (a file begun before /fluid/solid was written)
+                    continue
+                v = np.asarray(fluid["blocked" if name == "solid" else name], dtype=np.uint8 if name == "solid" else np.float32)
                 v = v.transpose(2, 1, 0, 3) if v.ndim == 4 else v.transpose(2, 1, 0)  # x fastest
                 g[name].resize(k + 1, axis=0)
                 g[name][k] = v

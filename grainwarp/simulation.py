@@ -115,6 +115,8 @@ class Simulation(RunChecks):
             from .fluid import FluidRun
 
             self.scratch.fluid = FluidRun(model, model.fluid, dt, g)
+            if self.scratch.fluid.blocking:  # the walls' cells from the start (fields() before a step)
+                self.scratch.fluid.block(self.state.time, self.scratch.wall_remove_at)
             self.stats.fluid = dict(max_cfl=0.0, max_solid=0.0, max_continuity=0.0, max_cg_iterations=0,
                                     unconverged_solves=0, max_stiffness=0.0, max_coupling=0.0)
             # the run's own model: its body_inv_mass holds each step's mobility 1 / (m + dt B)
@@ -718,3 +720,6 @@ class Simulation(RunChecks):
         t = self.scratch.wall_remove_at.numpy()
         t[wall] = min(t[wall], self.time)
         self.scratch.wall_remove_at.assign(t)
+        fr = self.scratch.fluid
+        if fr is not None and fr.blocking:  # its cells open now (the fluid's fields say so at once)
+            fr.block(self.state.time, self.scratch.wall_remove_at)

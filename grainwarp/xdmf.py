@@ -14,7 +14,7 @@ two move together):
 - walls: the walls present at the frame (`frames/wall_active`), planes as quads (2D:
   lines) clipped to the run's bounding box, boxes as hexahedra (2D: quads), inline;
 - fluid (an immersed run): the fluid's cells as a regular grid (3DCoRectMesh) with the
-  cell data eps, p and u (`/fluid`).
+  cell data eps, p, u and solid (the cells inside a wall's solid; `/fluid`).
 
 In ParaView: open the .xmf, choose the Xdmf Reader, then Point Gaussian (radius) or
 Glyph (sphere, scale by radius) on "spheres".
@@ -53,9 +53,10 @@ def _slab(h5name: str, dataset: str, k: int, shape: tuple, n_all: int, number: s
             f'{h5name}:/frames/{dataset}</DataItem></DataItem>')
 
 
-def _fluid_slab(h5name: str, dataset: str, k: int, shape: tuple, n_all: int) -> str:
+def _fluid_slab(h5name: str, dataset: str, k: int, shape: tuple, n_all: int, number: str = "Float",
+                precision: int = 4) -> str:
     """Frame k of /fluid/DATASET (`_slab` of the fluid group)."""
-    return _slab(h5name, dataset, k, shape, n_all).replace(f"{h5name}:/frames/{dataset}", f"{h5name}:/fluid/{dataset}")
+    return _slab(h5name, dataset, k, shape, n_all, number, precision).replace(f"{h5name}:/frames/{dataset}", f"{h5name}:/fluid/{dataset}")
 
 
 def _whole(h5name: str, path: str, shape: tuple, number: str, precision: int) -> str:
@@ -191,6 +192,8 @@ def write(h5_path: str, out: str | None = None) -> str:
                     + _attribute("porosity", "Cell", "Scalar", _fluid_slab(rel, "eps", k, cells, n_fl))
                     + _attribute("pressure", "Cell", "Scalar", _fluid_slab(rel, "p", k, cells, n_fl))
                     + _attribute("velocity", "Cell", "Vector", _fluid_slab(rel, "u", k, cells + (3,), n_fl))
+                    + (_attribute("solid", "Cell", "Scalar", _fluid_slab(rel, "solid", k, cells, n_fl, "UChar", 1))
+                       if "solid" in fl else "")
                     + "</Grid>")
     parts = ['<?xml version="1.0" ?>', '<Xdmf Version="2.0">', "<Domain>"]
     for name, gs in grids.items():

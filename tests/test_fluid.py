@@ -324,12 +324,13 @@ def test_immersed_run_writes_its_fluid_fields_to_hdf5_with_an_xdmf_grid(tmp_path
         assert f["fluid/eps"].shape == (2, 5, 4, 3) and f["fluid/u"].shape == (2, 5, 4, 3, 3)
         np.testing.assert_array_equal(f["fluid/p"][1], f_last["p"].transpose(2, 1, 0))
         np.testing.assert_array_equal(f["fluid/u"][1], f_last["u"].transpose(2, 1, 0, 3))
+        assert f["fluid/solid"].shape == (2, 5, 4, 3) and f["fluid/solid"].dtype == np.uint8
     root = ET.parse(w.sidecar).getroot()
     fluid = [g for g in root.iter("Grid") if g.get("Name") == "fluid" and g.get("GridType") == "Uniform"]
     assert len(fluid) == 2
     assert fluid[0].find("Topology").get("Dimensions") == "6 5 4"
     names = [a.get("Name") for a in fluid[1].findall("Attribute")]
-    assert names == ["porosity", "pressure", "velocity"]
+    assert names == ["porosity", "pressure", "velocity", "solid"]
     assert "immersed.h5:/fluid/u" in ET.tostring(fluid[1], encoding="unicode")
 
 
@@ -362,6 +363,9 @@ def test_the_main_job_runs_an_immersed_column_and_writes_the_fluid(tmp_path, mon
         assert standing.any() and (~standing).any()
         assert np.all(u[standing][..., beyond, :] == 0.0) and np.max(np.abs(u[standing][..., ~beyond, :])) > 0
         assert np.max(np.abs(u[~standing][..., beyond, :])) > 0  # open: the liquid follows the grains
+        solid = f["fluid/solid"][()].astype(bool)
+        assert solid[standing][..., beyond].all() and not solid[standing][..., ~beyond].any()
+        assert not solid[~standing].any()
     # the same run checkpointed every frame, killed after its second checkpoint, resumed
     out2 = str(tmp_path / "wet2.h5")
     args2 = args + ["--checkpoint-every", "1"]

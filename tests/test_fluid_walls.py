@@ -135,3 +135,27 @@ def test_a_gate_holds_the_fluid_until_it_is_removed():
     free = Simulation(_model(x, [0, 0, 0], [L, W, Z], walls, fluid_walls=False), 5e-4)
     free.step(30)
     assert np.max(np.abs(free.scratch.fluid.fields()["u"][3:])) > 1e-4
+
+
+def test_deposits_fold_out_of_blocked_cells_and_count_spheres_inside_them():
+    """A sphere beside a blocked cell puts none of its volume there and keeps its total;
+    one whose centre lies in a blocked cell is counted (stats[9]: the run warns)."""
+    import warp as wp
+
+    from grainwarp.kernels import fluid as kf
+
+    n = wp.vec3i(3, 2, 2)
+    blocked = np.zeros((3, 2, 2), np.int32)
+    blocked[2] = 1  # the cells x in [2h, 3h]
+    x = np.array([[1.9 * H, 0.7 * H, 1.2 * H], [2.5 * H, 1.0 * H, 1.0 * H]], np.float32)
+    with wp.ScopedDevice("cpu"):
+        solid = wp.zeros(12, dtype=wp.int64)
+        stats = wp.zeros(10, dtype=float)
+        vol = wp.array([1e-9, 0.0], dtype=float)
+        wp.launch(kf.deposit_volume, dim=2, inputs=[wp.vec3(0.0, 0.0, 0.0), H, n, wp.array(x, dtype=wp.vec3), vol,
+                  wp.array(blocked.ravel(), dtype=int), solid, stats])
+        got = solid.numpy().reshape(3, 2, 2).astype(np.float64) / float(kf.VOL_UNITS) * H**3
+        st = stats.numpy()
+    assert np.all(got[2] == 0.0) and got[1].sum() > 0.4e-9
+    assert abs(got.sum() - 1e-9) < 1e-15
+    assert st[9] == 1.0 and st[7] == 0.0
