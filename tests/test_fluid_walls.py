@@ -9,11 +9,13 @@ from grainwarp import shapes
 from grainwarp.builder import ModelBuilder
 from grainwarp.simulation import Simulation
 
+from conftest import requires_cuda
+
 H = 0.006  # cell width (3 grain diameters)
 D = 2e-3
 
 
-def _model(grains, lo, hi, walls, sides=None, coupling="mixture", fluid_walls=True, vel=None):
+def _model(grains, lo, hi, walls, sides=None, coupling="mixture", fluid_walls=True, vel=None, device="cpu"):
     """Spheres of diameter D at `grains` in a fluid box [lo, hi]; walls: (normal, point,
     remove_at) planes and ("box", lo, hi) solids."""
     b = ModelBuilder(mu=0.3)
@@ -26,7 +28,7 @@ def _model(grains, lo, hi, walls, sides=None, coupling="mixture", fluid_walls=Tr
         else:
             b.add_plane(w[0], w[1], remove_at=w[2] if len(w) > 2 else np.inf)
     b.add_fluid(1000.0, 1e-2, H, lo, hi, sides=sides or {}, coupling=coupling, walls=fluid_walls)
-    return b.finalize("cpu")
+    return b.finalize(device)
 
 
 def _reference_blocked(lo, shape, planes, boxes):
@@ -159,3 +161,28 @@ def test_deposits_fold_out_of_blocked_cells_and_count_spheres_inside_them():
     assert np.all(got[2] == 0.0) and got[1].sum() > 0.4e-9
     assert abs(got.sum() - 1e-9) < 1e-15
     assert st[9] == 1.0 and st[7] == 0.0
+
+
+@requires_cuda
+def test_cuda_gate_in_a_graph_equals_eager_and_holds_the_fluid():
+    """On a GPU, the gate scene run as a captured graph (the wall removed by its time, a
+    device value, inside the graph) gives the eager run's grains and fluid; the half
+    beyond the gate is at rest while it stands."""
+    nx, ny, nz = 6, 2, 5
+    L, W, Z = nx * H, ny * H, nz * H
+    x = np.array([[xi, yi, zi] for xi in (0.25 * L, 0.4 * L) for yi in (0.25 * W, 0.75 * W) for zi in (0.008, 0.014, 0.02)])
+    walls = [([0, 0, 1], [0, 0, 0]), ([-1, 0, 0], [0.5 * L, 0, 0], 0.02)]
+
+    def run(use_graph):
+        sim = Simulation(_model(x, [0, 0, 0], [L, W, Z], walls, device="cuda:0"), 5e-4, use_graph=use_graph)
+        sim.step(30)
+        held = sim.scratch.fluid.fields()
+        sim.step(30)
+        return held, sim.state.body_x.numpy().copy(), sim.scratch.fluid.vel.numpy().copy()
+
+    (h1, x1, v1), (h2, x2, v2) = run(True), run(False)
+    for h in (h1, h2):
+        assert h["blocked"][3:].all() and np.all(h["vel"][:, 3:] == 0.0)
+    np.testing.assert_allclose(x1, x2, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(v1, v2, rtol=0, atol=1e-6)
+    assert np.max(np.abs(v1[:, 4:])) > 1e-4  # the gate went inside the graph

@@ -33,7 +33,7 @@ exchange() { run 40 exchange_cost python3 docs/gpu/exchange_cost.py $O/exchange_
 big() { run 150 bench_1e7 python3 -m grainwarp.cli bench --device cuda:0 --sizes 1e7 --steps 3 --reps 2 --out $O/bench_1e7.json; }
 shuffle() { run 70 bench_1e6 python3 -m grainwarp.cli bench --device cuda:0 --sizes 1e6 --shuffle-at 1e6 --steps 5 --reps 3 \
               --out $O/bench_1e6.json; }
-fluidtests() { run 90 tests_fluid_cuda python3 -m pytest -q -o addopts=-ra -p no:cacheprovider tests/test_fluid.py -k cuda; }
+fluidtests() { run 90 tests_fluid_cuda python3 -m pytest -q -o addopts=-ra -p no:cacheprovider tests/test_fluid.py tests/test_fluid_walls.py -k cuda; }
 fluidcost() { run 150 fluid_cost python3 docs/gpu/fluid_cost.py $O/fluid_cost.json 1e4 1e5 1e6; }
 tests() { run 50 tests_cuda python3 -m pytest -q -o addopts=-ra -p no:cacheprovider tests/test_cuda.py -k resorted; }
 trees() {
