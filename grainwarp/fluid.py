@@ -335,6 +335,29 @@ class FluidRun:
         phi[:] = sol
         return iters[0], float(np.linalg.norm(b - A.matvec(sol))), float(self.spec.tol * np.linalg.norm(b))
 
+    def assemble(self, to: str = "scipy"):
+        """The pressure problem's matrix A as assembled now (`kernels/fluid.poisson_triplets`,
+        the same coefficients as the matrix-free `poisson_matvec` that the step uses):
+        to="scipy" a host `scipy.sparse.csr_matrix`, "warp" a `warp.sparse` BSR matrix on the
+        run's device (for tests and the matrix-free-against-assembled benchmark)."""
+        C, dev = self.cells, self.model.device
+        with wp.ScopedDevice(dev):
+            rows, cols = wp.zeros(7 * C, dtype=int), wp.zeros(7 * C, dtype=int)
+            vals = wp.zeros(7 * C, dtype=float)
+        wp.launch(kf.poisson_triplets, dim=self.spec.shape, inputs=[self.form, self.n, self.bc, self.pin, self.pin_cell,
+                  self.blocked, self.eps, self.stiff, rows, cols, vals], device=dev)
+        if to == "warp":
+            import warp.sparse as wps
+
+            A = wps.bsr_zeros(C, C, block_type=float, device=dev)
+            wps.bsr_set_from_triplets(A, rows, cols, vals)
+            return A
+        if to != "scipy":
+            raise InputError(f"FluidRun.assemble: to must be 'scipy' or 'warp', got {to!r}")
+        from scipy.sparse import coo_matrix
+
+        return coo_matrix((vals.numpy(), (rows.numpy(), cols.numpy())), shape=(C, C)).tocsr()
+
     def _matvec(self, x, y, z, alpha, beta):
         wp.launch(kf.poisson_matvec, dim=self.spec.shape, inputs=[self.form, self.n, self.bc, self.pin, self.pin_cell,
                   self.blocked, self.eps, self.stiff, x, y, float(alpha), float(beta), z], device=self.model.device)

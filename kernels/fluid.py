@@ -858,6 +858,45 @@ def poisson_diagonal(
 
 
 @wp.kernel
+def poisson_triplets(
+    form: int,
+    n: wp.vec3i,
+    bc: wp.array(dtype=int),
+    pin: float,
+    pin_cell: wp.array(dtype=int),
+    blocked: wp.array(dtype=int),
+    eps: wp.array(dtype=float),
+    stiff: wp.array(dtype=wp.int64),
+    # Out: (7 cells,) the assembled A (`poisson_matvec`) as triplets, 7 a row: the diagonal,
+    # then the 6 neighbours (absent ones: a zero on the diagonal)
+    rows: wp.array(dtype=int),
+    cols: wp.array(dtype=int),
+    vals: wp.array(dtype=float),
+):
+    i, j, k = wp.tid()
+    I = wp.vec3i(i, j, k)
+    c = cell_id(i, j, k, n)
+    rows[7 * c] = c
+    cols[7 * c] = c
+    vals[7 * c] = poisson_row(form, n, bc, pin, pin_cell, blocked, eps, stiff, I, vals, 0)
+    for a in range(3):
+        for side in range(2):
+            t = 7 * c + 1 + 2 * a + side
+            J = I
+            J[a] = I[a] - 1 + 2 * side
+            F = I
+            F[a] = I[a] + side
+            rows[t] = c
+            cols[t] = c
+            vals[t] = 0.0
+            if blocked[c] == 0 and J[a] >= 0 and J[a] < n[a]:
+                cj = cell_id(J[0], J[1], J[2], n)
+                if blocked[cj] == 0:
+                    cols[t] = cj
+                    vals[t] = -face_eps(eps, a, F, n) / face_denominator(form, stiff, eps, a, F, n)
+
+
+@wp.kernel
 def jacobi_precondition(inv_diag: wp.array(dtype=float), x: wp.array(dtype=float), y: wp.array(dtype=float),
                         alpha: float, beta: float, z: wp.array(dtype=float)):
     c = wp.tid()

@@ -186,3 +186,31 @@ def test_cuda_gate_in_a_graph_equals_eager_and_holds_the_fluid():
     np.testing.assert_allclose(x1, x2, rtol=0, atol=1e-6)
     np.testing.assert_allclose(v1, v2, rtol=0, atol=1e-6)
     assert np.max(np.abs(v1[:, 4:])) > 1e-4  # the gate went inside the graph
+
+
+@pytest.mark.parametrize("coupling", ["mixture", "set_i"])
+def test_the_pressure_operator_is_symmetric_positive_definite_with_walls(coupling):
+    """The matrix-free operator that the pressure solve uses equals its assembled matrix,
+    which is symmetric and positive definite with blocked cells, an open top and grains
+    (so conjugate gradients apply), and without an open side once pinned."""
+    import warp as wp
+
+    nx, ny, nz = 6, 2, 5
+    L, W, Z = nx * H, ny * H, nz * H
+    x = np.array([[xi, yi, zi] for xi in (0.25 * L, 0.4 * L) for yi in (0.25 * W, 0.75 * W) for zi in (0.008, 0.014)])
+    walls = [([0, 0, 1], [0, 0, 0]), ([-1, 0, 0], [0.5 * L, 0, 0]), ("box", [0.0, 0.0, 0.024], [H, W, Z])]
+    rng = np.random.default_rng(2)
+    for top in ("open", "wall"):
+        sim = Simulation(_model(x, [0, 0, 0], [L, W, Z], walls, {"z_hi": top}, coupling), 5e-4)
+        sim.step(5)
+        fr = sim.scratch.fluid
+        assert fr.fields()["blocked"].sum() == 3 * ny * nz + ny  # beyond the gate, and the box's top cells
+        A = fr.assemble()
+        v = rng.normal(size=fr.cells).astype(np.float32)
+        with wp.ScopedDevice("cpu"):
+            xw, zw = wp.array(v, dtype=float), wp.zeros(fr.cells, dtype=float)
+        fr._matvec(xw, zw, zw, 1.0, 0.0)
+        np.testing.assert_allclose(zw.numpy(), A @ v, rtol=1e-5, atol=1e-5 * np.abs(A @ v).max())
+        dense = A.toarray().astype(np.float64)
+        np.testing.assert_allclose(dense, dense.T, rtol=0, atol=1e-6 * np.abs(dense).max())
+        assert np.linalg.eigvalsh(dense).min() > 1e-6 * np.abs(dense).max()

@@ -11,6 +11,7 @@
 #   tests     the CUDA tests of the re-sort
 #   fluidtests  the CUDA tests of the immersed grains (graph against eager)
 #   fluidcost   the immersed step's cost split at 1e4, 1e5, 1e6 spheres (issue 17, item 6)
+#   solvechoice the pressure solve matrix-free against a warp.sparse BSR matrix (issue 17, item 1)
 #   million   time to an answer: the million-rod collapse at the default solver, re-sorted
 #             every 500 steps, halos of 2/4/8 slabs, until the deadline
 # A full call: `sh docs/gpu/session11a.sh`; a short one:
@@ -35,6 +36,7 @@ shuffle() { run 70 bench_1e6 python3 -m grainwarp.cli bench --device cuda:0 --si
               --out $O/bench_1e6.json; }
 fluidtests() { run 90 tests_fluid_cuda python3 -m pytest -q -o addopts=-ra -p no:cacheprovider tests/test_fluid.py tests/test_fluid_walls.py -k cuda; }
 fluidcost() { run 150 fluid_cost python3 docs/gpu/fluid_cost.py $O/fluid_cost.json 1e4 1e5 1e6; }
+solvechoice() { run 90 pressure_solve python3 docs/bench/pressure_solve_choice.py $O/pressure_solve.json 1e4 1e5 1e6; }
 tests() { run 50 tests_cuda python3 -m pytest -q -o addopts=-ra -p no:cacheprovider tests/test_cuda.py -k resorted; }
 trees() {
   for t in . 4423931 7675588; do
