@@ -272,10 +272,9 @@ class FluidRun:
         else:
             self.cg = self._host_cg
             with wp.ScopedDevice(dev):
-                self._hx, self._hz = wp.zeros(C, dtype=float), wp.zeros(C, dtype=float)
-            self._host_mv = wp.launch(kf.poisson_matvec, dim=spec.shape, inputs=[
-                self.form, self.n, self.bc, self.pin, self.pin_cell, self.blocked, self.eps, self.stiff, self._hx,
-                self._hz, 1.0, 0.0, self._hz],
+                self._trip = (wp.zeros(7 * C, dtype=int), wp.zeros(7 * C, dtype=int), wp.zeros(7 * C, dtype=float))
+            self._host_asm = wp.launch(kf.poisson_triplets, dim=spec.shape, inputs=[
+                self.form, self.n, self.bc, self.pin, self.pin_cell, self.blocked, self.eps, self.stiff, *self._trip],
                 device=dev, record_cmd=True)
             self._host_ops = self._host_operators()
         self.host_iters = 0
@@ -299,32 +298,33 @@ class FluidRun:
             a.assign(a.numpy()[order].copy())
 
     def _host_operators(self):
-        """SciPy's views of the pressure problem on the CPU, made once: A (the Warp
-        matvec through two shared buffers) and M (the Jacobi preconditioner)."""
+        """The CPU's pressure problem, made once: the CSR structure over the assembled
+        triplets (7 entries a row, `kernels/fluid.poisson_triplets`: the data and column
+        arrays are Warp's own, refilled each fluid step) and M (the Jacobi preconditioner)."""
         from scipy.sparse.linalg import LinearOperator
 
         C = self.cells
-        hx, hz = self._hx.numpy(), self._hz.numpy()
         inv_diag = self.inv_diag.numpy()
-
-        def matvec(v):
-            hx[:] = v.ravel()
-            self._host_mv.launch()
-            return hz.copy()
-
-        return (LinearOperator((C, C), matvec=matvec, dtype=np.float32),
-                LinearOperator((C, C), matvec=lambda v: inv_diag * v.ravel(), dtype=np.float32))
+        structure = (self._trip[2].numpy(), self._trip[1].numpy(), np.arange(0, 7 * C + 1, 7, dtype=np.int32))
+        return structure, LinearOperator((C, C), matvec=lambda v: inv_diag * v.ravel(), dtype=np.float32)
 
     def _host_cg(self):
-        """The CPU's pressure solve: SciPy's preconditioned conjugate gradients on the same
-        matrix-free operator and Jacobi preconditioner, the arrays shared with Warp's CPU
-        device (no copies); the same stopping test (|r| <= tol |b|) and warm start (the
-        last step's phi). Warp's own CG reduces its dot products with tile kernels, which
-        on the CPU cost 2.8 ms each at 2,304 cells (BENCHMARKS "Immersed grains on the CPU"):
-        7 ms a CG iteration against 0.15 ms here. Returns (iterations, |r|, tol |b|)."""
+        """The CPU's pressure solve: SciPy's preconditioned conjugate gradients on the step's
+        matrix, assembled by a Warp kernel into arrays SciPy reads without copies (a CSR
+        matrix with the coefficients of the GPU's matrix-free operator), and the Jacobi
+        preconditioner; the same stopping test (|r| <= tol |b|) and warm start (the last
+        step's phi). Warp's own CG reduces its dot products with tile kernels, which on the
+        CPU cost 2.8 ms each at 2,304 cells (BENCHMARKS "Immersed grains on the CPU"); and a
+        Warp launch per matrix-vector product costs more than SciPy's CSR product: at 22,736
+        cells the solve took 20 s with Warp's CG, 0.44 s with SciPy's on the matrix-free
+        operator and 0.09 s on the CSR matrix (plus 0.007 s to assemble it;
+        docs/bench/pressure_solve_choice.py). Returns (iterations, |r|, tol |b|)."""
+        from scipy.sparse import csr_matrix
         from scipy.sparse.linalg import cg
 
-        A, M = self._host_ops
+        structure, M = self._host_ops
+        self._host_asm.launch()
+        A = csr_matrix(structure, shape=(self.cells, self.cells), copy=False)
         b, phi = self.rhs.numpy(), self.phi.numpy()
         iters = [0]
 
@@ -333,7 +333,7 @@ class FluidRun:
 
         sol, _ = cg(A, b, x0=phi.copy(), rtol=self.spec.tol, atol=0.0, maxiter=self.spec.max_iter, M=M, callback=count)
         phi[:] = sol
-        return iters[0], float(np.linalg.norm(b - A.matvec(sol))), float(self.spec.tol * np.linalg.norm(b))
+        return iters[0], float(np.linalg.norm(b - A @ sol)), float(self.spec.tol * np.linalg.norm(b))
 
     def assemble(self, to: str = "scipy"):
         """The pressure problem's matrix A as assembled now (`kernels/fluid.poisson_triplets`,
