@@ -407,11 +407,19 @@ def advance(sim, run, a, chunk, rest_e, gate):
     lift_step(a, sim, walls, run.get("lift"))
     elapsed = sim.time - run["phase_start"]
     t_max = a.settle_max if run["phase"] == "settle" else a.run_max
-    _, over = phase_end(elapsed, sim.kinetic_energy(), rest_e, t_max, sim.dt)
+    rest, over = phase_end(elapsed, sim.kinetic_energy(), rest_e, t_max, sim.dt)
     if not over:
         return
     if run["phase"] == "settle":
+        if not rest:
+            import warnings
+
+            warnings.warn(f"the column did not come to rest within --settle-max = {a.settle_max:g} s (kinetic energy "
+                          f"{sim.kinetic_energy():.3g} J against the rest threshold {rest_e:.3g} J): the gate opens on a "
+                          "column still moving, and its packing fraction and aspect ratio are those of a column still "
+                          "settling; raise --settle-max", RuntimeWarning, stacklevel=2)
         run.update(phase="collapse" if not a.settle_only else "done", t_settle=elapsed, phase_start=sim.time,
+                   settled_at_rest=bool(rest),
                    settle_steps=sim.steps_done, settled_stats=sim.stats.summary(last=chunk),
                    settled_state=sim.state_in_build_order())
         if not a.settle_only:
@@ -557,6 +565,7 @@ def summarize(sim, run, a, chunk, rest_e, wall):
         "orientation_theta_star_final": orient["theta_star"],
         "orientation_n": orient["n"],
         "settle_time": run["t_settle"],
+        "settled_at_rest": run.get("settled_at_rest"),  # False: settling stopped at --settle-max (None: not recorded)
         "run_time": run["t_run"],
         "steps": sim.steps_done,
         "settle_steps": run["settle_steps"],
@@ -599,7 +608,9 @@ def summarize(sim, run, a, chunk, rest_e, wall):
         f"{np.degrees(orient0['theta_star']):.1f} deg; final a = {orient['a']:.3f}, theta* = "
         f"{np.degrees(orient['theta_star']):.1f} deg (n = {orient['n']}, stderr of a ~ {orient['a_stderr']:.2f})",
         f"settled column: {settled_stats['iterations_mean']:.1f} {a.method} sweeps/step, residual <= "
-        f"{settled_stats['residual_max']:.2e}",
+        f"{settled_stats['residual_max']:.2e}"
+        + ("" if results.get("settled_at_rest") is not False else
+           f"; NOT at rest when the gate opened (--settle-max {a.settle_max:g} s reached)"),
         f"collapse: {results['collapse_steps']} steps, {100 * results['collapse_unconverged_fraction']:.1f} % at the "
         f"cap, {results['collapse_iterations_mean']:.1f} sweeps/step, "
         f"{results['collapse_wall_per_simulated_second']:.1f} s of wall time per simulated second",

@@ -346,9 +346,11 @@ def test_the_main_job_runs_an_immersed_column_and_writes_the_fluid(tmp_path, mon
     args = ["--grains", "30", "--aspect", "2", "--spheres", "2", "--diameter", "0.004", "--L0", "0.03",
             "--width", "0.016", "--settle-max", "0.02", "--run-max", "0.02", "--frame-every", "0.01",
             "--fluid-density", "1000", "--out", out, "--quiet"]
-    res = collapse.main(args)
-    assert np.isfinite(res["runout"])
+    with pytest.warns(RuntimeWarning, match="did not come to rest within --settle-max = 0.02 s"):
+        res = collapse.main(args)
+    assert np.isfinite(res["runout"]) and res["settled_at_rest"] is False
     with h5py.File(out) as f:
+        assert f["results"].attrs["settled_at_rest"] == False  # noqa: E712 (an HDF5 attribute)
         frames = f["frames/time"].shape[0]
         assert f["fluid/eps"].shape[0] == frames and f["fluid/u"].shape[-1] == 3
         assert f["fluid/eps"][-1].min() < 0.95  # the column is in it

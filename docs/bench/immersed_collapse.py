@@ -47,8 +47,10 @@ CASES.update({f"densetall_{m}": TALL + PACK["dense"] + (FLUID if m == "immersed"
 # the runout and final orientation, immersed against dry
 RODS = ["--aspect", "3", "--spheres", "3", "--diameter", "0.002", "--L0", "0.04", "--width", "0.02",
         "--column-aspect", "0.6", "--mu", "0.4", "--mu-wall", "0.4", "--frame-every", "0.05"]
-CASES.update({f"rods_{m}": RODS + (FLUID[:4] + ["--fluid-cell", "2.0"] + FLUID[6:] if m == "immersed" else DRY)
-              for m in ("dry", "immersed")})
+# (rods sediment slowly in the confined liquid: with the gate holding it, 4 s of settling
+# left the column still moving; 12 s)
+ROD_FLUID = FLUID[:4] + ["--fluid-cell", "2.0", "--dt", "2.5e-4", "--settle-max", "12", "--run-max", "6"]
+CASES.update({f"rods_{m}": RODS + (ROD_FLUID if m == "immersed" else DRY) for m in ("dry", "immersed")})
 # the dry rods at the immersed column's settled height (a = 0.99: 1,002 rods instead of 886)
 CASES["rodstall_dry"] = [x for x in RODS if x not in ("--column-aspect", "0.6")] + ["--grains", "1002"] + DRY
 L0 = 0.04
