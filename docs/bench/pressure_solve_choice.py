@@ -10,8 +10,11 @@ step) solved from phi = 0 to the run's relative tolerance by:
   Jacobi preconditioner: the GPU's production path;
 - `warp_bsr`: Warp's `cg` on the matrix assembled as a `warp.sparse` BSR matrix each solve
   (`FluidRun.assemble`; its assembly timed apart), the same preconditioner;
-- on the CPU also `scipy_matrix_free` (the CPU's production path, `FluidRun._host_cg`)
-  and `scipy_csr` (SciPy's cg on the assembled CSR matrix).
+- on the CPU also `scipy_matrix_free` (SciPy's cg, one Warp launch of the matrix-free
+  operator per product: the CPU's path before f59a0c3), `scipy_csr` (SciPy's cg on the
+  matrix assembled by `FluidRun.assemble`, its assembly timed apart) and
+  `scipy_csr_in_step` (the CPU's path since f59a0c3, `FluidRun._host_cg`: the kernel
+  refills the CSR arrays, assembly included).
 
 Each: the median wall time of 3 solves, the iterations, and the solution's largest
 difference from the matrix-free one. The device is the first CUDA device if there is one.
@@ -67,34 +70,41 @@ def measure(n, device):
     row["warp_bsr"] = dict(seconds=t, assembly_seconds=t_asm, iterations=it,
                            max_difference=float(np.abs(x_bsr.numpy() - ref).max() / scale))
     if not wp.get_device(device).is_cuda:
-        from scipy.sparse.linalg import cg
+        from scipy.sparse import diags
+        from scipy.sparse.linalg import LinearOperator, cg
 
+        b = fr.rhs.numpy()
+        M = diags(fr.inv_diag.numpy().copy())
+        with wp.ScopedDevice(device):
+            hx, hz = wp.zeros(fr.cells, dtype=float), wp.zeros(fr.cells, dtype=float)
+
+        def matvec(v):  # one Warp launch of the matrix-free operator per product
+            hx.numpy()[:] = v.ravel()
+            fr._matvec(hx, hz, hz, 1.0, 0.0)
+            return hz.numpy().copy()
+
+        def scipy_cg(A):
+            count = [0]
+            sol, _ = cg(A, b, x0=np.zeros_like(b), rtol=fr.spec.tol, atol=0.0, maxiter=fr.spec.max_iter, M=M,
+                        callback=lambda _: count.__setitem__(0, count[0] + 1))
+            return sol, count[0]
+
+        free = LinearOperator((fr.cells, fr.cells), matvec=matvec, dtype=np.float32)
+        t, (sol, it) = median_time(lambda: scipy_cg(free), device)
+        row["scipy_matrix_free"] = dict(seconds=t, iterations=it, max_difference=float(np.abs(sol - ref).max() / scale))
+        t_asm, C = median_time(lambda: fr.assemble("scipy"), device)
+        t, (sol, it) = median_time(lambda: scipy_cg(C), device)
+        row["scipy_csr"] = dict(seconds=t, assembly_seconds=t_asm, iterations=it,
+                                max_difference=float(np.abs(sol - ref).max() / scale))
         phi = fr.phi.numpy()
 
-        def host_free():
+        def production():  # the CPU's step: the kernel-filled CSR arrays, FluidRun._host_cg
             phi[:] = 0.0
             return fr._host_cg()
 
-        t, res = median_time(host_free, device)
-        row["scipy_matrix_free"] = dict(seconds=t, iterations=int(res[0]),
+        t, res = median_time(production, device)
+        row["scipy_csr_in_step"] = dict(seconds=t, iterations=int(res[0]),
                                         max_difference=float(np.abs(phi - ref).max() / scale))
-        t_asm, C = median_time(lambda: fr.assemble("scipy"), device)
-        b = fr.rhs.numpy()
-        inv_diag = 1.0 / C.diagonal()
-        from scipy.sparse import diags
-
-        M = diags(inv_diag.astype(np.float32))
-        count = [0]
-
-        def host_csr():
-            count[0] = 0
-            sol, _ = cg(C, b, x0=np.zeros_like(b), rtol=fr.spec.tol, atol=0.0, maxiter=fr.spec.max_iter, M=M,
-                        callback=lambda _: count.__setitem__(0, count[0] + 1))
-            return sol
-
-        t, sol = median_time(host_csr, device)
-        row["scipy_csr"] = dict(seconds=t, assembly_seconds=t_asm, iterations=count[0],
-                                max_difference=float(np.abs(sol - ref).max() / scale))
     return row
 
 
