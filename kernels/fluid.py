@@ -87,30 +87,32 @@ def cic_fluid(x: wp.vec3, lo: wp.vec3, h: float, n: wp.vec3i, corner: int, block
 
 
 @wp.func
+def face_sides_blocked(blocked: wp.array(dtype=int), a: int, I: wp.vec3i, n: wp.vec3i, beyond: bool):
+    """Whether each of the a-face I's two cells (low, high) is blocked; a side beyond the
+    grid counts as `beyond`."""
+    lo_b = beyond
+    if I[a] > 0:
+        L = I
+        L[a] = I[a] - 1
+        lo_b = blocked[cell_id(L[0], L[1], L[2], n)] != 0
+    hi_b = beyond
+    if I[a] < n[a]:
+        hi_b = blocked[cell_id(I[0], I[1], I[2], n)] != 0
+    return lo_b, hi_b
+
+
+@wp.func
 def face_closed(blocked: wp.array(dtype=int), a: int, I: wp.vec3i, n: wp.vec3i):
     """Whether the a-face I (inside the grid) touches a blocked cell."""
-    closed = False
-    if I[a] > 0:
-        if blocked[cell_id(I[0] - wp.where(a == 0, 1, 0), I[1] - wp.where(a == 1, 1, 0), I[2] - wp.where(a == 2, 1, 0),
-                           n)] != 0:
-            closed = True
-    if I[a] < n[a]:
-        if blocked[cell_id(I[0], I[1], I[2], n)] != 0:
-            closed = True
-    return closed
+    lo_b, hi_b = face_sides_blocked(blocked, a, I, n, False)
+    return lo_b or hi_b
 
 
 @wp.func
 def face_buried(blocked: wp.array(dtype=int), a: int, I: wp.vec3i, n: wp.vec3i):
     """Whether the a-face I lies inside solid: both its cells blocked (or beyond the grid)."""
-    lo_solid = True
-    if I[a] > 0:
-        lo_solid = blocked[cell_id(I[0] - wp.where(a == 0, 1, 0), I[1] - wp.where(a == 1, 1, 0),
-                                   I[2] - wp.where(a == 2, 1, 0), n)] != 0
-    hi_solid = True
-    if I[a] < n[a]:
-        hi_solid = blocked[cell_id(I[0], I[1], I[2], n)] != 0
-    return lo_solid and hi_solid
+    lo_b, hi_b = face_sides_blocked(blocked, a, I, n, True)
+    return lo_b and hi_b
 
 
 @wp.kernel
@@ -781,6 +783,13 @@ def divergence_rhs(
 
 
 @wp.func
+def face_coefficient(form: int, stiff: wp.array(dtype=wp.int64), eps: wp.array(dtype=float), a: int, I: wp.vec3i,
+                     n: wp.vec3i):
+    """a_f of the a-face I in A (`poisson_matvec`): eps_f / (1 + s_f) (MIXTURE: 1 / (1 + s_f))."""
+    return face_eps(eps, a, I, n) / face_denominator(form, stiff, eps, a, I, n)
+
+
+@wp.func
 def poisson_row(form: int, n: wp.vec3i, bc: wp.array(dtype=int), pin: float, pin_cell: wp.array(dtype=int),
                 blocked: wp.array(dtype=int), eps: wp.array(dtype=float), stiff: wp.array(dtype=wp.int64),
                 I: wp.vec3i, x: wp.array(dtype=float), apply: int):
@@ -801,7 +810,7 @@ def poisson_row(form: int, n: wp.vec3i, bc: wp.array(dtype=int), pin: float, pin
             J[a] = I[a] - 1 + 2 * side
             F = I
             F[a] = I[a] + side
-            coef = face_eps(eps, a, F, n) / face_denominator(form, stiff, eps, a, F, n)
+            coef = face_coefficient(form, stiff, eps, a, F, n)
             if J[a] < 0 or J[a] >= n[a]:
                 if bc[2 * a + side] == OPEN:
                     s += 2.0 * coef * xc
@@ -893,7 +902,7 @@ def poisson_triplets(
                 cj = cell_id(J[0], J[1], J[2], n)
                 if blocked[cj] == 0:
                     cols[t] = cj
-                    vals[t] = -face_eps(eps, a, F, n) / face_denominator(form, stiff, eps, a, F, n)
+                    vals[t] = -face_coefficient(form, stiff, eps, a, F, n)
 
 
 @wp.kernel
