@@ -252,15 +252,13 @@ class FluidRun:
             self.stats = wp.zeros(10, dtype=float)
             self.blocked = wp.zeros(C, dtype=int)
             self.pin_cell = wp.zeros(1, dtype=int)
-            self.always_inf = wp.array([-np.inf], dtype=float)
+            self._t_all_walls = wp.array([-np.inf], dtype=float)  # a time before every removal
         dev = model.device
         # walls that can block a cell: only then is the mask made every step
         self.blocking = False
         if spec.walls and len(model.wall_host) > 0:
-            self.block(self.always_inf, model.wall_remove_at)
-            self.blocking = bool(self.blocked.numpy().any())
-            self.blocked.zero_()
-            self.pin_cell.zero_()
+            self.block(self._t_all_walls, model.wall_remove_at)
+            self.blocking = bool(self.blocked.numpy().any())  # (a Simulation then sets the cells of its start)
         if dev.is_cuda:
             A = wpl.LinearOperator((C, C), float, dev, self._matvec)
             M = wpl.LinearOperator((C, C), float, dev, self._precondition)
@@ -298,15 +296,19 @@ class FluidRun:
             a.assign(a.numpy()[order].copy())
 
     def _host_operators(self):
-        """The CPU's pressure problem, made once: the CSR structure over the assembled
-        triplets (7 entries a row, `kernels/fluid.poisson_triplets`: the data and column
-        arrays are Warp's own, refilled each fluid step) and M (the Jacobi preconditioner)."""
+        """The CPU's pressure problem, made once: A, a CSR matrix over the assembled triplets
+        (7 entries a row, `kernels/fluid.poisson_triplets`) whose data and column arrays are
+        Warp's own, refilled in place each fluid step, and M (the Jacobi preconditioner)."""
+        from scipy.sparse import csr_matrix
         from scipy.sparse.linalg import LinearOperator
 
         C = self.cells
         inv_diag = self.inv_diag.numpy()
-        structure = (self._trip[2].numpy(), self._trip[1].numpy(), np.arange(0, 7 * C + 1, 7, dtype=np.int32))
-        return structure, LinearOperator((C, C), matvec=lambda v: inv_diag * v.ravel(), dtype=np.float32)
+        vals, cols = self._trip[2].numpy(), self._trip[1].numpy()
+        A = csr_matrix((vals, cols, np.arange(0, 7 * C + 1, 7, dtype=np.int32)), shape=(C, C), copy=False)
+        if not (np.shares_memory(A.data, vals) and np.shares_memory(A.indices, cols)):
+            raise RuntimeError("FluidRun: SciPy copied the pressure matrix's arrays; its refills would not reach it")
+        return A, LinearOperator((C, C), matvec=lambda v: inv_diag * v.ravel(), dtype=np.float32)
 
     def _host_cg(self):
         """The CPU's pressure solve: SciPy's preconditioned conjugate gradients on the step's
@@ -319,12 +321,10 @@ class FluidRun:
         cells the solve took 20 s with Warp's CG, 0.44 s with SciPy's on the matrix-free
         operator and 0.09 s on the CSR matrix (plus 0.007 s to assemble it;
         docs/bench/pressure_solve_choice.py). Returns (iterations, |r|, tol |b|)."""
-        from scipy.sparse import csr_matrix
         from scipy.sparse.linalg import cg
 
-        structure, M = self._host_ops
-        self._host_asm.launch()
-        A = csr_matrix(structure, shape=(self.cells, self.cells), copy=False)
+        A, M = self._host_ops
+        self._host_asm.launch()  # refills A's arrays
         b, phi = self.rhs.numpy(), self.phi.numpy()
         iters = [0]
 
