@@ -79,9 +79,10 @@ def test_walls_inside_the_box_act_as_its_sides(top, coupling):
     walls on its sides) and once in a box two cells wider on each side (the walls inside
     it, the extra cells blocked): the grains and the fluid of [0, L] agree to the pressure
     solve's round-off (a closed box's pressure pinned at its first fluid cell in both;
-    measured: the fluid's velocity within 1e-5 of its largest value with the mixture
-    coupling, 4e-4 with set I, whose explicit pressure force amplifies the float32
-    differences of the two solves)."""
+    measured: the fluid's velocity within 1.3e-5 of its largest value and the pressure
+    within 1.8e-6 with the mixture coupling, 3.6e-4 and 9.3e-5 with set I, whose explicit
+    pressure force amplifies the float32 differences of the two solves; the bounds below
+    are 3 to 11 times those)."""
     nx, ny, nz = 4, 2, 5
     L, W, Z = nx * H, ny * H, nz * H
     rng = np.random.default_rng(7)
@@ -105,10 +106,11 @@ def test_walls_inside_the_box_act_as_its_sides(top, coupling):
     np.testing.assert_allclose(fb["eps"][2:-2], fa["eps"], rtol=0, atol=1e-6)
     scale = np.max(np.abs(fa["u"]))
     assert scale > 2e-4
-    np.testing.assert_allclose(fb["u"][2:-2], fa["u"], rtol=0, atol=1e-3 * scale)
+    tol_u, tol_p = (1e-4, 2e-5) if coupling == "mixture" else (1e-3, 5e-4)
+    np.testing.assert_allclose(fb["u"][2:-2], fa["u"], rtol=0, atol=tol_u * scale)
     pa = fa["p"] - fa["p"].mean()
     pb = fb["p"][2:-2] - fb["p"][2:-2].mean()
-    np.testing.assert_allclose(pb, pa, rtol=0, atol=1e-3 * np.max(np.abs(pa)))
+    np.testing.assert_allclose(pb, pa, rtol=0, atol=tol_p * np.max(np.abs(pa)))
     assert np.all(fb["vel"][:, :2] == 0.0) and np.all(fb["vel"][:, -2:] == 0.0)
     assert a.stats.fluid["unconverged_solves"] == 0 == b.stats.fluid["unconverged_solves"]
 
