@@ -109,6 +109,10 @@ def parser() -> Parser:
     p.add_argument("--settle-max", type=cli_real(0.0, lo_open=True), default=0.8, help="longest settling time, s")
     p.add_argument("--run-max", type=cli_real(0.0, lo_open=True), default=1.2, help="longest run after the gate opens, s")
     p.add_argument("--rest", type=cli_real(0.0), default=1e-4, help="rest: mean kinetic energy per grain below rest * m g d")
+    p.add_argument("--rest-speed", type=cli_real(0.0), default=0.02,
+                   help="immersed columns only: at rest also needs 99 %% of the grains slower than this fraction of a mean "
+                        "grain's terminal settling speed in the liquid (a viscous flow creeps below the rest energy; "
+                        "0: the energy test alone)")
     p.add_argument("--frame-every", type=cli_real(0.0, lo_open=True), default=0.02, help="simulated seconds between frames")
     p.add_argument("--settle-only", action="store_true", help="stop once the column has settled (no collapse)")
     p.add_argument("--device", type=cli_device, default="cpu", help="warp device, e.g. cpu or cuda:0")
@@ -397,9 +401,44 @@ def build(a):
     return simulation(a, builder.finalize(a.device)), walls
 
 
-def advance(sim, run, a, chunk, rest_e, gate):
+def rest_speed(a, model) -> float:
+    """The speed (m/s) that 99 % of the free grains of an immersed column must be below for
+    it to be at rest: --rest-speed times the terminal settling speed in the liquid of a
+    sphere with the free grains' mean volume and density (`fluid.terminal_velocity`, by the
+    run's drag law); inf for a dry column or --rest-speed 0 (the energy test alone). A flow
+    in a viscous liquid creeps for seconds at speeds whose kinetic energy is far below the
+    rest energy m g d: the energy test alone opened the gate on columns still sedimenting
+    and stopped collapses whose fronts still moved at 6 mm/s (docs/immersed.md, section
+    5.4). A percentile, not the fastest grain: a settled column keeps a few grains (0.1 to
+    0.5 %) rattling at up to 4 mm/s in its unconverged steps."""
+    if a.fluid_density <= 0 or a.rest_speed <= 0:
+        return float("inf")
+    from .fluid import terminal_velocity
+
+    free = ~model.body_fixed
+    tpl = [model.templates[t] for t in model.body_template[free]]
+    vol = float(np.mean([t.mass / t.density for t in tpl]))
+    rho_s = float(np.mean([t.density for t in tpl]))
+    d = (6.0 * vol / np.pi) ** (1.0 / 3.0)
+    return a.rest_speed * terminal_velocity(a.fluid_drag, a.fluid_density, a.fluid_viscosity, d, rho_s)
+
+
+REST_QUANTILE = 99.0  # percent of the free grains that must be slower than the rest speed
+
+
+def grain_speed(sim, limit: float, q: float = REST_QUANTILE) -> float:
+    """The q-th percentile of the free grains' speeds (m/s; q = 100: the fastest), read
+    only where a rest speed applies (0 else)."""
+    if not np.isfinite(limit):
+        return 0.0
+    v = sim.state.body_v.numpy()[~sim.model.body_fixed].astype(np.float64)
+    return float(np.percentile(np.sqrt(np.sum(v**2, axis=1)), q)) if len(v) else 0.0
+
+
+def advance(sim, run, a, chunk, rest_e, gate, rest_v=float("inf")):
     """One chunk of steps, then the phase's end test: rest (kinetic energy below
-    rest_e after 0.1 s) or the phase's time limit. Settling ends by opening the gate
+    rest_e after 0.1 s, and 99 % of the grains slower than rest_v: `rest_speed`) or the phase's
+    time limit. Settling ends by opening the gate
     (or the run, with --settle-only); a lifted gate stops once it has cleared the column.
     gate: the column's walls (`build`; a wall id in checkpoints of older runs)."""
     walls = gate if isinstance(gate, dict) else {"gate": gate}
@@ -407,15 +446,18 @@ def advance(sim, run, a, chunk, rest_e, gate):
     lift_step(a, sim, walls, run.get("lift"))
     elapsed = sim.time - run["phase_start"]
     t_max = a.settle_max if run["phase"] == "settle" else a.run_max
-    rest, over = phase_end(elapsed, sim.kinetic_energy(), rest_e, t_max, sim.dt)
+    rest, over = phase_end(elapsed, sim.kinetic_energy(), rest_e, t_max, sim.dt, grain_speed(sim, rest_v), rest_v)
     if not over:
         return
     if run["phase"] == "settle":
         if not rest:
             import warnings
 
+            fast = (f", 99 % of the grains below {grain_speed(sim, rest_v):.3g} m/s against {rest_v:.3g} m/s"
+                    if np.isfinite(rest_v) else "")
             warnings.warn(f"the column did not come to rest within --settle-max = {a.settle_max:g} s (kinetic energy "
-                          f"{sim.kinetic_energy():.3g} J against the rest threshold {rest_e:.3g} J): the gate opens on a "
+                          f"{sim.kinetic_energy():.3g} J against the rest threshold {rest_e:.3g} J{fast}): the gate "
+                          "opens on a "
                           "column still moving, and its packing fraction and aspect ratio are those of a column still "
                           "settling; raise --settle-max", RuntimeWarning, stacklevel=2)
         run.update(phase="collapse" if not a.settle_only else "done", t_settle=elapsed, phase_start=sim.time,
@@ -444,6 +486,7 @@ def main(argv=None):
     model = sim.build_model  # what the output holds: bodies in the build numbering
     m_grain = float(np.mean([model.templates[t].mass for t in model.body_template]))
     rest_e = rest_energy(a.rest, free_masses(model), a.diameter)
+    rest_v = rest_speed(a, model)
     chunk = max(1, int(round(a.frame_every / a.dt)))
     params = dict(vars(a))
     params.update(n_spheres_total=model.n_spheres, grain_mass=m_grain, mass_method=model.templates[0].mass_method,
@@ -477,7 +520,7 @@ def main(argv=None):
             while run["phase"] != "done":
                 stop.check()  # a first SIGINT / SIGTERM stops here, at a frame
                 was = run["phase"]
-                advance(sim, run, a, chunk, rest_e, gate)
+                advance(sim, run, a, chunk, rest_e, gate, rest_v)
                 run["wall"] = time.perf_counter() - wall0
                 if was == "settle" and run["phase"] != "settle":
                     run["settle_wall"] = run["wall"]
@@ -511,7 +554,7 @@ def main(argv=None):
             bar.close()
         wall = time.perf_counter() - wall0
         with stop.critical():
-            results, fits, text = summarize(sim, run, a, chunk, rest_e, wall)
+            results, fits, text = summarize(sim, run, a, chunk, rest_e, wall, rest_v)
             out.finish(sim.state_in_build_order(), sim.stats.arrays(), results)
             if os.path.exists(ckpt):
                 os.remove(ckpt)
@@ -529,7 +572,7 @@ def main(argv=None):
     return results
 
 
-def summarize(sim, run, a, chunk, rest_e, wall):
+def summarize(sim, run, a, chunk, rest_e, wall, rest_v=float("inf")):
     """(results dictionary, the deposit's extent and orientation fits, printed summary) of
     a finished run."""
     model = sim.build_model  # the settled state and st below are in its numbering
@@ -574,7 +617,10 @@ def summarize(sim, run, a, chunk, rest_e, wall):
         "contact_iterations_per_second": contact_iters / wall,
         "settled_iterations_mean": settled_stats["iterations_mean"],
         "settled_residual_max": settled_stats["residual_max"],
-        "at_rest": bool(sim.kinetic_energy() < rest_e),
+        "at_rest": bool(sim.kinetic_energy() < rest_e and grain_speed(sim, rest_v) < rest_v),
+        "rest_speed": rest_v if np.isfinite(rest_v) else None,  # m/s: the immersed rest test's speed (None: none)
+        "grain_speed_p99_final": grain_speed(sim, 0.0),  # m/s: 99 % of the free grains are slower
+        "max_grain_speed_final": grain_speed(sim, 0.0, 100.0),
         "n_grains": int((~model.body_fixed).sum()),  # the free grains (a glued floor's not counted)
         "n_spheres_total": model.n_spheres,
         "simulated_seconds": run["t_settle"] + run["t_run"],

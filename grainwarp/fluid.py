@@ -167,6 +167,42 @@ def grain_shape_factors(template) -> tuple:
     return ax, float(min(1.0, np.pi * d * d / S)), float(d)
 
 
+def drag_force(law: str, density: float, viscosity: float, d: float, u: float) -> float:
+    """The drag (N) of one sphere of diameter d at slip speed u >= 0 in the clear fluid
+    (eps = 1), float64, as `kernels/fluid.drag_coefficient` gives it there:
+    di_felice, gidaspow (Wen and Yu at eps = 1), stokes; holzer_sommerfeld with the
+    sphericities of a sphere (1, 1)."""
+    choice("law", law, DRAGS)
+    if law == "stokes":
+        return 3.0 * np.pi * viscosity * d * u
+    re = max(density * u * d / viscosity, 1e-12)
+    if law == "di_felice":
+        cd = (0.63 + 4.8 / np.sqrt(re)) ** 2
+    elif law == "gidaspow":
+        cd = 24.0 / re * (1.0 + 0.15 * re**0.687) if re < 1000.0 else 0.44
+    else:
+        cd = 24.0 / re + 3.0 / np.sqrt(re) + 0.42
+    return 0.5 * cd * density * 0.25 * np.pi * d * d * u * u
+
+
+def terminal_velocity(law: str, density: float, viscosity: float, d: float, grain_density: float,
+                      g: float = 9.81) -> float:
+    """The terminal settling speed (m/s) of a sphere of diameter d and density grain_density
+    alone in the fluid by the drag law `law` (the root of drag_force(u) = (rho_s - rho_f)
+    (pi d^3 / 6) g); 0 for a grain no denser than the fluid."""
+    from scipy.optimize import brentq
+
+    real("d", d, 0.0, lo_open=True)
+    weight = (grain_density - density) * np.pi * d**3 / 6.0 * g
+    if weight <= 0.0:
+        return 0.0
+    hi = 1.0
+    while drag_force(law, density, viscosity, d, hi) < weight:
+        hi *= 10.0
+    return float(brentq(lambda u: drag_force(law, density, viscosity, d, u) - weight, 0.0, hi, xtol=1e-15,
+                        rtol=1e-13))
+
+
 def sphere_volumes(model) -> np.ndarray:
     """(n_spheres,) each sphere's share of its grain's union volume (the template's
     mass / density, shared in proportion to r^3): the porosity counts overlaps once."""

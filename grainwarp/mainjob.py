@@ -141,10 +141,13 @@ def rest_energy(rest: float, masses, diameter: float) -> float:
     return rest * len(masses) * float(np.mean(masses)) * 9.81 * diameter
 
 
-def phase_end(elapsed: float, kinetic: float, rest: float, t_max: float, dt: float) -> tuple:
+def phase_end(elapsed: float, kinetic: float, rest: float, t_max: float, dt: float, speed: float = 0.0,
+              rest_speed: float = float("inf")) -> tuple:
     """(at rest, phase over): at rest once 0.1 s have passed with the kinetic energy below
-    rest; over at rest or at the phase's time limit t_max."""
-    at_rest = elapsed >= 0.1 and kinetic < rest
+    rest and speed (the 99th percentile of the grains' speeds) below rest_speed (an immersed column's:
+    `collapse.rest_speed`; inf: no speed test); over at rest or at the phase's time limit
+    t_max."""
+    at_rest = elapsed >= 0.1 and kinetic < rest and speed < rest_speed
     return at_rest, at_rest or elapsed >= t_max - 0.5 * dt
 
 
@@ -179,7 +182,7 @@ DEFAULTS = {"mu_r": 0.0, "mu_r_wall": None, "column_aspect": None, "packing": No
             "restitution": None, "floor": "smooth", "floor_grain": None, "floor_length": None, "gate": "instant",
             "gate_speed": None, "orientation_a": None, "orientation_theta": None, "reorder_every": 0,
             "prepare_mu": None, "fluid_every": 1, "fluid_coupling": "set_i",
-            "fluid_walls": "off"}
+            "fluid_walls": "off", "rest_speed": 0.0}
 RUN_KEYS_CHANGEABLE = ("dt", "tol", "stop", "method", "max_iter", "relaxation", "no_mass_split", "reference")
 
 

@@ -392,6 +392,58 @@ def test_the_main_job_runs_an_immersed_column_and_writes_the_fluid(tmp_path, mon
         assert f["fluid/u"].shape[0] == f["frames/time"].shape[0]
 
 
+@pytest.mark.parametrize("law", sorted(gf.DRAGS))
+def test_the_terminal_velocity_balances_the_buoyant_weight_by_each_law(law):
+    """`fluid.terminal_velocity` (the immersed rest test's speed scale): the Stokes law's
+    is (rho_s - rho_f) g d^2 / (18 mu); every law's drag at it equals the buoyant weight,
+    and at Re << 1 every law's drag tends to Stokes' (Di Felice's (0.63 + 4.8 / sqrt(Re))^2
+    to 23.04 / Re, 4 % below; Wen and Yu and the sphere's Holzer-Sommerfeld to 24 / Re)."""
+    d, rho_s, rho, mu = 2e-3, 2500.0, 1000.0, 0.1
+    u = gf.terminal_velocity(law, rho, mu, d, rho_s)
+    weight = (rho_s - rho) * np.pi * d**3 / 6 * 9.81
+    assert gf.drag_force(law, rho, mu, d, u) == pytest.approx(weight, rel=1e-12)
+    stokes = (rho_s - rho) * 9.81 * d * d / (18 * mu)
+    if law == "stokes":
+        assert u == pytest.approx(stokes, rel=1e-12)
+    creeping = gf.drag_force(law, rho, 10.0, d, 1e-6) / gf.drag_force("stokes", rho, 10.0, d, 1e-6)
+    assert creeping == pytest.approx(23.04 / 24 if law == "di_felice" else 1.0, rel=2e-3)
+    if law != "stokes":
+        assert u < stokes  # inertia adds drag: Re of 0.56 to 0.6 here
+    assert gf.terminal_velocity(law, rho, mu, d, 900.0) == 0.0  # a grain that floats does not settle
+
+
+def test_an_immersed_column_is_at_rest_only_once_every_grain_has_stopped(tmp_path):
+    """In a viscous liquid the energy test alone (mean kinetic energy below rest m g d)
+    opens the gate while grains still sediment: 16 spheres of 4 mm in 0.1 Pa s. With
+    --rest-speed 0 the settling ended at 0.625 s with the 99th percentile of the grains'
+    speeds at 2.5 mm/s (measured), above 0.02 u_t = 1.76 mm/s; with the default (0.02)
+    it went on to 0.775 s (1.3 mm/s), the column a little denser."""
+    import h5py
+
+    from grainwarp import collapse
+    from grainwarp.mainjob import phase_end
+
+    assert phase_end(0.2, 1.0, 2.0, 9.0, 1e-3) == (True, True)
+    assert phase_end(0.2, 1.0, 2.0, 9.0, 1e-3, 0.5, 0.4) == (False, False)
+    assert phase_end(0.2, 1.0, 2.0, 9.0, 1e-3, 0.3, 0.4) == (True, True)
+    res = {}
+    for rs in ("0", "0.02"):
+        out = str(tmp_path / f"rest{rs}.h5")
+        res[rs] = collapse.main(["--grains", "16", "--aspect", "1", "--spheres", "1", "--diameter", "0.004",
+                                 "--L0", "0.02", "--width", "0.012", "--dt", "5e-4", "--settle-max", "2",
+                                 "--frame-every", "0.025", "--fluid-density", "1000", "--fluid-viscosity", "0.1",
+                                 "--rest-speed", rs, "--settle-only", "--out", out, "--quiet"])
+        with h5py.File(out) as f:
+            assert f.attrs["rest_speed"] == float(rs)
+    u_t = gf.terminal_velocity("di_felice", 1000.0, 0.1, 0.004, 2500.0)
+    limit = res["0.02"]["rest_speed"]
+    assert res["0"]["rest_speed"] is None and limit == pytest.approx(0.02 * u_t, rel=1e-5)
+    assert res["0"]["settled_at_rest"] and res["0.02"]["settled_at_rest"]
+    assert res["0"]["grain_speed_p99_final"] > limit  # the energy test let a moving grain through
+    assert res["0.02"]["grain_speed_p99_final"] < limit
+    assert res["0.02"]["settle_time"] > res["0"]["settle_time"]
+
+
 @pytest.mark.parametrize("extra, match", [(["--dim", "2"], "3D only"), (["--replicas", "2"], "one replica")])
 def test_immersed_main_job_refuses_what_it_cannot_do(extra, match, tmp_path, capsys):
     from grainwarp import collapse

@@ -34,8 +34,11 @@ import numpy as np
 COMMON = ["--aspect", "1", "--spheres", "1", "--size-spread", "0.2", "--diameter", "0.002", "--L0", "0.04",
           "--width", "0.015", "--column-aspect", "0.6", "--mu", "0.4", "--mu-wall", "0.4", "--frame-every", "0.05"]
 # dt: B dt / m stays below 1 in the packed column (`grainwarp.fluid.COUPLING_LIMIT`: 0.87 measured)
+# (settling up to 12 s: with the rest test's speed (`--rest-speed`, 0.02 u_t for 99 % of the
+# grains) the frictionless column consolidates for 7 s and more; earlier runs: 4 s and the
+# energy test alone, which opened the gate at 3.25 s)
 FLUID = ["--fluid-density", "1000", "--fluid-viscosity", "0.1", "--fluid-cell", "2.4", "--dt", "2.5e-4",
-         "--settle-max", "4", "--run-max", "6"]
+         "--settle-max", "12", "--run-max", "6"]
 DRY = ["--dt", "1e-4", "--settle-max", "1.5", "--run-max", "2"]
 PACK = {"loose": ["--prepare-mu", "1.0"], "dense": ["--prepare-mu", "0.0"]}
 CASES = {f"{p}_{m}": COMMON + PACK[p] + (FLUID if m == "immersed" else DRY) for p in PACK for m in ("dry", "immersed")}
