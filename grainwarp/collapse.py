@@ -110,9 +110,9 @@ def parser() -> Parser:
     p.add_argument("--run-max", type=cli_real(0.0, lo_open=True), default=1.2, help="longest run after the gate opens, s")
     p.add_argument("--rest", type=cli_real(0.0), default=1e-4, help="rest: mean kinetic energy per grain below rest * m g d")
     p.add_argument("--rest-speed", type=cli_real(0.0), default=0.02,
-                   help="immersed columns only: at rest also needs 99 %% of the grains slower than this fraction of a mean "
-                        "grain's terminal settling speed in the liquid (a viscous flow creeps below the rest energy; "
-                        "0: the energy test alone)")
+                   help="immersed columns only: at rest also needs the 99th percentile of the grains' speeds below "
+                        "this fraction of a mean grain's terminal settling speed in the liquid (a viscous flow creeps "
+                        "below the rest energy; 0: the energy test alone)")
     p.add_argument("--frame-every", type=cli_real(0.0, lo_open=True), default=0.02, help="simulated seconds between frames")
     p.add_argument("--settle-only", action="store_true", help="stop once the column has settled (no collapse)")
     p.add_argument("--device", type=cli_device, default="cpu", help="warp device, e.g. cpu or cuda:0")
