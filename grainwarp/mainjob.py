@@ -182,7 +182,7 @@ DEFAULTS = {"mu_r": 0.0, "mu_r_wall": None, "column_aspect": None, "packing": No
             "restitution": None, "floor": "smooth", "floor_grain": None, "floor_length": None, "gate": "instant",
             "gate_speed": None, "orientation_a": None, "orientation_theta": None, "reorder_every": 0,
             "prepare_mu": None, "fluid_every": 1, "fluid_coupling": "set_i",
-            "fluid_walls": "off", "rest_speed": 0.0}
+            "fluid_walls": "off"}
 RUN_KEYS_CHANGEABLE = ("dt", "tol", "stop", "method", "max_iter", "relaxation", "no_mass_split", "reference")
 
 
@@ -203,6 +203,8 @@ def resume(a, ckpt):
         old = stored.get(k, DEFAULTS.get(k))
         if k == "packing" and old is None:
             old = 0.58 if stored.get("dim", 3) == 3 else 0.80
+        if k == "rest_speed" and k not in stored:  # written before the option: it takes the option as given
+            old = v
         if k not in RUN_KEYS_FREE + RUN_KEYS_CHANGEABLE and old != v:
             raise InputError(f"--resume: --{k.replace('_', '-')} is {v!r} here but {stored.get(k)!r} in the run "
                              f"being resumed (give the same options; only {', '.join(RUN_KEYS_CHANGEABLE)} may change)")

@@ -1,6 +1,7 @@
 """The main job (`grainwarp collapse`, 3D and 2D) and its HDF5 output, the run writer's
 guarantee, and the tutorials in examples/ (each the README's snippet, each run here)."""
 
+import json
 import os
 import runpy
 
@@ -304,6 +305,16 @@ def test_resume_refuses_other_options_and_a_missing_checkpoint(tmp_path, capsys)
     assert cli(["collapse", *KILL_ARGS, "--mu", "0.3", "--out", out, "--resume"]) == 2
     err = capsys.readouterr().err
     assert "--mu is 0.3 here but 0.4" in err and len(err.strip().splitlines()) == 1
+    # a checkpoint written before --rest-speed existed resumes with the option as given
+    ckpt = out[:-3] + ".ckpt.h5"
+    with h5py.File(ckpt, "r+") as f:
+        extra = json.loads(f["extra"].attrs["json"])
+        args = json.loads(extra["args"])
+        del args["rest_speed"]
+        extra["args"] = json.dumps(args)
+        f["extra"].attrs["json"] = json.dumps(extra)
+    assert cli(["collapse", *KILL_ARGS, "--out", out, "--resume"]) == 0
+    assert not os.path.exists(ckpt) and os.path.exists(out)
 
 
 def example_code(name):

@@ -57,7 +57,7 @@ CASES.update({f"rods_{m}": RODS + (ROD_FLUID if m == "immersed" else DRY) for m 
 # the dry rods at the immersed column's settled height (a = 0.99: 1,002 rods instead of 886)
 CASES["rodstall_dry"] = [x for x in RODS if x not in ("--column-aspect", "0.6")] + ["--grains", "1002"] + DRY
 L0 = 0.04
-EARLY = (0.1, 0.3, 0.5)  # seconds after the gate at which the front's (L - L0) / L0 is reported
+EARLY = (0.1, 0.3, 0.5, 1.0, 2.0)  # seconds after the gate at which the front's (L - L0) / L0 is reported
 
 
 def path_of(out, case, seed):
@@ -106,9 +106,13 @@ def measure(path):
     t_after = t[after] - t_gate
     reach = np.flatnonzero(front >= 0.9 * front[-1])
     early = {f"front_{int(round(100 * x)):03d}": float(np.interp(x, t_after, front)) for x in EARLY}
+    # the front's speed over the run's last second (L0 per s): a deposit still creeping
+    last = t_after >= t_after[-1] - 1.0 - 1e-9
+    rate = float(np.polyfit(t_after[last], front[last], 1)[0]) if last.sum() > 2 else float("nan")
     return dict(**early, packing_fraction=float(res["packing_fraction"]), settled_a=float(res["column_aspect_H0_over_L0"]),
                 runout=runout, H_inf_over_L0=float(res["H_inf_over_L0"]), t90=float(t_after[reach[0]]) if len(reach) else
                 float("nan"), t_run=float(res.get("run_time", t_after[-1])), at_rest=bool(res.get("at_rest", False)),
+                front_rate_end=rate, t_settle=t_gate,
                 orientation_a_initial=float(res["orientation_a_initial"]),
                 orientation_theta_star_initial=float(np.degrees(res["orientation_theta_star_initial"])),  # degrees
                 orientation_a_final=float(res["orientation_a_final"]),
@@ -124,7 +128,8 @@ def summarize(out, seeds, cases):
         if not runs:
             continue
         stat = {}
-        for k in ("packing_fraction", "settled_a", "runout", "H_inf_over_L0", "t90", "orientation_a_initial",
+        for k in ("packing_fraction", "settled_a", "runout", "H_inf_over_L0", "t90", "t_settle", "t_run",
+                  "front_rate_end", "orientation_a_initial",
                   "orientation_theta_star_initial", "orientation_a_final", "orientation_theta_star_final") + tuple(f"front_{int(round(100 * x)):03d}" for x in EARLY):
             v = np.array([r[k] for r in runs.values()])
             stat[k] = dict(mean=float(np.mean(v)), std=float(np.std(v, ddof=1)) if len(v) > 1 else float("nan"),
