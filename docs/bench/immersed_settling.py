@@ -17,29 +17,20 @@ import time
 
 import numpy as np
 import warp as wp
-from scipy.optimize import brentq
 
 wp.config.quiet = True
 
 from grainwarp import shapes  # noqa: E402
+from grainwarp.fluid import terminal_velocity  # noqa: E402
 from grainwarp.builder import ModelBuilder  # noqa: E402
 from grainwarp.simulation import Simulation  # noqa: E402
 
 
 COUPLING = "mixture"  # Fluid.coupling; a second argument sets it (set_i: the earlier formulation)
 
-def law_force(law, rho, mu, d, u):
-    A = 0.25 * np.pi * d * d
-    if law == "stokes":
-        return 3 * np.pi * mu * d * u
-    re = rho * u * d / mu
-    cd = (0.63 + 4.8 / np.sqrt(re)) ** 2
-    return 0.5 * cd * rho * A * u * u
-
-
 def terminal(law, rho_s, rho, mu, d, g=9.81):
-    W = (rho_s - rho) * np.pi * d**3 / 6 * g
-    return brentq(lambda u: law_force(law, rho, mu, d, u) - W, 1e-12, 100.0, xtol=1e-14)
+    """The drag law's terminal velocity at eps = 1 (`grainwarp.fluid.terminal_velocity`)."""
+    return terminal_velocity(law, rho, mu, d, rho_s, g)
 
 
 def settle(law, rho_s, rho, mu, d, hd, nx=8, nz=14, device="cpu"):
