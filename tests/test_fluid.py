@@ -412,7 +412,7 @@ def test_the_terminal_velocity_balances_the_buoyant_weight_by_each_law(law):
     assert gf.terminal_velocity(law, rho, mu, d, 900.0) == 0.0  # a grain that floats does not settle
 
 
-def test_an_immersed_column_is_at_rest_only_once_every_grain_has_stopped(tmp_path):
+def test_an_immersed_column_is_at_rest_only_once_its_grains_have_stopped(tmp_path):
     """In a viscous liquid the energy test alone (mean kinetic energy below rest m g d)
     opens the gate while grains still sediment: 16 spheres of 4 mm in 0.1 Pa s. With
     --rest-speed 0 the settling ended at 0.625 s with the 99th percentile of the grains'
