@@ -437,9 +437,9 @@ def grain_speed(sim, limit: float, q: float = REST_QUANTILE) -> float:
 
 def advance(sim, run, a, chunk, rest_e, gate, rest_v=float("inf")):
     """One chunk of steps, then the phase's end test: rest (kinetic energy below
-    rest_e after 0.1 s, and 99 % of the grains slower than rest_v: `rest_speed`) or the phase's
-    time limit. Settling ends by opening the gate
-    (or the run, with --settle-only); a lifted gate stops once it has cleared the column.
+    rest_e after 0.1 s, and 99 % of the grains slower than rest_v: `rest_speed`) or the
+    phase's time limit. Settling ends by opening the gate (or the run, with
+    --settle-only); a lifted gate stops once it has cleared the column.
     gate: the column's walls (`build`; a wall id in checkpoints of older runs)."""
     walls = gate if isinstance(gate, dict) else {"gate": gate}
     sim.step(chunk)
@@ -457,9 +457,8 @@ def advance(sim, run, a, chunk, rest_e, gate, rest_v=float("inf")):
                     if np.isfinite(rest_v) else "")
             warnings.warn(f"the column did not come to rest within --settle-max = {a.settle_max:g} s (kinetic energy "
                           f"{sim.kinetic_energy():.3g} J against the rest threshold {rest_e:.3g} J{fast}): the gate "
-                          "opens on a "
-                          "column still moving, and its packing fraction and aspect ratio are those of a column still "
-                          "settling; raise --settle-max", RuntimeWarning, stacklevel=2)
+                          "opens on a column still moving, and its packing fraction and aspect ratio are those of a "
+                          "column still settling; raise --settle-max", RuntimeWarning, stacklevel=2)
         run.update(phase="collapse" if not a.settle_only else "done", t_settle=elapsed, phase_start=sim.time,
                    settled_at_rest=bool(rest),
                    settle_steps=sim.steps_done, settled_stats=sim.stats.summary(last=chunk),
