@@ -409,8 +409,8 @@ def rest_speed(a, model) -> float:
     in a viscous liquid creeps for seconds at speeds whose kinetic energy is far below the
     rest energy m g d: the energy test alone opened the gate on columns still sedimenting
     and stopped collapses whose fronts still moved at 6 mm/s (docs/immersed.md, section
-    5.4). A percentile, not the fastest grain: a settled column keeps a few grains (0.1 to
-    0.5 %) rattling at up to 4 mm/s in its unconverged steps."""
+    5.4). A percentile, not the fastest grain: a settled column keeps a few grains (0.2 to
+    0.8 %) above the rest speed, some at up to 4 mm/s."""
     if a.fluid_density <= 0 or a.rest_speed <= 0:
         return float("inf")
     from .fluid import terminal_velocity
@@ -426,13 +426,14 @@ def rest_speed(a, model) -> float:
 REST_QUANTILE = 99.0  # percent of the free grains that must be slower than the rest speed
 
 
-def grain_speed(sim, limit: float, q: float = REST_QUANTILE) -> float:
-    """The q-th percentile of the free grains' speeds (m/s; q = 100: the fastest), read
-    only where a rest speed applies (0 else)."""
+def grain_speed(sim, limit: float, q=REST_QUANTILE):
+    """The q-th percentile of the free grains' speeds (m/s; q = 100: the fastest; a list
+    of q: a list), read only where a rest speed applies (0 else)."""
     if not np.isfinite(limit):
-        return 0.0
+        return [0.0] * len(q) if isinstance(q, list) else 0.0
     v = sim.state.body_v.numpy()[~sim.model.body_fixed].astype(np.float64)
-    return float(np.percentile(np.sqrt(np.sum(v**2, axis=1)), q)) if len(v) else 0.0
+    p = np.percentile(np.sqrt(np.sum(v**2, axis=1)), q) if len(v) else np.zeros(np.shape(q))
+    return [float(x) for x in p] if isinstance(q, list) else float(p)
 
 
 def advance(sim, run, a, chunk, rest_e, gate, rest_v=float("inf")):
@@ -588,6 +589,7 @@ def summarize(sim, run, a, chunk, rest_e, wall, rest_v=float("inf")):
     orient = orientation(g)
     stats = sim.stats.arrays()
     contact_iters = float(np.sum(stats["contacts"].astype(np.float64) * stats["iterations"]))
+    p99, fastest = grain_speed(sim, 0.0, [REST_QUANTILE, 100.0])  # the final state, one read
     results = {
         "H0": H0,
         "L0": a.L0,
@@ -616,10 +618,10 @@ def summarize(sim, run, a, chunk, rest_e, wall, rest_v=float("inf")):
         "contact_iterations_per_second": contact_iters / wall,
         "settled_iterations_mean": settled_stats["iterations_mean"],
         "settled_residual_max": settled_stats["residual_max"],
-        "at_rest": bool(sim.kinetic_energy() < rest_e and grain_speed(sim, rest_v) < rest_v),
+        "at_rest": bool(sim.kinetic_energy() < rest_e and p99 < rest_v),
         "rest_speed": rest_v if np.isfinite(rest_v) else None,  # m/s: the immersed rest test's speed (None: none)
-        "grain_speed_p99_final": grain_speed(sim, 0.0),  # m/s: 99 % of the free grains are slower
-        "max_grain_speed_final": grain_speed(sim, 0.0, 100.0),
+        "grain_speed_p99_final": p99,  # m/s: 99 % of the free grains are slower
+        "max_grain_speed_final": fastest,
         "n_grains": int((~model.body_fixed).sum()),  # the free grains (a glued floor's not counted)
         "n_spheres_total": model.n_spheres,
         "simulated_seconds": run["t_settle"] + run["t_run"],
