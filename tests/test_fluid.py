@@ -8,6 +8,7 @@ import pytest
 import warp as wp
 
 from grainwarp import fluid as gf
+from grainwarp.kernels import fluid as kf
 from grainwarp import shapes
 from grainwarp.builder import ModelBuilder
 from grainwarp.checks import InputError
@@ -410,6 +411,25 @@ def test_the_terminal_velocity_balances_the_buoyant_weight_by_each_law(law):
     if law != "stokes":
         assert u < stokes  # inertia adds drag: Re of 0.56 to 0.6 here
     assert gf.terminal_velocity(law, rho, mu, d, 900.0) == 0.0  # a grain that floats does not settle
+
+
+@wp.kernel
+def _clear_fluid_drag(law: int, rho: float, mu: float, d: float, u: wp.array(dtype=float), out: wp.array(dtype=float)):
+    i = wp.tid()
+    out[i] = kf.drag_coefficient(law, rho, mu, d, 1.0, u[i]) * u[i]
+
+
+def test_the_host_drag_law_is_the_kernels_in_the_clear_fluid():
+    """`fluid.drag_force` (float64, host) against `kernels/fluid.drag_coefficient` at eps = 1
+    (float32) for the three per-sphere laws, Re from 1e-3 to 2e3."""
+    rho, mu, d = 1000.0, 1e-3, 1e-3
+    u = np.geomspace(1e-6, 2.0, 25)
+    for law in ("di_felice", "gidaspow", "stokes"):
+        out = wp.zeros(len(u), dtype=float, device="cpu")
+        wp.launch(_clear_fluid_drag, len(u), inputs=[gf.DRAGS[law], rho, mu, d, wp.array(u, dtype=float, device="cpu"),
+                                                     out], device="cpu")
+        ref = [gf.drag_force(law, rho, mu, d, x) for x in u]
+        np.testing.assert_allclose(out.numpy(), ref, rtol=2e-5, err_msg=law)
 
 
 def test_an_immersed_column_is_at_rest_only_once_its_grains_have_stopped(tmp_path):
