@@ -619,7 +619,7 @@ def summarize(sim, run, a, chunk, rest_e, wall, rest_v=float("inf")):
         "settled_iterations_mean": settled_stats["iterations_mean"],
         "settled_residual_max": settled_stats["residual_max"],
         "at_rest": bool(sim.kinetic_energy() < rest_e and p99 < rest_v),
-        "rest_speed": rest_v if np.isfinite(rest_v) else None,  # m/s: the immersed rest test's speed (None: none)
+        "rest_speed": float(rest_v) if np.isfinite(rest_v) else 0.0,  # m/s: the immersed rest test's speed (0: no speed test)
         "grain_speed_p99_final": p99,  # m/s: 99 % of the free grains are slower
         "max_grain_speed_final": fastest,
         "n_grains": int((~model.body_fixed).sum()),  # the free grains (a glued floor's not counted)

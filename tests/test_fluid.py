@@ -455,9 +455,10 @@ def test_an_immersed_column_is_at_rest_only_once_its_grains_have_stopped(tmp_pat
                                  "--rest-speed", rs, "--settle-only", "--out", out, "--quiet"])
         with h5py.File(out) as f:
             assert f.attrs["rest_speed"] == float(rs)
+            assert f["results"].attrs["rest_speed"] == res[rs]["rest_speed"]  # a number, 0 for no speed test
     u_t = gf.terminal_velocity("di_felice", 1000.0, 0.1, 0.004, 2500.0)
     limit = res["0.02"]["rest_speed"]
-    assert res["0"]["rest_speed"] is None and limit == pytest.approx(0.02 * u_t, rel=1e-5)
+    assert res["0"]["rest_speed"] == 0.0 and limit == pytest.approx(0.02 * u_t, rel=1e-5)
     assert res["0"]["settled_at_rest"] and res["0.02"]["settled_at_rest"]
     assert res["0"]["grain_speed_p99_final"] > limit  # the energy test let a moving grain through
     assert res["0.02"]["grain_speed_p99_final"] < limit

@@ -56,6 +56,12 @@ ROD_FLUID = FLUID[:4] + ["--fluid-cell", "2.0", "--dt", "2.5e-4", "--settle-max"
 CASES.update({f"rods_{m}": RODS + (ROD_FLUID if m == "immersed" else DRY) for m in ("dry", "immersed")})
 # the dry rods at the immersed column's settled height (a = 0.99: 1,002 rods instead of 886)
 CASES["rodstall_dry"] = [x for x in RODS if x not in ("--column-aspect", "0.6")] + ["--grains", "1002"] + DRY
+# variants: rolling resistance mu_r = 0.1 (docs/validation.md: the 2D deposit angle of 21
+# degrees) throughout, settling and collapse (`_rr`); the rods' drag by their shape and
+# orientation, Holzer and Sommerfeld (`_hs`)
+for c in ("loose_immersed", "densetall_immersed", "loose_dry", "densetall_dry"):
+    CASES[f"{c}_rr"] = CASES[c] + ["--mu-r", "0.1"]
+CASES["rods_immersed_hs"] = CASES["rods_immersed"] + ["--fluid-drag", "holzer_sommerfeld"]
 L0 = 0.04
 EARLY = (0.1, 0.3, 0.5, 1.0, 2.0)  # seconds after the gate at which the front's (L - L0) / L0 is reported
 
@@ -168,7 +174,7 @@ def main():
     p.add_argument("out")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--jobs", type=int, default=2)
-    p.add_argument("--cases", nargs="+", default=[c for c in CASES if not c.startswith("rods")], choices=list(CASES))
+    p.add_argument("--cases", nargs="+", default=[c for c in CASES if not c.startswith("rods") and not c.endswith(("_rr", "_hs"))], choices=list(CASES))
     p.add_argument("--plot-only", action="store_true")
     p.add_argument("--fluid-walls", choices=("on", "off"), default="on",
                    help="the immersed runs' --fluid-walls (on: the gate holds the liquid until it opens; the runs "
