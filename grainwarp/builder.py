@@ -335,7 +335,8 @@ class ModelBuilder:
     # ------------------------------------------------------------------ fluid
     def add_fluid(self, density: float, viscosity: float, spacing: float, lo, hi, sides: dict | None = None,
                   inflow: dict | None = None, drag: str = "di_felice", every: int = 1, tol: float = 1e-6,
-                  max_iter: int = 400, coupling: str = "mixture", walls: bool = True):
+                  max_iter: int = 400, coupling: str = "mixture", walls: bool = True,
+                  solver: str = "auto"):
         """Immerse the scene in a fluid filling the box [lo, hi] (3D only): `grainwarp.fluid.Fluid`
         says what each argument is. The grains must lie inside the box (checked by
         `Simulation`, with the cells' width against the grains' size). Returns the Fluid."""
@@ -348,7 +349,7 @@ class ModelBuilder:
             raise InputError("add_fluid: the scene already has a fluid")
         self.fluid = Fluid(density=density, viscosity=viscosity, spacing=spacing, lo=lo, hi=hi, sides=dict(sides or {}),
                            inflow=dict(inflow or {}), drag=drag, every=every, tol=tol, max_iter=max_iter,
-                           coupling=coupling, walls=walls).check()
+                           coupling=coupling, walls=walls, solver=solver).check()
         return self.fluid
 
     def _vector(self, name, a):

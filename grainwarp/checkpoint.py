@@ -57,7 +57,7 @@ OPTIONAL = {"wall_mu_r", "prev_M_world"}  # absent from files written before rol
 MODEL_HOST = ("body_template", "body_mass_host", "x0", "q0", "v0", "w0")
 SCENE_HOST = ("scene_body_start", "scene_wall_start")  # absent from files written before ensembles: one scene
 FLUID_SPEC = ("density", "viscosity", "spacing", "lo", "hi", "sides", "inflow", "drag", "every", "tol", "max_iter",
-              "coupling", "walls")
+              "coupling", "walls", "solver")
 STATE_FIELDS = ("body_x", "body_q", "body_v", "body_w", "body_L", "time")
 WARM_FIELDS = ("prev_sphere_start", "prev_sphere_count", "prev_partner", "prev_P_world", "prev_M_world")
 

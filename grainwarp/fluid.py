@@ -37,6 +37,7 @@ SIDES = ("x_lo", "x_hi", "y_lo", "y_hi", "z_lo", "z_hi")
 KINDS = {"wall": 0, "slip": 1, "open": 2, "inflow": 3}
 DRAGS = {"di_felice": 0, "gidaspow": 1, "stokes": 2, "holzer_sommerfeld": 3}
 COUPLINGS = {"set_i": 0, "mixture": 1}  # kernels/fluid SET_I, MIXTURE
+SOLVERS = ("auto", "warp", "scipy")  # the pressure solve's conjugate gradient (Fluid.solver)
 MIN_CELL_DIAMETERS = 2.0  # a cell at least this many grain diameters wide (unresolved coupling)
 
 # the largest dt B / m (the grain step over the drag response time of the most strongly
@@ -71,7 +72,11 @@ class Fluid:
     once dt B / m passes about 1; docs/immersed.md, sections 2 and 4); walls: the scene's
     walls are fluid boundaries too (the default): a cell wholly behind an active plane or
     inside an active box is solid, its faces closed, until the wall is removed (a gate
-    holds the fluid as it holds the grains; walls on the box's sides block nothing).
+    holds the fluid as it holds the grains; walls on the box's sides block nothing);
+    solver: the pressure solve's conjugate gradient, "auto" (the default: Warp's
+    `warp.optim.linear.cg` on a CUDA device, looping inside the step's graph; SciPy's on the
+    CPU, where its iterations are about 50 times faster: docs/immersed.md, section 4), "warp" (Warp's on any device: on the CPU it runs the GPU's
+    code path, to check it, at its CPU cost) or "scipy" (CPU devices only).
     """
 
     density: float
@@ -87,6 +92,7 @@ class Fluid:
     max_iter: int = 400
     coupling: str = "mixture"
     walls: bool = True
+    solver: str = "auto"
 
     def check(self):
         self.density = real("Fluid.density", self.density, lo=0.0, lo_open=True)
@@ -115,6 +121,7 @@ class Fluid:
             real(f"Fluid.inflow[{s!r}]", v)
         choice("Fluid.drag", self.drag, list(DRAGS))
         choice("Fluid.coupling", self.coupling, list(COUPLINGS))
+        choice("Fluid.solver", self.solver, list(SOLVERS))
         if not isinstance(self.walls, (bool, np.bool_)):
             raise InputError(f"Fluid.walls must be True or False, got {self.walls!r}")
         self.walls = bool(self.walls)
@@ -295,7 +302,11 @@ class FluidRun:
         if spec.walls and len(model.wall_host) > 0:
             self.block(self._t_all_walls, model.wall_remove_at)
             self.blocking = bool(self.blocked.numpy().any())  # (a Simulation then sets the cells of its start)
-        if dev.is_cuda:
+        if spec.solver == "scipy" and dev.is_cuda:
+            raise InputError(f"Fluid.solver = 'scipy' runs on the CPU only; the model is on {dev} (use 'auto' or "
+                             "'warp': Warp's conjugate gradient, inside the step's graph)")
+        self.device_solve = dev.is_cuda or spec.solver == "warp"
+        if self.device_solve:
             A = wpl.LinearOperator((C, C), float, dev, self._matvec)
             M = wpl.LinearOperator((C, C), float, dev, self._precondition)
             # the solve loops on the device (check_every=0: a conditional node in the step's

@@ -631,3 +631,34 @@ def test_a_resorted_immersed_run_keeps_its_physics(rng):
     np.testing.assert_allclose(moved.state_in_build_order()["x"], whole.state.body_x.numpy(), rtol=0, atol=1e-7)
     np.testing.assert_allclose(moved.scratch.fluid.vel.numpy(), whole.scratch.fluid.vel.numpy(), rtol=0, atol=1e-6)
     assert np.abs(moved.state_in_build_order()["x"] - model.x0).max() > 1e-5  # they moved
+
+
+def test_warps_pressure_solve_the_gpus_code_path_gives_the_cpus_answer():
+    """Fluid.solver = "warp" runs on the CPU the code path a CUDA device runs (Warp's
+    conjugate gradient as a preallocated functor with its residual checked on the device,
+    `kernels/fluid.solve_check`): 12 rods settling for 30 steps give the grains and the
+    fluid of SciPy's solve to the solves' tolerance (measured: the same positions, the
+    fluid's velocity within 3.0e-9 of its largest value, 3.5e-4 m/s; on the CPU Warp's loop,
+    without a conditional graph node, runs all max_iter = 400 iterations where SciPy's
+    stops at 14), and a solver that is not one is refused by name."""
+    rng = np.random.default_rng(5)
+    rod, x, q = _rods(rng, 12, ([0, 0, 0.004], [0.018, 0.018, 0.018]))
+
+    def run(solver):
+        b = ModelBuilder(mu=0.3)
+        t = b.add_shape(rod, RHO_S)
+        b.add_grains(t, x, quat=q)
+        b.add_plane([0, 0, 1], [0, 0, 0])
+        b.add_fluid(RHO_F, 1e-3, 0.006, [0, 0, 0], [0.018, 0.018, 0.024], sides={"z_hi": "open"}, solver=solver)
+        sim = Simulation(b.finalize("cpu"), 2e-4)
+        sim.step(30)
+        assert sim.scratch.fluid.device_solve == (solver == "warp")
+        return sim.state.body_x.numpy().copy(), sim.scratch.fluid.vel.numpy().copy(), sim.stats.fluid
+
+    (x1, v1, s1), (x2, v2, s2) = run("warp"), run("scipy")
+    assert s1["max_cg_iterations"] == 400 and s2["max_cg_iterations"] < 400 and not s1["unconverged_solves"]
+    assert np.max(np.abs(v2)) > 1e-4  # the rods stir the fluid
+    np.testing.assert_allclose(x1, x2, rtol=0, atol=1e-7)
+    np.testing.assert_allclose(v1, v2, rtol=0, atol=1e-4 * np.max(np.abs(v2)))
+    with pytest.raises(InputError, match="Fluid.solver"):
+        ModelBuilder().add_fluid(RHO_F, 1e-3, 0.006, [0, 0, 0], [0.018] * 3, solver="cusparse")
