@@ -217,6 +217,20 @@ def test_a_sphere_settles_at_the_stokes_velocity(coupling):
     assert u / u_stokes > 1.0  # the fluid it drags along (docs/immersed.md)
 
 
+def _stirring_rods(device="cpu", steps=30, use_graph=None, seed=5, **fluid):
+    """12 rods (seed's random placement) settling onto a floor in water for `steps` steps
+    of 2e-4 s, in a box of 3 x 3 x 4 cells of 6 mm with an open top: the simulation."""
+    rod, x, q = _rods(np.random.default_rng(seed), 12, ([0, 0, 0.004], [0.018, 0.018, 0.018]))
+    b = ModelBuilder(mu=0.3)
+    t = b.add_shape(rod, RHO_S)
+    b.add_grains(t, x, quat=q)
+    b.add_plane([0, 0, 1], [0, 0, 0])
+    b.add_fluid(RHO_F, 1e-3, 0.006, [0, 0, 0], [0.018, 0.018, 0.024], sides={"z_hi": "open"}, **fluid)
+    sim = Simulation(b.finalize(device), 2e-4, **({} if use_graph is None else dict(use_graph=use_graph)))
+    sim.step(steps)
+    return sim
+
+
 def test_immersed_runs_are_bit_for_bit_repeatable(rng):
     rod, x, q = _rods(rng, 12, ([0, 0, 0.004], [0.018, 0.018, 0.018]))
 
@@ -282,17 +296,8 @@ def test_fluid_every_k_steps_matches_its_own_dt():
 
 @requires_cuda
 def test_cuda_immersed_graph_equals_eager():
-    rng = np.random.default_rng(5)
-    rod, x, q = _rods(rng, 12, ([0, 0, 0.004], [0.018, 0.018, 0.018]))
-
     def run(use_graph):
-        b = ModelBuilder(mu=0.3)
-        t = b.add_shape(rod, RHO_S)
-        b.add_grains(t, x, quat=q)
-        b.add_plane([0, 0, 1], [0, 0, 0])
-        b.add_fluid(RHO_F, 1e-3, 0.006, [0, 0, 0], [0.018, 0.018, 0.024], sides={"z_hi": "open"})
-        sim = Simulation(b.finalize("cuda:0"), 2e-4, use_graph=use_graph)
-        sim.step(30)
+        sim = _stirring_rods("cuda:0", use_graph=use_graph)
         return sim.state.body_x.numpy().copy(), sim.scratch.fluid.vel.numpy().copy()
 
     (x1, v1), (x2, v2) = run(True), run(False)
@@ -641,17 +646,8 @@ def test_warps_pressure_solve_the_gpus_code_path_gives_the_cpus_answer():
     fluid's velocity within 3.0e-9 of its largest value, 3.5e-4 m/s; on the CPU Warp's loop,
     without a conditional graph node, runs all max_iter = 400 iterations where SciPy's
     stops at 14), and a solver that is not one is refused by name."""
-    rng = np.random.default_rng(5)
-    rod, x, q = _rods(rng, 12, ([0, 0, 0.004], [0.018, 0.018, 0.018]))
-
     def run(solver):
-        b = ModelBuilder(mu=0.3)
-        t = b.add_shape(rod, RHO_S)
-        b.add_grains(t, x, quat=q)
-        b.add_plane([0, 0, 1], [0, 0, 0])
-        b.add_fluid(RHO_F, 1e-3, 0.006, [0, 0, 0], [0.018, 0.018, 0.024], sides={"z_hi": "open"}, solver=solver)
-        sim = Simulation(b.finalize("cpu"), 2e-4)
-        sim.step(30)
+        sim = _stirring_rods(solver=solver)
         assert sim.scratch.fluid.device_solve == (solver == "warp")
         return sim.state.body_x.numpy().copy(), sim.scratch.fluid.vel.numpy().copy(), sim.stats.fluid
 
