@@ -153,13 +153,15 @@ def plot(rows, png):
     fig, ax = plt.subplots(1, 2, figsize=(11, 4))
     colors = {"loose": "C3", "dense": "C0", "densetall": "C1", "rods": "C2", "rodstall": "C4"}
     for case, row in rows.items():
-        pack, medium = case.split("_")
+        pack, medium, *variant = case.split("_")
         style = "-" if medium == "immersed" else ":"
+        tag = {"rr": ", mu_r = 0.1", "hs": ", Holzer-Sommerfeld"}.get(variant[0], "") if variant else ""
+        color = "C5" if variant == ["hs"] else colors[pack]
         for k, (s, r) in enumerate(row["runs"].items()):
-            label = (f"{pack} {medium} (phi = {row['stat']['packing_fraction']['mean']:.3f})" if k == 0 else None)
-            ax[0].plot(r["time"], r["front"], style, color=colors[pack], lw=1.2, label=label)
+            label = (f"{pack} {medium}{tag} (phi = {row['stat']['packing_fraction']['mean']:.3f})" if k == 0 else None)
+            ax[0].plot(r["time"], r["front"], style, color=color, lw=1.2, label=label)
             x = (np.arange(60) + 0.5) * 6.0 / 60
-            ax[1].plot(x, r["profile"], style, color=colors[pack], lw=1.0, label=label)
+            ax[1].plot(x, r["profile"], style, color=color, lw=1.0, label=label)
     ax[0].set(xlabel="t after the gate opens (s)", ylabel="(L - L0) / L0", title="front")
     ax[0].set_xscale("symlog", linthresh=0.1)
     ax[1].set(xlabel="x / L0", ylabel="h / L0", title="deposit", xlim=(0, 4))
