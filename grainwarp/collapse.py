@@ -385,6 +385,12 @@ def immerse(builder, a):
     h0 = a.fluid_cell * d_eq
     ny = max(1, int(np.floor(a.width / h0)))
     h = a.width / ny
+    if abs(h / h0 - 1.0) > 0.05:  # say so: a user asking for finer cells may get the same grid
+        import warnings
+
+        warnings.warn(f"--fluid-cell {a.fluid_cell:g} asks for cells {h0 * 1e3:.3g} mm wide; the channel's width "
+                      f"{a.width * 1e3:.3g} mm holds {ny} whole cell{'s' if ny > 1 else ''}, so they are {h * 1e3:.3g} mm "
+                      f"({h / d_eq:.3g} grain diameters)", RuntimeWarning, stacklevel=2)
     length = a.fluid_length or 6 * a.L0
     height = a.fluid_height or 1.25 * (float(x[:, 2].max()) + reach)
     nx, nz = max(1, int(np.ceil(length / h))), max(1, int(np.ceil(height / h)))

@@ -658,3 +658,27 @@ def test_warps_pressure_solve_the_gpus_code_path_gives_the_cpus_answer():
     np.testing.assert_allclose(v1, v2, rtol=0, atol=1e-4 * np.max(np.abs(v2)))
     with pytest.raises(InputError, match="Fluid.solver"):
         ModelBuilder().add_fluid(RHO_F, 1e-3, 0.006, [0, 0, 0], [0.018] * 3, solver="cusparse")
+
+
+def test_the_main_job_says_when_the_channel_rounds_its_fluid_cells(recwarn):
+    """The fluid's cells hold the channel's width whole: --fluid-cell 2.0 and 2.4 in the
+    15 mm channel of 2 mm spheres both give 3 cells of 5 mm (docs/immersed.md 5.4); the
+    run warns with the numbers when the cell it gets is more than 5 % off the one asked."""
+    from grainwarp import collapse
+
+    class Builder:  # what `immerse` reads and calls
+        grain_positions = np.array([[0.01, 0.0075, 0.02]])
+
+        def add_fluid(self, *args, **kw):
+            self.spacing = args[2]
+
+    got = {}
+    for cell in (2.0, 2.4):
+        a = collapse.parse(["--aspect", "1", "--spheres", "1", "--diameter", "0.002", "--width", "0.015",
+                            "--fluid-density", "1000", "--fluid-cell", str(cell), "--out", "unused.h5"])
+        b = Builder()
+        collapse.immerse(b, a)
+        got[cell] = b.spacing
+    assert got[2.0] == got[2.4] == pytest.approx(0.005)
+    msgs = [str(w.message) for w in recwarn.list if issubclass(w.category, RuntimeWarning)]
+    assert len(msgs) == 1 and "--fluid-cell 2 asks for cells 4 mm wide" in msgs[0] and "3 whole cells, so they are 5 mm" in msgs[0]

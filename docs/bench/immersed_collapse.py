@@ -61,9 +61,6 @@ CASES["rodstall_dry"] = [x for x in RODS if x not in ("--column-aspect", "0.6")]
 # orientation, Holzer and Sommerfeld (`_hs`)
 for c in ("loose_immersed", "densetall_immersed", "loose_dry", "densetall_dry"):
     CASES[f"{c}_rr"] = CASES[c] + ["--mu-r", "0.1"]
-# the fluid's cells 2 d wide instead of 2.4 d (`_fine`): the column's height in cells
-for c in ("loose_immersed_rr", "densetall_immersed_rr"):
-    CASES[f"{c}_fine"] = CASES[c] + ["--fluid-cell", "2.0"]
 CASES["rods_immersed_hs"] = CASES["rods_immersed"] + ["--fluid-drag", "holzer_sommerfeld"]
 L0 = 0.04
 EARLY = (0.1, 0.3, 0.5, 1.0, 2.0)  # seconds after the gate at which the front's (L - L0) / L0 is reported
@@ -158,7 +155,7 @@ def plot(rows, png):
     for case, row in rows.items():
         pack, medium, *variant = case.split("_")
         style = "-" if medium == "immersed" else ":"
-        tag = "".join({"rr": ", mu_r = 0.1", "hs": ", Holzer-Sommerfeld", "fine": ", cells of 2 d"}[v] for v in variant)
+        tag = "".join({"rr": ", mu_r = 0.1", "hs": ", Holzer-Sommerfeld"}[v] for v in variant)
         color = "C5" if variant == ["hs"] else colors[pack]
         for k, (s, r) in enumerate(row["runs"].items()):
             label = (f"{pack} {medium}{tag} (phi = {row['stat']['packing_fraction']['mean']:.3f})" if k == 0 else None)
@@ -179,7 +176,7 @@ def main():
     p.add_argument("out")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--jobs", type=int, default=2)
-    p.add_argument("--cases", nargs="+", default=[c for c in CASES if not c.startswith("rods") and not c.endswith(("_rr", "_hs", "_fine"))], choices=list(CASES))
+    p.add_argument("--cases", nargs="+", default=[c for c in CASES if not c.startswith("rods") and not c.endswith(("_rr", "_hs"))], choices=list(CASES))
     p.add_argument("--plot-only", action="store_true")
     p.add_argument("--fluid-walls", choices=("on", "off"), default="on",
                    help="the immersed runs' --fluid-walls (on: the gate holds the liquid until it opens; the runs "
