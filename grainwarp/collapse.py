@@ -432,14 +432,19 @@ def rest_speed(a, model) -> float:
 REST_QUANTILE = 99.0  # percent of the free grains that must be slower than the rest speed
 
 
-def grain_speed(sim, limit: float, q=REST_QUANTILE):
-    """The q-th percentile of the free grains' speeds (m/s; q = 100: the fastest; a list
-    of q: a list), read only where a rest speed applies (0 else)."""
-    if not np.isfinite(limit):
-        return [0.0] * len(q) if isinstance(q, list) else 0.0
+def free_speeds(sim) -> np.ndarray:
+    """The free grains' speeds (m/s, float64; one read of the velocities)."""
     v = sim.state.body_v.numpy()[~sim.model.body_fixed].astype(np.float64)
-    p = np.percentile(np.sqrt(np.sum(v**2, axis=1)), q) if len(v) else np.zeros(np.shape(q))
-    return [float(x) for x in p] if isinstance(q, list) else float(p)
+    return np.sqrt(np.sum(v**2, axis=1))
+
+
+def grain_speed(sim, limit: float, q: float = REST_QUANTILE) -> float:
+    """The q-th percentile of the free grains' speeds (m/s; q = 100: the fastest), read
+    only where a rest speed applies (0 else)."""
+    if not np.isfinite(limit):
+        return 0.0
+    sp = free_speeds(sim)
+    return float(np.percentile(sp, q)) if len(sp) else 0.0
 
 
 def advance(sim, run, a, chunk, rest_e, gate, rest_v=float("inf")):
@@ -595,7 +600,8 @@ def summarize(sim, run, a, chunk, rest_e, wall, rest_v=float("inf")):
     orient = orientation(g)
     stats = sim.stats.arrays()
     contact_iters = float(np.sum(stats["contacts"].astype(np.float64) * stats["iterations"]))
-    p99, fastest = grain_speed(sim, 0.0, [REST_QUANTILE, 100.0])  # the final state, one read
+    sp = free_speeds(sim)  # the final state, one read
+    p99, fastest = (float(x) for x in np.percentile(sp, [REST_QUANTILE, 100.0])) if len(sp) else (0.0, 0.0)
     results = {
         "H0": H0,
         "L0": a.L0,

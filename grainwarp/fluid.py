@@ -75,8 +75,9 @@ class Fluid:
     holds the fluid as it holds the grains; walls on the box's sides block nothing);
     solver: the pressure solve's conjugate gradient, "auto" (the default: Warp's
     `warp.optim.linear.cg` on a CUDA device, looping inside the step's graph; SciPy's on the
-    CPU, where its iterations are about 50 times faster: docs/immersed.md, section 4), "warp" (Warp's on any device: on the CPU it runs the GPU's
-    code path, to check it, at its CPU cost) or "scipy" (CPU devices only).
+    CPU, where its iterations are about 50 times faster: docs/immersed.md, section 4),
+    "warp" (Warp's on any device: on the CPU it runs the GPU's code path, to check it, at
+    its CPU cost) or "scipy" (CPU devices only).
     """
 
     density: float
