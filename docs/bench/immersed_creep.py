@@ -34,7 +34,7 @@ with h5py.File(src) as f:
 sim.remove_wall(walls["gate"])
 st = sim.state
 st.body_x.assign(x.astype(np.float32)); st.body_q.assign(q.astype(np.float32))
-st.body_v.assign(v.astype(np.float32)); st.body_w.assign(w.astype(np.float32))
+st.set_velocities(sim.model, v=v, w=w)  # w with its angular momentum (the step starts from body_L)
 L0 = 0.04
 def measure():
     s = sim.state_in_build_order()
