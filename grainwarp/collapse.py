@@ -58,7 +58,7 @@ def parser() -> Parser:
                    help="T of --orientation given's P(theta): the preferred angle from the flow direction, degrees (default 0)")
     p.add_argument("--diameter", type=cli_real(0.0, lo_open=True), default=0.005, help="rod diameter, m")
     p.add_argument("--size-spread", type=cli_real(0.0, 0.5), default=0.0,
-                   help="grain sizes uniform in [1 - w, 1 + w] x --diameter (length too, same aspect; --shape rod)")
+                   help="grain sizes uniform in [1 - w, 1 + w] x --diameter (length too, same aspect; --shape rod or spheroid)")
     p.add_argument("--size-classes", type=cli_int(1, 64), default=8, help="size classes of --size-spread (a template each)")
     p.add_argument("--L0", type=cli_real(0.0, lo_open=True), default=None, help="column length behind the gate, m (default 0.05; 2D: 0.12)")
     p.add_argument("--width", type=cli_real(0.0, lo_open=True), default=0.032, help="channel width, m")
@@ -201,9 +201,9 @@ def parse(argv=None):
                 f"restitution coefficient)")
     if a.law == "restitution" and a.restitution is None:
         a.restitution = 0.0
-    if a.size_spread > 0 and a.shape != "rod":
-        p.error(f"argument --size-spread: sizes spread the rod family (--shape rod, spheres with --aspect 1), "
-                f"got --shape {a.shape}")
+    if a.size_spread > 0 and a.shape == "sh":
+        p.error(f"argument --size-spread: sizes spread the rod family (--shape rod, spheres with --aspect 1) and "
+                f"spheroids (--shape spheroid), got --shape {a.shape} (a set of shapes has its own sizes)")
     if a.fluid_density > 0:
         if a.dim != 3:
             p.error("argument --fluid-density: immersed columns are 3D only (add --dim 3)")
@@ -266,6 +266,10 @@ def grain_size(a) -> float:
 
     if a.shape == "spheroid":
         sh = shapes.spheroid(a.aspect, a.diameter, a.spheres) if a.dim == 3 else shapes2d.ellipse_2d(a.aspect, a.diameter, a.spheres)
+        if a.size_spread > 0:  # the mean over the size classes, as for rods
+            shs = ColumnSetup(n_grains=1, dim=a.dim, shape=sh, size_spread=a.size_spread,
+                              size_classes=a.size_classes).grain_shapes()
+            return float(np.mean([x.volume if a.dim == 3 else x.area for x in shs]))
     elif a.shape == "sh":
         sh = shapes.rod(a.aspect, a.diameter, n_spheres=3)
     else:  # the mean over the size classes (drawn with equal chances)

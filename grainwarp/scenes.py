@@ -35,10 +35,11 @@ class ColumnSetup:
     main job fits, `analysis.fit_orientation`), on the isotropic start's lattice. None:
     the dimension's default.
 
-    size_spread (rod family and spheres, shape None): grain sizes spread uniformly over
-    [1 - w, 1 + w] times diameter (and length, at the same aspect ratio), in size_classes
-    classes of equal width (one template each, at the class's middle size), each grain's
-    class drawn at random; the rain lattice is that of the largest class. 0: one size."""
+    size_spread (rod family and spheres, or one given shape): grain sizes spread uniformly
+    over [1 - w, 1 + w] times diameter (and length, at the same aspect ratio; a given shape
+    scaled as a whole, `Shape.scaled`), in size_classes classes of equal width (one template
+    each, at the class's middle size), each grain's class drawn at random; the rain lattice
+    is that of the largest class. 0: one size."""
 
     n_grains: int = 300
     aspect_ratio: float = 3.0
@@ -93,8 +94,9 @@ class ColumnSetup:
             raise ValueError(f"size_spread must lie in [0, 0.5], got {self.size_spread!r}")
         if w == 0.0:
             return np.ones(1)
-        if self.shape is not None:
-            raise ValueError("size_spread scales the rod family and spheres (shape=None); got a shape")
+        if isinstance(self.shape, (list, tuple)) and len(self.shape) != 1:
+            raise ValueError(f"size_spread scales one shape (or the rod family and spheres, shape=None); got a list "
+                             f"of {len(self.shape)} shapes")
         k = int(self.size_classes)
         if k != self.size_classes or not 1 <= k <= 64:
             raise ValueError(f"size_classes must be an integer in [1, 64], got {self.size_classes!r}")
@@ -106,6 +108,9 @@ class ColumnSetup:
         if len(scales) > 1:
             from dataclasses import replace
 
+            if self.shape is not None:  # one given shape: scaled copies (its size is its own, not diameter's)
+                one = replace(self, size_spread=0.0).grain_shapes()[0]
+                return [one.scaled(f) for f in scales]
             return [replace(self, size_spread=0.0, diameter=self.diameter * f).grain_shapes()[0] for f in scales]
         if self.shape is not None:
             want = shapes.Shape if self.dim == 3 else shapes2d.Shape2D

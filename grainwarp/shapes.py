@@ -198,6 +198,17 @@ class Shape:
     def bounding_radius(self) -> float:
         return float(np.max(np.linalg.norm(self.centers - self.centroid, axis=1) + self.radii))
 
+    def scaled(self, factor: float) -> "Shape":
+        """The same shape made factor times larger (mass properties scaled exactly: volume
+        f^3, centroid f, inertia per unit density f^5); the name gets "x{factor}"."""
+        f = float(factor)
+        if not np.isfinite(f) or f <= 0:
+            raise ValueError(f"factor must be a finite number > 0, got {factor!r}")
+        out = Shape(self.centers * f, self.radii * f, volume=self.volume * f ** 3, centroid=self.centroid * f,
+                     inertia=self.inertia * f ** 5, name=f"{self.name}x{f:g}", axis=self.axis)
+        out.mass_method = self.mass_method  # computed as the original was
+        return out
+
     def principal_frame(self):
         """(moments (3,), R (3, 3)): inertia = R diag(moments) R^T, det R = +1. R maps
         principal-frame vectors to the shape frame; R = I when inertia is already diagonal."""

@@ -169,6 +169,17 @@ class Shape2D:
     def bounding_radius(self) -> float:
         return float(np.max(np.linalg.norm(self.centers - self.centroid, axis=1) + self.radii))
 
+    def scaled(self, factor: float) -> "Shape2D":
+        """The same grain made factor times larger (area f^2, centroid f, second moment f^4,
+        exactly); the name gets "x{factor}"."""
+        f = float(factor)
+        if not np.isfinite(f) or f <= 0:
+            raise ValueError(f"factor must be a finite number > 0, got {factor!r}")
+        out = Shape2D(self.centers * f, self.radii * f, area=self.area * f ** 2, centroid=self.centroid * f,
+                       second_moment=self.second_moment * f ** 4, name=f"{self.name}x{f:g}", axis=self.axis)
+        out.mass_method = self.mass_method  # computed as the original was
+        return out
+
     def principal_angle(self) -> float:
         """Angle of J's major axis (the direction of largest spread) from the shape-frame x
         axis; 0 when J is isotropic (a disk, a square of disks)."""

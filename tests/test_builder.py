@@ -273,5 +273,37 @@ def test_size_spread_is_checked():
         column_collapse(ColumnSetup(n_grains=4, size_spread=0.6))
     with pytest.raises(ValueError, match="size_classes must be an integer"):
         column_collapse(ColumnSetup(n_grains=4, size_spread=0.1, size_classes=0))
-    with pytest.raises(ValueError, match="shape=None"):
-        column_collapse(ColumnSetup(n_grains=4, size_spread=0.1, shape=shapes.sphere(0.005)))
+    with pytest.raises(ValueError, match="scales one shape .* got a list of 2 shapes"):
+        column_collapse(ColumnSetup(n_grains=4, size_spread=0.1, shape=[shapes.sphere(0.005), shapes.sphere(0.004)]))
+    with pytest.raises(ValueError, match="factor must be a finite number > 0, got -1"):
+        shapes.sphere(0.005).scaled(-1)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_a_size_spread_of_one_given_shape_scales_it_as_a_whole(dim):
+    """ColumnSetup(shape=S, size_spread=w): the templates are S scaled by the class factors,
+    with the mass properties of the same shape built at that size from scratch (the union's
+    own computation, not the scaling formulas), and no two grains touch at the start."""
+    from grainwarp import shapes, shapes2d
+    from grainwarp.scenes import ColumnSetup, column_collapse
+
+    make = (lambda d: shapes2d.ellipse_2d(3.0, d, 5)) if dim == 2 else (lambda d: shapes.spheroid(3.0, d, 5))
+    setup = ColumnSetup(n_grains=200, dim=dim, shape=make(0.005), size_spread=0.2, size_classes=4, L0=0.06,
+                        width=0.04)
+    scales = setup.size_scales()
+    np.testing.assert_allclose(scales, [0.85, 0.95, 1.05, 1.15])
+    for got, f in zip(setup.grain_shapes(), scales):
+        ref = make(0.005 * f)
+        # (the inscribed balls come from a numerical fit, linear in the size to about 1e-9)
+        np.testing.assert_allclose(got.radii, ref.radii, rtol=1e-7)
+        np.testing.assert_allclose(got.centers, ref.centers, rtol=1e-7, atol=1e-10)
+        if dim == 2:
+            np.testing.assert_allclose(got.area, ref.area, rtol=1e-6)
+            np.testing.assert_allclose(got.second_moment, ref.second_moment, rtol=1e-6, atol=1e-6 * ref.polar_moment)
+        else:
+            np.testing.assert_allclose(got.volume, ref.volume, rtol=1e-6)
+            np.testing.assert_allclose(got.inertia, ref.inertia, rtol=1e-6, atol=1e-6 * np.abs(ref.inertia).max())
+        assert got.mass_method == ref.mass_method
+    b, _ = column_collapse(setup)
+    model = b.finalize("cpu", overlap_tol=0.0)
+    assert np.bincount(model.body_template, minlength=4).min() > 0.15 * 200

@@ -435,8 +435,11 @@ def test_the_size_spread_option_sets_the_grain_count_from_the_mean_size(tmp_path
     spread = collapse.parse(args + ["--size-spread", "0.4", "--size-classes", "4"])
     scales = 1 - 0.4 + (2 * np.arange(4) + 1) * 0.4 / 4
     assert spread.grains == round(one.grains / np.mean(scales**3))
+    ell = ["--dim", "2", "--shape", "spheroid", "--aspect", "3", "--spheres", "5", "--column-aspect", "1.0"]
+    e0, e1 = collapse.parse(ell), collapse.parse(ell + ["--size-spread", "0.4", "--size-classes", "4"])
+    assert abs(e1.grains - e0.grains / np.mean(scales**2)) <= 1  # ellipses: by area (both counts rounded)
     for bad, match in ((["--size-spread", "0.6"], "must be in [0, 0.5]"),
-                       (["--size-spread", "0.2", "--shape", "spheroid"], "--shape rod"),
+                       (["--size-spread", "0.2", "--shape", "sh"], "--shape spheroid"),
                        (["--size-classes", "0"], "--size-classes")):
         with pytest.raises(SystemExit) as e:
             collapse.parse(bad)
