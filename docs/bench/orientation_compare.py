@@ -10,9 +10,9 @@ grain's axis in the plane of the flow (2D: the plane; 3D: x-z), in each replica'
 its gate opening (settled) and in its state when done (/replicas/x_done, q_done: the
 deposit); the fit P(theta) = (1 + a cos 2(theta - theta*)) / pi of each replica
 (`grainwarp.analysis.fit_orientation`), mean +- sd over the replicas; and the pooled
-histograms (18 bins). Runs with the same grain aspect share a row of the chart, one
-polar panel per start. The two-sample distance between the final histograms of two starts
-is the total-variation distance 0.5 sum |p - q| of the pooled histograms, with its value
+histograms (18 bins). Runs of the same grains share a row of the chart (rods by aspect,
+then disks, ellipses, ...), one polar panel per start. The two-sample distance between the
+final histograms of two starts is the total-variation distance 0.5 sum |p - q| of the pooled histograms, with its value
 for two halves of the same run's replicas as the noise floor.
 """
 
@@ -67,8 +67,18 @@ def read(path):
             settled.append(analysis.orientation_angles(a3[:, :2] if dim == 2 else a3))
             final.append(analysis.orientation_angles(_world_axes(q_done[sl][free], local[sl][free], dim)))
         attrs = {k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()}
-    return dict(path=path, dim=dim, aspect=float(attrs.get("aspect", np.nan)),
+    aspect, shape = float(attrs.get("aspect", np.nan)), str(attrs.get("shape", "rod") or "rod")
+    return dict(path=path, dim=dim, aspect=aspect, grain=grain_name(shape, aspect, dim),
                 orientation=str(attrs.get("orientation", "") or "default"), settled=settled, final=final)
+
+
+def grain_name(shape, aspect, dim):
+    """The row label of a run's grains: "rods 3", "ellipses 3", "disks", ..."""
+    if shape == "rod":
+        return ("disks" if dim == 2 else "spheres") if aspect == 1 else f"rods {aspect:g}"
+    if shape == "spheroid":
+        return f"{'ellipses' if dim == 2 else 'spheroids'} {aspect:g}"
+    return f"{shape} {aspect:g}"
 
 
 def hist(thetas):
@@ -96,22 +106,23 @@ def main(argv=None):
     p.add_argument("--out", default="orientation_compare.png")
     a = p.parse_args(argv)
     runs = [read(f) for f in a.files]
-    aspects = sorted({r["aspect"] for r in runs})
+    grains = sorted({r["grain"] for r in runs}, key=lambda g: (g.split()[0] != "rods", g.split()[0],
+                                                                  float(g.split()[1]) if " " in g else 1.0))
     starts = sorted({r["orientation"] for r in runs})
     table = []
     for r in runs:
         n = len(r["final"])
         half = tv(hist(r["final"][: n // 2]), hist(r["final"][n // 2:])) if n >= 2 else float("nan")
-        table.append(dict(path=r["path"], aspect=r["aspect"], start=r["orientation"], replicas=n,
+        table.append(dict(path=r["path"], grain=r["grain"], aspect=r["aspect"], start=r["orientation"], replicas=n,
                           grains=int(sum(len(x) for x in r["final"])), settled=fits(r["settled"]),
                           final=fits(r["final"]), final_hist=hist(r["final"]).tolist(), tv_halves=half))
-    for asp in aspects:
-        group = [t for t in table if t["aspect"] == asp]
+    for g in grains:
+        group = [t for t in table if t["grain"] == g]
         for i, t in enumerate(group):
             t["tv_to_other_starts"] = {u["start"]: tv(np.array(t["final_hist"]), np.array(u["final_hist"]))
                                        for u in group if u is not t}
     for t in table:
-        print(f"aspect {t['aspect']:g} start {t['start']:>9}: settled a {t['settled']['a_mean']:.2f} +- "
+        print(f"{t['grain']:>11} start {t['start']:>9}: settled a {t['settled']['a_mean']:.2f} +- "
               f"{t['settled']['a_std']:.2f} theta* {t['settled']['theta_star_deg']:.1f}; final a "
               f"{t['final']['a_mean']:.2f} +- {t['final']['a_std']:.2f} theta* {t['final']['theta_star_deg']:.1f}; "
               f"TV to other starts {json.dumps({k: round(v, 3) for k, v in t.get('tv_to_other_starts', {}).items()})}"
@@ -119,21 +130,21 @@ def main(argv=None):
     if a.json:
         with open(a.json, "w") as f:
             json.dump(table, f, indent=1)
-    fig, axes = plt.subplots(len(aspects), len(starts), subplot_kw=dict(projection="polar"),
-                             figsize=(3.0 * len(starts), 2.6 * len(aspects)), squeeze=False)
+    fig, axes = plt.subplots(len(grains), len(starts), subplot_kw=dict(projection="polar"),
+                             figsize=(3.0 * len(starts), 2.6 * len(grains)), squeeze=False)
     centres = 0.5 * (BINS[1:] + BINS[:-1])
     for r, t in zip(runs, table):
-        ax = axes[aspects.index(t["aspect"]), starts.index(t["start"])]
+        ax = axes[grains.index(t["grain"]), starts.index(t["start"])]
         for thetas, colour, lab in ((r["settled"], "C0", "settled"), (r["final"], "C3", "deposit")):
             h = hist(thetas) / (BINS[1] - BINS[0])
             ax.bar(np.concatenate([centres, centres + np.pi]), np.concatenate([h, h]), width=BINS[1] - BINS[0],
                    color=colour, alpha=0.45, label=lab)
-        ax.set_title(f"aspect {t['aspect']:g}, {t['start']}: a {t['final']['a_mean']:.2f}, "
+        ax.set_title(f"{t['grain']}, {t['start']}: a {t['final']['a_mean']:.2f}, "
                      f"theta* {t['final']['theta_star_deg']:.0f}", fontsize=7)
         ax.set_yticklabels([])
         ax.tick_params(labelsize=6)
-    used = {(aspects.index(t["aspect"]), starts.index(t["start"])) for t in table}
-    for i in range(len(aspects)):
+    used = {(grains.index(t["grain"]), starts.index(t["start"])) for t in table}
+    for i in range(len(grains)):
         for j in range(len(starts)):
             if (i, j) not in used:
                 axes[i, j].set_axis_off()
