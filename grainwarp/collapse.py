@@ -61,7 +61,9 @@ def parser() -> Parser:
                    help="grain sizes uniform in [1 - w, 1 + w] x --diameter (length too, same aspect; --shape rod or spheroid)")
     p.add_argument("--size-classes", type=cli_int(1, 64), default=8, help="size classes of --size-spread (a template each)")
     p.add_argument("--L0", type=cli_real(0.0, lo_open=True), default=None, help="column length behind the gate, m (default 0.05; 2D: 0.12)")
-    p.add_argument("--width", type=cli_real(0.0, lo_open=True), default=0.032, help="channel width, m")
+    p.add_argument("--width", type=cli_real(0.0, lo_open=True), default=0.032,
+                   help="channel width, m (narrower than a rod's length with --orientation given: a slab one rod thick, "
+                        "the rods' centres on its mid-plane)")
     p.add_argument("--column-aspect", type=cli_real(0.0, 1000.0, lo_open=True), default=None,
                    help="column aspect ratio a = H0 / L0 to aim at: sets --grains from L0, the width and --packing "
                         "(the settled a is measured and reported)")
@@ -237,9 +239,10 @@ def check_room(p, a):
         if a.L0 < room:
             p.error(f"argument --L0: {a.L0:g} m holds no grain of length {length:.4g} m on the rain lattice "
                     f"(at least {room:.4g} m)")
-        if a.dim == 3 and a.width < room:
-            p.error(f"argument --width: {a.width:g} m holds no grain of length {length:.4g} m on the rain lattice "
-                    f"(at least {room:.4g} m)")
+        if a.dim == 3 and a.width < setup.width_room():
+            across = "" if setup.width_room() == room else " lying in the flow plane (--orientation given)"
+            p.error(f"argument --width: {a.width:g} m holds no grain of length {length:.4g} m{across} on the rain "
+                    f"lattice (at least {setup.width_room():.4g} m)")
     spheres = a.grains * a.spheres * a.replicas
     need = spheres * BYTES_PER_SPHERE
     have = device_memory(a.device)

@@ -137,8 +137,25 @@ class ColumnSetup:
         return self.aspect_ratio * self.max_diameter()
 
     def lattice_room(self):
-        """The least L0 (and 3D channel width) that holds one grain on the rain lattice."""
+        """The least L0 (and 3D channel width, but see `width_room`) that holds one grain on
+        the rain lattice."""
         return self.grain_length() * (1.02 if self.shape is None and self.aspect_ratio > 1 else 1.1)
+
+    def monolayer(self) -> bool:
+        """A 3D channel too narrow for a rod's length, of rods raining with their axes in
+        the flow plane (orientation "given"): one row of rods, centred across the channel
+        (a slab one grain thick, the 3D twin of a 2D column)."""
+        return (self.dim == 3 and self.shape is None and self.aspect_ratio > 1
+                and self.rod_orientation() == "given" and self.width < self.lattice_room())
+
+    def width_room(self):
+        """The least 3D channel width that holds one grain on the rain lattice: a rod's
+        length, or for rods raining in the flow plane (orientation "given") the width of the
+        largest one turned by the rain's 5-degree azimuth, plus 5 % (`monolayer`)."""
+        if self.dim == 3 and self.shape is None and self.aspect_ratio > 1 and self.rod_orientation() == "given":
+            d = self.max_diameter()
+            return 1.05 * (d + self.aspect_ratio * d * np.sin(np.deg2rad(5.0)))
+        return self.lattice_room()
 
     def max_diameter(self):
         """The largest size class's diameter (the rain lattice's)."""
@@ -269,6 +286,8 @@ def rain_positions(setup: ColumnSetup, rng: np.random.Generator):
         return rain_positions_shape(setup, rng)
     if o == "given":  # the isotropic lattice, axes at the drawn angles in the x-z plane
         pos, _ = rain_positions_shape(setup, rng)
+        if setup.monolayer():  # one row across the channel, every centre on its mid-plane
+            pos[:, 1] = 0.5 * setup.width
         psi = -setup.given_angles(len(pos), rng)  # the rod axis (x) turned about y to (cos t, 0, sin t)
         phi = np.deg2rad(5.0) * rng.uniform(-1.0, 1.0, len(pos))
         qz = np.stack([np.zeros_like(phi), np.zeros_like(phi), np.sin(phi / 2), np.cos(phi / 2)], 1)
@@ -351,8 +370,8 @@ def column_collapse(setup: ColumnSetup):
     rng = np.random.default_rng(setup.seed)
     if setup.dim == 2:
         return _column_collapse_2d(setup, rng)
-    if setup.width < room:
-        raise ValueError(f"width must hold at least one grain length, got {setup.width}")
+    if setup.width < setup.width_room():
+        raise ValueError(f"width must hold one grain on the rain lattice ({setup.width_room():g} m), got {setup.width}")
     b = ModelBuilder(dim=3, mu=setup.mu, mu_r=setup.mu_r)
     wm = dict(mu=setup.mu_wall, mu_r=setup.mu_r_wall)
     rods = setup.shape is None and setup.aspect_ratio > 1

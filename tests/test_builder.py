@@ -230,6 +230,45 @@ def test_rods_rain_from_a_given_p_theta(dim, A, T):
         column_collapse(ColumnSetup(n_grains=4, dim=dim, orientation="given", orientation_a=1.5))
 
 
+def test_a_channel_narrower_than_a_rod_rains_one_row_of_rods_in_the_flow_plane():
+    """orientation "given" in a 3D channel narrower than a rod's length: one row of rods,
+    every centre on the mid-plane, axes within 5 degrees of the x-z plane, every sphere
+    inside the side walls and no two grains touching; after a short fall they are still
+    between the walls. Narrower than one turned rod: refused, naming the least width.
+    A channel that holds a rod's length keeps the usual lattice."""
+    from grainwarp import Simulation, SolverSettings
+    from grainwarp.scenes import ColumnSetup, column_collapse
+
+    base = dict(n_grains=60, aspect_ratio=3.0, diameter=0.005, n_spheres=5, L0=0.06, dim=3, orientation="given",
+                size_spread=0.2)
+    setup = ColumnSetup(width=0.008, **base)
+    assert setup.monolayer() and 0.0077 < setup.width_room() < 0.008
+    model = column_collapse(setup)[0].finalize("cpu", overlap_tol=0.0)
+    free = ~model.body_fixed
+    np.testing.assert_allclose(model.x0[free, 1], 0.004, rtol=0, atol=1e-12)
+    ax = model.body_axes(model.q0)[free]
+    assert np.abs(ax[:, 1]).max() <= np.sin(np.deg2rad(5.0)) + 1e-6
+    r = model.sphere_radius.numpy()
+
+    def inside(x, q):
+        y = model.sphere_world(x, q)[:, 1]
+        mobile = ~model.sphere_fixed
+        return (y[mobile] - r[mobile]).min(), (y[mobile] + r[mobile]).max()
+
+    lo, hi = inside(model.x0.astype(np.float64), model.q0.astype(np.float64))
+    assert lo >= 0.0 and hi <= 0.008
+    sim = Simulation(model, dt=2e-4, solver=SolverSettings())
+    sim.step(300)
+    st = sim.state.numpy()
+    lo, hi = inside(st["x"].astype(np.float64), st["q"].astype(np.float64))
+    assert lo > -0.01 * 0.005 and hi < 0.008 + 0.01 * 0.005  # the walls hold them (overlap < 1 % of d)
+    with pytest.raises(ValueError, match="width must hold one grain on the rain lattice"):
+        column_collapse(ColumnSetup(width=0.007, **base))
+    wide = ColumnSetup(width=0.032, **base)
+    assert not wide.monolayer()
+    assert len(np.unique(np.round(column_collapse(wide)[0].finalize("cpu").x0[:, 1], 6))) > 1
+
+
 def test_orientation_is_checked():
     from grainwarp.scenes import ColumnSetup, column_collapse
 

@@ -123,6 +123,9 @@ def run_cli(*args, cwd=None):
     (["collapse", "--floor-grain", "0.004"], "they shape a glued floor; add --floor glued"),
     (["collapse", "--floor", "glued", "--floor-length", "0.01"], "--floor-length: 0.01 m is shorter than the column"),
     (["collapse", "--width", "0.004"], "--width: 0.004 m holds no grain of length 0.015 m"),
+    (["collapse", "--width", "0.006", "--orientation", "given"],
+     "--width: 0.006 m holds no grain of length 0.015 m lying in the flow plane (--orientation given) on the rain "
+     "lattice (at least 0.006623 m)"),
     (["collapse", "--dim", "2", "--L0", "0.01"], "--L0: 0.01 m holds no grain of length 0.015 m"),
     (["collapse", "--grains", "100000000"], "need about 1.2e+03 GB; cpu has"),
     (["collapse", "--out", os.path.abspath(__file__)], "exists; give --overwrite to replace it"),
