@@ -239,10 +239,11 @@ def check_room(p, a):
         if a.L0 < room:
             p.error(f"argument --L0: {a.L0:g} m holds no grain of length {length:.4g} m on the rain lattice "
                     f"(at least {room:.4g} m)")
-        if a.dim == 3 and a.width < setup.width_room():
-            across = "" if setup.width_room() == room else " lying in the flow plane (--orientation given)"
+        wroom = setup.width_room()
+        if a.dim == 3 and a.width < wroom:
+            across = "" if wroom == room else " lying in the flow plane (--orientation given)"
             p.error(f"argument --width: {a.width:g} m holds no grain of length {length:.4g} m{across} on the rain "
-                    f"lattice (at least {setup.width_room():.4g} m)")
+                    f"lattice (at least {wroom:.4g} m)")
     spheres = a.grains * a.spheres * a.replicas
     need = spheres * BYTES_PER_SPHERE
     have = device_memory(a.device)
@@ -264,22 +265,18 @@ def device_memory(device: str) -> int:
 
 
 def grain_size(a) -> float:
-    """Volume (2D: area) of one grain of the run's shape (the sh family: its equivalent rod's)."""
+    """Volume (2D: area) of one grain of the run's shape: the mean over the size classes
+    (drawn with equal chances); the sh family: its equivalent rod's."""
     from . import shapes, shapes2d
 
+    if a.shape == "sh":
+        return float(shapes.rod(a.aspect, a.diameter, n_spheres=3).volume)
+    given = None
     if a.shape == "spheroid":
-        sh = shapes.spheroid(a.aspect, a.diameter, a.spheres) if a.dim == 3 else shapes2d.ellipse_2d(a.aspect, a.diameter, a.spheres)
-        if a.size_spread > 0:  # the mean over the size classes, as for rods
-            shs = ColumnSetup(n_grains=1, dim=a.dim, shape=sh, size_spread=a.size_spread,
-                              size_classes=a.size_classes).grain_shapes()
-            return float(np.mean([x.volume if a.dim == 3 else x.area for x in shs]))
-    elif a.shape == "sh":
-        sh = shapes.rod(a.aspect, a.diameter, n_spheres=3)
-    else:  # the mean over the size classes (drawn with equal chances)
-        shs = ColumnSetup(n_grains=1, aspect_ratio=a.aspect, diameter=a.diameter, n_spheres=a.spheres, dim=a.dim,
-                          size_spread=a.size_spread, size_classes=a.size_classes).grain_shapes()
-        return float(np.mean([x.volume if a.dim == 3 else x.area for x in shs]))
-    return float(sh.volume if a.dim == 3 else sh.area)
+        given = shapes.spheroid(a.aspect, a.diameter, a.spheres) if a.dim == 3 else shapes2d.ellipse_2d(a.aspect, a.diameter, a.spheres)
+    shs = ColumnSetup(n_grains=1, aspect_ratio=a.aspect, diameter=a.diameter, n_spheres=a.spheres, dim=a.dim,
+                      shape=given, size_spread=a.size_spread, size_classes=a.size_classes).grain_shapes()
+    return float(np.mean([x.volume if a.dim == 3 else x.area for x in shs]))
 
 
 def grains_for_aspect(a) -> int:

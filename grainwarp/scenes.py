@@ -10,6 +10,8 @@ from . import shapes, shapes2d
 from .builder import ModelBuilder
 from .model import quat_mul_np
 
+RAIN_TILT = np.deg2rad(5.0)  # rad: how far a rained rod may turn from the orientation asked for
+
 
 @dataclass
 class ColumnSetup:
@@ -141,20 +143,23 @@ class ColumnSetup:
         the rain lattice."""
         return self.grain_length() * (1.02 if self.shape is None and self.aspect_ratio > 1 else 1.1)
 
+    def _rods_in_flow_plane(self) -> bool:
+        """3D rods raining with their axes in the flow plane (orientation "given")."""
+        return self.dim == 3 and self.shape is None and self.aspect_ratio > 1 and self.rod_orientation() == "given"
+
     def monolayer(self) -> bool:
         """A 3D channel too narrow for a rod's length, of rods raining with their axes in
-        the flow plane (orientation "given"): one row of rods, centred across the channel
-        (a slab one grain thick, the 3D twin of a 2D column)."""
-        return (self.dim == 3 and self.shape is None and self.aspect_ratio > 1
-                and self.rod_orientation() == "given" and self.width < self.lattice_room())
+        the flow plane: one row of rods, centred across the channel (a slab one grain
+        thick, the 3D twin of a 2D column)."""
+        return self._rods_in_flow_plane() and self.width < self.lattice_room()
 
     def width_room(self):
         """The least 3D channel width that holds one grain on the rain lattice: a rod's
-        length, or for rods raining in the flow plane (orientation "given") the width of the
-        largest one turned by the rain's 5-degree azimuth, plus 5 % (`monolayer`)."""
-        if self.dim == 3 and self.shape is None and self.aspect_ratio > 1 and self.rod_orientation() == "given":
+        length, or for rods raining in the flow plane the width of the largest one turned
+        by the rain's azimuth (RAIN_TILT), plus 5 % (`monolayer`)."""
+        if self._rods_in_flow_plane():
             d = self.max_diameter()
-            return 1.05 * (d + self.aspect_ratio * d * np.sin(np.deg2rad(5.0)))
+            return 1.05 * (d + self.aspect_ratio * d * np.sin(RAIN_TILT))
         return self.lattice_room()
 
     def max_diameter(self):
@@ -289,13 +294,13 @@ def rain_positions(setup: ColumnSetup, rng: np.random.Generator):
         if setup.monolayer():  # one row across the channel, every centre on its mid-plane
             pos[:, 1] = 0.5 * setup.width
         psi = -setup.given_angles(len(pos), rng)  # the rod axis (x) turned about y to (cos t, 0, sin t)
-        phi = np.deg2rad(5.0) * rng.uniform(-1.0, 1.0, len(pos))
+        phi = RAIN_TILT * rng.uniform(-1.0, 1.0, len(pos))
         qz = np.stack([np.zeros_like(phi), np.zeros_like(phi), np.sin(phi / 2), np.cos(phi / 2)], 1)
         qy = np.stack([np.zeros_like(psi), np.sin(psi / 2), np.zeros_like(psi), np.cos(psi / 2)], 1)
         return pos, quat_mul_np(qz, qy)
     d = setup.max_diameter()
     length = setup.aspect_ratio * d
-    tilt = np.deg2rad(5.0)
+    tilt = RAIN_TILT
     pitch = 1.02 * length  # a lattice cell holds one grain of any azimuth
     dz = 1.05 * (d + length * np.sin(tilt))
     if o == "standing":
@@ -332,7 +337,7 @@ def rain_positions_2d(setup: ColumnSetup, rng: np.random.Generator):
     k = np.arange(setup.n_grains)
     if setup.shape is None and setup.aspect_ratio > 1:
         o = setup.rod_orientation()
-        d, length, tilt = setup.max_diameter(), setup.grain_length(), np.deg2rad(5.0)
+        d, length, tilt = setup.max_diameter(), setup.grain_length(), RAIN_TILT
         pitch = dy = 1.02 * length
         if o in ("lying", "flow"):
             dy = 1.05 * (d + length * np.sin(tilt))

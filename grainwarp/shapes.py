@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .checks import InputError
+from .checks import InputError, real
 
 
 def _as_spheres(centers, radii, dim: int = 3, part: str = "sphere"):
@@ -201,9 +201,7 @@ class Shape:
     def scaled(self, factor: float) -> "Shape":
         """The same shape made factor times larger (mass properties scaled exactly: volume
         f^3, centroid f, inertia per unit density f^5); the name gets "x{factor}"."""
-        f = float(factor)
-        if not np.isfinite(f) or f <= 0:
-            raise ValueError(f"factor must be a finite number > 0, got {factor!r}")
+        f = real("factor", factor, lo=0.0, lo_open=True)
         out = Shape(self.centers * f, self.radii * f, volume=self.volume * f ** 3, centroid=self.centroid * f,
                      inertia=self.inertia * f ** 5, name=f"{self.name}x{f:g}", axis=self.axis)
         out.mass_method = self.mass_method  # computed as the original was

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .checks import real
 from .shapes import _as_spheres, rod_positions
 
 GAUSS_NODES = 48
@@ -172,9 +173,7 @@ class Shape2D:
     def scaled(self, factor: float) -> "Shape2D":
         """The same grain made factor times larger (area f^2, centroid f, second moment f^4,
         exactly); the name gets "x{factor}"."""
-        f = float(factor)
-        if not np.isfinite(f) or f <= 0:
-            raise ValueError(f"factor must be a finite number > 0, got {factor!r}")
+        f = real("factor", factor, lo=0.0, lo_open=True)
         out = Shape2D(self.centers * f, self.radii * f, area=self.area * f ** 2, centroid=self.centroid * f,
                        second_moment=self.second_moment * f ** 4, name=f"{self.name}x{f:g}", axis=self.axis)
         out.mass_method = self.mass_method  # computed as the original was

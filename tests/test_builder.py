@@ -314,7 +314,7 @@ def test_size_spread_is_checked():
         column_collapse(ColumnSetup(n_grains=4, size_spread=0.1, size_classes=0))
     with pytest.raises(ValueError, match="scales one shape .* got a list of 2 shapes"):
         column_collapse(ColumnSetup(n_grains=4, size_spread=0.1, shape=[shapes.sphere(0.005), shapes.sphere(0.004)]))
-    with pytest.raises(ValueError, match="factor must be a finite number > 0, got -1"):
+    with pytest.raises(ValueError, match="factor must be > 0, got -1"):
         shapes.sphere(0.005).scaled(-1)
 
 
