@@ -1,0 +1,74 @@
+"""The markdown rows of docs/validation.md's sweep tables, from finished sweep points.
+
+    python docs/bench/points_table.py results/dimension results/dimension_walls
+    python docs/bench/points_table.py results/shape_2d_a4 --orientation docs/bench/shape_2d_a4_orientation.json
+
+Per point (each `OUT/points/p-*/result.json` with its run.h5; unfinished points skipped):
+dimension, width, mu_wall, grains (spheres) per replica, settled H0/L0, packing, runout and
+H_inf / L0 (mean +- sd over the replicas), runout / (H0/L0) (mean of each replica's ratio),
+the P(theta) fits' a settled and deposited (mean +- sd) with the deposit's theta* (circular
+mean of 2 theta*, degrees), replicas at rest, steps, run wall time, and wall seconds per
+simulated second (steps x dt) of the ensemble. With --orientation (the JSON of
+orientation_compare.py): each point's grains and rain first, and last its total-variation
+distances to the other starts, with its noise floor in brackets.
+"""
+
+import argparse
+import glob
+import json
+import os
+
+import h5py
+import numpy as np
+
+
+def row(rj, tv=None):
+    x = json.load(open(rj))["results"]
+    with h5py.File(os.path.join(os.path.dirname(rj), "run.h5"), "r") as f:
+        at, r = f.attrs, f["replicas"]
+        dim, g, sph, dt = int(at["dim"]), int(at["grains"]), int(at["spheres"]), float(at["dt"])
+        a_set, a_fin, ts = (r[k][()] for k in ("orientation_a_settled", "orientation_a_final",
+                                                "orientation_theta_star_final"))
+        ratio = r["runout"][()] / r["H0_over_L0"][()]
+        width = "-" if dim == 2 else f"{float(at['width']) * 1e3:.1f} mm"
+        muw = float(at["mu_wall"])
+    theta = np.degrees(np.mod(0.5 * np.arctan2(np.sin(2 * ts).mean(), np.cos(2 * ts).mean()), np.pi))
+    steps, wall = float(x["steps"]), float(x["wall_seconds"])
+    cells = [f"{dim}D", width, f"{muw:g}", f"{g} ({g * sph:,})", f"{x['H0_over_L0_mean']:.2f}",
+             f"{x['packing_fraction_mean']:.3f}", f"{x['runout_mean']:.3f} +- {x['runout_std']:.3f}",
+             f"{x['H_inf_over_L0_mean']:.2f} +- {x['H_inf_over_L0_std']:.2f}",
+             f"{ratio.mean():.2f} +- {ratio.std(ddof=1):.2f}",
+             f"{a_set.mean():.2f} +- {a_set.std(ddof=1):.2f}", f"{a_fin.mean():.2f} +- {a_fin.std(ddof=1):.2f}, {theta:.0f}",
+             f"{int(round(x['at_rest_mean'] * len(ratio)))}/{len(ratio)}", f"{int(steps):,}", f"{wall:.0f} s",
+             f"{wall / (steps * dt):.0f}"]
+    if tv is not None:
+        t = tv.get(os.path.basename(os.path.dirname(rj)))
+        other = ", ".join(f"{k} {v:.2f}" for k, v in sorted(t.get("tv_to_other_starts", {}).items())) if t else ""
+        cells.append(f"{other or '-'} ({t['tv_halves']:.2f})" if t else "-")
+        cells = [t["grain"] if t else "-", t["start"] if t else "-"] + cells
+    return "| " + " | ".join(cells) + " |"
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("sweeps", nargs="+", help="sweep output folders")
+    p.add_argument("--orientation", default=None, help="orientation_compare.py's JSON, for the TV column")
+    a = p.parse_args(argv)
+    tv = None
+    if a.orientation:
+        tv = {os.path.basename(os.path.dirname(t["path"])): t for t in json.load(open(a.orientation))}
+    head = ["dim", "width", "mu_wall", "grains (spheres) per replica", "settled a", "packing", "runout", "H_inf / L0",
+            "runout / (H0/L0)", "settled a of P(theta)", "deposit a, theta*", "at rest", "steps", "wall",
+            "s per simulated s"]
+    if tv is not None:
+        head = ["grains", "rain"] + head + ["TV to the other starts (noise)"]
+    print("| " + " | ".join(head) + " |")
+    print("|" + "---|" * len(head))
+    for s in a.sweeps:
+        for rj in sorted(glob.glob(os.path.join(s, "points", "p-*", "result.json"))):
+            if json.load(open(rj))["results"].get("status") == "complete":
+                print(row(rj, tv))
+
+
+if __name__ == "__main__":
+    main()
