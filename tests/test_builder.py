@@ -337,11 +337,11 @@ def test_a_size_spread_of_one_given_shape_scales_it_as_a_whole(dim):
         np.testing.assert_allclose(got.radii, ref.radii, rtol=1e-7)
         np.testing.assert_allclose(got.centers, ref.centers, rtol=1e-7, atol=1e-10)
         if dim == 2:
-            np.testing.assert_allclose(got.area, ref.area, rtol=1e-6)
-            np.testing.assert_allclose(got.second_moment, ref.second_moment, rtol=1e-6, atol=1e-6 * ref.polar_moment)
+            np.testing.assert_allclose(got.area, ref.area, rtol=1e-7)
+            np.testing.assert_allclose(got.second_moment, ref.second_moment, rtol=1e-7, atol=1e-7 * ref.polar_moment)
         else:
-            np.testing.assert_allclose(got.volume, ref.volume, rtol=1e-6)
-            np.testing.assert_allclose(got.inertia, ref.inertia, rtol=1e-6, atol=1e-6 * np.abs(ref.inertia).max())
+            np.testing.assert_allclose(got.volume, ref.volume, rtol=1e-7)
+            np.testing.assert_allclose(got.inertia, ref.inertia, rtol=1e-7, atol=1e-7 * np.abs(ref.inertia).max())
         assert got.mass_method == ref.mass_method
     b, _ = column_collapse(setup)
     model = b.finalize("cpu", overlap_tol=0.0)
