@@ -69,6 +69,11 @@ def parser() -> Parser:
                         "(the settled a is measured and reported)")
     p.add_argument("--packing", type=cli_real(0.05, 0.95), default=None,
                    help="packing fraction --column-aspect assumes (default 0.58; 2D: 0.80)")
+    p.add_argument("--column-from", default=None, metavar="RUN.h5",
+                   help="start from the settled column of an earlier run's file (a finished grainwarp collapse "
+                        "output of the same grains and walls: the grain and column options of the run that wrote it): its grains at the "
+                        "gate's opening, placed at rest; no rain, no settling, the gate opens at t = 0. One packing "
+                        "under other collapse settings (friction, medium, solver; grainwarp/prepared.py)")
     p.add_argument("--floor", choices=("smooth", "glued"), default="smooth",
                    help="smooth: the floor plane; glued: a rough bed of fixed spheres (disks) of --floor-grain "
                         "glued on it (heights measured from its top)")
@@ -216,6 +221,18 @@ def parse(argv=None):
     if a.prepare_mu is not None and a.replicas > 1:
         p.error("argument --prepare-mu: replicas open their gates one by one and share one friction; run a "
                 "prepared column one replica at a time (--replicas 1)")
+    if a.column_from is not None:
+        for bad, why in ((a.settle_only, "--settle-only"), (a.replicas > 1, f"--replicas {a.replicas}"),
+                         (a.prepare_mu is not None, f"--prepare-mu {a.prepare_mu}")):
+            if bad:
+                p.error(f"argument --column-from: the column comes settled from {a.column_from!r}; {why} shapes a "
+                        f"column's own settling (leave it out)")
+        from . import prepared
+
+        try:
+            prepared.read(a.column_from)  # (read again by the run: here only refused early)
+        except InputError as e:
+            p.error(str(e))
     if a.column_aspect is not None:
         a.grains = grains_for_aspect(a)
         if a.grains > 10**9:
@@ -485,6 +502,22 @@ def advance(sim, run, a, chunk, rest_e, gate, rest_v=float("inf")):
         run.update(phase="done", t_run=elapsed)
 
 
+def start_prepared(a, sim, run):
+    """--column-from: the settled column of the earlier run placed at rest, the run record
+    at the gate's opening (t = 0, no settling steps; the settling's sweeps and residual
+    those the earlier run reported), and the gate opened."""
+    from . import prepared
+
+    col = prepared.read(a.column_from)
+    prepared.check_same(col, sim.build_model)
+    prepared.place(sim, col)
+    run.update(phase="collapse", settled_at_rest=col["settled_at_rest"], settle_steps=0,
+               settled_stats=dict(iterations_mean=col["settled_iterations_mean"],
+                                  residual_max=col["settled_residual_max"]),
+               settled_state=sim.state_in_build_order(), column_from_settle_time=col["settle_time"], settle_wall=0.0)
+    run["lift"] = open_gate(a, sim, run["gate"])
+
+
 def main(argv=None):
     a = parse(argv)
     if a.replicas > 1:
@@ -498,6 +531,8 @@ def main(argv=None):
     else:
         sim, gate = build(a)
         run = dict(phase="settle", phase_start=0.0, frames=0, wall=0.0, gate=gate, t_settle=0.0, t_run=0.0)
+        if a.column_from is not None:
+            start_prepared(a, sim, run)
     model = sim.build_model  # what the output holds: bodies in the build numbering
     m_grain = float(np.mean([model.templates[t].mass for t in model.body_template]))
     rest_e = rest_energy(a.rest, free_masses(model), a.diameter)
@@ -654,6 +689,8 @@ def summarize(sim, run, a, chunk, rest_e, wall, rest_v=float("inf")):
         "floor": a.floor,
         "front_on_glued_floor": bool(a.floor == "glued" and ext["front"] <= (a.floor_length or 12.0 * a.L0)),
     }
+    if "column_from_settle_time" in run:  # --column-from: the earlier run's settling
+        results["column_from_settle_time"] = run["column_from_settle_time"]
     for k, v in sim.stats.summary().items():
         results[f"stats_{k}"] = v
     part = "spheres" if a.dim == 3 else "disks"
@@ -670,7 +707,9 @@ def summarize(sim, run, a, chunk, rest_e, wall, rest_v=float("inf")):
         f"orientation P(theta) fit ({plane} plane): settled a = {orient0['a']:.3f}, theta* = "
         f"{np.degrees(orient0['theta_star']):.1f} deg; final a = {orient['a']:.3f}, theta* = "
         f"{np.degrees(orient['theta_star']):.1f} deg (n = {orient['n']}, stderr of a ~ {orient['a_stderr']:.2f})",
-        f"settled column: {settled_stats['iterations_mean']:.1f} {a.method} sweeps/step, residual <= "
+        (f"settled column read from {a.column_from} (settled there in {run['column_from_settle_time']:.3g} s): "
+         if a.column_from else "settled column: ") +
+        f"{settled_stats['iterations_mean']:.1f} sweeps/step, residual <= "
         f"{settled_stats['residual_max']:.2e}"
         + ("" if results.get("settled_at_rest") is not False else
            f"; NOT at rest when the gate opened (--settle-max {a.settle_max:g} s reached)"),

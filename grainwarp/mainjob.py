@@ -182,7 +182,7 @@ DEFAULTS = {"mu_r": 0.0, "mu_r_wall": None, "column_aspect": None, "packing": No
             "restitution": None, "floor": "smooth", "floor_grain": None, "floor_length": None, "gate": "instant",
             "gate_speed": None, "orientation_a": None, "orientation_theta": None, "reorder_every": 0,
             "prepare_mu": None, "fluid_every": 1, "fluid_coupling": "set_i",
-            "fluid_walls": "off"}
+            "fluid_walls": "off", "column_from": None}
 RUN_KEYS_CHANGEABLE = ("dt", "tol", "stop", "method", "max_iter", "relaxation", "no_mass_split", "reference")
 
 
