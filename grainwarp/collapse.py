@@ -31,7 +31,7 @@ from .checks import InputError, Parser, cli_device, cli_int, cli_real
 from .io import RunWriter, check_output
 from .signals import Interrupts
 from .scenes import ColumnSetup, column_collapse
-from .mainjob import (checkpoint_path, close_stopped, column_setup, describe, free_grains, free_masses,  # noqa: F401
+from .mainjob import (aspect_note, checkpoint_path, close_stopped, column_setup, describe, free_grains, free_masses,  # noqa: F401
                       lift_step, open_gate, packing_fraction, phase_end, rest_energy, resume, save_checkpoint,
                       simulation)
 
@@ -689,6 +689,11 @@ def summarize(sim, run, a, chunk, rest_e, wall, rest_v=float("inf")):
         "floor": a.floor,
         "front_on_glued_floor": bool(a.floor == "glued" and ext["front"] <= (a.floor_length or 12.0 * a.L0)),
     }
+    note = aspect_note(a, H0, results["packing_fraction"])
+    if note:
+        import warnings
+
+        warnings.warn(note, RuntimeWarning, stacklevel=2)
     if "column_from_settle_time" in run:  # --column-from: the earlier run's settling
         results["column_from_settle_time"] = run["column_from_settle_time"]
     for k, v in sim.stats.summary().items():
@@ -727,5 +732,6 @@ def summarize(sim, run, a, chunk, rest_e, wall, rest_v=float("inf")):
            f"{'stayed on' if results['front_on_glued_floor'] else 'ran past'} it"] if a.floor == "glued" else []),
         "local-solver paths: " + str({k[5:]: v for k, v in summ.items() if k.startswith("path_")})
         + f" ill-posed: {summ['ill_posed_total']}",
+        *([note] if note else []),
     ])
     return results, dict(ext=ext, orient0=orient0, orient=orient), text

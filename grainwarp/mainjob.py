@@ -100,6 +100,24 @@ def packing_fraction(a, model, H0: float, bodies=slice(None)) -> float:
     return solid / (a.L0 * H0 * (a.width if a.dim == 3 else 1.0))
 
 
+ASPECT_SLACK = 0.1  # a settled column more than this fraction off the --column-aspect asked for is reported
+
+
+def aspect_note(a, H0: float, packing: float) -> str:
+    """'' or, when --column-aspect was asked for and the settled column stands more than
+    ASPECT_SLACK off it, one line saying so, with the packing fraction to give as --packing
+    for the count to come out right (narrow channels, whose walls loosen the packing, and
+    loose preparations settle taller than the assumed --packing makes them)."""
+    if a.column_aspect is None:
+        return ""
+    got = H0 / a.L0
+    if abs(got / a.column_aspect - 1.0) <= ASPECT_SLACK:
+        return ""
+    return (f"the settled column stands at H0/L0 = {got:.3g}, not the {a.column_aspect:g} asked for: it packed at "
+            f"{packing:.3g} where --packing assumed {a.packing:g}; --packing {packing:.3g} counts about the grains "
+            f"of H0/L0 = {a.column_aspect:g} in this channel and preparation")
+
+
 def open_gate(a, sim, walls: dict) -> dict:
     """Open a column's gate now: remove its plane (--gate instant), or start lifting its
     plate at --gate-speed; returns the lift's record for `lift_step` (when the plate's

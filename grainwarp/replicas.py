@@ -226,7 +226,7 @@ def png_path(out: str) -> str:
 
 
 def summary_text(a, model, res) -> str:
-    from .mainjob import describe
+    from .mainjob import aspect_note, describe
 
     def pm(q, f=".3f"):
         return f"{res[q + '_mean']:{f}} +- {res[q + '_std']:{f}} (sem {res[q + '_sem']:{f}})"
@@ -238,7 +238,8 @@ def summary_text(a, model, res) -> str:
         f"({a.spheres} {part} each), L0 = {a.L0:g} m, on {model.device}, mu = {a.mu:g}, mu_r = {a.mu_r:g}; "
         f"mean +- standard deviation (standard error of the mean):",
         f"runout (L_inf - L0)/L0 = {pm('runout')}   H_inf/L0 = {pm('H_inf_over_L0')}",
-        f"settled column H0/L0 = {pm('H0_over_L0')}, packing fraction {pm('packing_fraction')}",
+        f"settled column H0/L0 = {pm('H0_over_L0')}, packing fraction {pm('packing_fraction')}"
+        + ("; " + note if (note := aspect_note(a, res["H0_over_L0_mean"] * a.L0, res["packing_fraction_mean"])) else ""),
         f"orientation a: settled {pm('orientation_a_settled')}, final {pm('orientation_a_final')}; deposit "
         f"coordination {pm('z_final', '.2f')}",
         f"at rest at the end: {int(round(res['at_rest_mean'] * n))} of {n}"

@@ -403,6 +403,25 @@ def test_the_column_aspect_sets_the_grain_count_and_the_packing_is_reported(dim,
     assert 1.0 < res["column_aspect_H0_over_L0"] < 1.5  # looser than the assumed packing: taller than a = 1
 
 
+def test_a_column_standing_off_the_aspect_asked_for_says_so_with_the_packing_to_give(tmp_path, capsys):
+    """--column-aspect counts grains at --packing; a slab one rod thick packs far looser
+    (0.24 here against the assumed 0.58) and stands 2.4 times too tall. The run says so,
+    naming the packing it measured, and that packing gives the column asked for."""
+    import re
+
+    base = ["--column-aspect", "1", "--L0", "0.03", "--width", "0.008", "--aspect", "3", "--orientation", "given",
+            "--settle-only", "--quiet", "--no-network"]
+    with pytest.warns(RuntimeWarning, match="not the 1 asked for"):
+        res = collapse.main(base + ["--out", str(tmp_path / "a.h5")])
+    assert res["column_aspect_H0_over_L0"] > 1.5
+    said = capsys.readouterr().out
+    packing = re.search(r"--packing (\d\.\d+) counts", said).group(1)
+    assert float(packing) == pytest.approx(res["packing_fraction"], rel=1e-2)
+    again = collapse.main(base + ["--packing", packing, "--out", str(tmp_path / "b.h5")])
+    assert again["column_aspect_H0_over_L0"] == pytest.approx(1.0, rel=0.1)
+    assert "asked for" not in capsys.readouterr().out
+
+
 def test_a_column_prepared_at_its_own_friction_packs_by_it_and_runs_at_mu(tmp_path):
     """--prepare-mu: the column rains and settles at that grain friction (frictionless packs
     denser than mu = 1: 0.501 to 0.504 against 0.438 to 0.444 for seeds 0 to 2, the top
