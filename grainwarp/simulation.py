@@ -237,6 +237,10 @@ class Simulation(RunChecks):
             for k in fr.FIELDS:
                 wp.copy(getattr(fr, k), self._backup_fluid[k])
             fr._first = self._backup_fluid_first
+            # the batch's fluid statistics start again with it: an abandoned pass (contacts
+            # over capacity, grains through each other) must not leave its counts behind
+            fr.stats.zero_()
+            fr.host_iters, fr.host_unconverged = 0, 0
 
     def allocated_bytes(self) -> int:
         """Bytes of every Warp array the model, state, contacts, scratch and snapshots hold,
@@ -384,8 +388,9 @@ class Simulation(RunChecks):
                                      f"velocities: the fluid diverged; lower dt (now {self.dt:g}) or Fluid.every "
                                      f"(the simulation is back at step {start})")
         if st[7] > 0:
-            raise FloatingPointError(f"steps {start}..{start + k - 1}: spheres left the fluid's box "
-                                     f"{list(fr.spec.lo)} .. {list(fr.spec.hi)} (the porosity and drag would be "
+            box = " .. ".join("(" + ", ".join(f"{float(v):.6g}" for v in c) + ")" for c in (fr.spec.lo, fr.spec.hi))
+            raise FloatingPointError(f"steps {start}..{start + k - 1}: {int(st[7])} sphere centres left the fluid's "
+                                     f"box {box} m (the porosity and drag would be "
                                      f"wrong): make the box larger (the simulation is back at step {start})")
         if st[0] > 1.0:
             raise FloatingPointError(f"steps {start}..{start + k - 1}: the fluid's CFL number |u| dt_f / h reached "

@@ -682,3 +682,24 @@ def test_the_main_job_says_when_the_channel_rounds_its_fluid_cells(recwarn):
     assert got[2.0] == got[2.4] == pytest.approx(0.005)
     msgs = [str(w.message) for w in recwarn.list if issubclass(w.category, RuntimeWarning)]
     assert len(msgs) == 1 and "--fluid-cell 2 asks for cells 4 mm wide" in msgs[0] and "3 whole cells, so they are 5 mm" in msgs[0]
+
+
+def test_a_batch_redone_for_more_contacts_keeps_only_its_own_fluid_statistics():
+    """A batch whose contacts overflow the buffers is run again from its snapshot with
+    larger ones; the abandoned pass, with contacts missing, lets grains fall through the
+    floor and out of the fluid's box. Its fluid statistics must not outlive it: the redone
+    batch raises nothing and gives the state and statistics of a run with room from the
+    start. (It once raised "spheres left the fluid's box" for a settled column placed into
+    a fresh simulation, `grainwarp collapse --column-from`.)"""
+    grains = [[0.003 + 0.006 * i, 0.009, 0.001] for i in range(3)]  # resting on the floor
+
+    def run(capacity):
+        sim = Simulation(immersed(grains, 0.006, (3, 3, 2), sides={"z_hi": "open"}), 2e-4, capacity=capacity)
+        sim.step(200)  # one batch: the abandoned pass has 0.04 s to fall through the floor
+        return sim
+
+    tight, roomy = run(1), run(64)
+    assert tight.contacts.capacity > 1  # the batch was redone with larger buffers
+    assert np.array_equal(tight.state.body_x.numpy(), roomy.state.body_x.numpy())
+    assert tight.stats.fluid == roomy.stats.fluid
+    assert tight.state.body_x.numpy()[:, 2].min() > 0.0009  # every sphere still on the floor
