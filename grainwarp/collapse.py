@@ -511,6 +511,7 @@ def start_prepared(a, sim, run):
     col = prepared.read(a.column_from)
     prepared.check_same(col, sim.build_model)
     prepared.place(sim, col)
+    sim.detect()  # the placed column's contacts, which size the buffers at the gate's opening
     run.update(phase="collapse", settled_at_rest=col["settled_at_rest"], settle_steps=0,
                settled_stats=dict(iterations_mean=col["settled_iterations_mean"],
                                   residual_max=col["settled_residual_max"]),
