@@ -3,7 +3,7 @@ dense, with the dry columns of the same preparations for comparison, and immerse
 against dry ones (issue 17).
 
     python docs/bench/immersed_collapse.py OUT_DIR [--seeds 0 1 2] [--jobs 2] [--cases ...] [--plot-only]
-        [--fluid-walls on|off]
+        [--fluid-walls on|off] [--from-dir RUN_DIR]
 
 Each case is one `grainwarp collapse` run per seed (its own process, --jobs at a time;
 a finished run's file is kept and not run again). Spheres (d = 2 mm +- 20 %, 2500 kg/m^3,
@@ -62,8 +62,33 @@ CASES["rodstall_dry"] = [x for x in RODS if x not in ("--column-aspect", "0.6")]
 for c in ("loose_immersed", "densetall_immersed", "loose_dry", "densetall_dry"):
     CASES[f"{c}_rr"] = CASES[c] + ["--mu-r", "0.1"]
 CASES["rods_immersed_hs"] = CASES["rods_immersed"] + ["--fluid-drag", "holzer_sommerfeld"]
-L0 = 0.04
+# the same spheres' columns (with mu_r = 0.1) 1.5 times as large in L0 and height, in the
+# same channel and on the same grid: 9 fluid cells across the column's height instead of 6
+# (`big`: 4,316 and 5,234 grains, 2.25 times the counts above)
+for c, big in (("loose_immersed_rr", "loosebig_immersed_rr"), ("densetall_immersed_rr", "densetallbig_immersed_rr")):
+    args = list(CASES[c])
+    args[args.index("--L0") + 1] = "0.06"
+    if "--grains" in args:
+        args[args.index("--grains") + 1] = "5234"
+    # (sedimentation and the collapse take longer in the taller column)
+    args[args.index("--settle-max") + 1] = "18"
+    args[args.index("--run-max") + 1] = "9"
+    CASES[big] = args
+# one packing in the other medium (`grainwarp collapse --column-from`): the immersed rods'
+# settled columns collapsed dry, and the dry ones' collapsed immersed, so that what the
+# flow does to the runout and the order is separated from what the column starts with;
+# each seed's column from RUN_DIR/rods_immersed_sSEED.h5 or rods_dry_sSEED.h5 (--from-dir;
+# default OUT_DIR)
+FROM = {"rodsfromimmersed_dry": "rods_immersed", "rodsfromdry_immersed": "rods_dry"}
+CASES["rodsfromimmersed_dry"] = RODS + DRY
+CASES["rodsfromdry_immersed"] = RODS + ROD_FLUID
 EARLY = (0.1, 0.3, 0.5, 1.0, 2.0)  # seconds after the gate at which the front's (L - L0) / L0 is reported
+
+
+def l0_of(case):
+    """The column's length L0 (m) that the case's command sets."""
+    args = CASES[case]
+    return float(args[args.index("--L0") + 1])
 
 
 def path_of(out, case, seed):
@@ -79,12 +104,14 @@ def complete(path):
         return f.attrs.get("status") == "complete"
 
 
-def run(out, case, seed):
+def run(out, case, seed, from_dir=None):
     path = path_of(out, case, seed)
     if complete(path):
         return path
     cmd = [sys.executable, "-m", "grainwarp.cli", "collapse", *CASES[case], "--seed", str(seed), "--out", path,
            "--quiet", "--overwrite"]
+    if case in FROM:
+        cmd += ["--column-from", path_of(from_dir or out, FROM[case], seed)]
     with open(path[:-3] + ".log", "w") as log:
         log.write(" ".join(cmd[1:]) + "\n")
         log.flush()
@@ -93,7 +120,7 @@ def run(out, case, seed):
     return path
 
 
-def measure(path):
+def measure(path, L0):
     """One run's settled column, deposit and front history (t after the gate, (L - L0) / L0)."""
     import h5py
 
@@ -130,7 +157,7 @@ def measure(path):
 def summarize(out, seeds, cases):
     rows = {}
     for case in cases:
-        runs = {s: measure(path_of(out, case, s)) for s in seeds if complete(path_of(out, case, s))}
+        runs = {s: measure(path_of(out, case, s), l0_of(case)) for s in seeds if complete(path_of(out, case, s))}
         if not runs:
             continue
         stat = {}
@@ -151,7 +178,8 @@ def plot(rows, png):
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(1, 2, figsize=(11, 4))
-    colors = {"loose": "C3", "dense": "C0", "densetall": "C1", "rods": "C2", "rodstall": "C4"}
+    colors = {"loose": "C3", "dense": "C0", "densetall": "C1", "rods": "C2", "rodstall": "C4",
+              "loosebig": "C6", "densetallbig": "C7", "rodsfromimmersed": "C8", "rodsfromdry": "C9"}
     for case, row in rows.items():
         pack, medium, *variant = case.split("_")
         style = "-" if medium == "immersed" else ":"
@@ -178,19 +206,21 @@ def main():
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--cases", nargs="+", default=[c for c in CASES if not c.startswith("rods") and not c.endswith(("_rr", "_hs"))], choices=list(CASES))
     p.add_argument("--plot-only", action="store_true")
+    p.add_argument("--from-dir", default=None,
+                   help="where the cases of FROM find the runs whose settled columns they start from (default OUT_DIR)")
     p.add_argument("--fluid-walls", choices=("on", "off"), default="on",
                    help="the immersed runs' --fluid-walls (on: the gate holds the liquid until it opens; the runs "
                         "of docs/immersed/collapse_gate_off.json were made before, with the fluid passing the gate)")
     a = p.parse_args()
     for c in CASES:
-        if "immersed" in c:
+        if c.split("_")[1] == "immersed":
             CASES[c] = CASES[c] + ["--fluid-walls", a.fluid_walls]
     os.makedirs(a.out, exist_ok=True)
     if not a.plot_only:
         # immersed runs first (the longest), so that the pool ends with short dry ones
         todo = sorted(((c, s) for c in a.cases for s in a.seeds), key=lambda cs: ("immersed" not in cs[0], cs[1]))
         with ThreadPoolExecutor(a.jobs) as pool:
-            list(pool.map(lambda cs: run(a.out, *cs), todo))
+            list(pool.map(lambda cs: run(a.out, *cs, from_dir=a.from_dir), todo))
     rows = summarize(a.out, a.seeds, a.cases)
     with open(os.path.join(a.out, "collapse.json"), "w") as f:
         json.dump(dict(cases={c: CASES[c] for c in rows}, rows=rows), f, indent=1)
