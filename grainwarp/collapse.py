@@ -715,7 +715,7 @@ def summarize(sim, run, a, chunk, rest_e, wall, rest_v=float("inf")):
         f"{np.degrees(orient['theta_star']):.1f} deg (n = {orient['n']}, stderr of a ~ {orient['a_stderr']:.2f})",
         (f"settled column read from {a.column_from} (settled there in {run['column_from_settle_time']:.3g} s): "
          if a.column_from else "settled column: ") +
-        f"{settled_stats['iterations_mean']:.1f} sweeps/step, residual <= "
+        f"{settled_stats['iterations_mean']:.1f} {a.method} sweeps/step, residual <= "
         f"{settled_stats['residual_max']:.2e}"
         + ("" if results.get("settled_at_rest") is not False else
            f"; NOT at rest when the gate opened (--settle-max {a.settle_max:g} s reached)"),
