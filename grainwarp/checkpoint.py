@@ -43,6 +43,8 @@ import h5py
 import numpy as np
 import warp as wp
 
+from .runfile import open_existing
+
 FORMAT = "grainwarp checkpoint"
 VERSION = 1
 
@@ -252,12 +254,7 @@ def save(sim, path: str, extra: dict | None = None):
 
 def _open(path: str) -> h5py.File:
     path = os.fspath(path)
-    if not os.path.isfile(path):
-        raise CheckpointError(f"checkpoint {path!r}: no such file")
-    try:
-        f = h5py.File(path, "r")
-    except OSError as e:
-        raise CheckpointError(f"checkpoint {path!r} cannot be read as HDF5 (truncated or damaged?): {e}") from None
+    f = open_existing(path, CheckpointError, "checkpoint")
     try:
         if f.attrs.get("format") != FORMAT:
             raise CheckpointError(f"{path!r} is not a grainwarp checkpoint (format attribute "

@@ -230,7 +230,7 @@ def parse(argv=None):
         from . import prepared
 
         try:
-            prepared.read(a.column_from)  # (read again by the run: here only refused early)
+            prepared.check_finished(a.column_from)
         except InputError as e:
             p.error(str(e))
     if a.column_aspect is not None:

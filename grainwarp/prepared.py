@@ -13,44 +13,45 @@ wrote it do (and its seed, where the seed draws the grains: size classes, harmon
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 
 from .checks import InputError
+from .runfile import open_existing
 
 # the model arrays a prepared column's file must share with the run that reads it
 MATCH = ("template", "sphere_radius", "sphere_offset", "body_mass", "body_fixed", "wall_kind", "wall_offset")
+
+
+def _open_finished(path: str):
+    """The file of a finished `grainwarp collapse` run, open for reading; else InputError."""
+    f = open_existing(path, InputError, "--column-from:")
+    status = f["results"].attrs.get("status", "no results") if "results" in f else "no results"
+    if status != "complete":
+        f.close()
+        raise InputError(f"--column-from: {path!r} is not a finished grainwarp collapse run (status: {status})")
+    return f
+
+
+def check_finished(path: str):
+    """Refuse, before any work, a path that is not a finished run's file (`read` reads it)."""
+    _open_finished(path).close()
 
 
 def read(path: str) -> dict:
     """The settled column of a finished run's HDF5 file: body positions x (n, dim) and
     orientations q (float32, build numbering) of its frame at the gate's opening (the
     first frame at or after its settle time), the model arrays of `MATCH`, and what the
-    run measured of the column (settle time, at rest or not, packing fraction, aspect
-    ratio, settling sweeps and residual)."""
-    import h5py
-
-    if not os.path.isfile(path):
-        raise InputError(f"--column-from: no file {path!r}")
-    try:
-        f = h5py.File(path, "r")
-    except OSError as e:
-        raise InputError(f"--column-from: {path!r} is not an HDF5 file ({e})") from None
-    with f:
-        if "results" not in f or f["results"].attrs.get("status") != "complete":
-            status = f["results"].attrs.get("status", "no results") if "results" in f else "no results"
-            raise InputError(f"--column-from: {path!r} is not a finished grainwarp collapse run (status: {status})")
+    run measured of the column's settling (its time, at rest or not, sweeps and residual)."""
+    with _open_finished(path) as f:
         res = dict(f["results"].attrs)
         t = f["frames/time"][()]
         t_gate = float(res["settle_time"])
         at = np.flatnonzero(t >= t_gate - 1e-6)
         k = int(at[0]) if len(at) else len(t) - 1
-        col = dict(x=f["frames/x"][k], q=f["frames/q"][k], frame=k, time=float(t[k]),
+        col = dict(x=f["frames/x"][k], q=f["frames/q"][k],
                    model={m: f[f"model/{m}"][()] for m in MATCH if f"model/{m}" in f})
     rest = res.get("settled_at_rest")
     col.update(path=path, settle_time=t_gate, settled_at_rest=None if rest is None else bool(rest),
-               packing_fraction=float(res["packing_fraction"]), aspect=float(res["column_aspect_H0_over_L0"]),
                settled_iterations_mean=float(res["settled_iterations_mean"]),
                settled_residual_max=float(res["settled_residual_max"]))
     return col

@@ -91,7 +91,7 @@ def test_column_from_refuses_another_column_and_unfinished_or_missing_files(sour
     assert not (tmp_path / "x.h5").exists()
     missing = str(tmp_path / "none.h5")
     assert status(["collapse", "--column-from", missing, "--out", str(tmp_path / "y.h5")]) == 2
-    assert "no file" in capsys.readouterr().err
+    assert "no such file" in capsys.readouterr().err
     with h5py.File(tmp_path / "running.h5", "w") as f:
         f.create_group("results").attrs["status"] = "running"
     assert status(["collapse", "--column-from", str(tmp_path / "running.h5"), "--out", str(tmp_path / "z.h5")]) == 2
