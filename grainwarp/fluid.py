@@ -327,6 +327,11 @@ class FluidRun:
         self.host_unconverged = 0
         self._first = True
 
+    def reset_stats(self):
+        """Start a batch's fluid statistics (`stats`, and the host solve's counts) afresh."""
+        self.stats.zero_()
+        self.host_iters, self.host_unconverged = 0, 0
+
     def block(self, time, wall_remove_at):
         """The cells blocked by the walls active at time[0] (`kernels/fluid.block_cells`)."""
         m = self.model

@@ -239,8 +239,7 @@ class Simulation(RunChecks):
             fr._first = self._backup_fluid_first
             # the batch's fluid statistics start again with it: an abandoned pass (contacts
             # over capacity, grains through each other) must not leave its counts behind
-            fr.stats.zero_()
-            fr.host_iters, fr.host_unconverged = 0, 0
+            fr.reset_stats()
 
     def allocated_bytes(self) -> int:
         """Bytes of every Warp array the model, state, contacts, scratch and snapshots hold,
@@ -323,8 +322,7 @@ class Simulation(RunChecks):
         self._snapshot()
         fr = self.scratch.fluid
         if fr is not None:
-            fr.stats.zero_()
-            fr.host_iters, fr.host_unconverged = 0, 0
+            fr.reset_stats()
         try:
             self._launch_batch(k)
             slots = (committed + np.arange(k)) % self.HISTORY
