@@ -31,12 +31,14 @@ import warp as wp
 import warp.optim.linear as wpl
 
 from .checks import InputError, choice, count, real
-from .kernels import fluid as kf
+from .kernels import fluid_coupling as kc
+from .kernels import fluid_grid as kg
+from .kernels import fluid_step as ks
 
 SIDES = ("x_lo", "x_hi", "y_lo", "y_hi", "z_lo", "z_hi")
 KINDS = {"wall": 0, "slip": 1, "open": 2, "inflow": 3}
 DRAGS = {"di_felice": 0, "gidaspow": 1, "stokes": 2, "holzer_sommerfeld": 3}
-COUPLINGS = {"set_i": 0, "mixture": 1}  # kernels/fluid SET_I, MIXTURE
+COUPLINGS = {"set_i": 0, "mixture": 1}  # kernels/fluid_grid SET_I, MIXTURE
 SOLVERS = ("auto", "warp", "scipy")  # the pressure solve's conjugate gradient (Fluid.solver)
 MIN_CELL_DIAMETERS = 2.0  # a cell at least this many grain diameters wide (unresolved coupling)
 
@@ -177,7 +179,7 @@ def grain_shape_factors(template) -> tuple:
 
 def drag_force(law: str, density: float, viscosity: float, d: float, u: float) -> float:
     """The drag (N) of one sphere of diameter d at slip speed u >= 0 in the clear fluid
-    (eps = 1), float64, as `kernels/fluid.drag_coefficient` gives it there:
+    (eps = 1), float64, as `kernels/fluid_coupling.drag_coefficient` gives it there:
     di_felice, gidaspow (Wen and Yu at eps = 1), stokes; holzer_sommerfeld with the
     sphericities of a sphere (1, 1)."""
     choice("law", law, DRAGS)
@@ -225,7 +227,7 @@ def sphere_volumes(model) -> np.ndarray:
 class FluidRun:
     """The fluid's fields (`vel`, `p`, `eps`, `eps_prev`, `phi`) and work arrays for one
     Simulation; `stats` (4,) the last fluid step's [max CFL, max solid fraction, max
-    continuity residual, non-finite cells] (`kernels/fluid.fluid_stats`)."""
+    continuity residual, non-finite cells] (`kernels/fluid_step.fluid_stats`)."""
 
     # what a run's snapshot and a checkpoint keep of the fluid
     FIELDS = ("vel", "p", "phi", "eps", "eps_prev", "exchange", "exchange_sum")
@@ -319,7 +321,7 @@ class FluidRun:
             self.cg = self._host_cg
             with wp.ScopedDevice(dev):
                 self._trip = (wp.zeros(7 * C, dtype=int), wp.zeros(7 * C, dtype=int), wp.zeros(7 * C, dtype=float))
-            self._host_asm = wp.launch(kf.poisson_triplets, dim=spec.shape, inputs=[
+            self._host_asm = wp.launch(ks.poisson_triplets, dim=spec.shape, inputs=[
                 self.form, self.n, self.bc, self.pin, self.pin_cell, self.blocked, self.eps, self.stiff, *self._trip],
                 device=dev, record_cmd=True)
             self._host_ops = self._host_operators()
@@ -333,10 +335,10 @@ class FluidRun:
         self.host_iters, self.host_unconverged = 0, 0
 
     def block(self, time, wall_remove_at):
-        """The cells blocked by the walls active at time[0] (`kernels/fluid.block_cells`)."""
+        """The cells blocked by the walls active at time[0] (`kernels/fluid_grid.block_cells`)."""
         m = self.model
         self.pin_cell.fill_(self.cells)
-        wp.launch(kf.block_cells, dim=self.spec.shape, inputs=[self.lo, self.h, self.n, int(self.spec.walls),
+        wp.launch(kg.block_cells, dim=self.spec.shape, inputs=[self.lo, self.h, self.n, int(self.spec.walls),
                   m.wall_kind, m.wall_normal, m.wall_offset, m.wall_lo, m.wall_hi, wall_remove_at, time,
                   len(m.wall_host), self.blocked, self.pin_cell], device=m.device)
 
@@ -350,7 +352,7 @@ class FluidRun:
 
     def _host_operators(self):
         """The CPU's pressure problem, made once: A, a CSR matrix over the assembled triplets
-        (7 entries a row, `kernels/fluid.poisson_triplets`) whose data and column arrays are
+        (7 entries a row, `kernels/fluid_step.poisson_triplets`) whose data and column arrays are
         Warp's own, refilled in place each fluid step, and M (the Jacobi preconditioner)."""
         from scipy.sparse import csr_matrix
         from scipy.sparse.linalg import LinearOperator
@@ -389,7 +391,7 @@ class FluidRun:
         return iters[0], float(np.linalg.norm(b - A @ sol)), float(self.spec.tol * np.linalg.norm(b))
 
     def assemble(self, to: str = "scipy"):
-        """The pressure problem's matrix A as assembled now (`kernels/fluid.poisson_triplets`,
+        """The pressure problem's matrix A as assembled now (`kernels/fluid_step.poisson_triplets`,
         the same coefficients as the matrix-free `poisson_matvec` that the step uses):
         to="scipy" a host `scipy.sparse.csr_matrix`, "warp" a `warp.sparse` BSR matrix on the
         run's device (for tests and the matrix-free-against-assembled benchmark)."""
@@ -397,7 +399,7 @@ class FluidRun:
         with wp.ScopedDevice(dev):
             rows, cols = wp.zeros(7 * C, dtype=int), wp.zeros(7 * C, dtype=int)
             vals = wp.zeros(7 * C, dtype=float)
-        wp.launch(kf.poisson_triplets, dim=self.spec.shape, inputs=[self.form, self.n, self.bc, self.pin, self.pin_cell,
+        wp.launch(ks.poisson_triplets, dim=self.spec.shape, inputs=[self.form, self.n, self.bc, self.pin, self.pin_cell,
                   self.blocked, self.eps, self.stiff, rows, cols, vals], device=dev)
         if to == "warp":
             import warp.sparse as wps
@@ -412,11 +414,11 @@ class FluidRun:
         return coo_matrix((vals.numpy(), (rows.numpy(), cols.numpy())), shape=(C, C)).tocsr()
 
     def _matvec(self, x, y, z, alpha, beta):
-        wp.launch(kf.poisson_matvec, dim=self.spec.shape, inputs=[self.form, self.n, self.bc, self.pin, self.pin_cell,
+        wp.launch(ks.poisson_matvec, dim=self.spec.shape, inputs=[self.form, self.n, self.bc, self.pin, self.pin_cell,
                   self.blocked, self.eps, self.stiff, x, y, float(alpha), float(beta), z], device=self.model.device)
 
     def _precondition(self, x, y, z, alpha, beta):
-        wp.launch(kf.jacobi_precondition, dim=self.cells, inputs=[self.inv_diag, x, y, float(alpha), float(beta), z],
+        wp.launch(ks.jacobi_precondition, dim=self.cells, inputs=[self.inv_diag, x, y, float(alpha), float(beta), z],
                   device=self.model.device)
 
     # ------------------------------------------------------------------ fields on the host
@@ -443,16 +445,16 @@ class FluidRun:
 # ---------------------------------------------------------------------- stages
 def porosity(fr: FluidRun, sphere_x):
     fr.solid.zero_()
-    wp.launch(kf.deposit_volume, dim=fr.model.n_spheres, inputs=[fr.lo, fr.h, fr.n, sphere_x, fr.sphere_volume,
+    wp.launch(kg.deposit_volume, dim=fr.model.n_spheres, inputs=[fr.lo, fr.h, fr.n, sphere_x, fr.sphere_volume,
               fr.blocked, fr.solid, fr.stats], device=fr.model.device)
-    wp.launch(kf.porosity, dim=fr.cells, inputs=[fr.solid, fr.eps], device=fr.model.device)
+    wp.launch(kg.porosity, dim=fr.cells, inputs=[fr.solid, fr.eps], device=fr.model.device)
 
 
 def couple(model, state, contacts, scratch, settings):
     """After the free velocities: the porosity, each sphere's fluid (velocity, pressure
     gradient, drag coefficient; the cells' sum of them, for the fluid's implicit drag),
     then each grain's free velocity, angular momentum and
-    mobility for the contact solve (`kernels/fluid.body_fluid_impulse`)."""
+    mobility for the contact solve (`kernels/fluid_coupling.body_fluid_impulse`)."""
     fr = scratch.fluid
     m, dev = model, model.device
     if fr.blocking:
@@ -461,20 +463,20 @@ def couple(model, state, contacts, scratch, settings):
     if fr._first:  # the first step: no history of eps (d eps / dt = 0)
         wp.copy(fr.eps_prev, fr.eps)
         fr._first = False
-    if fr.form == kf.MIXTURE:
+    if fr.form == kg.MIXTURE:
         fr.solid_flux.zero_()
-        wp.launch(kf.deposit_solid_flux, dim=m.n_spheres, inputs=[fr.lo, fr.h, fr.n, scratch.sphere_x, fr.sphere_volume,
+        wp.launch(kg.deposit_solid_flux, dim=m.n_spheres, inputs=[fr.lo, fr.h, fr.n, scratch.sphere_x, fr.sphere_volume,
                   m.sphere_body, state.body_x, state.body_v, state.body_w, fr.blocked, fr.solid_flux], device=dev)
-    wp.launch(kf.cell_fields, dim=fr.spec.shape, inputs=[fr.form, fr.n, fr.h, fr.rho, fr.gravity, fr.bc, fr.vel, fr.p,
+    wp.launch(kc.cell_fields, dim=fr.spec.shape, inputs=[fr.form, fr.n, fr.h, fr.rho, fr.gravity, fr.bc, fr.vel, fr.p,
               fr.eps, fr.solid_flux, fr.blocked, fr.cell_u, fr.cell_grad_p], device=dev)
-    wp.launch(kf.sphere_drag, dim=m.n_spheres, inputs=[fr.form, fr.law, fr.gravity, fr.rho, fr.mu, fr.lo, fr.h, fr.n,
+    wp.launch(kc.sphere_drag, dim=m.n_spheres, inputs=[fr.form, fr.law, fr.gravity, fr.rho, fr.mu, fr.lo, fr.h, fr.n,
               m.sphere_body, fr.sphere_volume, scratch.sphere_x, state.body_x, state.body_v, state.body_w, fr.eps,
               fr.cell_u, fr.cell_grad_p, fr.blocked, fr.sphere_beta, fr.sphere_target, fr.sphere_pressure, fr.sphere_eps,
               state.body_q, fr.grain_axes, fr.grain_sphericity, fr.grain_d], device=dev)
     fr.stiff.zero_()
-    wp.launch(kf.deposit_stiffness, dim=m.n_spheres, inputs=[fr.dt, fr.rho, fr.lo, fr.h, fr.n, scratch.sphere_x,
+    wp.launch(kc.deposit_stiffness, dim=m.n_spheres, inputs=[fr.dt, fr.rho, fr.lo, fr.h, fr.n, scratch.sphere_x,
               fr.sphere_beta, fr.sphere_eps, fr.form, fr.blocked, fr.stiff], device=dev)
-    wp.launch(kf.body_fluid_impulse, dim=m.n_bodies, inputs=[settings.dt, fr.inv_mass0, m.body_sphere_start,
+    wp.launch(kc.body_fluid_impulse, dim=m.n_bodies, inputs=[settings.dt, fr.inv_mass0, m.body_sphere_start,
               m.body_sphere_count, scratch.sphere_x, fr.sphere_beta, fr.sphere_target, fr.sphere_pressure,
               state.body_x, state.body_v, scratch.inv_I_world, scratch.v_free, scratch.w_free, state.body_L,
               m.body_inv_mass, fr.stats], device=dev)
@@ -485,7 +487,7 @@ def exchange(model, state, contacts, scratch, settings):
     fluid's exchange buffer (every grain step; the fluid takes it at its next step)."""
     fr = scratch.fluid
     m = model
-    wp.launch(kf.deposit_momentum, dim=m.n_spheres, inputs=[settings.dt, fr.rho, fr.lo, fr.h, fr.n, m.sphere_body,
+    wp.launch(kc.deposit_momentum, dim=m.n_spheres, inputs=[settings.dt, fr.rho, fr.lo, fr.h, fr.n, m.sphere_body,
               scratch.sphere_x, fr.sphere_beta, fr.sphere_target, state.body_v, fr.blocked, fr.exchange, fr.exchange_sum],
               device=m.device)
 
@@ -498,24 +500,24 @@ def advance(model, state, contacts, scratch, settings):
     dev = model.device
     shape = fr.spec.shape
     faces = (3, shape[0] + 1, shape[1] + 1, shape[2] + 1)
-    wp.launch(kf.predict, dim=faces, inputs=[fr.form, fr.dt, fr.h, fr.nu, fr.n, fr.gravity, fr.bc, fr.inflow, fr.eps,
+    wp.launch(ks.predict, dim=faces, inputs=[fr.form, fr.dt, fr.h, fr.nu, fr.n, fr.gravity, fr.bc, fr.inflow, fr.eps,
               fr.stiff, fr.vel, fr.exchange, fr.blocked, fr.vel_star], device=dev)
-    wp.launch(kf.divergence_rhs, dim=shape, inputs=[fr.dt, fr.h, fr.n, fr.eps, fr.eps_prev, fr.vel_star, fr.blocked, fr.rhs],
+    wp.launch(ks.divergence_rhs, dim=shape, inputs=[fr.dt, fr.h, fr.n, fr.eps, fr.eps_prev, fr.vel_star, fr.blocked, fr.rhs],
               device=dev)
-    wp.launch(kf.poisson_diagonal, dim=shape, inputs=[fr.form, fr.n, fr.bc, fr.pin, fr.pin_cell, fr.blocked, fr.eps,
+    wp.launch(ks.poisson_diagonal, dim=shape, inputs=[fr.form, fr.n, fr.bc, fr.pin, fr.pin_cell, fr.blocked, fr.eps,
               fr.stiff, fr.inv_diag], device=dev)
     res = fr.cg()
     if isinstance(res[0], wp.array):  # device-side loop: counted on the device
-        wp.launch(kf.solve_check, dim=1, inputs=[res[0], res[1], res[2], fr.spec.max_iter, fr.stats], device=dev)
+        wp.launch(ks.solve_check, dim=1, inputs=[res[0], res[1], res[2], fr.spec.max_iter, fr.stats], device=dev)
     else:  # the CPU's host-checked loop
         fr.host_iters = max(fr.host_iters, int(res[0]))
         if res[1] > res[2] and int(res[0]) >= fr.spec.max_iter:
             fr.host_unconverged += 1
-    wp.launch(kf.project, dim=faces, inputs=[fr.form, fr.h, fr.n, fr.bc, fr.eps, fr.stiff, fr.phi, fr.vel_star,
+    wp.launch(ks.project, dim=faces, inputs=[fr.form, fr.h, fr.n, fr.bc, fr.eps, fr.stiff, fr.phi, fr.vel_star,
               fr.blocked, fr.vel],
               device=dev)
-    wp.launch(kf.pressure_from_phi, dim=fr.cells, inputs=[fr.dt, fr.rho, fr.phi, fr.p], device=dev)
-    wp.launch(kf.fluid_stats, dim=shape, inputs=[fr.dt, fr.h, fr.n, fr.eps, fr.eps_prev, fr.vel, fr.stiff,
+    wp.launch(ks.pressure_from_phi, dim=fr.cells, inputs=[fr.dt, fr.rho, fr.phi, fr.p], device=dev)
+    wp.launch(ks.fluid_stats, dim=shape, inputs=[fr.dt, fr.h, fr.n, fr.eps, fr.eps_prev, fr.vel, fr.stiff,
               fr.stats], device=dev)
     wp.copy(fr.eps_prev, fr.eps)
     fr.exchange.zero_()

@@ -8,7 +8,7 @@ import pytest
 import warp as wp
 
 from grainwarp import fluid as gf
-from grainwarp.kernels import fluid as kf
+from grainwarp.kernels import fluid_coupling as kc
 from grainwarp import shapes
 from grainwarp.builder import ModelBuilder
 from grainwarp.checks import InputError
@@ -169,7 +169,7 @@ def test_drag_impulse_on_the_grains_is_deposited_opposite_in_the_fluid(coupling)
         ulp = m * 4 * np.finfo(np.float32).eps * np.max(np.abs(v0))  # of m (v1 - v0) in float32
         np.testing.assert_allclose(to_fluid, -dp_grain, rtol=0, atol=ulp)
         assert ulp < 1e-3 * np.linalg.norm(dp_grain)
-        q = RHO_F * h**3 / float(gf.kf.MOM_UNITS)
+        q = RHO_F * h**3 / float(gf.kg.MOM_UNITS)
         deposited = fr.exchange.numpy()[:3].sum(axis=1) * q
         np.testing.assert_allclose(deposited, to_fluid, rtol=0, atol=5 * 8 * q)
         fluid.advance(*args)
@@ -421,11 +421,11 @@ def test_the_terminal_velocity_balances_the_buoyant_weight_by_each_law(law):
 @wp.kernel
 def _clear_fluid_drag(law: int, rho: float, mu: float, d: float, u: wp.array(dtype=float), out: wp.array(dtype=float)):
     i = wp.tid()
-    out[i] = kf.drag_coefficient(law, rho, mu, d, 1.0, u[i]) * u[i]
+    out[i] = kc.drag_coefficient(law, rho, mu, d, 1.0, u[i]) * u[i]
 
 
 def test_the_host_drag_law_is_the_kernels_in_the_clear_fluid():
-    """`fluid.drag_force` (float64, host) against `kernels/fluid.drag_coefficient` at eps = 1
+    """`fluid.drag_force` (float64, host) against `kernels/fluid_coupling.drag_coefficient` at eps = 1
     (float32) for the three per-sphere laws, Re from 1e-3 to 2e3."""
     rho, mu, d = 1000.0, 1e-3, 1e-3
     u = np.geomspace(1e-6, 2.0, 25)
@@ -641,7 +641,7 @@ def test_a_resorted_immersed_run_keeps_its_physics(rng):
 def test_warps_pressure_solve_the_gpus_code_path_gives_the_cpus_answer():
     """Fluid.solver = "warp" runs on the CPU the code path a CUDA device runs (Warp's
     conjugate gradient as a preallocated functor with its residual checked on the device,
-    `kernels/fluid.solve_check`): 12 rods settling for 30 steps give the grains and the
+    `kernels/fluid_step.solve_check`): 12 rods settling for 30 steps give the grains and the
     fluid of SciPy's solve to the solves' tolerance (measured: the same positions, the
     fluid's velocity within 3.0e-9 of its largest value, 3.5e-4 m/s; on the CPU Warp's loop,
     without a conditional graph node, runs all max_iter = 400 iterations where SciPy's

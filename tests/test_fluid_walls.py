@@ -146,7 +146,7 @@ def test_deposits_fold_out_of_blocked_cells_and_count_spheres_inside_them():
     one whose centre lies in a blocked cell is counted (stats[9]: the run warns)."""
     import warp as wp
 
-    from grainwarp.kernels import fluid as kf
+    from grainwarp.kernels import fluid_grid as kg
 
     n = wp.vec3i(3, 2, 2)
     blocked = np.zeros((3, 2, 2), np.int32)
@@ -156,9 +156,9 @@ def test_deposits_fold_out_of_blocked_cells_and_count_spheres_inside_them():
         solid = wp.zeros(12, dtype=wp.int64)
         stats = wp.zeros(10, dtype=float)
         vol = wp.array([1e-9, 0.0], dtype=float)
-        wp.launch(kf.deposit_volume, dim=2, inputs=[wp.vec3(0.0, 0.0, 0.0), H, n, wp.array(x, dtype=wp.vec3), vol,
+        wp.launch(kg.deposit_volume, dim=2, inputs=[wp.vec3(0.0, 0.0, 0.0), H, n, wp.array(x, dtype=wp.vec3), vol,
                   wp.array(blocked.ravel(), dtype=int), solid, stats])
-        got = solid.numpy().reshape(3, 2, 2).astype(np.float64) / float(kf.VOL_UNITS) * H**3
+        got = solid.numpy().reshape(3, 2, 2).astype(np.float64) / float(kg.VOL_UNITS) * H**3
         st = stats.numpy()
     assert np.all(got[2] == 0.0) and got[1].sum() > 0.4e-9
     assert abs(got.sum() - 1e-9) < 1e-15

@@ -6,7 +6,7 @@ The scene of docs/gpu/fluid_cost.py (spheres of 1 mm at solid fraction 0.3 in wa
 of 2 d) stepped 5 times; then the step's own pressure problem A phi = b (b of the last
 step) solved from phi = 0 to the run's relative tolerance by:
 
-- `warp_matrix_free`: Warp's `cg` on the matrix-free operator (`kernels/fluid.poisson_matvec`),
+- `warp_matrix_free`: Warp's `cg` on the matrix-free operator (`kernels/fluid_step.poisson_matvec`),
   Jacobi preconditioner: the GPU's production path;
 - `warp_bsr`: Warp's `cg` on the matrix assembled as a `warp.sparse` BSR matrix each solve
   (`FluidRun.assemble`; its assembly timed apart), the same preconditioner;
