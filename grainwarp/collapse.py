@@ -31,9 +31,9 @@ from .checks import InputError, Parser, cli_device, cli_int, cli_real
 from .io import RunWriter, check_output
 from .signals import Interrupts
 from .scenes import ColumnSetup, column_collapse
-from .mainjob import (aspect_note, checkpoint_path, close_stopped, column_setup, describe, free_grains, free_masses,  # noqa: F401
-                      lift_step, open_gate, packing_fraction, phase_end, rest_energy, resume, save_checkpoint,
-                      simulation)
+from .mainjob import (REST_QUANTILE, aspect_note, checkpoint_path, close_stopped, column_setup,  # noqa: F401
+                      deposit_rest, describe, free_grains, free_masses, lift_step, open_gate, packing_fraction,
+                      phase_end, rest_energy, resume, save_checkpoint, simulation)
 
 
 def parser() -> Parser:
@@ -450,7 +450,6 @@ def rest_speed(a, model) -> float:
     return a.rest_speed * terminal_velocity(a.fluid_drag, a.fluid_density, a.fluid_viscosity, d, rho_s)
 
 
-REST_QUANTILE = 99.0  # percent of the free grains that must be slower than the rest speed
 
 
 def free_speeds(sim) -> np.ndarray:
@@ -642,6 +641,7 @@ def summarize(sim, run, a, chunk, rest_e, wall, rest_v=float("inf")):
     contact_iters = float(np.sum(stats["contacts"].astype(np.float64) * stats["iterations"]))
     sp = free_speeds(sim)  # the final state, one read
     p99, fastest = (float(x) for x in np.percentile(sp, [REST_QUANTILE, 100.0])) if len(sp) else (0.0, 0.0)
+    dep = deposit_rest(model, st, g, ext["front"], a.rest, a.diameter, rest_v)
     results = {
         "H0": H0,
         "L0": a.L0,
@@ -671,6 +671,10 @@ def summarize(sim, run, a, chunk, rest_e, wall, rest_v=float("inf")):
         "settled_iterations_mean": settled_stats["iterations_mean"],
         "settled_residual_max": settled_stats["residual_max"],
         "at_rest": bool(sim.kinetic_energy() < rest_e and p99 < rest_v),
+        # the rest test of the connected deposit alone (`mainjob.deposit_rest`): True where only
+        # grains that rolled away from it still move
+        "deposit_at_rest": dep["at_rest"],
+        "detached_grains": dep["detached"],
         "rest_speed": float(rest_v) if np.isfinite(rest_v) else 0.0,  # m/s: the immersed rest test's speed (0: no speed test)
         "grain_speed_p99_final": p99,  # m/s: 99 % of the free grains are slower
         "max_grain_speed_final": fastest,
@@ -727,7 +731,9 @@ def summarize(sim, run, a, chunk, rest_e, wall, rest_v=float("inf")):
         f"max {law.max():.2e} (units of " + ("g dt)" if a.reference == "gravity" else "each step's v_ref = g dt + the "
         f"grains' mean speed, {np.mean(stats['v_ref']) / (9.81 * a.dt):.3g} g dt on average)"),
         f"{sim.steps_done} steps in {wall:.1f} s: {results['steps_per_second']:.1f} steps/s, "
-        f"{results['contact_iterations_per_second']:.3g} contact-iterations/s; at rest: {results['at_rest']}",
+        f"{results['contact_iterations_per_second']:.3g} contact-iterations/s; at rest: {results['at_rest']}"
+        + ("" if results["at_rest"] or not dep["at_rest"] else
+           f" (the connected deposit is: only {dep['detached']} grains detached from it still move)"),
         *([f"glued floor: {int(model.body_fixed.sum())} fixed grains of {a.floor_grain or a.diameter:g} m, heights "
            f"from its top, counted as walls in the network measures; the front "
            f"{'stayed on' if results['front_on_glued_floor'] else 'ran past'} it"] if a.floor == "glued" else []),

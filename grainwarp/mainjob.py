@@ -83,7 +83,8 @@ def free_grains(model, st: dict, scene: int | None = None, r: np.ndarray | None 
     x = sx[~fs].copy()
     x[:, -1] -= base
     ids = np.arange(model.n_bodies)[bo][~fb]
-    return dict(x=x, r=rs[~fs], axes=model.body_axes(st["q"][ids], ids), bodies=ids, base=base)
+    return dict(x=x, r=rs[~fs], axes=model.body_axes(st["q"][ids], ids), bodies=ids, base=base,
+                sphere_body=model.sphere_body_host[sp][~fs])
 
 
 def free_masses(model, bodies=slice(None)) -> np.ndarray:
@@ -157,6 +158,43 @@ def rest_energy(rest: float, masses, diameter: float) -> float:
     """The kinetic energy below which a column is at rest: mean kinetic energy per grain
     below rest x m g d (m the mean grain mass, d the grain diameter)."""
     return rest * len(masses) * float(np.mean(masses)) * 9.81 * diameter
+
+
+REST_QUANTILE = 99.0  # percent of the free grains that must be slower than the rest speed
+
+
+def body_kinetic_energies(model, st: dict) -> np.ndarray:
+    """(n_bodies,) each body's translational + rotational kinetic energy (J, float64) in
+    the state st (rows in model's numbering)."""
+    from .model import quat_rotate_np
+
+    v, w = st["v"].astype(np.float64), st["w"].astype(np.float64)
+    inertia = model.body_inertia.numpy().astype(np.float64)
+    if model.dim == 2:
+        rot = inertia * w**2
+    else:
+        wb = quat_rotate_np(st["q"].astype(np.float64) * np.array([-1, -1, -1, 1.0]), w)  # body-frame spin
+        rot = np.sum(inertia * wb**2, axis=1)
+    return 0.5 * (model.body_mass_host * np.sum(v**2, axis=1) + rot)
+
+
+def deposit_rest(model, st: dict, g: dict, front: float, rest: float, diameter: float,
+                 rest_speed: float = float("inf")) -> dict:
+    """The rest test applied to the connected deposit alone: the free grains of g (`free_grains`)
+    none of whose spheres starts beyond front (`analysis.deposit_extent`), with the rest
+    energy of their number (`rest_energy`) and, where rest_speed is finite, 99 % of them
+    slower than it. Grains that rolled away from the deposit keep a dry run without rolling
+    resistance from ever coming to rest as a whole, while the deposit, and every measure
+    taken of it, has stopped. {at_rest, detached (grains), kinetic (the deposit's, J)}."""
+    off = np.unique(g["sphere_body"][g["x"][:, 0] - g["r"] > front])
+    dep = np.setdiff1d(g["bodies"], off)
+    if len(dep) == 0:
+        return dict(at_rest=False, detached=int(len(off)), kinetic=0.0)
+    kinetic = float(np.sum(body_kinetic_energies(model, st)[dep]))
+    ok = kinetic < rest_energy(rest, model.body_mass_host[dep], diameter)
+    if np.isfinite(rest_speed):
+        ok = ok and float(np.percentile(np.linalg.norm(st["v"][dep].astype(np.float64), axis=1), REST_QUANTILE)) < rest_speed
+    return dict(at_rest=bool(ok), detached=int(len(off)), kinetic=kinetic)
 
 
 def phase_end(elapsed: float, kinetic: float, rest: float, t_max: float, dt: float, speed: float = 0.0,

@@ -49,7 +49,7 @@ PROFILE_X = 16.0  # the profile's range in L0
 MEASURES = ("runout", "H_inf_over_L0", "H0_over_L0", "packing_fraction", "t_settle", "t_run",
             "orientation_a_settled", "orientation_theta_star_settled", "orientation_a_final",
             "orientation_theta_star_final", "z_final", "z_no_rattlers_final", "fabric_anisotropy_final",
-            "sliding_fraction_final", "surface_angle_final", "at_rest", "front_on_glued_floor")
+            "sliding_fraction_final", "surface_angle_final", "at_rest", "deposit_at_rest", "front_on_glued_floor")
 
 
 def profile(x: np.ndarray, r: np.ndarray, L0: float) -> np.ndarray:
@@ -175,6 +175,8 @@ def run(a) -> dict:
                         on_floor = ext["front"] <= (a.floor_length or 12.0 * a.L0) if a.floor == "glued" else np.nan
                         rec[k].update(t_run=elapsed, runout=(ext["front"] - a.L0) / a.L0, front_on_glued_floor=on_floor,
                                       H_inf_over_L0=ext["height"] / a.L0, at_rest=bool(at_rest),
+                                      deposit_at_rest=mainjob.deposit_rest(model, st, g, ext["front"], a.rest,
+                                                                           a.diameter)["at_rest"],
                                       orientation_a_final=fit["a"], orientation_theta_star_final=fit["theta_star"],
                                       **{f"{q}_final": float(net[q]) for q in
                                          ("z", "z_no_rattlers", "fabric_anisotropy", "sliding_fraction")})
@@ -243,6 +245,8 @@ def summary_text(a, model, res) -> str:
         f"orientation a: settled {pm('orientation_a_settled')}, final {pm('orientation_a_final')}; deposit "
         f"coordination {pm('z_final', '.2f')}",
         f"at rest at the end: {int(round(res['at_rest_mean'] * n))} of {n}"
+        + (f" (the connected deposit: {int(round(res['deposit_at_rest_mean'] * n))}; the others' detached grains still "
+           "move)" if res.get("deposit_at_rest_mean", 0.0) > res["at_rest_mean"] else "")
         + (f"; front on the glued floor: {int(round(res['front_on_glued_floor_mean'] * n))} of {n}"
            if a.floor == "glued" and np.isfinite(res.get("front_on_glued_floor_mean", np.nan)) else "")
         + f"; {res['steps']} steps in "

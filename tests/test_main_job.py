@@ -8,7 +8,7 @@ import runpy
 import h5py
 import numpy as np
 import pytest
-from conftest import DIMS
+from conftest import DIMS, add_floor, rod
 
 import grainwarp as gw
 from grainwarp import collapse
@@ -28,6 +28,7 @@ def test_main_job_runs_and_writes_its_results(dim, tmp_path):
         args += ["--L0", "0.05"]
     res = collapse.main(args)
     assert res["H0"] > 0 and np.isfinite(res["runout"]) and res["orientation_n"] == n
+    assert res["deposit_at_rest"] or not res["at_rest"]  # at rest as a whole: the deposit is too
     assert os.path.getsize(str(tmp_path / "col_series.png")) > 10000  # profiles, L(t), a(t), network
     steps = res["steps"]
     with h5py.File(out) as f:
@@ -619,3 +620,41 @@ def test_a_lifted_gate_rises_at_its_speed_and_stops_above_the_column(dim, reorde
     top = (sx[opened, : 3 * n, dim - 1] + r[: 3 * n]).max()
     low = (sx[-1, 3 * n:, dim - 1] - r[3 * n:]).min()
     assert top < low < top + 0.05 and np.all(rise[-1] == rise[-2])  # stopped above the column
+
+
+@DIMS
+def test_the_deposit_rest_test_leaves_out_grains_that_rolled_away(dim):
+    """Four rods lying end to end on the floor, at rest, and one far beyond them rolling
+    away: the run as a whole is not at rest (its rest energy is 1e-4 m g d a grain), the
+    deposit is, with one grain detached; a deposit grain moving, or one slower than the
+    percentile speed asked, fails it. The per-grain energies sum to the engine's total."""
+    from grainwarp import analysis, mainjob
+
+    d = 0.004
+    b = gw.ModelBuilder(dim=dim, mu=0.5)
+    t = b.add_shape(rod(dim, 3.0, d, 3), 2500.0)
+    up = dim - 1
+    for i in range(5):
+        p = np.zeros(dim)
+        p[0], p[up] = 0.006 + 0.0121 * i + (0.3 if i == 4 else 0.0), 0.5 * d
+        spin = (0.0, 40.0, 5.0) if dim == 3 else 40.0
+        b.add_grain(t, p, vel=np.eye(dim)[0] * (0.2 if i == 4 else 0.0), omega=spin if i == 4 else None)
+    add_floor(b, mu=0.5)
+    model = b.finalize("cpu")
+    sim = gw.Simulation(model, dt=1e-4)
+    st = sim.state.numpy()
+    ke = mainjob.body_kinetic_energies(model, st)
+    assert np.count_nonzero(ke) == 1 and np.sum(ke) == pytest.approx(sim.kinetic_energy(), rel=1e-6)
+    g = mainjob.free_grains(model, st)
+    ext = analysis.deposit_extent(g["x"], g["r"])
+    assert ext["detached"] == 3 and ext["front"] < 0.1
+    rest = 1e-4
+    assert ke.sum() > mainjob.rest_energy(rest, model.body_mass_host, 3 * d)  # the whole run: not at rest
+    dep = mainjob.deposit_rest(model, st, g, ext["front"], rest, 3 * d)
+    assert dep == dict(at_rest=True, detached=1, kinetic=0.0)
+    st["v"][1, 0] = 0.05  # a deposit grain moving: 0.5 m v^2 = 7.8e-6 J against 4 x 1e-4 m g d = 4.9e-7 J
+    moving = mainjob.deposit_rest(model, st, g, ext["front"], rest, 3 * d)
+    assert not moving["at_rest"] and moving["kinetic"] == pytest.approx(0.5 * model.body_mass_host[1] * 0.05**2)
+    st["v"][1, 0] = 1e-4  # below the rest energy, above a 5e-5 m/s rest speed for 99 % of the grains
+    assert mainjob.deposit_rest(model, st, g, ext["front"], rest, 3 * d)["at_rest"]
+    assert not mainjob.deposit_rest(model, st, g, ext["front"], rest, 3 * d, rest_speed=5e-5)["at_rest"]
