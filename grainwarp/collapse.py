@@ -108,6 +108,8 @@ def parser() -> Parser:
     p.add_argument("--stop", choices=("change", "law"), default="change",
                    help="stopping test (SolverSettings.stop); the main job keeps the quick change test by default")
     p.add_argument("--method", choices=("jacobi", "nesterov", "gauss_seidel"), default="jacobi", help="SolverSettings.method")
+    p.add_argument("--order", choices=("color", "symmetric"), default="color",
+                   help="--method gauss_seidel's sweep order (SolverSettings.order; symmetric: the CPU only)")
     p.add_argument("--reference", choices=("gravity", "flow"), default="gravity",
                    help="unit of the law residual (SolverSettings.reference): |g| dt, or |g| dt plus the grains' mean speed")
     p.add_argument("--max-iter", type=cli_int(1, 10**7), default=100, help="Jacobi sweeps per step at most")
@@ -208,6 +210,10 @@ def parse(argv=None):
                 f"restitution coefficient)")
     if a.law == "restitution" and a.restitution is None:
         a.restitution = 0.0
+    if a.order != "color" and a.method != "gauss_seidel":
+        p.error(f"argument --order: {a.order} is a Gauss-Seidel sweep order; add --method gauss_seidel")
+    if a.order == "symmetric" and a.device.startswith("cuda"):
+        p.error(f"argument --order: symmetric sweeps the contacts one after another, the CPU only (--device {a.device})")
     if a.size_spread > 0 and a.shape == "sh":
         p.error(f"argument --size-spread: sizes spread the rod family (--shape rod, spheres with --aspect 1) and "
                 f"spheroids (--shape spheroid), got --shape {a.shape} (a set of shapes has its own sizes)")

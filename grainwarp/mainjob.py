@@ -55,7 +55,7 @@ def column_setup(a, seed=None) -> ColumnSetup:
 
 def solver_settings(a) -> SolverSettings:
     return SolverSettings(tol=a.tol, max_iter=a.max_iter, relaxation=a.relaxation, mass_split=not a.no_mass_split,
-                          stop=a.stop, method=a.method, reference=a.reference)
+                          stop=a.stop, method=a.method, reference=a.reference, order=a.order)
 
 
 def simulation(a, model) -> Simulation:

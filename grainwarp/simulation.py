@@ -89,6 +89,9 @@ class Simulation(RunChecks):
             raise InputError(f"an ensemble ({model.n_scenes} scenes) is solved by method='jacobi' or 'nesterov' with "
                              f"accumulate='gather' (each scene converging on its own, as it would alone); got "
                              f"method={solver.method!r}, accumulate={solver.accumulate!r}")
+        if solver.order == "symmetric" and model.device.is_cuda:
+            raise InputError(f"SolverSettings.order='symmetric' sweeps the contacts one after another: the CPU only "
+                             f"(device {model.device}); on a GPU use order='color'")
         alert = 0.1 * model.r_min if alert is None else real("alert", alert, lo=0.0)
         if capacity is not None:
             capacity = _count("capacity", capacity, 1)

@@ -40,6 +40,7 @@ from .model import Contacts, Model, State
 
 ACCUMULATE = ("gather", "atomic")
 REFERENCES = ("gravity", "flow")
+ORDERS = ("color", "symmetric")  # SolverSettings.order: the Gauss-Seidel sweep order
 
 
 @dataclass
@@ -81,6 +82,12 @@ class SolverSettings:
       block W, mass_split unused); relaxation is where it starts, and a step whose
       stopping measure has not improved for 10 sweeps goes on with 0.7 times it (down to
       0.2): `sim.stats.relaxation`. Needs accumulate="gather".
+    order (method="gauss_seidel"): "color" (default) sweeps colour by colour, the same
+      numbers on the CPU and CUDA; "symmetric" (the CPU only) skips the colouring and
+      sweeps the contacts one after another, forward on even sweeps and backward on odd
+      ones, so that a chain of contacts is crossed in one sweep either way (a tower built
+      from rest, the weight of a pile): fewer sweeps per step (BENCHMARKS.md, against
+      MigFlow), numbers of its own.
     accumulate: "gather" (default) rebuilds each body's velocity from its own contact list
       in a fixed order: bit-identical runs on every device. "atomic" scatters each
       contact's impulse change into the bodies with float atomics instead: the order of
@@ -97,6 +104,7 @@ class SolverSettings:
     reference_velocity: float | None = None
     method: str = "jacobi"
     reference: str = "gravity"
+    order: str = "color"
 
     def check(self):
         """Refuse bad values (InputError naming the field, its value and the range);
@@ -113,6 +121,10 @@ class SolverSettings:
                              f"got {self.accumulate!r}")
         choice("SolverSettings.stop", self.stop, [x.name.lower() for x in Stop])
         choice("SolverSettings.reference", self.reference, REFERENCES)
+        choice("SolverSettings.order", self.order, ORDERS)
+        if self.order != "color" and self.method != "gauss_seidel":
+            raise InputError(f"SolverSettings.order={self.order!r} is a Gauss-Seidel sweep order: it needs "
+                             f"method='gauss_seidel', got {self.method!r}")
         if self.reference_velocity is not None:
             self.reference_velocity = real("SolverSettings.reference_velocity", self.reference_velocity, lo=0.0,
                                            lo_open=True)
@@ -488,7 +500,9 @@ def sweep_colored(model, state, contacts, scratch, settings):
              state.body_v, state.body_w, c.P, c.code, s.iter_max, c.slot_a, c.slot_b, c.entry_f, c.entry_tau, c.roll,
              c.M]
     law = int(sv.stop == "law")
-    if pc:
+    if sv.order == "symmetric":
+        s.launch(kgs.sweep_symmetric, c.capacity, [law, s.iter_state, c.count, s.accel, c.color_order, *lists])
+    elif pc:
         s.launch(kgs.sweep_one_color, c.capacity, [law, s.iter_state, s.accel, c.color_state, c.color_start,
                  c.color_count, c.color_order, *lists])
     else:
@@ -547,7 +561,7 @@ def solve(model, state, contacts, scratch, settings, capturing: bool = False):
     which on the CPU is a plain memory read."""
     args = (model, state, contacts, scratch, settings)
     method = settings.solver.method
-    if method == "gauss_seidel":
+    if method == "gauss_seidel" and settings.solver.order == "color":
         color_contacts(*args, capturing=capturing)
     begin_solve(*args)
     gather(*args)  # u^0 = u_free + M^-1 H^T P_warm

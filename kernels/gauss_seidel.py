@@ -12,6 +12,9 @@ captured loop body does one colour and the convergence check acts at the end of 
 sweep (iter_state[3] = 1); on the CPU, where a launch runs its threads in order,
 `sweep_in_color_order` does the whole sweep in one launch, contacts in colour order.
 (Two kernels, not one with a branch on the mode: the branch cost the CPU sweep 40 %.)
+On the CPU `sweep_symmetric` (SolverSettings(order="symmetric"), built from the same
+definition as `sweep_in_color_order`) skips the colouring and sweeps the contacts in
+their own order, forward and backward in turn.
 
 The sweep also writes each contact's body-list entries, so that a gather rebuilds the
 velocities from the impulses: every `jacobi.REGATHER`-th sweep and after the iterations
@@ -172,48 +175,70 @@ def sweep_one_color(
                    c_bias, body_v, body_w, c_P, c_code, iter_max, c_slot_a, c_slot_b, entry_f, entry_tau, c_roll, c_M)
 
 
-@wp.kernel
-def sweep_in_color_order(
-    law: int,
-    iter_state: wp.array(dtype=int),
-    count: wp.array(dtype=int),
-    accel: wp.array(dtype=float),
-    color_order: wp.array(dtype=int),
-    # Model:
-    body_inv_mass: wp.array(dtype=float),
-    inv_I_world: wp.array(dtype=Any),
-    # Contacts in:
-    c_body_a: wp.array(dtype=int),
-    c_body_b: wp.array(dtype=int),
-    c_normal: wp.array(dtype=Any),
-    c_tangent: wp.array(dtype=Any),
-    c_ra: wp.array(dtype=Any),
-    c_rb: wp.array(dtype=Any),
-    c_W: wp.array(dtype=Any),
-    c_mu: wp.array(dtype=float),
-    c_bias: wp.array(dtype=float),
-    # In/out:
-    body_v: wp.array(dtype=Any),
-    body_w: wp.array(dtype=Any),
-    c_P: wp.array(dtype=Any),
-    c_code: wp.array(dtype=int),
-    iter_max: wp.array(dtype=float),
-    # Body-list entries out:
-    c_slot_a: wp.array(dtype=int),
-    c_slot_b: wp.array(dtype=int),
-    entry_f: wp.array(dtype=Any),
-    entry_tau: wp.array(dtype=Any),
-    # Rolling resistance (without entries: none):
-    c_roll: wp.array(dtype=wp.vec2),
-    c_M: wp.array(dtype=Any),
-):
-    """The whole sweep in one launch, contacts in colour order (the CPU runs a launch's
-    threads in order: the per-colour launches' result)."""
-    i = wp.tid()
-    if iter_state[1] != 0 or i >= count[0]:
-        return
-    solve_in_place(color_order[i], accel[0], law, body_inv_mass, inv_I_world, c_body_a, c_body_b, c_normal, c_tangent, c_ra, c_rb, c_W, c_mu,
-                   c_bias, body_v, body_w, c_P, c_code, iter_max, c_slot_a, c_slot_b, entry_f, entry_tau, c_roll, c_M)
+def _sequential_sweep(symmetric: bool):
+    """The whole Gauss-Seidel sweep in one launch, for the CPU (a launch's threads run in
+    order), built (`wp.static`) in one of two orders:
+    - symmetric=False (`sweep_in_color_order`): the contacts in colour order, the bits of
+      the per-colour launches (CUDA's mode);
+    - symmetric=True (`sweep_symmetric`, SolverSettings(order="symmetric")): no colouring,
+      the contacts in their own order on even sweeps and reversed on odd ones (symmetric
+      Gauss-Seidel): each sees every change before it, and a chain of contacts is crossed
+      in one sweep whichever way it is numbered; color_order is not read."""
+
+    def sweep(
+        law: int,
+        iter_state: wp.array(dtype=int),
+        count: wp.array(dtype=int),
+        accel: wp.array(dtype=float),
+        color_order: wp.array(dtype=int),
+        # Model:
+        body_inv_mass: wp.array(dtype=float),
+        inv_I_world: wp.array(dtype=Any),
+        # Contacts in:
+        c_body_a: wp.array(dtype=int),
+        c_body_b: wp.array(dtype=int),
+        c_normal: wp.array(dtype=Any),
+        c_tangent: wp.array(dtype=Any),
+        c_ra: wp.array(dtype=Any),
+        c_rb: wp.array(dtype=Any),
+        c_W: wp.array(dtype=Any),
+        c_mu: wp.array(dtype=float),
+        c_bias: wp.array(dtype=float),
+        # In/out:
+        body_v: wp.array(dtype=Any),
+        body_w: wp.array(dtype=Any),
+        c_P: wp.array(dtype=Any),
+        c_code: wp.array(dtype=int),
+        iter_max: wp.array(dtype=float),
+        # Body-list entries out:
+        c_slot_a: wp.array(dtype=int),
+        c_slot_b: wp.array(dtype=int),
+        entry_f: wp.array(dtype=Any),
+        entry_tau: wp.array(dtype=Any),
+        # Rolling resistance (without entries: none):
+        c_roll: wp.array(dtype=wp.vec2),
+        c_M: wp.array(dtype=Any),
+    ):
+        i = wp.tid()
+        n = count[0]
+        if iter_state[1] != 0 or i >= n:
+            return
+        c = i
+        if wp.static(symmetric):
+            if iter_state[0] % 2 == 1:
+                c = n - 1 - i
+        else:
+            c = color_order[i]
+        solve_in_place(c, accel[0], law, body_inv_mass, inv_I_world, c_body_a, c_body_b, c_normal, c_tangent, c_ra, c_rb,
+                       c_W, c_mu, c_bias, body_v, body_w, c_P, c_code, iter_max, c_slot_a, c_slot_b, entry_f, entry_tau,
+                       c_roll, c_M)
+
+    sweep.__qualname__ = "sweep_symmetric" if symmetric else "sweep_in_color_order"  # the kernel's key
+    return wp.kernel(sweep, module="unique")
+
+
+sweep_in_color_order = _sequential_sweep(False)
+sweep_symmetric = _sequential_sweep(True)
 
 
 @wp.kernel
@@ -238,5 +263,5 @@ def advance_color(
         iter_state[3] = 0
 
 
-for _k in (sweep_one_color, sweep_in_color_order):
+for _k in (sweep_one_color, sweep_in_color_order, sweep_symmetric):
     instantiate(_k)

@@ -86,6 +86,10 @@ def test_stop_method_and_reference_velocity_are_checked():
         gw.Simulation(model, dt=DT, solver=gw.SolverSettings(method="cg"))
     with pytest.raises(ValueError, match="needs accumulate='gather'"):
         gw.Simulation(model, dt=DT, solver=gw.SolverSettings(method="nesterov", accumulate="atomic"))
+    with pytest.raises(ValueError, match="order must be one of"):
+        gw.Simulation(model, dt=DT, solver=gw.SolverSettings(method="gauss_seidel", order="random"))
+    with pytest.raises(ValueError, match="order='symmetric' is a Gauss-Seidel sweep order: it needs method='gauss_seidel', got 'jacobi'"):
+        gw.Simulation(model, dt=DT, solver=gw.SolverSettings(order="symmetric"))
     assert gw.Simulation(model, dt=DT).settings.v_ref == pytest.approx(9.81 * DT)
     assert gw.Simulation(model, dt=DT, gravity=(0, 0, 0)).settings.v_ref == 1.0
 
@@ -280,3 +284,63 @@ def test_a_stalled_gauss_seidel_step_lowers_its_relaxation():
     assert np.all(rel < 1.0) and np.all(rel >= 0.2 - 1e-7)
     assert np.all(sim.stats.unconverged[-20:] == 1)
     assert sim.stats.law_residual[-20:].max() < 1e-3 and tower_error(sim, 10) < 1e-3
+
+
+# ---------------------------------------------------------------------- symmetric Gauss-Seidel (CPU)
+@DIMS
+def test_the_symmetric_order_is_the_sequential_sweep_forward_then_backward(dim):
+    """Five engine sweeps of one step with order="symmetric" from a settled column equal five
+    sweeps of the assembled problem's sequential Gauss-Seidel (`fclib.solve`, an independent
+    code path) from the same warm start, the contacts in their own order on the first,
+    third and fifth sweeps and reversed on the second and fourth; and they are not the
+    coloured sweep's numbers."""
+    from grainwarp import assemble, fclib
+
+    sim, _ = small_column(dim)
+    sim.step(600)
+    settings = gauss_seidel(stop="change", tol=0.0, max_iter=5, order="symmetric")
+    run = sim.fork(solver=settings)
+    run.step(1)
+    P = run.contact_arrays(("P",))["P"].astype(np.float64)
+    ref = sim.fork(solver=settings)
+    problem = assemble.assemble(ref)
+    d, n = dim, problem.n_contacts
+    assert n == len(P) and n > 50
+    r = ref.contacts.P.numpy()[:n].astype(np.float64)
+    for sweep in range(5):
+        order = np.arange(n) if sweep % 2 == 0 else np.arange(n)[::-1]
+        rows = (d * order[:, None] + np.arange(d)).ravel()
+        permuted = type(problem)(d, problem.W[rows][:, rows].tocsr(), problem.q[rows], problem.mu[order])
+        out = fclib.solve(permuted, "gauss_seidel", tol=0.0, max_iter=1, check_every=1, r0=r[order].ravel(),
+                          safeguard=False)
+        r[order] = out.r.reshape(n, d)
+    assert np.max(np.abs(P - r)) < 1e-4 * np.max(np.abs(r))
+    colour = sim.fork(solver=gauss_seidel(stop="change", tol=0.0, max_iter=5))
+    colour.step(1)
+    assert not np.array_equal(colour.contacts.P.numpy()[:n], run.contacts.P.numpy()[:n])
+
+
+@DIMS
+def test_symmetric_gauss_seidel_towers_and_piles_converge_and_repeat(dim):
+    """order="symmetric" at the default stop: the 40-tower's impulses within 1e-3 of k m g dt
+    after 600 steps (measured 5.1e-4 (3D), 5.3e-4 (2D)), every step converged or at the cap,
+    no colouring done; a settling pile's steps meet the law tolerance as the coloured
+    sweep's do, and a second run gives the same bits."""
+    from conftest import settling_pile
+
+    sim = tower(dim, 40, method="gauss_seidel", order="symmetric")
+    sim.step(600)
+    assert tower_error(sim, 40) < 1e-3
+    s = sim.stats.arrays()
+    assert np.all((s["law_residual"] <= 1e-3 * (1 + 1e-6)) | (s["iterations"] >= 200))
+    assert s["iterations"][-100:].mean() <= 2 and np.all(s["colors"] == 0)  # settled: 1.4 sweeps a step
+    runs = []
+    for _ in range(2):
+        pile = settling_pile(dim, np.random.default_rng(5))
+        pile = pile.fork(solver=gauss_seidel(order="symmetric"))
+        pile.step(400)
+        runs.append(pile)
+    st = runs[0].stats.arrays()
+    done = st["iterations"] < 200
+    assert done.mean() > 0.9 and np.all(st["law_residual"][done] <= 1e-3 * (1 + 1e-6))
+    assert np.array_equal(runs[0].state.body_x.numpy(), runs[1].state.body_x.numpy())

@@ -197,3 +197,13 @@ def test_cuda_resorted_run_replays_its_graph_like_eager_and_keeps_the_contacts(d
     for k in ("x", "q", "v", "w", "L"):
         np.testing.assert_array_equal(runs[0][k], runs[1][k])
         np.testing.assert_array_equal(runs[0][k], runs[2][k])
+
+
+@requires_cuda
+def test_the_symmetric_gauss_seidel_order_is_refused_on_cuda():
+    """order="symmetric" needs a sequential sweep: on CUDA a clear error naming it."""
+    b = gw.ModelBuilder()
+    b.add_grain(b.add_shape(gw.shapes.sphere(0.005), 2500.0), (0.0, 0.0, 0.1))
+    model = b.finalize("cuda:0")
+    with pytest.raises(ValueError, match="order='symmetric' sweeps the contacts one after another: the CPU only"):
+        gw.Simulation(model, dt=1e-4, solver=gw.SolverSettings(method="gauss_seidel", order="symmetric"))

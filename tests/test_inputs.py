@@ -135,6 +135,7 @@ def run_cli(*args, cwd=None):
     (["collapse", "--orientation", "given", "--orientation-a", "1.2"], "--orientation-a: must be in [0, 1], got 1.2"),
     (["collapse", "--orientation", "given", "--orientation-theta", "180"], "--orientation-theta: must be in [0, 180)"),
     (["collapse", "--law", "restitution", "--restitution", "1.5"], "--restitution: must be in [0, 1], got 1.5"),
+    (["collapse", "--order", "symmetric"], "--order: symmetric is a Gauss-Seidel sweep order; add --method gauss_seidel"),
     (["bench", "--sizes", "abc"], "--sizes: 'abc' is not an integer"),
     (["bench", "--steps", "0"], "--steps: must be in [1, inf], got 0"),
     (["fclib", "x.dat", "--tol", "-1"], "--tol: must be >= 0"),

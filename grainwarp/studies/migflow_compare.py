@@ -17,7 +17,7 @@ Scenes (r = 5 mm spheres or disks of density 2500, mu 0.5, dt 1e-4 s, gravity 9.
   (sphere-sphere, floor, walls, from the positions every 10 steps, in r: the quantity
   MigFlow's tolerance bounds), time: each phase.
 
-grainwarp runs its settings (`--gw`: METHOD:TOL, stop="law", 200 sweeps; the step
+grainwarp runs its settings (`--gw`: METHOD:TOL[:ORDER], stop="law", 200 sweeps; the step
 captured as a CPU graph); MigFlow its tolerances (`--mf`: the interpenetration tolerance
 of `ParticleProblem.iterate`, in units of r). Prints one table per scene and dimension and
 writes OUT.json.
@@ -245,15 +245,16 @@ def main(argv=None):
     p.add_argument("--tower", type=int, default=40)
     p.add_argument("--column", type=int, default=1000, help="spheres (disks) of the lattice column")
     p.add_argument("--gw", default="jacobi:1e-3,gauss_seidel:1e-3,gauss_seidel:1e-4",
-                   help="grainwarp METHOD:TOL settings (stop='law', 200 sweeps)")
+                   help="grainwarp METHOD:TOL[:ORDER] settings (stop='law', 200 sweeps; ORDER: "
+                        "SolverSettings.order of gauss_seidel, color or symmetric)")
     p.add_argument("--mf", default="1e-4,1e-5,1e-6", help="MigFlow tolerances, in r")
     p.add_argument("--out", default=None)
     a = p.parse_args(argv)
     _migflow()
     gw_settings = []
     for item in a.gw.split(","):
-        method, tol = item.split(":")
-        gw_settings.append((item, SolverSettings(method=method, tol=float(tol))))
+        method, tol, *order = item.split(":")
+        gw_settings.append((item, SolverSettings(method=method, tol=float(tol), order=order[0] if order else "color")))
     mf_tols = [float(x) for x in a.mf.split(",")]
     results = {}
     for scene in a.scenes.split(","):
