@@ -232,14 +232,17 @@ def checkpoint_path(out: str) -> str:
 # solver's may change (after a failure, say: the run goes on from its last checkpoint with
 # the new ones, so it is no longer the same bits as an uninterrupted run)
 RUN_KEYS_FREE = ("out", "quiet", "device", "resume", "overwrite", "checkpoint_every", "no_network")
-# options added later: a checkpoint without them had these (packing: its dimension's default)
+# options added later whose earlier behaviour is not the option's default (packing: its
+# dimension's default); any other option missing from a checkpoint's arguments was added
+# after it was written, and the run behaved as the option's default does
 DEFAULTS = {"mu_r": 0.0, "mu_r_wall": None, "column_aspect": None, "packing": None, "orientation": None,
             "reference": "gravity", "size_spread": 0.0, "size_classes": 8, "replicas": 1, "law": "quasi_inelastic",
             "restitution": None, "floor": "smooth", "floor_grain": None, "floor_length": None, "gate": "instant",
             "gate_speed": None, "orientation_a": None, "orientation_theta": None, "reorder_every": 0,
             "prepare_mu": None, "fluid_every": 1, "fluid_coupling": "set_i",
             "fluid_walls": "off", "column_from": None}
-RUN_KEYS_CHANGEABLE = ("dt", "tol", "stop", "method", "max_iter", "relaxation", "no_mass_split", "reference")
+RUN_KEYS_CHANGEABLE = ("dt", "tol", "stop", "method", "order", "max_iter", "relaxation", "no_mass_split",
+                       "reference")
 
 
 def resume(a, ckpt):
@@ -254,18 +257,22 @@ def resume(a, ckpt):
     except CheckpointError as e:
         raise InputError(f"--resume: {e}") from None
     extra = sim.checkpoint_extra
+    from .collapse import parser
+
+    p = parser()
     stored = json.loads(extra["args"])
+    missing = {k for k in vars(a) if k not in stored}  # options added since the checkpoint was written
+    stored.update({k: DEFAULTS.get(k, p.get_default(k)) for k in missing})
     for k, v in vars(a).items():
-        old = stored.get(k, DEFAULTS.get(k))
+        old = stored[k]
         if k == "packing" and old is None:
             old = 0.58 if stored.get("dim", 3) == 3 else 0.80
-        if k == "rest_speed" and k not in stored:  # written before the option: it takes the option as given
+        if k == "rest_speed" and k in missing:  # written before the option: it takes the option as given
             old = v
         if k not in RUN_KEYS_FREE + RUN_KEYS_CHANGEABLE and old != v:
             raise InputError(f"--resume: --{k.replace('_', '-')} is {v!r} here but {stored.get(k)!r} in the run "
                              f"being resumed (give the same options; only {', '.join(RUN_KEYS_CHANGEABLE)} may change)")
-    changed = {k: (stored.get(k, DEFAULTS.get(k)), getattr(a, k)) for k in RUN_KEYS_CHANGEABLE
-               if stored.get(k, DEFAULTS.get(k)) != getattr(a, k)}
+    changed = {k: (stored[k], getattr(a, k)) for k in RUN_KEYS_CHANGEABLE if stored[k] != getattr(a, k)}
     if changed:
         solver = solver_settings(a)
         extra = sim.checkpoint_extra

@@ -306,13 +306,19 @@ def test_resume_refuses_other_options_and_a_missing_checkpoint(tmp_path, capsys)
     assert cli(["collapse", *KILL_ARGS, "--mu", "0.3", "--out", out, "--resume"]) == 2
     err = capsys.readouterr().err
     assert "--mu is 0.3 here but 0.4" in err and len(err.strip().splitlines()) == 1
-    # a checkpoint written before --rest-speed existed resumes with the option as given
+    # a checkpoint written before options existed (--rest-speed, --order, ...: every option at
+    # its default dropped from its arguments, but those whose default has changed since:
+    # `mainjob.DEFAULTS`) resumes: it ran as their defaults do
+    from grainwarp.mainjob import DEFAULTS
+
     ckpt = out[:-3] + ".ckpt.h5"
+    p = collapse.parser()
     with h5py.File(ckpt, "r+") as f:
         extra = json.loads(f["extra"].attrs["json"])
         args = json.loads(extra["args"])
-        del args["rest_speed"]
-        extra["args"] = json.dumps(args)
+        dropped = [k for k in args if k != "out" and args[k] == p.get_default(k) == DEFAULTS.get(k, args[k])]
+        assert {"rest_speed", "order", "column_from", "mu_r"} <= set(dropped)
+        extra["args"] = json.dumps({k: v for k, v in args.items() if k not in dropped})
         f["extra"].attrs["json"] = json.dumps(extra)
     assert cli(["collapse", *KILL_ARGS, "--out", out, "--resume"]) == 0
     assert not os.path.exists(ckpt) and os.path.exists(out)
