@@ -36,6 +36,12 @@ from .mainjob import (REST_QUANTILE, aspect_note, checkpoint_path, close_stopped
                       phase_end, rest_energy, resume, save_checkpoint, simulation)
 
 
+def option_defaults(a) -> dict:
+    """The default of each option of the parsed arguments a, by its name."""
+    p = parser()
+    return {k: p.get_default(k) for k in vars(a)}
+
+
 def parser() -> Parser:
     """The main job's command line (every option, also the keys of a scene file)."""
     p = Parser(prog="grainwarp collapse", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -529,10 +535,10 @@ def main(argv=None):
     if a.replicas > 1:
         from . import replicas
 
-        return replicas.run(a)
+        return replicas.run(a, option_defaults(a))
     ckpt = checkpoint_path(a.out)
     if a.resume:
-        sim, run = resume(a, ckpt)
+        sim, run = resume(a, ckpt, option_defaults(a))
         gate = run["gate"]
     else:
         sim, gate = build(a)

@@ -245,9 +245,11 @@ RUN_KEYS_CHANGEABLE = ("dt", "tol", "stop", "method", "order", "max_iter", "rela
                        "reference")
 
 
-def resume(a, ckpt):
+def resume(a, ckpt, defaults: dict):
     """(simulation, run record) from the checkpoint of an earlier run with the same options
-    (the main job's or its replicas'); the checkpoint's own data is `sim.checkpoint_extra`."""
+    (the main job's or its replicas'); the checkpoint's own data is `sim.checkpoint_extra`.
+    defaults: each option's default (`collapse.option_defaults`), which an option missing
+    from an older checkpoint stands for."""
     from .checkpoint import CheckpointError
 
     if not os.path.exists(ckpt):
@@ -257,12 +259,9 @@ def resume(a, ckpt):
     except CheckpointError as e:
         raise InputError(f"--resume: {e}") from None
     extra = sim.checkpoint_extra
-    from .collapse import parser
-
-    p = parser()
     stored = json.loads(extra["args"])
     missing = {k for k in vars(a) if k not in stored}  # options added since the checkpoint was written
-    stored.update({k: DEFAULTS.get(k, p.get_default(k)) for k in missing})
+    stored.update({k: DEFAULTS.get(k, defaults.get(k)) for k in missing})
     for k, v in vars(a).items():
         old = stored[k]
         if k == "packing" and old is None:

@@ -67,9 +67,10 @@ def shifts(a, n: int) -> np.ndarray:
     return s
 
 
-def run(a) -> dict:
-    """The replicas' run (a: `collapse.parse` options with a.replicas > 1); returns the
-    results dictionary (summary) and writes a.out."""
+def run(a, defaults: dict) -> dict:
+    """The replicas' run (a: `collapse.parse` options with a.replicas > 1; defaults: the
+    options' defaults, for --resume: `collapse.option_defaults`); returns the results
+    dictionary (summary) and writes a.out."""
     from . import mainjob
 
     n = a.replicas
@@ -79,7 +80,7 @@ def run(a) -> dict:
     seeds = [a.seed + k for k in range(n)]
     ckpt = mainjob.checkpoint_path(a.out)
     if a.resume:
-        sim, run = mainjob.resume(a, ckpt)
+        sim, run = mainjob.resume(a, ckpt, defaults)
         if run.get("replicas") != n:
             raise InputError(f"--resume: the checkpoint {ckpt!r} is not of a run of {n} replicas")
         model = sim.model
