@@ -4,6 +4,7 @@ result.json's argv and status, as group /points/p-HASH. `docs/bench/runout_fit.p
 the gathered file like the run files themselves.
 
     python docs/gpu/gather_points.py results/validation_3d gathered_3d.h5
+    python docs/gpu/gather_points.py results/a results/b gathered.h5     # several sweeps into one file
 """
 
 import argparse
@@ -13,11 +14,14 @@ from pathlib import Path
 import h5py
 
 
-def gather(sweep_dir: Path, dest: Path) -> int:
+def gather(sweep_dirs, dest: Path) -> int:
+    """Every finished point of the sweep folders sweep_dirs (a Path or a list of them) into
+    dest; returns how many."""
+    dirs = [sweep_dirs] if isinstance(sweep_dirs, Path) else list(sweep_dirs)
     n = 0
     with h5py.File(dest, "w") as out:
         grp = out.create_group("points")
-        for point in sorted((sweep_dir / "points").glob("p-*")):
+        for point in sorted(p for d in dirs for p in (d / "points").glob("p-*")):
             run, res = point / "run.h5", point / "result.json"
             if not run.exists() or not res.exists():
                 continue
@@ -39,7 +43,7 @@ def gather(sweep_dir: Path, dest: Path) -> int:
 
 if __name__ == "__main__":
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("sweep_dir", type=Path)
+    p.add_argument("sweep_dir", type=Path, nargs="+", help="one or more sweep folders")
     p.add_argument("dest", type=Path)
     a = p.parse_args()
     print(f"{gather(a.sweep_dir, a.dest)} points gathered into {a.dest}")
