@@ -15,6 +15,21 @@ from .model import quat_rotate_np
 from .stats import travel
 
 
+
+def kinetic_energy(model, s: dict, rows=slice(None)) -> float:
+    """Translational + rotational kinetic energy (float64) of the bodies `rows` (a slice or
+    an index array) of the state snapshot s, whose rows are in model's numbering: a
+    scene's is what the same scene alone gives, bit for bit (the same sums over the same
+    rows)."""
+    m = model.body_mass_host[rows]
+    inertia = model.body_inertia.numpy()[rows].astype(np.float64)
+    if model.dim == 2:
+        rot = np.sum(inertia * s["w"][rows] ** 2)
+    else:
+        wb = quat_rotate_np(s["q"][rows] * np.array([-1, -1, -1, 1.0]), s["w"][rows])  # body-frame spin
+        rot = np.sum(inertia * wb**2)
+    return float(0.5 * np.sum(m * np.sum(s["v"][rows] ** 2, 1)) + 0.5 * rot)
+
 class RunChecks:
     """The guards' thresholds and checks (mixed into Simulation)."""
 
@@ -178,16 +193,7 @@ class RunChecks:
                           RuntimeWarning, stacklevel=4)
 
     def _kinetic(self, s: dict, sl: slice) -> float:
-        """Kinetic energy of the bodies sl of the snapshot s (float64): a scene's is what the
-        same scene alone gives, bit for bit (the same sums over the same rows)."""
-        m = self.model.body_mass_host[sl]
-        inertia = self.model.body_inertia.numpy()[sl].astype(np.float64)
-        if self.model.dim == 2:
-            rot = np.sum(inertia * s["w"][sl] ** 2)
-        else:
-            wb = quat_rotate_np(s["q"][sl] * np.array([-1, -1, -1, 1.0]), s["w"][sl])  # body-frame spin
-            rot = np.sum(inertia * wb**2)
-        return float(0.5 * np.sum(m * np.sum(s["v"][sl] ** 2, 1)) + 0.5 * rot)
+        return kinetic_energy(self.model, s, sl)
 
     def scene_kinetic_energies(self) -> np.ndarray:
         """(n_scenes,) kinetic energy of each scene of an ensemble (float64 on the host)."""

@@ -12,6 +12,7 @@ import sys
 import numpy as np
 
 from .checks import InputError
+from .guards import kinetic_energy
 from .scenes import ColumnSetup
 from .simulation import Simulation, SolverSettings
 
@@ -163,21 +164,6 @@ def rest_energy(rest: float, masses, diameter: float) -> float:
 REST_QUANTILE = 99.0  # percent of the free grains that must be slower than the rest speed
 
 
-def body_kinetic_energies(model, st: dict) -> np.ndarray:
-    """(n_bodies,) each body's translational + rotational kinetic energy (J, float64) in
-    the state st (rows in model's numbering)."""
-    from .model import quat_rotate_np
-
-    v, w = st["v"].astype(np.float64), st["w"].astype(np.float64)
-    inertia = model.body_inertia.numpy().astype(np.float64)
-    if model.dim == 2:
-        rot = inertia * w**2
-    else:
-        wb = quat_rotate_np(st["q"].astype(np.float64) * np.array([-1, -1, -1, 1.0]), w)  # body-frame spin
-        rot = np.sum(inertia * wb**2, axis=1)
-    return 0.5 * (model.body_mass_host * np.sum(v**2, axis=1) + rot)
-
-
 def deposit_rest(model, st: dict, g: dict, front: float, rest: float, diameter: float,
                  rest_speed: float = float("inf")) -> dict:
     """The rest test applied to the connected deposit alone: the free grains of g (`free_grains`)
@@ -190,7 +176,7 @@ def deposit_rest(model, st: dict, g: dict, front: float, rest: float, diameter: 
     dep = np.setdiff1d(g["bodies"], off)
     if len(dep) == 0:
         return dict(at_rest=False, detached=int(len(off)), kinetic=0.0)
-    kinetic = float(np.sum(body_kinetic_energies(model, st)[dep]))
+    kinetic = kinetic_energy(model, st, dep)
     ok = kinetic < rest_energy(rest, model.body_mass_host[dep], diameter)
     if np.isfinite(rest_speed):
         ok = ok and float(np.percentile(np.linalg.norm(st["v"][dep].astype(np.float64), axis=1), REST_QUANTILE)) < rest_speed

@@ -633,8 +633,9 @@ def test_the_deposit_rest_test_leaves_out_grains_that_rolled_away(dim):
     """Four rods lying end to end on the floor, at rest, and one far beyond them rolling
     away: the run as a whole is not at rest (its rest energy is 1e-4 m g d a grain), the
     deposit is, with one grain detached; a deposit grain moving, or one slower than the
-    percentile speed asked, fails it. The per-grain energies sum to the engine's total."""
-    from grainwarp import analysis, mainjob
+    percentile speed asked, fails it. The roller's energy is 0.5 m v^2 + 0.5 w.I w (its
+    axes on the world's), and the whole run's is the engine's."""
+    from grainwarp import analysis, guards, mainjob
 
     d = 0.004
     b = gw.ModelBuilder(dim=dim, mu=0.5)
@@ -649,13 +650,16 @@ def test_the_deposit_rest_test_leaves_out_grains_that_rolled_away(dim):
     model = b.finalize("cpu")
     sim = gw.Simulation(model, dt=1e-4)
     st = sim.state.numpy()
-    ke = mainjob.body_kinetic_energies(model, st)
-    assert np.count_nonzero(ke) == 1 and np.sum(ke) == pytest.approx(sim.kinetic_energy(), rel=1e-6)
+    w = np.asarray(spin, np.float64)
+    roller = 0.5 * model.body_mass_host[4] * 0.2**2 + 0.5 * np.sum(model.body_inertia.numpy()[4] * w**2)
+    assert guards.kinetic_energy(model, st, [4]) == pytest.approx(roller, rel=1e-6)  # float32 state
+    assert guards.kinetic_energy(model, st) == sim.kinetic_energy() and guards.kinetic_energy(model, st, [0, 1, 2, 3]) == 0
+    ke = guards.kinetic_energy(model, st)
     g = mainjob.free_grains(model, st)
     ext = analysis.deposit_extent(g["x"], g["r"])
     assert ext["detached"] == 3 and ext["front"] < 0.1
     rest = 1e-4
-    assert ke.sum() > mainjob.rest_energy(rest, model.body_mass_host, 3 * d)  # the whole run: not at rest
+    assert ke > mainjob.rest_energy(rest, model.body_mass_host, 3 * d)  # the whole run: not at rest
     dep = mainjob.deposit_rest(model, st, g, ext["front"], rest, 3 * d)
     assert dep == dict(at_rest=True, detached=1, kinetic=0.0)
     st["v"][1, 0] = 0.05  # a deposit grain moving: 0.5 m v^2 = 7.8e-6 J against 4 x 1e-4 m g d = 4.9e-7 J
