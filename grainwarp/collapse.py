@@ -462,8 +462,6 @@ def rest_speed(a, model) -> float:
     return a.rest_speed * terminal_velocity(a.fluid_drag, a.fluid_density, a.fluid_viscosity, d, rho_s)
 
 
-
-
 def free_speeds(sim) -> np.ndarray:
     """The free grains' speeds (m/s, float64; one read of the velocities)."""
     v = sim.state.body_v.numpy()[~sim.model.body_fixed].astype(np.float64)

@@ -85,9 +85,8 @@ class SolverSettings:
     order (method="gauss_seidel"): "color" (default) sweeps colour by colour, the same
       numbers on the CPU and CUDA; "symmetric" (the CPU only) skips the colouring and
       sweeps the contacts one after another, forward on even sweeps and backward on odd
-      ones, so that a chain of contacts is crossed in one sweep either way (a tower built
-      from rest, the weight of a pile): fewer sweeps per step (BENCHMARKS.md, against
-      MigFlow), numbers of its own.
+      ones: about the coloured sweep's number of sweeps per step without the colouring's
+      cost (BENCHMARKS.md, against MigFlow), numbers of its own.
     accumulate: "gather" (default) rebuilds each body's velocity from its own contact list
       in a fixed order: bit-identical runs on every device. "atomic" scatters each
       contact's impulse change into the bodies with float atomics instead: the order of

@@ -182,8 +182,7 @@ def _sequential_sweep(symmetric: bool):
       the per-colour launches (CUDA's mode);
     - symmetric=True (`sweep_symmetric`, SolverSettings(order="symmetric")): no colouring,
       the contacts in their own order on even sweeps and reversed on odd ones (symmetric
-      Gauss-Seidel): each sees every change before it, and a chain of contacts is crossed
-      in one sweep whichever way it is numbered; color_order is not read."""
+      Gauss-Seidel): each sees every change before it; color_order is not read."""
 
     def sweep(
         law: int,
