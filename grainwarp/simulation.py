@@ -246,8 +246,9 @@ class Simulation(RunChecks):
 
     def allocated_bytes(self) -> int:
         """Bytes of every Warp array the model, state, contacts, scratch and snapshots hold,
-        and the hash grid's cell table (a start and an end, 4 bytes each, per cell; its
-        per-point sort buffers excluded): what the run needs, independent of the memory
+        and the neighbour search's cell table (CUDA's hash grid: a start and an end, 4 bytes
+        each, per cell, its per-point sort buffers excluded; the CPU's cell list: all of its
+        arrays): what the run needs, independent of the memory
         pool. `memory_bytes()` splits it."""
         return int(sum(self.memory_bytes().values()))
 
@@ -274,8 +275,9 @@ class Simulation(RunChecks):
                 if isinstance(x, wp.array) and id(x) not in seen and (x.device == self.device) != host:
                     seen.add(id(x))
                     out[f"{holder}.{name}"] = int(x.capacity)
-        if not host:
-            out["grid.cells"] = int(8 * np.prod(self.scratch.grid_shape))
+        if not host:  # the cell list's arrays are the scratch's CellList, not Scratch fields
+            cl = self.scratch.cells
+            out["grid.cells"] = cl.nbytes() if cl is not None else int(8 * np.prod(self.scratch.grid_shape))
         return out
 
     def fit_capacity(self, headroom: float = 1.25) -> int:
@@ -647,10 +649,7 @@ class Simulation(RunChecks):
         shape = stages.grid_dims(m.n_spheres, m.dim, m.n_scenes, bounds, sc.cell_width)
         if shape != sc.grid_shape:
             wp.synchronize_device(self.device)
-            with wp.ScopedDevice(self.device):
-                sc.grid = wp.HashGrid(*shape)
-            sc.grid_id = wp.uint64(sc.grid.id)
-            sc.grid_shape = shape
+            sc.set_grid_shape(shape, self.device)
             sc.launch.clear()
             self._graph = None
             self._fluid_graphs, self._fluid_eager = {}, set()

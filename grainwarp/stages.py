@@ -26,6 +26,7 @@ import warp as wp
 from .checks import InputError, choice, count, flag, real
 from .kernels import bodies as kb
 from .kernels import body_contacts as kbc
+from .kernels import cells as kcells
 from .kernels import coloring as kcol
 from .kernels import contact_frame as kcf
 from .kernels import detection as kd
@@ -183,8 +184,9 @@ class Scratch:
     scene_shift (n_scenes,) vec3, `grainwarp.ensemble.grid_shifts`);
     v_free, w_free (N,): free velocities; inv_I_world (N,): world inverse inertia (mat33;
     2D float); body_dv, body_dw (N,): atomic-scatter increments (accumulate="atomic" only,
-    else None); grid: the wp.HashGrid (grid_id its typed id), cells cell_width wide, of
-    grid_shape cells (`grid_dims`); step_counter (1,): steps
+    else None); the neighbour search, cells cell_width wide, of grid_shape cells
+    (`grid_dims`): on CUDA grid, the wp.HashGrid (grid_id its typed id; cells None), on the
+    CPU cells, the `CellList` (grid None, grid_id 0; `CELL_LIST_ON_CPU`); step_counter (1,): steps
     since the start (device clock); wall_remove_at (n_walls,): this run's removal times;
     per scene s, from 4 s (`kernels/scenes.py`): iter_state (4 n_scenes,) int: sweeps done,
     done flag, exact law check armed, whole sweep done; iter_max (4 n_scenes,): max |dP|
@@ -205,7 +207,7 @@ class Scratch:
     inv_I_world: wp.array
     body_dv: wp.array | None
     body_dw: wp.array | None
-    grid: wp.HashGrid
+    grid: wp.HashGrid | None
     grid_id: object  # wp.uint64(grid.id), made once: a generic launch needs the typed value
     cell_width: float
     grid_shape: tuple
@@ -223,6 +225,8 @@ class Scratch:
     speed_sum: wp.array
     v_ref: wp.array
     launch: Launcher = field(repr=False)
+    cells: CellList | None = None
+    no_cells: wp.array | None = None  # (0,) int: the hash-grid kernel's unread cell-list arrays
     fluid: object = None  # grainwarp.fluid.FluidRun of an immersed model (else None)
 
     @staticmethod
@@ -243,7 +247,7 @@ class Scratch:
         shifts = grid_shifts(m, cell_width) if k > 1 else np.zeros((1, 3))
         shape = grid_dims(m.n_spheres, m.dim, k, grid_bounds(m, shifts, settings.query_radius), cell_width)
         with wp.ScopedDevice(m.device):
-            grid = wp.HashGrid(*shape)
+            grid, cells = neighbour_search(shape, m.n_spheres, cell_width, m.device)
             atomic = settings.solver.accumulate == "atomic"
             sphere_x = wp.zeros(m.n_spheres, dtype=wp.vec3)
             return Scratch(
@@ -257,7 +261,9 @@ class Scratch:
                 body_dv=wp.zeros(m.n_bodies, dtype=t["vec"]) if atomic else None,
                 body_dw=wp.zeros(m.n_bodies, dtype=t["ang"]) if atomic else None,
                 grid=grid,
-                grid_id=wp.uint64(grid.id),
+                grid_id=wp.uint64(grid.id if grid is not None else 0),
+                cells=cells,
+                no_cells=wp.zeros(0, dtype=int),
                 cell_width=cell_width,
                 grid_shape=shape,
                 grid_z=0.5 * cell_width if m.dim == 2 else 0.0,
@@ -276,6 +282,15 @@ class Scratch:
                 launch=Launcher(m.device),
             )
 
+    def set_grid_shape(self, shape: tuple, device):
+        """A neighbour search of another shape (the same kind): `Simulation.fit_grid`,
+        tests. The caller clears the launch cache and drops captured graphs."""
+        with wp.ScopedDevice(device):
+            self.grid, self.cells = neighbour_search(shape, self.sphere_x.shape[0], self.cell_width, device,
+                                                     cells=self.cells is not None)
+        self.grid_id = wp.uint64(self.grid.id if self.grid is not None else 0)
+        self.grid_shape = tuple(shape)
+
     def scatter_buffers(self, model: Model):
         """Make the atomic-scatter increments if they are missing (a benchmark of a
         gather run times the scatter iteration too)."""
@@ -287,6 +302,50 @@ class Scratch:
 
 
 # ---------------------------------------------------------------------- detection
+CELL_LIST_ON_CPU = True  # the CPU's neighbour search: the CellList (True) or Warp's HashGrid
+
+
+@dataclass
+class CellList:
+    """The CPU's neighbour search (`kernels/cells.py`): the hash grid's cells, built by one
+    counting sort without the fixed cost of Warp's CPU HashGrid build (two radix passes
+    over 65,536 buckets a build). dims (3,) int: the grid's cells per axis (2D: its layers
+    last); inv_width: 1 / cell width; cell_start (cells + 1,), cell_points (spheres,):
+    cell c's spheres, in index order; cell_fill (cells,), point_cell (spheres,): the
+    build's work arrays."""
+
+    dims: object
+    inv_width: float
+    cell_start: wp.array
+    cell_points: wp.array
+    cell_fill: wp.array
+    point_cell: wp.array
+
+    @staticmethod
+    def allocate(shape: tuple, n_points: int, cell_width: float) -> "CellList":
+        cells = int(np.prod(shape))
+        return CellList(dims=wp.vec3i(*(int(d) for d in shape)), inv_width=1.0 / cell_width,
+                        cell_start=wp.zeros(cells + 1, dtype=int), cell_points=wp.zeros(max(n_points, 1), dtype=int),
+                        cell_fill=wp.zeros(cells, dtype=int), point_cell=wp.zeros(max(n_points, 1), dtype=int))
+
+    def nbytes(self) -> int:
+        return int(sum(a.capacity for a in (self.cell_start, self.cell_points, self.cell_fill, self.point_cell)))
+
+
+def neighbour_search(shape: tuple, n_points: int, cell_width: float, device, cells: bool | None = None) -> tuple:
+    """(grid, cells) of the given shape for the device (the current Warp device's scope):
+    (wp.HashGrid, None) on CUDA, (None, CellList) on the CPU (`CELL_LIST_ON_CPU`); cells
+    forces one kind (True: the cell list, CPU only)."""
+    cpu = wp.get_device(device).is_cpu
+    if cells is None:
+        cells = cpu and CELL_LIST_ON_CPU
+    if cells:
+        if not cpu:
+            raise ValueError(f"the cell list is the CPU's neighbour search (its build is one thread); device {device}")
+        return None, CellList.allocate(shape, n_points, cell_width)
+    return wp.HashGrid(*shape), None
+
+
 GRID_CELLS_PER_SPHERE = 4  # the hash grid's cells at most, per sphere (8 bytes each: cell start and end);
 # a packed column needs about 0.1 cell a sphere, so 4 leave room for a flow to spread 40-fold
 # in volume before its cells alias (and `Simulation.fit_grid` re-fits the grid to the flow)
@@ -356,7 +415,25 @@ def sphere_positions(model: Model, state: State, contacts: Contacts, scratch: Sc
 
 
 def build_grid(model, state, contacts, scratch, settings):
-    scratch.grid.build(scratch.grid_x, scratch.cell_width)
+    """The neighbour search's cells from the grid points: the CPU's cell list, or the
+    hash grid."""
+    cl = scratch.cells
+    if cl is not None:
+        scratch.launch(kcells.build_cells, 1, [scratch.grid_x, cl.inv_width, cl.dims, cl.cell_fill, cl.point_cell,
+                                               cl.cell_start, cl.cell_points])
+    else:
+        scratch.grid.build(scratch.grid_x, scratch.cell_width)
+
+
+def _neighbour_inputs(scratch) -> tuple:
+    """(kernel, its first inputs) of the contact search over the scratch's neighbour search."""
+    cl = scratch.cells
+    if cl is not None:
+        return kd.sphere_contacts_cells, [scratch.grid_id, cl.cell_start, cl.cell_points, cl.dims, cl.inv_width]
+    return kd.sphere_contacts, [scratch.grid_id, scratch.no_cells, scratch.no_cells, _NO_DIMS, 0.0]
+
+
+_NO_DIMS = wp.vec3i(0, 0, 0)  # the hash-grid kernel's unread cell-list dimensions (one object: the launch cache's key)
 
 
 def find_contacts(model, state, contacts, scratch, settings):
@@ -367,9 +444,11 @@ def find_contacts(model, state, contacts, scratch, settings):
     walls = [m.wall_kind, m.wall_normal, m.wall_offset, m.wall_lo, m.wall_hi]
     out = [c.sphere_a, c.partner, c.body_a, c.body_b, c.normal, c.gap, c.point, c.mu, c.roll, c.scene]
 
+    kernel, search = _neighbour_inputs(s)
+
     def pairs(write):
-        s.launch(kd.sphere_contacts, m.n_spheres,
-                 [s.grid_id, settings.cell_order, settings.query_radius, settings.alert, write, c.capacity, m.n_spheres,
+        s.launch(kernel, m.n_spheres,
+                 [*search, settings.cell_order, settings.query_radius, settings.alert, write, c.capacity, m.n_spheres,
                   m.mu, m.mu_r, m.sphere_body, m.sphere_radius, m.body_inv_mass, *walls, m.wall_mu, m.wall_mu_r, s.wall_remove_at, m.n_walls,
                   m.sphere_scene, m.scene_wall_start_dev, s.grid_x, s.sphere_x, c.sphere_start, state.time,
                   c.sphere_count, *out])

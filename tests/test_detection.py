@@ -47,7 +47,12 @@ def brute_force(model, alert):
 
 
 @DIMS
-def test_detection_matches_brute_force(dim, rng):
+@pytest.mark.parametrize("grid", ["fitted", "wrapped"])
+def test_detection_matches_brute_force(dim, grid, rng, monkeypatch):
+    """wrapped: a grid of 2 x 2 (x 2) cells, so every query's box wraps onto itself and
+    the spans are capped (each cell visited once, no duplicate contact)."""
+    if grid == "wrapped":
+        monkeypatch.setattr(stages, "grid_dims", lambda n, d, k, bounds, h: (2, 2, 2) if d == 3 else (2, 2, k))
     b = gw.ModelBuilder(dim=dim, mu=0.3)
     templates = [b.add_shape(random_clump(rng, dim, k), 2000.0) for k in (1, 3, 5)]
     n = 120 if dim == 3 else 300
@@ -266,6 +271,62 @@ def test_grid_dims_span_the_start_box_within_the_cell_budget():
     assert d2[2] == 3 and d2[0] >= 102 and d2[1] >= 32 and d2[0] * d2[1] * 3 <= stages.GRID_CELLS_PER_SPHERE * 5000
 
 
+def test_the_cell_list_places_each_point_in_its_cell_in_index_order(rng):
+    """The CPU's cell list (kernels/cells.py) against NumPy: each cell's points are those
+    whose floor(x / w), wrapped into the grid's dimensions, is that cell, in increasing
+    index; a non-finite point lands in cell 0 instead of writing out of bounds."""
+    import warp as wp
+
+    from grainwarp.kernels import cells as kc
+
+    shape, w = (5, 3, 4), 0.01
+    x = rng.uniform(-0.2, 0.2, size=(500, 3)).astype(np.float32)
+    x[7] = np.nan
+    x[11] = (np.inf, 0.0, -np.inf)
+    cl = stages.CellList.allocate(shape, len(x), w)
+    pts = wp.array(x, dtype=wp.vec3, device="cpu")
+    wp.launch(kc.build_cells, 1, [pts, cl.inv_width, cl.dims, cl.cell_fill, cl.point_cell, cl.cell_start,
+                                  cl.cell_points], device="cpu")
+    start, order = cl.cell_start.numpy(), cl.cell_points.numpy()
+    with np.errstate(invalid="ignore"):
+        ijk = np.floor(x * np.float32(cl.inv_width)).astype(np.float64)
+    ijk = np.where(np.isfinite(ijk), ijk, 0).astype(np.int64) % np.array(shape)
+    cell = (ijk[:, 2] * shape[1] + ijk[:, 1]) * shape[0] + ijk[:, 0]
+    assert cell[7] == 0 and cell[11] == 0
+    assert start[0] == 0 and start[-1] == len(x) and np.all(np.diff(start) >= 0)
+    for c in range(int(np.prod(shape))):
+        np.testing.assert_array_equal(order[start[c]:start[c + 1]], np.nonzero(cell == c)[0])
+
+
+@DIMS
+def test_the_cell_list_gives_the_bits_of_the_hash_grid(dim, monkeypatch):
+    """The CPU's cell list and Warp's HashGrid (CUDA's search, still available on the CPU)
+    find the same contacts, so a rain and collapse on a glued floor (fixed grains) and a
+    two-scene ensemble end with the same bits; the CPU uses the cell list."""
+    from grainwarp.scenes import ColumnSetup, column_collapse, column_ensemble
+
+    def cfg(n, **kw):
+        return ColumnSetup(n_grains=n, diameter=0.005, L0=0.04 if dim == 3 else 0.08, width=0.032, dim=dim, **kw)
+
+    def run(cells):
+        monkeypatch.setattr(stages, "CELL_LIST_ON_CPU", cells)
+        out = []
+        for b, walls in (column_collapse(cfg(50, floor="glued")), column_ensemble(cfg(30), (1, 2))):
+            sim = gw.Simulation(b.finalize("cpu"), dt=2e-4, solver=gw.SolverSettings(tol=1e-3, max_iter=30))
+            assert (sim.scratch.cells is not None) == cells and (sim.scratch.grid is None) == cells
+            sim.step(250)
+            for w in walls if isinstance(walls, list) else [walls]:
+                sim.remove_wall(w["gate"])
+            sim.step(80)
+            assert sim.contacts.count.numpy()[0] > 20
+            out.append(sim.state.numpy())
+        return out
+
+    for a, b in zip(run(True), run(False)):
+        for k in ("x", "q", "v", "w"):
+            np.testing.assert_array_equal(a[k], b[k])
+
+
 def test_a_tall_column_gets_a_grid_as_tall_and_the_contacts_of_the_old_one(monkeypatch):
     """A column 500 layers tall: the grid spans its height (the old cubic grid of
     2 S^(1/3) a side wrapped it) and finds the same contacts, in the same order."""
@@ -338,4 +399,6 @@ def test_a_grid_refitted_to_the_flow_keeps_the_bits_and_spans_where_the_grains_w
     span = np.ceil((x.max(0) - x.min(0) + 2 * b.settings.query_radius) / b.scratch.cell_width)
     assert np.all(np.asarray(b.scratch.grid_shape[:dim]) >= span)
     assert b.scratch.grid_shape != a.scratch.grid_shape  # the box moved: the grid followed it
-    assert b.memory_bytes()["grid"] == 8 * int(np.prod(b.scratch.grid_shape))
+    # the CPU's cell list, refitted too: a start and a fill per cell (and the end), two ints a sphere
+    assert b.scratch.cells.cell_fill.shape[0] == int(np.prod(b.scratch.grid_shape))
+    assert b.memory_bytes()["grid"] == 8 * int(np.prod(b.scratch.grid_shape)) + 4 + 8 * b.model.n_spheres

@@ -95,8 +95,7 @@ def test_the_contact_list_does_not_depend_on_the_grid():
     sim.step(150)
     ref = sim.detect()
     for g in (8, 31):
-        sim.scratch.grid = gw.stages.wp.HashGrid(g, g, g)
-        sim.scratch.grid_id = gw.stages.wp.uint64(sim.scratch.grid.id)
+        sim.scratch.set_grid_shape((g, g, g), sim.device)
         sim.scratch.launch.clear()
         got = sim.detect()
         for k in ref:

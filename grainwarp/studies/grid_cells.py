@@ -1,6 +1,7 @@
 """Hash-grid cell width: detection time with cells R wide (27 cells per 3D query; the
 first 2D version: disks at z = 0, a grid 3 layers deep) against cells 2.002 R wide (the
-engine's choice: at most 8 cells per 3D query, 4 in 2D), on one settled column each.
+engine's choice: at most 8 cells per 3D query, 4 in 2D), on one settled column each,
+both on Warp's HashGrid (CUDA's search; the CPU's own cell list visits the same cells).
 
     grainwarp study grid_cells [--grains 300] [--repeats 300]
 """
@@ -49,8 +50,11 @@ def main(argv=None):
             gn = int(np.clip(np.ceil(np.sqrt(n)), 8, 2048))
             grid = wp.HashGrid(gn, gn, 3)
             narrow = replace(sim.scratch, grid=grid, grid_id=wp.uint64(grid.id), cell_width=R, grid_z=0.0)
+        narrow = replace(narrow, cells=None)  # on the HashGrid, whatever the CPU's own search
+        wide_grid = wp.HashGrid(*sim.scratch.grid_shape)
+        wide = replace(sim.scratch, grid=wide_grid, grid_id=wp.uint64(wide_grid.id), cells=None)
         times, counts = {}, {}
-        for label, scratch in (("cells R", narrow), ("cells 2.002 R", sim.scratch)):
+        for label, scratch in (("cells R", narrow), ("cells 2.002 R", wide)):
             args = (sim.model, sim.state, sim.contacts, scratch, sim.settings)
             stages.detect(*args)
             counts[label] = int(sim.contacts.count.numpy()[0])

@@ -37,7 +37,8 @@ def main(argv=None):
     sim.step(a.settle)
     spent, calls = collections.Counter(), collections.Counter()
     scratch = sim.scratch
-    launch, build = scratch.launch, scratch.grid.build
+    launch = scratch.launch
+    grid = scratch.grid  # the HashGrid (None on the CPU: its cell list's build is a launch, timed as one)
 
     def timed_launch(kernel, dim, inputs):
         t = time.perf_counter()
@@ -52,14 +53,18 @@ def main(argv=None):
         calls["HashGrid.build"] += 1
 
     timed_launch.clear = launch.clear  # buffer regrowth clears the launch cache
-    scratch.launch, scratch.grid.build = timed_launch, timed_build
+    scratch.launch = timed_launch
+    if grid is not None:
+        build = grid.build
+        grid.build = timed_build
     try:
         t = time.perf_counter()
         sim.step(a.steps)
         wall = time.perf_counter() - t
     finally:
         scratch.launch = launch
-        del scratch.grid.build
+        if grid is not None:
+            del grid.build
     s = sim.stats.arrays()
     print(f"{a.steps / wall:.1f} steps/s, {s['iterations'][-a.steps:].mean():.1f} sweeps/step, "
           f"{s['contacts'][-1]} contacts")

@@ -1,0 +1,39 @@
+#!/bin/sh
+# The device call of 2026-12-18 (session 20), after `sh .devwarp/b/install.sh` and the Dask
+# wheels. Results in $OUT. Items, in the order ITEMS gives, each cut at its share of DEADLINE_S:
+#   cudatests   every CUDA test (tests/test_cuda.py, the immersed grains', the checkpoint's):
+#               the contact kernel now shares its pair test with the CPU's cell-list variant
+#   fluidcost   the immersed step's cost split at 1e4, 1e5, 1e6 spheres (issue 17, item 6)
+#   solvechoice the pressure solve matrix-free against a warp.sparse BSR matrix (issue 17, item 1)
+#   big         `grainwarp bench` at 1e7 rods (issue 16)
+#   shuffle     1e6 rods, lattice and shuffled numbering, the shuffled run re-sorted (issue 16)
+#   target      issue 12's 20,000-rod collapse target (docs/gpu/issue12.sh PART=3)
+#   sweeps      issue 15's 3D validation sweep (docs/gpu/validation_3d.toml) until the deadline
+# e.g. ITEMS="cudatests fluidcost solvechoice big shuffle" DEADLINE_S=540 sh docs/gpu/session20.sh
+[ -e grainwarp/kernels ] || ln -s ../kernels grainwarp/kernels
+export PYTHONUNBUFFERED=1 PYTHONPATH=/tmp/site:$PWD
+O=${OUT:-results/gpu20}; mkdir -p $O
+t0=$(date +%s)
+D=${DEADLINE_S:-540}
+left() { echo $(( D - ($(date +%s) - t0) )); }
+cap() { l=$(left); [ $l -lt 1 ] && l=1; [ $1 -lt $l ] && echo $1 || echo $l; }
+run() {  # seconds name command...: run, log and time it
+  s=$1; n=$2; shift 2
+  timeout $(cap $s) "$@" > $O/$n.txt 2>&1
+  echo "$n rc $? at $(( $(date +%s) - t0 )) s" >> $O/times.txt
+}
+cudatests() { run 150 tests_cuda python3 -m pytest -q -o addopts=-ra -p no:cacheprovider tests/test_cuda.py \
+                tests/test_fluid.py tests/test_fluid_walls.py tests/test_checkpoint.py -k cuda; }
+fluidcost() { run 150 fluid_cost python3 docs/gpu/fluid_cost.py $O/fluid_cost.json 1e4 1e5 1e6; }
+solvechoice() { run 90 pressure_solve python3 docs/bench/pressure_solve_choice.py $O/pressure_solve.json 1e4 1e5 1e6; }
+big() { run 150 bench_1e7 python3 -m grainwarp.cli bench --device cuda:0 --sizes 1e7 --steps 3 --reps 2 --out $O/bench_1e7.json; }
+shuffle() { run 70 bench_1e6 python3 -m grainwarp.cli bench --device cuda:0 --sizes 1e6 --shuffle-at 1e6 --steps 5 --reps 3 \
+              --out $O/bench_1e6.json; }
+target() { mkdir -p $O/issue12; (export OUT=$O/issue12 PART=3; run 570 issue12_target sh docs/gpu/issue12.sh); }
+sweeps() { w=$(( $(left) - 30 )); [ $w -gt 60 ] && run $w sweep_validation_3d python3 -m grainwarp.cli sweep \
+             docs/gpu/validation_3d.toml --out /tmp/validation_3d --workers 2;
+           [ -d /tmp/validation_3d ] && python3 docs/gpu/gather_points.py /tmp/validation_3d $O/points_validation_3d.h5 >> $O/times.txt 2>&1;
+           for f in sweep.csv sweep_summary.csv; do [ -f /tmp/validation_3d/$f ] && cp /tmp/validation_3d/$f $O/validation_3d_$f; done; }
+nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv > $O/gpu.txt 2>&1
+for item in ${ITEMS:-cudatests fluidcost solvechoice big shuffle}; do $item; done
+cat $O/times.txt; tail -n 4 $O/*.txt
