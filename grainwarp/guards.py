@@ -15,7 +15,6 @@ from .model import quat_rotate_np
 from .stats import travel
 
 
-
 def kinetic_energy(model, s: dict, rows=slice(None)) -> float:
     """Translational + rotational kinetic energy (float64) of the bodies `rows` (a slice or
     an index array) of the state snapshot s, whose rows are in model's numbering: a
@@ -29,6 +28,7 @@ def kinetic_energy(model, s: dict, rows=slice(None)) -> float:
         wb = quat_rotate_np(s["q"][rows] * np.array([-1, -1, -1, 1.0]), s["w"][rows])  # body-frame spin
         rot = np.sum(inertia * wb**2)
     return float(0.5 * np.sum(m * np.sum(s["v"][rows] ** 2, 1)) + 0.5 * rot)
+
 
 class RunChecks:
     """The guards' thresholds and checks (mixed into Simulation)."""
