@@ -9,6 +9,8 @@
 #   shuffle     1e6 rods, lattice and shuffled numbering, the shuffled run re-sorted (issue 16)
 #   target      issue 12's 20,000-rod collapse target (docs/gpu/issue12.sh PART=3)
 #   sweeps      issue 15's 3D validation sweep (docs/gpu/validation_3d.toml) until the deadline
+#   trees       `grainwarp bench` at 1e5 and 1e6 rods of 04bc286 (.base/04bc286, carried: before the
+#               contact kernel's pair test moved into detection.pair_candidate) and of this tree
 # e.g. ITEMS="cudatests fluidcost solvechoice big shuffle" DEADLINE_S=540 sh docs/gpu/session20.sh
 [ -e grainwarp/kernels ] || ln -s ../kernels grainwarp/kernels
 export PYTHONUNBUFFERED=1 PYTHONPATH=/tmp/site:$PWD
@@ -34,6 +36,15 @@ sweeps() { w=$(( $(left) - 30 )); [ $w -gt 60 ] && run $w sweep_validation_3d py
              docs/gpu/validation_3d.toml --out /tmp/validation_3d --workers 2;
            [ -d /tmp/validation_3d ] && python3 docs/gpu/gather_points.py /tmp/validation_3d $O/points_validation_3d.h5 >> $O/times.txt 2>&1;
            for f in sweep.csv sweep_summary.csv; do [ -f /tmp/validation_3d/$f ] && cp /tmp/validation_3d/$f $O/validation_3d_$f; done; }
+trees() {
+  for t in 04bc286 . 04bc286 .; do
+    n=$( [ $t = . ] && echo head || echo $t ); d=$( [ $t = . ] && echo . || echo .base/$t )
+    [ -e $d/grainwarp/kernels ] || ln -s ../kernels $d/grainwarp/kernels
+    (cd $d && PYTHONPATH=/tmp/site:$PWD timeout $(cap 80) python3 -m grainwarp.cli bench --device cuda:0 --sizes 1e5,1e6 \
+       --steps 5 --reps 3 --out $(cd $O && pwd)/tree_${n}_$(date +%s).json) > $O/tree_$n.txt 2>&1
+    echo "tree $n rc $? at $(( $(date +%s) - t0 )) s" >> $O/times.txt
+  done
+}
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv > $O/gpu.txt 2>&1
 for item in ${ITEMS:-cudatests fluidcost solvechoice big shuffle}; do $item; done
 cat $O/times.txt; tail -n 4 $O/*.txt
