@@ -318,7 +318,7 @@ def test_the_cell_list_gives_the_bits_of_the_hash_grid(dim, monkeypatch):
             for w in walls if isinstance(walls, list) else [walls]:
                 sim.remove_wall(w["gate"])
             sim.step(80)
-            assert sim.contacts.count.numpy()[0] > 20
+            assert sim.contacts.count.numpy()[0] > 20  # grains in contact (the 2D ensemble has the fewest: 27)
             out.append(sim.state.numpy())
         return out
 
