@@ -40,6 +40,35 @@ def fit_orientation(theta: np.ndarray) -> dict:
     }
 
 
+def orientation_in_plane(axes: np.ndarray, plane=None) -> dict:
+    """The P(theta) fit of `fit_orientation` from the flow plane's block of the orientation
+    tensor <u u> of the unit grain axes u, instead of the projected angles: each grain
+    counts with its axis's squared length in the plane (u_x^2 + u_z^2 in 3D), so that a
+    rod lying across the channel, whose projected angle is ill-defined, weighs nothing
+    instead of voting for a random angle. With M = <u u>: C = M_xx - M_zz, S = 2 M_xz,
+    a = 2 sqrt(C^2 + S^2) / (M_xx + M_zz), theta* = atan2(S, C) / 2. Also the axes' share
+    out of the plane, out_of_plane = 1 - (M_xx + M_zz) (<u_y^2> in 3D: 1/3 for isotropic
+    axes, 1 for rods all across the channel, 0 in 2D). Axes in the plane (2D) give
+    fit_orientation's a and theta* exactly. a_stderr is sqrt(2 / n_eff), n_eff =
+    (sum w)^2 / sum w^2 the weights' effective count."""
+    u = np.asarray(axes, dtype=np.float64)
+    if len(u) == 0:
+        return {"a": float("nan"), "theta_star": float("nan"), "out_of_plane": float("nan"), "n": 0,
+                "a_stderr": float("nan")}
+    u = u / np.linalg.norm(u, axis=1, keepdims=True)
+    if plane is None:
+        plane = (0, 1) if u.shape[1] == 2 else (0, 2)
+    x, z = u[:, plane[0]], u[:, plane[1]]
+    w = x * x + z * z
+    if w.sum() <= 0.0:
+        return {"a": float("nan"), "theta_star": float("nan"), "out_of_plane": 1.0, "n": int(len(u)),
+                "a_stderr": float("nan")}
+    C, S = float(np.sum(x * x - z * z) / w.sum()), float(np.sum(2.0 * x * z) / w.sum())
+    return {"a": 2.0 * float(np.hypot(C, S)), "theta_star": float(np.mod(0.5 * np.arctan2(S, C), np.pi)),
+            "out_of_plane": float(1.0 - w.mean()), "n": int(len(u)),
+            "a_stderr": float(np.sqrt(2.0 * np.sum(w * w)) / w.sum())}
+
+
 def deposit_extent(sphere_x: np.ndarray, sphere_r: np.ndarray, max_gap: float | None = None) -> dict:
     """Extent of the deposit along the flow (x) and its height (the last coordinate: z in
     3D, y in 2D).

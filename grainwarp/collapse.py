@@ -640,13 +640,13 @@ def summarize(sim, run, a, chunk, rest_e, wall, rest_v=float("inf")):
     r = model.sphere_radius.numpy()
     g0 = free_grains(model, st0, r=r)
     H0 = analysis.deposit_extent(g0["x"], g0["r"])["height"]
-    orient0 = orientation(g0)
+    orient0, plane0 = orientation(g0), analysis.orientation_in_plane(g0["axes"])
     settled_stats = run["settled_stats"]
     st = sim.state_in_build_order()
     g = free_grains(model, st, r=r)
     ext = analysis.deposit_extent(g["x"], g["r"])
     surface = analysis.surface_angle(g["x"], g["r"], front=ext["front"])
-    orient = orientation(g)
+    orient, plane = orientation(g), analysis.orientation_in_plane(g["axes"])
     stats = sim.stats.arrays()
     contact_iters = float(np.sum(stats["contacts"].astype(np.float64) * stats["iterations"]))
     sp = free_speeds(sim)  # the final state, one read
@@ -670,6 +670,13 @@ def summarize(sim, run, a, chunk, rest_e, wall, rest_v=float("inf")):
         "orientation_a_final": orient["a"],
         "orientation_theta_star_final": orient["theta_star"],
         "orientation_n": orient["n"],
+        # the same fit from the flow plane's block of <u u> (analysis.orientation_in_plane: rods across the
+        # channel weigh nothing), and the axes' share out of that plane (3D; 0 in 2D)
+        "orientation_a_in_plane_initial": plane0["a"],
+        "orientation_a_in_plane_final": plane["a"],
+        "orientation_theta_star_in_plane_final": plane["theta_star"],
+        "axes_out_of_plane_initial": plane0["out_of_plane"],
+        "axes_out_of_plane_final": plane["out_of_plane"],
         "settle_time": run["t_settle"],
         "settled_at_rest": run.get("settled_at_rest"),  # False: settling stopped at --settle-max (None: not recorded)
         "run_time": run["t_run"],

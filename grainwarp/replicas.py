@@ -48,7 +48,8 @@ PROFILE_BINS = 128
 PROFILE_X = 16.0  # the profile's range in L0
 MEASURES = ("runout", "H_inf_over_L0", "H0_over_L0", "packing_fraction", "t_settle", "t_run",
             "orientation_a_settled", "orientation_theta_star_settled", "orientation_a_final",
-            "orientation_theta_star_final", "z_final", "z_no_rattlers_final", "fabric_anisotropy_final",
+            "orientation_theta_star_final", "orientation_a_in_plane_settled", "orientation_a_in_plane_final",
+            "orientation_theta_star_in_plane_final", "axes_out_of_plane_settled", "axes_out_of_plane_final", "z_final", "z_no_rattlers_final", "fabric_anisotropy_final",
             "sliding_fraction_final", "surface_angle_final", "at_rest", "deposit_at_rest", "front_on_glued_floor")
 
 
@@ -128,7 +129,7 @@ def run(a, defaults: dict) -> dict:
             out["height"][k] = ext["height"] / a.L0
             out["a"][k] = fit["a"]
             out["profile"][k] = profile(g["x"], g["r"], a.L0)
-            out["ext"].append((ext, fit, g))
+            out["ext"].append((ext, fit, analysis.orientation_in_plane(g["axes"]), g))
         return out
 
     t0 = time.perf_counter() - run["wall"]
@@ -160,13 +161,15 @@ def run(a, defaults: dict) -> dict:
                     at_rest, over = mainjob.phase_end(sim.time - start[k], ke[k], rest[k], t_max, a.dt)
                     if not over:
                         continue
-                    ext, fit, g = m["ext"][k]
+                    ext, fit, plane, g = m["ext"][k]
                     elapsed = sim.time - start[k]
                     if phase[k] == 0:
                         H0 = ext["height"]
                         rec[k].update(t_settle=elapsed, H0_over_L0=H0 / a.L0, settled_at_rest=bool(at_rest),
                                       packing_fraction=mainjob.packing_fraction(a, model, H0, model.scene_bodies(k)),
-                                      orientation_a_settled=fit["a"], orientation_theta_star_settled=fit["theta_star"])
+                                      orientation_a_settled=fit["a"], orientation_theta_star_settled=fit["theta_star"],
+                                      orientation_a_in_plane_settled=plane["a"],
+                                      axes_out_of_plane_settled=plane["out_of_plane"])
                         lifts[k] = mainjob.open_gate(a, sim, walls[k])
                         phase[k], start[k] = 1, sim.time
                         rec[k]["t_gate"] = sim.time
@@ -179,6 +182,9 @@ def run(a, defaults: dict) -> dict:
                                       deposit_at_rest=mainjob.deposit_rest(model, st, g, ext["front"], a.rest,
                                                                            a.diameter)["at_rest"],
                                       orientation_a_final=fit["a"], orientation_theta_star_final=fit["theta_star"],
+                                      orientation_a_in_plane_final=plane["a"],
+                                      orientation_theta_star_in_plane_final=plane["theta_star"],
+                                      axes_out_of_plane_final=plane["out_of_plane"],
                                       **{f"{q}_final": float(net[q]) for q in
                                          ("z", "z_no_rattlers", "fabric_anisotropy", "sliding_fraction")})
                         phase[k] = 2
@@ -245,6 +251,10 @@ def summary_text(a, model, res) -> str:
         + ("; " + note if (note := aspect_note(a, res["H0_over_L0_mean"] * a.L0, res["packing_fraction_mean"])) else ""),
         f"orientation a: settled {pm('orientation_a_settled')}, final {pm('orientation_a_final')}; deposit "
         f"coordination {pm('z_final', '.2f')}",
+        *([f"from the flow plane's block of <u u> (rods across the channel weigh nothing): a settled "
+           f"{pm('orientation_a_in_plane_settled')}, final {pm('orientation_a_in_plane_final')}; axes' share out "
+           f"of the plane <u_y^2>: settled {pm('axes_out_of_plane_settled')}, final {pm('axes_out_of_plane_final')}"]
+          if a.dim == 3 and a.aspect > 1 else []),
         f"at rest at the end: {int(round(res['at_rest_mean'] * n))} of {n}"
         + (f" (the connected deposit: {int(round(res['deposit_at_rest_mean'] * n))}; the others' detached grains still "
            "move)" if res.get("deposit_at_rest_mean", 0.0) > res["at_rest_mean"] else "")

@@ -56,7 +56,8 @@ MANIFEST = "sweep.json"
 KIND = "grainwarp sweep"
 # a point's measures carried into the table (a run of replicas: each replica's value)
 REPLICA_MEASURES = ("runout", "H_inf_over_L0", "H0_over_L0", "packing_fraction", "orientation_a_final",
-                    "orientation_theta_star_final", "surface_angle_final")
+                    "orientation_theta_star_final", "orientation_a_in_plane_final", "axes_out_of_plane_final",
+                    "surface_angle_final")
 
 EXAMPLE = '''# grainwarp sweep file: every point is one `grainwarp collapse` run
 # scene = "scene.toml"        # a scene file (relative to this file); default: the main job's defaults

@@ -151,3 +151,36 @@ def test_surface_angle_of_a_heap_with_a_known_slope(dim, theta):
     sx = np.array(pts)
     got = analysis.surface_angle(sx, np.full(len(sx), r))
     assert got["angle"] == pytest.approx(theta, abs=1.0) and got["angle_stderr"] < 0.5 and got["bins"] > 20
+
+
+def test_orientation_in_plane_weighs_out_the_rods_across_the_channel():
+    """In the flow plane it is fit_orientation exactly; half the rods along the flow and half
+    across the channel (tilted by 0.05 in a random direction): the projected angles give a = 1
+    (the across half votes uniformly), the plane's tensor a = 2 to within the tilt's weight and
+    the share out of the plane 1/2; isotropic 3D axes give a ~ 0 and <u_y^2> ~ 1/3."""
+    rng = np.random.default_rng(3)
+    t = rng.uniform(0.0, np.pi, 4000)
+    in_plane = np.c_[np.cos(t), np.zeros_like(t), np.sin(t)]
+    got, ref = analysis.orientation_in_plane(in_plane), analysis.fit_orientation(analysis.orientation_angles(in_plane))
+    assert got["a"] == pytest.approx(ref["a"], abs=1e-12) and got["out_of_plane"] == pytest.approx(0.0, abs=1e-12)
+    assert got["theta_star"] == pytest.approx(ref["theta_star"], abs=1e-9)
+    flat2d = analysis.orientation_in_plane(np.c_[np.cos(t), np.sin(t)])
+    assert flat2d["a"] == pytest.approx(ref["a"], abs=1e-12) and flat2d["out_of_plane"] == 0.0
+
+    n, eps = 2000, 0.05
+    phi = rng.uniform(0.0, 2 * np.pi, n)
+    across = np.c_[eps * np.cos(phi), np.ones(n), eps * np.sin(phi)]
+    along = np.tile([1.0, 0.0, 0.0], (n, 1))
+    mixed = np.r_[along, across]
+    proj = analysis.fit_orientation(analysis.orientation_angles(mixed))
+    assert proj["a"] == pytest.approx(1.0, abs=0.05)  # the across half: uniform projected angles
+    plane = analysis.orientation_in_plane(mixed)
+    w = eps**2 / (1 + eps**2)  # an across rod's weight in the plane
+    assert plane["a"] == pytest.approx(2.0 / (1 + w), abs=2 * w)
+    assert plane["theta_star"] == pytest.approx(0.0, abs=1e-2) or plane["theta_star"] == pytest.approx(np.pi, abs=1e-2)
+    assert plane["out_of_plane"] == pytest.approx(0.5 * (1 - w), abs=1e-9)
+
+    iso = rng.normal(size=(6000, 3))
+    o = analysis.orientation_in_plane(iso)
+    assert o["a"] < 4 * o["a_stderr"] and o["out_of_plane"] == pytest.approx(1 / 3, abs=0.02)
+    assert np.isnan(analysis.orientation_in_plane(np.zeros((0, 3)))["a"])

@@ -29,6 +29,12 @@ def test_main_job_runs_and_writes_its_results(dim, tmp_path):
     res = collapse.main(args)
     assert res["H0"] > 0 and np.isfinite(res["runout"]) and res["orientation_n"] == n
     assert res["deposit_at_rest"] or not res["at_rest"]  # at rest as a whole: the deposit is too
+    assert 0 <= res["orientation_a_in_plane_final"] <= 2
+    if dim == 2:  # axes in the plane: the tensor's fit is the projected one, nothing out of the plane
+        assert res["orientation_a_in_plane_final"] == pytest.approx(res["orientation_a_final"], abs=1e-12)
+        assert res["axes_out_of_plane_final"] == 0.0
+    else:
+        assert 0 < res["axes_out_of_plane_final"] < 1
     assert os.path.getsize(str(tmp_path / "col_series.png")) > 10000  # profiles, L(t), a(t), network
     steps = res["steps"]
     with h5py.File(out) as f:
@@ -493,6 +499,8 @@ def test_replicas_are_the_main_job_of_each_seed_with_their_spread(dim, tmp_path,
         np.testing.assert_array_equal(t["x_done"][40:80], g["final/x"][()])
         np.testing.assert_array_equal(t["q_done"][40:80], g["final/q"][()])
         assert t["runout"][1] == alone["runout"] and t["H0_over_L0"][1] == g["results"].attrs["column_aspect_H0_over_L0"]
+        assert t["orientation_a_in_plane_final"][1] == alone["orientation_a_in_plane_final"]
+        assert t["axes_out_of_plane_final"][1] == alone["axes_out_of_plane_final"]
         ro = t["runout"][()]
         assert res["runout_mean"] == pytest.approx(ro.mean()) and res["runout_std"] == pytest.approx(ro.std(ddof=1))
         assert res["runout_sem"] == pytest.approx(ro.std(ddof=1) / np.sqrt(2))

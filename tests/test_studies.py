@@ -213,13 +213,17 @@ def test_failure_cases(tmp_path):
 
 def test_migflow_compare():
     """Against MigFlow (skipped without it): a 10-disk tower, both codes' worst impulse
-    error and time per step reported; grainwarp's error at its default law tolerance."""
+    error and time per step reported; grainwarp's error at its default law tolerance, at the
+    end and along the transient (every step's exact solution is (mass above) g dt)."""
     pytest.importorskip("migflow")
     out = studies.run("migflow_compare", ["--scenes", "tower", "--dims", "2", "--tower", "10",
                                           "--gw", "gauss_seidel:1e-3", "--mf", "1e-4"])
     rows = out["tower2d"]
     assert [r["code"] for r in rows] == ["grainwarp", "MigFlow"]
     assert rows[0]["error"] < 1e-3 and all(r["settled_ms"] > 0 for r in rows)
+    for r in rows:
+        assert 0 <= r["transient_error_mean"] <= r["transient_error_max"], r
+    assert rows[0]["transient_error_mean"] < 1e-2, rows[0]
 
 
 def test_sweeps_to_error():

@@ -8,8 +8,12 @@ the same scenes, in one run: time per step against accuracy.
 Scenes (r = 5 mm spheres or disks of density 2500, mu 0.5, dt 1e-4 s, gravity 9.81):
 
 - tower: --tower touching spheres on a floor, 1000 steps from rest; accuracy: the worst
-  relative error of the contact impulses against (mass above) g dt at the end, time: the
-  first 200 steps (transient, impulses building up) and the last 200 (settled);
+  relative error of the contact impulses against (mass above) g dt at the end, and the same
+  error after each of the first 200 steps (its mean and maximum over steps 3..200: the
+  spheres start touching and at rest, so (mass above) g dt is every step's exact solution
+  and the transient's accuracy is measured as well as its time; taken in a second, untimed
+  run of the same deterministic scene); time: the first 200 steps (transient, impulses
+  building up) and the last 200 (settled);
 - column: --column spheres on a square lattice with 2 % gaps in a box of 12 x 12 (2D: 40
   wide), rained for 0.05 s (transient: the grains land and rearrange), then run to 0.3 s
   (settled); accuracy: the floor's reaction over the last 50 steps against the grains'
@@ -179,6 +183,18 @@ def _done(rows: list, row: dict):
     print("finished: " + json.dumps(row), flush=True)
 
 
+def transient_errors(make, step, error, steps: int = 200) -> dict:
+    """The tower's worst impulse error after each of the first `steps` steps of a fresh
+    scene (untimed): its mean and maximum over steps 3..steps (the first two are the
+    timings' warm-up)."""
+    scene, errors = make(), []
+    for _ in range(steps):
+        step(scene)
+        errors.append(error(scene))
+    e = np.asarray(errors[2:])
+    return dict(transient_error_mean=float(e.mean()), transient_error_max=float(e.max()))
+
+
 def run_tower(dim: int, n: int, gw_settings, mf_tols) -> list:
     rows = []
     for text, solver in gw_settings:
@@ -187,16 +203,23 @@ def run_tower(dim: int, n: int, gw_settings, mf_tols) -> list:
         first = timed(sim.step, 198)
         sim.step(600)
         last = timed(sim.step, 200)
-        _done(rows, dict(code="grainwarp", setting=text, transient_ms=first, settled_ms=last,
-                         error=towers.impulse_error(sim, n), sweeps=float(np.mean(sim.stats.iterations[-200:]))))
+        row = dict(code="grainwarp", setting=text, transient_ms=first, settled_ms=last,
+                   error=towers.impulse_error(sim, n), sweeps=float(np.mean(sim.stats.iterations[-200:])),
+                   transient_sweeps=float(np.mean(sim.stats.iterations[2:200])))
+        row.update(transient_errors(lambda: gw_scene("tower", dim, n, solver), lambda s: s.step(1),
+                                    lambda s: towers.impulse_error(s, n)))
+        _done(rows, row)
     for tol in mf_tols:
         mf = MigFlowScene("tower", dim, n, tol * R)
         mf.step(2)
         first = timed(mf.step, 198)
         mf.step(600)
         last = timed(mf.step, 200)
-        _done(rows, dict(code="MigFlow", setting=f"tol {tol:g} r", transient_ms=first, settled_ms=last,
-                         error=mf.tower_error(n), sweeps=float("nan")))
+        row = dict(code="MigFlow", setting=f"tol {tol:g} r", transient_ms=first, settled_ms=last,
+                   error=mf.tower_error(n), sweeps=float("nan"), transient_sweeps=float("nan"))
+        row.update(transient_errors(lambda: MigFlowScene("tower", dim, n, tol * R), lambda s: s.step(1),
+                                    lambda s: s.tower_error(n)))
+        _done(rows, row)
     return rows
 
 
@@ -262,11 +285,13 @@ def main(argv=None):
             n = a.tower if scene == "tower" else a.column
             rows = (run_tower if scene == "tower" else run_column)(dim, n, gw_settings, mf_tols)
             results[f"{scene}{dim}d"] = rows
-            what = "worst impulse error" if scene == "tower" else "floor reaction error | rain's deepest overlap / r"
+            what = ("worst impulse error at the end | transient error mean | max" if scene == "tower"
+                    else "floor reaction error | rain's deepest overlap / r")
             print(f"\n{scene} {dim}D, {n} spheres\n\n| code | setting | ms/step transient | ms/step settled | {what} |"
-                  "\n|---|---|---|---|---|" + ("" if scene == "tower" else "---|"))
+                  "\n|---|---|---|---|---|" + ("---|---|" if scene == "tower" else "---|"))
             for r in rows:
-                extra = f" {r['rain_overlap']:.2e} |" if "rain_overlap" in r else ""
+                extra = (f" {r['rain_overlap']:.2e} |" if "rain_overlap" in r else
+                         f" {r['transient_error_mean']:.2e} | {r['transient_error_max']:.2e} |")
                 print(f"| {r['code']} | {r['setting']} | {r['transient_ms']:.3f} | {r['settled_ms']:.3f} | "
                       f"{r['error']:.2e} |{extra}", flush=True)
     if a.out:
