@@ -109,6 +109,11 @@ def parser() -> Parser:
                    help="normal restitution coefficient e of --law restitution (default 0; the quasi-inelastic law "
                         "takes none)")
     p.add_argument("--dt", type=cli_real(0.0, lo_open=True), default=2e-4, help="time step, s")
+    p.add_argument("--alert", type=cli_real(0.0), default=None,
+                   help="gap, m, within which a pair of spheres becomes a contact of the step (default 0.1 of the "
+                        "smallest sphere radius); no grain may move further in one step ((|v| + |w| R) dt <= alert), "
+                        "and a run that breaks the rule says which dt or alert it asks for. A larger alert costs "
+                        "contacts, a smaller dt costs steps")
     p.add_argument("--tol", type=cli_real(0.0), default=1e-3,
                    help="solver tolerance: relative impulse change (--stop change) or law residual in g dt (--stop law)")
     p.add_argument("--stop", choices=("change", "law"), default="change",
@@ -605,7 +610,7 @@ def main(argv=None):
                 at_frame = sim.steps_done == run.get("frame_step", -1)
                 if at_frame:
                     save_checkpoint(sim, ckpt, a, run)
-                hint = "go on with --resume and a smaller --dt" if failed else "go on with the same command and --resume"
+                hint = "go on with --resume and a smaller --dt or a larger --alert" if failed else "go on with the same command and --resume"
                 if not at_frame:
                     hint = (hint + " (it starts from the checkpoint of an earlier frame)" if os.path.exists(ckpt) else
                             "no checkpoint was written yet: run the command again without --resume")

@@ -61,7 +61,7 @@ def solver_settings(a) -> SolverSettings:
 
 def simulation(a, model) -> Simulation:
     return Simulation(model, dt=a.dt, gravity=(0, 0, -9.81) if a.dim == 3 else (0, -9.81), solver=solver_settings(a),
-                      law=a.law, restitution=float(a.restitution or 0.0))
+                      law=a.law, restitution=float(a.restitution or 0.0), alert=a.alert)
 
 
 def free_grains(model, st: dict, scene: int | None = None, r: np.ndarray | None = None,
@@ -226,8 +226,8 @@ DEFAULTS = {"mu_r": 0.0, "mu_r_wall": None, "column_aspect": None, "packing": No
             "restitution": None, "floor": "smooth", "floor_grain": None, "floor_length": None, "gate": "instant",
             "gate_speed": None, "orientation_a": None, "orientation_theta": None, "reorder_every": 0,
             "prepare_mu": None, "fluid_every": 1, "fluid_coupling": "set_i",
-            "fluid_walls": "off", "column_from": None}
-RUN_KEYS_CHANGEABLE = ("dt", "tol", "stop", "method", "order", "max_iter", "relaxation", "no_mass_split",
+            "fluid_walls": "off", "column_from": None, "alert": None}
+RUN_KEYS_CHANGEABLE = ("dt", "alert", "tol", "stop", "method", "order", "max_iter", "relaxation", "no_mass_split",
                        "reference")
 
 
@@ -261,7 +261,7 @@ def resume(a, ckpt, defaults: dict):
     if changed:
         solver = solver_settings(a)
         extra = sim.checkpoint_extra
-        sim = sim.fork(history=True, dt=a.dt, solver=solver)
+        sim = sim.fork(history=True, dt=a.dt, solver=solver, alert=a.alert)
         sim.checkpoint_extra = extra
         print("grainwarp collapse: resuming with " + ", ".join(f"--{k.replace('_', '-')} {new} (was {old})"
               for k, (old, new) in changed.items()), file=sys.stderr)

@@ -28,7 +28,7 @@ SECTIONS = {
     "column": ("L0", "width", "column_aspect", "packing", "floor", "floor_grain", "floor_length", "gate", "gate_speed",
                "column_from"),
     "materials": ("mu", "mu_wall", "prepare_mu", "mu_r", "mu_r_wall", "law", "restitution"),
-    "solver": ("dt", "tol", "stop", "method", "order", "max_iter", "relaxation", "no_mass_split", "reference"),
+    "solver": ("dt", "alert", "tol", "stop", "method", "order", "max_iter", "relaxation", "no_mass_split", "reference"),
     "run": ("settle_max", "run_max", "rest", "rest_speed", "frame_every", "settle_only", "seed", "replicas", "device",
             "reorder_every"),
     "output": ("out", "quiet", "no_network", "checkpoint_every"),

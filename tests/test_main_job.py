@@ -188,8 +188,9 @@ def test_a_resorted_main_job_stopped_and_resumed_gives_the_uninterrupted_bits(tm
 
 
 def test_a_stopped_main_job_resumes_with_a_smaller_time_step(tmp_path):
-    """After a stop (a failure, say) the run can go on from its checkpoint with another dt
-    or solver: said on stderr, the clock and step count go on, the result is complete."""
+    """After a stop (a failure, say) the run can go on from its checkpoint with another dt,
+    alert gap or solver: said on stderr, the clock and step count go on, the result is
+    complete."""
     import signal
 
     out = str(tmp_path / "run.h5")
@@ -197,8 +198,8 @@ def test_a_stopped_main_job_resumes_with_a_smaller_time_step(tmp_path):
     assert code == 143
     with h5py.File(out + ".partial") as f:
         steps_before, t_before = int(f["results"].attrs["steps"]), float(f["results"].attrs["time"])
-    code, err = run_main_job(out, extra=["--resume", "--dt", "1e-4", "--max-iter", "150"])
-    assert code == 0 and "resuming with --dt 0.0001 (was 0.0002), --max-iter 150 (was 100)" in err
+    code, err = run_main_job(out, extra=["--resume", "--dt", "1e-4", "--alert", "3e-4", "--max-iter", "150"])
+    assert code == 0 and "resuming with --dt 0.0001 (was 0.0002), --alert 0.0003 (was None), --max-iter 150 (was 100)" in err
     with h5py.File(out) as f:
         t = f["frames/time"][()]
         assert np.all(np.diff(t) > 0) and f["stats/iterations"].shape[0] > steps_before
@@ -676,3 +677,17 @@ def test_the_deposit_rest_test_leaves_out_grains_that_rolled_away(dim):
     st["v"][1, 0] = 1e-4  # below the rest energy, above a 5e-5 m/s rest speed for 99 % of the grains
     assert mainjob.deposit_rest(model, st, g, ext["front"], rest, 3 * d)["at_rest"]
     assert not mainjob.deposit_rest(model, st, g, ext["front"], rest, 3 * d, rest_speed=5e-5)["at_rest"]
+
+
+def test_the_alert_gap_reaches_the_simulation_and_bad_values_are_refused(tmp_path, capsys):
+    """--alert (solver.alert in a scene file) is the simulation's contact gap; the default is
+    0.1 of the smallest sphere radius; a negative one is refused before any run."""
+    a = collapse.parse(["--grains", "20", "--alert", "4e-4", "--out", str(tmp_path / "a.h5")])
+    sim, _ = collapse.build(a)
+    assert sim.alert == pytest.approx(4e-4)
+    b = collapse.parse(["--grains", "20", "--out", str(tmp_path / "b.h5")])
+    sim_b, _ = collapse.build(b)
+    assert sim_b.alert == pytest.approx(0.1 * sim_b.model.r_min)
+    with pytest.raises(SystemExit):
+        collapse.parse(["--alert", "-1e-3"])
+    assert "--alert" in capsys.readouterr().err
