@@ -7,7 +7,8 @@ Layout (format "grainwarp checkpoint", version 1):
 
     /            attrs: format, version, dim, n_bodies, n_spheres, checksum (SHA-256 of every
                  dataset's bytes, in name order), settings (JSON: dt, gravity, law,
-                 restitution, alert, solver, t0, per_color, cell_order, use_graph),
+                 restitution, alert, overlap_recovery (absent: 0), solver, t0, per_color,
+                 cell_order, use_graph),
                  run (JSON: energy-check and warning state)
     /model/...   every device array of the Model (float32/int32 bits), templates, walls
     /state/...   body_x, body_q, body_v, body_w, body_L, time, body_id (the numbering of a
@@ -213,7 +214,8 @@ def save(sim, path: str, extra: dict | None = None):
         f.attrs.update(format=FORMAT, version=VERSION, dim=sim.model.dim, n_bodies=sim.model.n_bodies,
                        n_spheres=sim.model.n_spheres)
         settings = dict(dt=st.dt, gravity=[float(x) for x in st.gravity], law=sim.law_name,
-                        restitution=st.restitution, alert=st.alert, solver=dataclasses.asdict(st.solver), t0=st.t0,
+                        restitution=st.restitution, alert=st.alert, overlap_recovery=st.overlap_recovery,
+                        solver=dataclasses.asdict(st.solver), t0=st.t0,
                         per_color=st.per_color, cell_order=st.cell_order, use_graph=sim.use_graph)
         f.attrs["settings"] = json.dumps(settings)
         f.attrs["run"] = json.dumps(sim.warning_state(), default=_jsonable)
@@ -305,7 +307,7 @@ def load(simulation_class, path: str, device=None, model=None):
         s = json.loads(f.attrs["settings"])
         sim = simulation_class(model, dt=s["dt"], gravity=s["gravity"], law=s["law"], restitution=s["restitution"],
                          alert=s["alert"], solver=SolverSettings(**s["solver"]), capacity=int(f["warm"].attrs["capacity"]),
-                         use_graph=s["use_graph"])
+                         use_graph=s["use_graph"], overlap_recovery=s.get("overlap_recovery", 0.0))
         sim.settings.t0 = s["t0"]
         sim.settings.per_color = s["per_color"]
         sim.settings.cell_order = s["cell_order"]

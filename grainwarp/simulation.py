@@ -43,9 +43,16 @@ class Simulation(RunChecks):
     """Moreau-Jean NSCD of a Model.
 
     Simulation(model, dt, gravity=None, law='quasi_inelastic', restitution=0.0,
-               alert=None, solver=SolverSettings(), capacity=None, use_graph=None)
+               alert=None, solver=SolverSettings(), capacity=None, use_graph=None,
+               overlap_recovery=0.0)
 
     gravity: (dim,) acceleration, default (0, 0, -9.81) in 3D and (0, -9.81) in 2D.
+    overlap_recovery: in [0, 1], the fraction of each contact's overlap pushed apart within
+    a step (the normal law's bias gains overlap_recovery min(d, 0) / dt,
+    `contact_frame.normal_bias`). 0 (default): the laws as they are, an overlap left by an
+    impact stays (it is not pushed apart, so no energy comes from it); 1: the gap after
+    every step is >= 0 (positions' Signorini condition, as codes with a position-based law
+    have it), at the price of a separation velocity |d| / dt per overlap.
     alert: gap below which a pair becomes a contact (default 0.1 r_min). capacity: initial
     contact capacity (grows automatically). use_graph (default on): after one eager step,
     capture the step as a graph and replay it (a CUDA graph on a GPU; on the CPU Warp's
@@ -60,7 +67,7 @@ class Simulation(RunChecks):
 
     def __init__(self, model: Model, dt: float, gravity=None, law: str = "quasi_inelastic",
                  restitution: float = 0.0, alert: float | None = None, solver: SolverSettings | None = None,
-                 capacity: int | None = None, use_graph: bool | None = None):
+                 capacity: int | None = None, use_graph: bool | None = None, overlap_recovery: float = 0.0):
         if not isinstance(model, Model):
             raise InputError(f"model must be a grainwarp Model (ModelBuilder.finalize), got {type(model).__name__}")
         dt = real("dt", dt, lo=0.0, lo_open=True)
@@ -73,6 +80,7 @@ class Simulation(RunChecks):
         g = vector("gravity", gravity, dim)
         law_code = Law.from_name(choice("law", law, [x.name.lower() for x in Law]))
         restitution = real("restitution", restitution, 0.0, 1.0)
+        overlap_recovery = real("overlap_recovery", overlap_recovery, 0.0, 1.0)
         if restitution != 0.0 and law_code != Law.RESTITUTION:
             raise InputError(f"restitution = {restitution:g} is used only with law='restitution' (law={law!r} "
                              "ignores it): pass law='restitution' or leave restitution at 0")
@@ -104,7 +112,7 @@ class Simulation(RunChecks):
         self._warned = set()
         self.settings = StepSettings(
             dt=dt, gravity=(wp.vec3 if dim == 3 else wp.vec2)(*g.astype(np.float32)), law=law_code,
-            restitution=float(restitution), alert=alert, query_radius=2.0 * model.r_max + alert, solver=solver,
+            restitution=float(restitution), alert=alert, overlap_recovery=float(overlap_recovery), query_radius=2.0 * model.r_max + alert, solver=solver,
             v_ref=self._reference_velocity(solver, g, dt), history=self.HISTORY)
         with wp.ScopedDevice(self.device):
             self.state = model.state()
@@ -549,7 +557,7 @@ class Simulation(RunChecks):
         st = self.settings
         kw = dict(dt=st.dt, gravity=tuple(float(x) for x in st.gravity), law=Law(st.law).name.lower(),
                   restitution=st.restitution, alert=st.alert, solver=st.solver, capacity=self.contacts.capacity,
-                  use_graph=self.use_graph)
+                  use_graph=self.use_graph, overlap_recovery=st.overlap_recovery)
         unknown = sorted(set(changes) - set(kw))
         if unknown:
             raise ValueError(f"fork() takes {sorted(kw)}, got {unknown}")

@@ -145,6 +145,7 @@ class StepSettings:
     law: Law
     restitution: float
     alert: float
+    overlap_recovery: float
     query_radius: float
     solver: SolverSettings
     v_ref: float = 1.0
@@ -486,7 +487,8 @@ def prepare_contacts(model, state, contacts, scratch, settings):
     s.launch(kbc.fill_body_contacts, C, [c.count, c.body_a, c.body_b, c.body_start, c.body_fill, c.body_list])
     s.launch(kbc.sort_body_contacts, m.n_bodies, [c.body_start, c.body_count, c.body_list])
     s.launch(kbc.entry_slots, m.n_bodies, [c.body_start, c.body_count, c.body_list, c.slot_a, c.slot_b])
-    s.launch(kcf.prepare_contacts, C, [settings.dt, int(settings.law), settings.restitution, m.body_inv_mass, c.count,
+    s.launch(kcf.prepare_contacts, C, [settings.dt, int(settings.law), settings.restitution,
+             settings.overlap_recovery, m.body_inv_mass, c.count,
              state.body_x, state.body_v, state.body_w, s.inv_I_world, c.sphere_a, c.partner, c.body_a, c.body_b,
              c.normal, c.gap, c.point, c.prev_sphere_start, c.prev_sphere_count, c.prev_partner, c.prev_P_world,
              int(sv.warm_start), int(sv.mass_split), c.body_count, c.tangent, c.r_a, c.r_b, c.W, c.Ws, c.bias, c.P,

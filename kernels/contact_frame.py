@@ -24,16 +24,21 @@ from .enums import Law
 
 
 @wp.func
-def normal_bias(law: int, restitution: float, dt: float, d: float, un0: float):
+def normal_bias(law: int, restitution: float, recovery: float, dt: float, d: float, un0: float):
     """The normal term of the local problem, q_n = U_free,n + bias, fixed for the step:
     - Law.QUASI_INELASTIC: bias = max(d, 0) / dt (a gap may close within the step; an
       overlap is not pushed apart);
     - Law.RESTITUTION: for contacts that close within the step (d + dt U^-_n <= 0, U^-_n the
       normal velocity at the start of the step), bias = e min(U^-_n, 0), i.e.
-      U^+_n + e U^-_n >= 0; other contacts follow the quasi-inelastic law."""
+      U^+_n + e U^-_n >= 0; other contacts follow the quasi-inelastic law.
+    recovery (Simulation's overlap_recovery, in [0, 1]) adds recovery min(d, 0) / dt to
+    either: an overlap d < 0 must open at recovery |d| / dt, so that the fraction recovery
+    of it is gone by the end of the step (1: the gap after the step is >= 0, a Signorini
+    condition on positions; 0, the default: the laws above)."""
+    push = recovery * wp.min(d, 0.0) / dt
     if law == Law.RESTITUTION and d + dt * un0 <= 0.0:
-        return restitution * wp.min(un0, 0.0)
-    return wp.max(d, 0.0) / dt
+        return restitution * wp.min(un0, 0.0) + push
+    return wp.max(d, 0.0) / dt + push
 
 
 @wp.func
@@ -50,6 +55,7 @@ def prepare_contacts(
     dt: float,
     law: int,
     restitution: float,
+    recovery: float,
     # Model:
     body_inv_mass: wp.array(dtype=float),
     # Data in:
@@ -119,7 +125,7 @@ def prepare_contacts(
     c_W[c] = sym_pack(W)
     c_Ws[c] = sym_pack(Ws)
     un0 = wp.dot(n, relative_velocity(ba, bb, ra, rb, body_v, body_w))
-    c_bias[c] = normal_bias(law, restitution, dt, c_gap[c], un0)
+    c_bias[c] = normal_bias(law, restitution, recovery, dt, c_gap[c], un0)
     # warm start: same sphere pair last step, impulse re-expressed in the new frame
     # (the moment impulse: the part of last step's in the new tangent plane)
     P = type(n)(0.0)

@@ -65,6 +65,10 @@ def test_a_checkpoint_reuses_a_given_model_and_refuses_another(tmp_path):
     sim.save_checkpoint(tmp_path / "a.h5")
     again = gw.Simulation.load_checkpoint(tmp_path / "a.h5", model=sim.model)
     assert again.model is sim.model and again.steps_done == 5 and again.time == sim.time
+    assert again.settings.overlap_recovery == 0.0
+    pushed = sim.fork(overlap_recovery=0.5)  # the law's settings travel with the checkpoint
+    pushed.save_checkpoint(tmp_path / "b.h5")
+    assert gw.Simulation.load_checkpoint(tmp_path / "b.h5", model=sim.model).settings.overlap_recovery == 0.5
     other, _ = small_column(3, n=21)
     with pytest.raises(CheckpointError, match="another model"):
         gw.Simulation.load_checkpoint(tmp_path / "a.h5", model=other.model)

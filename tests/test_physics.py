@@ -273,6 +273,37 @@ def test_restitution_bounce(dim, e):
 
 
 @DIMS
+@pytest.mark.parametrize("law", ["quasi_inelastic", "restitution"])
+def test_overlap_recovery_pushes_that_fraction_of_an_overlap_apart_in_one_step(dim, law):
+    """Two balls overlapping by d at rest, no gravity: after one step their gap is
+    (1 - overlap_recovery) of the overlap (0: it stays; 1: it is gone), the separation
+    speed is recovery |d| / dt shared by the equal masses, momentum is kept, and then the
+    pair stays apart without further push; a ball resting on the floor with an overlap
+    lifts by the same fraction. Out of [0, 1] is refused."""
+    r, d, dt = 0.01, 2e-4, 1e-4
+    for rec in (0.0, 0.5, 1.0):
+        b = gw.ModelBuilder(dim=dim, mu=0.3)
+        t = b.add_shape(ball(dim, r), 2500.0)
+        b.add_grain(t, vec(dim, 0.0, 0.05))
+        b.add_grain(t, vec(dim, 2 * r - d, 0.05))
+        b.add_grain(t, vec(dim, 0.2, r - d))  # on the floor
+        add_floor(b)
+        sim = gw.Simulation(b.finalize("cpu"), dt=dt, gravity=vec(dim, 0.0, 0.0), law=law, overlap_recovery=rec)
+        sim.step(1)
+        st = sim.state.numpy()
+        gap = st["x"][1, 0] - st["x"][0, 0] - 2 * r
+        assert gap == pytest.approx(-(1 - rec) * d, abs=2e-7), (rec, gap)
+        assert st["v"][1, 0] == pytest.approx(0.5 * rec * d / dt, rel=1e-3, abs=1e-6)
+        assert st["v"][0, 0] + st["v"][1, 0] == pytest.approx(0.0, abs=1e-6)
+        assert st["x"][2, -1] - r == pytest.approx(-(1 - rec) * d, abs=2e-7)
+        sim.step(5)
+        st2 = sim.state.numpy()
+        np.testing.assert_allclose(st2["v"][:2, 0], st["v"][:2, 0], atol=1e-6)  # nothing more once apart
+    with pytest.raises(InputError, match="overlap_recovery"):
+        gw.Simulation(sim.model, dt=dt, overlap_recovery=1.5)
+
+
+@DIMS
 def test_gate_removal_releases_a_grain_that_a_box_then_stops(dim):
     b = gw.ModelBuilder(dim=dim, mu=0.3)
     t = b.add_shape(ball(dim, 0.005), 2500.0)

@@ -24,12 +24,7 @@ from grainwarp.studies import migflow_compare as mc
 
 
 def settings(text):
-    out = []
-    for item in text.split(","):
-        method, tol, *order = item.split(":")
-        out.append((item, SolverSettings(method=method, tol=float(tol), max_iter=200, stop="law",
-                                         order=order[0] if order else "color")))
-    return out
+    return [(item, *mc.parse_setting(item)) for item in text.split(",")]
 
 
 def detect_ms(dim, n, repeats=50):

@@ -21,8 +21,9 @@ Scenes (r = 5 mm spheres or disks of density 2500, mu 0.5, dt 1e-4 s, gravity 9.
   (sphere-sphere, floor, walls, from the positions every 10 steps, in r: the quantity
   MigFlow's tolerance bounds), time: each phase.
 
-grainwarp runs its settings (`--gw`: METHOD:TOL[:ORDER], stop="law", 200 sweeps; the step
-captured as a CPU graph); MigFlow its tolerances (`--mf`: the interpenetration tolerance
+grainwarp runs its settings (`--gw`: METHOD:TOL[:ORDER][:rFRACTION], stop="law", 200
+sweeps, rFRACTION the Simulation's overlap_recovery, e.g. gauss_seidel:1e-3:symmetric:r1;
+the step captured as a CPU graph); MigFlow its tolerances (`--mf`: the interpenetration tolerance
 of `ParticleProblem.iterate`, in units of r). Prints one table per scene and dimension and
 writes OUT.json.
 """
@@ -74,9 +75,10 @@ def lattice(dim: int, n: int) -> tuple[np.ndarray, float]:
 
 
 # ---------------------------------------------------------------------- grainwarp side
-def gw_scene(scene: str, dim: int, n: int, solver: SolverSettings) -> Simulation:
+def gw_scene(scene: str, dim: int, n: int, solver: SolverSettings, overlap_recovery: float = 0.0) -> Simulation:
     if scene == "tower":
-        return towers.tower(dim, n, solver, dt=DT, r=R)
+        sim = towers.tower(dim, n, solver, dt=DT, r=R)
+        return sim.fork(overlap_recovery=overlap_recovery) if overlap_recovery else sim
     pos, width = lattice(dim, n)
     b = ModelBuilder(dim=dim, mu=MU)
     t = b.add_shape(sphere(R) if dim == 3 else disk(R), RHO)
@@ -87,7 +89,7 @@ def gw_scene(scene: str, dim: int, n: int, solver: SolverSettings) -> Simulation
         e = np.eye(dim)[axis]
         (b.add_plane if dim == 3 else b.add_line)(e, np.zeros(dim), mu=MU)
         (b.add_plane if dim == 3 else b.add_line)(-e, width * e, mu=MU)
-    return Simulation(b.finalize("cpu"), dt=DT, solver=solver)
+    return Simulation(b.finalize("cpu"), dt=DT, solver=solver, overlap_recovery=overlap_recovery)
 
 
 def gw_floor_force(sim: Simulation) -> float:
@@ -195,10 +197,19 @@ def transient_errors(make, step, error, steps: int = 200) -> dict:
     return dict(transient_error_mean=float(e.mean()), transient_error_max=float(e.max()))
 
 
+def parse_setting(text: str) -> tuple:
+    """METHOD:TOL[:ORDER][:rFRACTION] -> (SolverSettings with stop="law", overlap_recovery)."""
+    method, tol, *rest = text.split(":")
+    recovery = [float(x[1:]) for x in rest if x.startswith("r")]
+    order = [x for x in rest if not x.startswith("r")]
+    return (SolverSettings(method=method, tol=float(tol), max_iter=200, stop="law", order=order[0] if order else "color"),
+            recovery[0] if recovery else 0.0)
+
+
 def run_tower(dim: int, n: int, gw_settings, mf_tols) -> list:
     rows = []
-    for text, solver in gw_settings:
-        sim = gw_scene("tower", dim, n, solver)
+    for text, solver, rec in gw_settings:
+        sim = gw_scene("tower", dim, n, solver, rec)
         sim.step(2)  # the eager step and the capture, outside the timing
         first = timed(sim.step, 198)
         sim.step(600)
@@ -206,7 +217,7 @@ def run_tower(dim: int, n: int, gw_settings, mf_tols) -> list:
         row = dict(code="grainwarp", setting=text, transient_ms=first, settled_ms=last,
                    error=towers.impulse_error(sim, n), sweeps=float(np.mean(sim.stats.iterations[-200:])),
                    transient_sweeps=float(np.mean(sim.stats.iterations[2:200])))
-        row.update(transient_errors(lambda: gw_scene("tower", dim, n, solver), lambda s: s.step(1),
+        row.update(transient_errors(lambda: gw_scene("tower", dim, n, solver, rec), lambda s: s.step(1),
                                     lambda s: towers.impulse_error(s, n)))
         _done(rows, row)
     for tol in mf_tols:
@@ -251,8 +262,8 @@ def run_column(dim: int, n: int, gw_settings, mf_tols) -> list:
         _done(rows, dict(code=code, setting=setting, transient_ms=rain, settled_ms=settled,
                          error=abs(float(np.mean(forces)) - weight) / weight, rain_overlap=worst / R))
 
-    for text, solver in gw_settings:
-        sim = gw_scene("column", dim, n, solver)
+    for text, solver, rec in gw_settings:
+        sim = gw_scene("column", dim, n, solver, rec)
         measure("grainwarp", text, sim.step, lambda: gw_floor_force(sim), lambda: sim.state.body_x.numpy())
     for tol in mf_tols:
         mf = MigFlowScene("column", dim, n, tol * R)
@@ -268,7 +279,7 @@ def main(argv=None):
     p.add_argument("--tower", type=int, default=40)
     p.add_argument("--column", type=int, default=1000, help="spheres (disks) of the lattice column")
     p.add_argument("--gw", default="jacobi:1e-3,gauss_seidel:1e-3,gauss_seidel:1e-4",
-                   help="grainwarp METHOD:TOL[:ORDER] settings (stop='law', 200 sweeps; ORDER: "
+                   help="grainwarp METHOD:TOL[:ORDER][:rFRACTION] settings (stop='law', 200 sweeps; ORDER: "
                         "SolverSettings.order of gauss_seidel, color or symmetric)")
     p.add_argument("--mf", default="1e-4,1e-5,1e-6", help="MigFlow tolerances, in r")
     p.add_argument("--out", default=None)
@@ -276,8 +287,7 @@ def main(argv=None):
     _migflow()
     gw_settings = []
     for item in a.gw.split(","):
-        method, tol, *order = item.split(":")
-        gw_settings.append((item, SolverSettings(method=method, tol=float(tol), order=order[0] if order else "color")))
+        gw_settings.append((item, *parse_setting(item)))
     mf_tols = [float(x) for x in a.mf.split(",")]
     results = {}
     for scene in a.scenes.split(","):
