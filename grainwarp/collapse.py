@@ -91,6 +91,13 @@ def parser() -> Parser:
     p.add_argument("--gate", choices=("instant", "lift"), default="instant",
                    help="instant: the gate plane vanishes; lift: a plate of fixed spheres rises at --gate-speed "
                         "(grains leave under its edge, rub on its face) and stops once it has cleared the column")
+    p.add_argument("--rain", choices=("lattice", "random"), default="lattice",
+                   help="how the grains start: lattice, a cell as wide as a grain's longest extent each (long rods "
+                        "in 3D rain from many times the column's height); random, the same orientations placed one "
+                        "by one at random, none touching, in a box sized for --rain-fraction")
+    p.add_argument("--rain-fraction", type=cli_real(0.0, 0.5, lo_open=True), default=0.25,
+                   help="--rain random: the solid fraction the rain's box is first sized for (it grows where the "
+                        "grains find no room)")
     p.add_argument("--gate-speed", type=cli_real(0.0, lo_open=True), default=None,
                    help="lifting speed of --gate lift, m/s (default 1)")
     p.add_argument("--mu", type=cli_real(0.0, 10.0), default=0.4, help="grain-grain friction")

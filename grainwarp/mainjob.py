@@ -51,7 +51,7 @@ def column_setup(a, seed=None) -> ColumnSetup:
                        orientation_a=a.orientation_a or 0.0, orientation_theta=a.orientation_theta or 0.0,
                        size_spread=a.size_spread,
                        size_classes=a.size_classes, floor=a.floor, floor_grain=a.floor_grain,
-                       floor_length=a.floor_length, gate=a.gate)
+                       floor_length=a.floor_length, gate=a.gate, rain=a.rain, rain_fraction=a.rain_fraction)
 
 
 def solver_settings(a) -> SolverSettings:
@@ -226,7 +226,8 @@ DEFAULTS = {"mu_r": 0.0, "mu_r_wall": None, "column_aspect": None, "packing": No
             "restitution": None, "floor": "smooth", "floor_grain": None, "floor_length": None, "gate": "instant",
             "gate_speed": None, "orientation_a": None, "orientation_theta": None, "reorder_every": 0,
             "prepare_mu": None, "fluid_every": 1, "fluid_coupling": "set_i",
-            "fluid_walls": "off", "column_from": None, "alert": None}
+            "fluid_walls": "off", "column_from": None, "alert": None,
+            "rain": "lattice", "rain_fraction": 0.25}
 RUN_KEYS_CHANGEABLE = ("dt", "alert", "tol", "stop", "method", "order", "max_iter", "relaxation", "no_mass_split",
                        "reference")
 

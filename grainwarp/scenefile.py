@@ -26,7 +26,7 @@ SECTIONS = {
     "grains": ("dim", "grains", "shape", "sh_set", "aspect", "spheres", "diameter", "size_spread", "size_classes", "orientation",
                "orientation_a", "orientation_theta"),
     "column": ("L0", "width", "column_aspect", "packing", "floor", "floor_grain", "floor_length", "gate", "gate_speed",
-               "column_from"),
+               "rain", "rain_fraction", "column_from"),
     "materials": ("mu", "mu_wall", "prepare_mu", "mu_r", "mu_r_wall", "law", "restitution"),
     "solver": ("dt", "alert", "tol", "stop", "method", "order", "max_iter", "relaxation", "no_mass_split", "reference"),
     "run": ("settle_max", "run_max", "rest", "rest_speed", "frame_every", "settle_only", "seed", "replicas", "device",

@@ -41,7 +41,12 @@ class ColumnSetup:
     over [1 - w, 1 + w] times diameter (and length, at the same aspect ratio; a given shape
     scaled as a whole, `Shape.scaled`), in size_classes classes of equal width (one template
     each, at the class's middle size), each grain's class drawn at random; the rain lattice
-    is that of the largest class. 0: one size."""
+    is that of the largest class. 0: one size.
+
+    rain: "lattice" (default): the grains start on the lattices above, a cell as wide as a
+    grain's longest extent each (for long rods in 3D a rain many times taller than the
+    column); "random": the same orientations, the grains placed one by one at random in a
+    box sized for the solid fraction rain_fraction (`rain.random_rain`), none touching."""
 
     n_grains: int = 300
     aspect_ratio: float = 3.0
@@ -66,6 +71,8 @@ class ColumnSetup:
     floor_grain: float | None = None  # the glued spheres' diameter (None: diameter)
     floor_length: float | None = None  # the glued layer's length along x from the back wall (None: 12 L0)
     gate: str = "instant"  # "lift": a plate of fixed spheres to be lifted (`gate_plate`) instead of the gate plane
+    rain: str = "lattice"  # "random": each grain's orientation as on the lattice, its place drawn at random (`rain`)
+    rain_fraction: float = 0.25  # rain "random": the solid fraction the rain's box is first sized for
 
     ORIENTATIONS = ("lying", "flow", "across", "standing", "isotropic", "given")
 
@@ -243,13 +250,18 @@ def _lift(setup) -> float:
     return (setup.floor_grain or setup.diameter) if setup.floor == "glued" else 0.0
 
 
-def _add_cyclic(b, setup, pos, rng=None, **orient):
-    """Grain k gets template k mod T (T shapes), or with a size spread a size class drawn
-    at random (rng), in one add_grains call per template."""
+def grain_classes(setup, n: int, rng=None) -> np.ndarray:
+    """Grain k's template: k mod T (T shapes), or with a size spread a size class drawn at
+    random (rng)."""
+    T = len(setup.grain_shapes())
+    return rng.integers(0, T, n) if setup.size_spread > 0 else np.arange(n) % T
+
+
+def _add_cyclic(b, setup, pos, rng=None, classes=None, **orient):
+    """Grain k gets template classes[k] (default `grain_classes`), in one add_grains call
+    per template."""
     ts = [b.add_shape(s, setup.density) for s in setup.grain_shapes()]
-    k = np.arange(len(pos))
-    if setup.size_spread > 0:
-        k = rng.integers(0, len(ts), len(pos))
+    k = grain_classes(setup, len(pos), rng) if classes is None else classes
     for i, t in enumerate(ts):
         sel = k % len(ts) == i
         if sel.any():
@@ -362,6 +374,21 @@ def rain_positions_2d(setup: ColumnSetup, rng: np.random.Generator):
     return pos, rng.uniform(0, 2 * np.pi, setup.n_grains)
 
 
+def _random_rain(setup, pos, turns, lo, hi, rng):
+    """(pos, classes): the lattice's positions and classes left to `_add_cyclic` (rain
+    "lattice"), or the grains' classes drawn and their places drawn at random (rain
+    "random", `rain.random_rain`) with the lattice's orientations."""
+    if setup.rain == "lattice":
+        return pos, None
+    if setup.rain != "random":
+        raise ValueError(f"rain must be 'lattice' or 'random', got {setup.rain!r}")
+    from .rain import random_rain
+
+    classes = grain_classes(setup, len(pos), rng)
+    return random_rain(setup.grain_shapes(), classes, turns, lo, hi, float(setup.rain_fraction), rng,
+                       gap=0.02 * setup.max_diameter()), classes
+
+
 def column_collapse(setup: ColumnSetup):
     """Builder for the column: returns (builder, walls) with walls a dict of wall ids
     (floor, back, side0, side1, gate)."""
@@ -381,8 +408,9 @@ def column_collapse(setup: ColumnSetup):
     wm = dict(mu=setup.mu_wall, mu_r=setup.mu_r_wall)
     rods = setup.shape is None and setup.aspect_ratio > 1
     pos, quat = rain_positions(setup, rng) if rods else rain_positions_shape(setup, rng)
+    pos, classes = _random_rain(setup, pos, quat, (0.0, 0.0), (setup.L0, setup.width), rng)
     pos[:, 2] += _lift(setup)
-    _add_cyclic(b, setup, pos, rng, quat=quat)
+    _add_cyclic(b, setup, pos, rng, classes, quat=quat)
     _add_floor_grains(b, setup)
     walls = {
         "floor": b.add_plane((0, 0, 1), (0, 0, 0), name="floor", **wm),
@@ -411,8 +439,9 @@ def _column_collapse_2d(setup: ColumnSetup, rng):
     b = ModelBuilder(dim=2, mu=setup.mu, mu_r=setup.mu_r)
     wm = dict(mu=setup.mu_wall, mu_r=setup.mu_r_wall)
     pos, angle = rain_positions_2d(setup, rng)
+    pos, classes = _random_rain(setup, pos, angle, (0.0,), (setup.L0,), rng)
     pos[:, 1] += _lift(setup)
-    _add_cyclic(b, setup, pos, rng, angle=angle)
+    _add_cyclic(b, setup, pos, rng, classes, angle=angle)
     _add_floor_grains(b, setup)
     walls = {
         "floor": b.add_line((0, 1), (0, 0), name="floor", **wm),

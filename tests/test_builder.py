@@ -304,6 +304,38 @@ def test_a_size_spread_rains_grains_of_every_class_and_none_touch(dim, aspect, o
     np.testing.assert_array_equal(one.x0, again.x0)
 
 
+@pytest.mark.parametrize("dim,aspect,orientation", [(3, 6.0, "isotropic"), (3, 3.0, "standing"), (3, 1.0, None),
+                                                    (2, 3.0, "isotropic"), (2, 1.0, None)])
+def test_a_random_rain_keeps_the_lattices_orientations_and_gaps_in_a_lower_box(dim, aspect, orientation):
+    """ColumnSetup.rain = "random": the same grains (classes) at the lattice rain's
+    orientations, bit for bit, placed at random with every sphere pair at least 2 % of a
+    diameter apart (brute force) and inside the walls; for rods of aspect 6 in 3D a rain
+    many times lower than the lattice's; a bad rain or fraction is refused."""
+    from grainwarp.scenes import ColumnSetup, column_collapse
+
+    base = dict(n_grains=120, aspect_ratio=aspect, n_spheres=11 if aspect == 6 else 3, diameter=0.005, L0=0.06,
+                width=0.04, dim=dim, orientation=orientation, size_spread=0.2, seed=4)
+    lat = column_collapse(ColumnSetup(**base))[0].finalize("cpu")
+    rnd = column_collapse(ColumnSetup(rain="random", **base))[0].finalize("cpu", overlap_tol=0.0)
+    np.testing.assert_array_equal(rnd.q0, lat.q0)
+    x = rnd.sphere_world(rnd.x0, rnd.q0)[:, :dim].astype(np.float64)
+    r = rnd.sphere_radius.numpy().astype(np.float64)
+    body = rnd.sphere_body.numpy()
+    dist = np.linalg.norm(x[:, None] - x[None], axis=-1) - r[:, None] - r[None]
+    other = body[:, None] != body[None]
+    assert dist[other].min() >= 0.02 * ColumnSetup(**base).max_diameter() - 1e-6  # the gap: 2 % of the largest class's d
+    assert (x[:, 0] - r).min() > 0 and (x[:, 0] + r).max() < 0.06 and (x[:, -1] - r).min() > 0
+    if dim == 3:
+        assert (x[:, 1] - r).min() > 0 and (x[:, 1] + r).max() < 0.04
+    top = lambda m: float(m.x0[:, -1].max())  # noqa: E731
+    if aspect == 6.0:
+        assert top(rnd) < 0.25 * top(lat)
+    with pytest.raises(ValueError, match="rain"):
+        column_collapse(ColumnSetup(rain="poured", **base))
+    with pytest.raises(ValueError, match="rain_fraction"):
+        column_collapse(ColumnSetup(rain="random", rain_fraction=0.8, **base))
+
+
 def test_size_spread_is_checked():
     from grainwarp import shapes
     from grainwarp.scenes import ColumnSetup, column_collapse

@@ -691,3 +691,21 @@ def test_the_alert_gap_reaches_the_simulation_and_bad_values_are_refused(tmp_pat
     with pytest.raises(SystemExit):
         collapse.parse(["--alert", "-1e-3"])
     assert "--alert" in capsys.readouterr().err
+
+
+def test_the_random_rain_is_a_command_line_choice(tmp_path, capsys):
+    """--rain random (column.rain) reaches the column's set-up with --rain-fraction; the
+    default is the lattice; a fraction outside (0, 0.5] is refused before any run."""
+    from grainwarp import mainjob
+
+    args = ["--grains", "30", "--aspect", "6", "--spheres", "7", "--orientation", "isotropic", "--out", str(tmp_path / "r.h5")]
+    lattice = collapse.parse(args)
+    rnd = collapse.parse(args + ["--rain", "random", "--rain-fraction", "0.2"])
+    assert mainjob.column_setup(lattice).rain == "lattice"
+    setup = mainjob.column_setup(rnd)
+    assert (setup.rain, setup.rain_fraction) == ("random", 0.2)
+    top = [float(collapse.build(a)[0].state.numpy()["x"][:, -1].max()) for a in (lattice, rnd)]
+    assert top[1] < 0.5 * top[0]
+    with pytest.raises(SystemExit):
+        collapse.parse(args + ["--rain-fraction", "0.7"])
+    assert "--rain-fraction" in capsys.readouterr().err
