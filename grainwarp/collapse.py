@@ -652,13 +652,13 @@ def summarize(sim, run, a, chunk, rest_e, wall, rest_v=float("inf")):
     r = model.sphere_radius.numpy()
     g0 = free_grains(model, st0, r=r)
     H0 = analysis.deposit_extent(g0["x"], g0["r"])["height"]
-    orient0, plane0 = orientation(g0), analysis.orientation_in_plane(g0["axes"])
+    orient0, in_plane0 = orientation(g0), analysis.orientation_in_plane(g0["axes"])
     settled_stats = run["settled_stats"]
     st = sim.state_in_build_order()
     g = free_grains(model, st, r=r)
     ext = analysis.deposit_extent(g["x"], g["r"])
     surface = analysis.surface_angle(g["x"], g["r"], front=ext["front"])
-    orient, plane = orientation(g), analysis.orientation_in_plane(g["axes"])
+    orient, in_plane = orientation(g), analysis.orientation_in_plane(g["axes"])
     stats = sim.stats.arrays()
     contact_iters = float(np.sum(stats["contacts"].astype(np.float64) * stats["iterations"]))
     sp = free_speeds(sim)  # the final state, one read
@@ -684,11 +684,11 @@ def summarize(sim, run, a, chunk, rest_e, wall, rest_v=float("inf")):
         "orientation_n": orient["n"],
         # the same fit from the flow plane's block of <u u> (analysis.orientation_in_plane: rods across the
         # channel weigh nothing), and the axes' share out of that plane (3D; 0 in 2D)
-        "orientation_a_in_plane_initial": plane0["a"],
-        "orientation_a_in_plane_final": plane["a"],
-        "orientation_theta_star_in_plane_final": plane["theta_star"],
-        "axes_out_of_plane_initial": plane0["out_of_plane"],
-        "axes_out_of_plane_final": plane["out_of_plane"],
+        "orientation_a_in_plane_initial": in_plane0["a"],
+        "orientation_a_in_plane_final": in_plane["a"],
+        "orientation_theta_star_in_plane_final": in_plane["theta_star"],
+        "axes_out_of_plane_initial": in_plane0["out_of_plane"],
+        "axes_out_of_plane_final": in_plane["out_of_plane"],
         "settle_time": run["t_settle"],
         "settled_at_rest": run.get("settled_at_rest"),  # False: settling stopped at --settle-max (None: not recorded)
         "run_time": run["t_run"],
@@ -745,7 +745,10 @@ def summarize(sim, run, a, chunk, rest_e, wall, rest_v=float("inf")):
         f"deposit surface at {surface['angle']:.1f} +- {surface['angle_stderr']:.1f} deg",
         f"orientation P(theta) fit ({plane} plane): settled a = {orient0['a']:.3f}, theta* = "
         f"{np.degrees(orient0['theta_star']):.1f} deg; final a = {orient['a']:.3f}, theta* = "
-        f"{np.degrees(orient['theta_star']):.1f} deg (n = {orient['n']}, stderr of a ~ {orient['a_stderr']:.2f})",
+        f"{np.degrees(orient['theta_star']):.1f} deg (n = {orient['n']}, stderr of a ~ {orient['a_stderr']:.2f})"
+        + (f"; from the plane's block of <u u> (rods across the channel weigh nothing): settled a = "
+           f"{in_plane0['a']:.3f}, final a = {in_plane['a']:.3f}; the axes' share out of the plane <u_y^2> "
+           f"{in_plane0['out_of_plane']:.2f} -> {in_plane['out_of_plane']:.2f}" if a.dim == 3 and a.aspect > 1 else ""),
         (f"settled column read from {a.column_from} (settled there in {run['column_from_settle_time']:.3g} s): "
          if a.column_from else "settled column: ") +
         f"{settled_stats['iterations_mean']:.1f} {a.method} sweeps/step, residual <= "
