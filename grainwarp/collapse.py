@@ -120,7 +120,8 @@ def parser() -> Parser:
                    help="gap, m, within which a pair of spheres becomes a contact of the step (default 0.1 of the "
                         "smallest sphere radius); no grain may move further in one step ((|v| + |w| R) dt <= alert), "
                         "and a run that breaks the rule says which dt or alert it asks for. A larger alert costs "
-                        "contacts, a smaller dt costs steps")
+                        "contacts and its early contacts may stop fast-turning grains that would pass each other "
+                        "(rods of aspect 6 in docs/validation.md); a smaller dt costs steps")
     p.add_argument("--tol", type=cli_real(0.0), default=1e-3,
                    help="solver tolerance: relative impulse change (--stop change) or law residual in g dt (--stop law)")
     p.add_argument("--stop", choices=("change", "law"), default="change",

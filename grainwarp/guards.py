@@ -128,7 +128,8 @@ class RunChecks:
             if travel[k] > self.alert:
                 cause += (f"; the fastest grain moved {travel[k]:.3g} in one step, more than the alert gap "
                           f"{self.alert:.3g} within which contacts are found (the rule (|v| + |w| R) dt <= alert asks "
-                          f"for dt <= {self.dt * self.alert / travel[k]:.3g}, or a larger alert)")
+                          f"for dt <= {self.dt * self.alert / travel[k]:.3g}, or a larger alert, whose early contacts may stop "
+                          "fast-turning grains that would pass each other: check it against a smaller dt)")
             warnings.warn(f"overlap {worst:.3g} (= {worst / (2.0 * self.model.r_min):.1%} of the smallest sphere "
                           f"diameter) by step {first}: {cause}", RuntimeWarning, stacklevel=4)  # the caller of step()
 
