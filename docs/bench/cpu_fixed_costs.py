@@ -21,19 +21,12 @@ from grainwarp import stages
 from grainwarp.simulation import SolverSettings
 from grainwarp.studies import migflow_compare as mc
 from grainwarp.studies import towers
+from grainwarp.studies.grid_cells import per_call
 
 
 @wp.kernel
 def _bump(a: wp.array(dtype=float)):
     a[wp.tid()] += 1.0
-
-
-def per_call(fn, n):
-    fn()
-    t = time.perf_counter()
-    for _ in range(n):
-        fn()
-    return (time.perf_counter() - t) / n
 
 
 def main():
