@@ -618,7 +618,8 @@ def main(argv=None):
                 at_frame = sim.steps_done == run.get("frame_step", -1)
                 if at_frame:
                     save_checkpoint(sim, ckpt, a, run)
-                hint = "go on with --resume and a smaller --dt or a larger --alert" if failed else "go on with the same command and --resume"
+                hint = ("go on with --resume and a smaller --dt or a larger --alert" if failed else
+                        "go on with the same command and --resume")
                 if not at_frame:
                     hint = (hint + " (it starts from the checkpoint of an earlier frame)" if os.path.exists(ckpt) else
                             "no checkpoint was written yet: run the command again without --resume")

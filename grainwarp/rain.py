@@ -64,6 +64,16 @@ class _Spheres:
         self.n = first + len(radii)
 
 
+def _place(placed, rng, c_lo, c_hi, local, r, gap):
+    """A centre drawn uniformly in [c_lo, c_hi] whose spheres clear the placed ones, within
+    TRIES draws, or None."""
+    for _ in range(TRIES):
+        c = rng.uniform(c_lo, c_hi)
+        if placed.clear(c + local, r, gap):
+            return c
+    return None
+
+
 def random_rain(shapes, classes: np.ndarray, turns: np.ndarray, box_lo, box_hi, fraction: float,
                 rng: np.random.Generator, gap: float, z0: float = 0.0) -> np.ndarray:
     """Centres (the shape frames' origins, n x dim) of grains placed one by one at random.
@@ -94,16 +104,12 @@ def random_rain(shapes, classes: np.ndarray, turns: np.ndarray, box_lo, box_hi, 
         if np.any(c_hi[:-1] < c_lo[:-1]):
             raise ValueError(f"a grain of template {k} in this orientation does not fit between the walls "
                              f"({lo} to {hi})")
-        while True:
-            top = max(z0 + height - (local[:, -1] + r).max(), c_lo[-1])
-            for _ in range(TRIES):
-                c = rng.uniform(c_lo, np.r_[c_hi[:-1], top])
-                if placed.clear(c + local, r, gap):
-                    break
-            else:
+        c = None
+        while c is None:
+            c = _place(placed, rng, c_lo, np.r_[c_hi[:-1], max(z0 + height - (local[:, -1] + r).max(), c_lo[-1])],
+                       local, r, gap)
+            if c is None:
                 height *= GROW
-                continue
-            break
         placed.add(c + local, r)
         out[i] = c
     return out

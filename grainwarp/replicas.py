@@ -49,7 +49,8 @@ PROFILE_X = 16.0  # the profile's range in L0
 MEASURES = ("runout", "H_inf_over_L0", "H0_over_L0", "packing_fraction", "t_settle", "t_run",
             "orientation_a_settled", "orientation_theta_star_settled", "orientation_a_final",
             "orientation_theta_star_final", "orientation_a_in_plane_settled", "orientation_a_in_plane_final",
-            "orientation_theta_star_in_plane_final", "axes_out_of_plane_settled", "axes_out_of_plane_final", "z_final", "z_no_rattlers_final", "fabric_anisotropy_final",
+            "orientation_theta_star_in_plane_final", "axes_out_of_plane_settled", "axes_out_of_plane_final",
+            "z_final", "z_no_rattlers_final", "fabric_anisotropy_final",
             "sliding_fraction_final", "surface_angle_final", "at_rest", "deposit_at_rest", "front_on_glued_floor")
 
 

@@ -374,7 +374,7 @@ def rain_positions_2d(setup: ColumnSetup, rng: np.random.Generator):
     return pos, rng.uniform(0, 2 * np.pi, setup.n_grains)
 
 
-def _random_rain(setup, pos, turns, lo, hi, rng):
+def _rain_places(setup, pos, turns, lo, hi, rng):
     """(pos, classes): the lattice's positions and classes left to `_add_cyclic` (rain
     "lattice"), or the grains' classes drawn and their places drawn at random (rain
     "random", `rain.random_rain`) with the lattice's orientations."""
@@ -408,7 +408,7 @@ def column_collapse(setup: ColumnSetup):
     wm = dict(mu=setup.mu_wall, mu_r=setup.mu_r_wall)
     rods = setup.shape is None and setup.aspect_ratio > 1
     pos, quat = rain_positions(setup, rng) if rods else rain_positions_shape(setup, rng)
-    pos, classes = _random_rain(setup, pos, quat, (0.0, 0.0), (setup.L0, setup.width), rng)
+    pos, classes = _rain_places(setup, pos, quat, (0.0, 0.0), (setup.L0, setup.width), rng)
     pos[:, 2] += _lift(setup)
     _add_cyclic(b, setup, pos, rng, classes, quat=quat)
     _add_floor_grains(b, setup)
@@ -439,7 +439,7 @@ def _column_collapse_2d(setup: ColumnSetup, rng):
     b = ModelBuilder(dim=2, mu=setup.mu, mu_r=setup.mu_r)
     wm = dict(mu=setup.mu_wall, mu_r=setup.mu_r_wall)
     pos, angle = rain_positions_2d(setup, rng)
-    pos, classes = _random_rain(setup, pos, angle, (0.0,), (setup.L0,), rng)
+    pos, classes = _rain_places(setup, pos, angle, (0.0,), (setup.L0,), rng)
     pos[:, 1] += _lift(setup)
     _add_cyclic(b, setup, pos, rng, classes, angle=angle)
     _add_floor_grains(b, setup)

@@ -112,7 +112,8 @@ class Simulation(RunChecks):
         self._warned = set()
         self.settings = StepSettings(
             dt=dt, gravity=(wp.vec3 if dim == 3 else wp.vec2)(*g.astype(np.float32)), law=law_code,
-            restitution=float(restitution), alert=alert, overlap_recovery=float(overlap_recovery), query_radius=2.0 * model.r_max + alert, solver=solver,
+            restitution=float(restitution), alert=alert, overlap_recovery=float(overlap_recovery),
+            query_radius=2.0 * model.r_max + alert, solver=solver,
             v_ref=self._reference_velocity(solver, g, dt), history=self.HISTORY)
         with wp.ScopedDevice(self.device):
             self.state = model.state()
