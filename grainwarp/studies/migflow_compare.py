@@ -13,7 +13,8 @@ Scenes (r = 5 mm spheres or disks of density 2500, mu 0.5, dt 1e-4 s, gravity 9.
   spheres start touching and at rest, so (mass above) g dt is every step's exact solution
   and the transient's accuracy is measured as well as its time; taken in a second, untimed
   run of the same deterministic scene); time: the first 200 steps (transient, impulses
-  building up) and the last 200 (settled);
+  building up) and the last 200 (settled); grainwarp's rows also give the transient's mean
+  sweeps per step and how many of steps 3..200 stopped at the sweep cap (MigFlow: -1);
 - column: --column spheres on a square lattice with 2 % gaps in a box of 12 x 12 (2D: 40
   wide), rained for 0.05 s (transient: the grains land and rearrange), then run to 0.3 s
   (settled); accuracy: the floor's reaction over the last 50 steps against the grains'
@@ -216,7 +217,8 @@ def run_tower(dim: int, n: int, gw_settings, mf_tols) -> list:
         last = timed(sim.step, 200)
         row = dict(code="grainwarp", setting=text, transient_ms=first, settled_ms=last,
                    error=towers.impulse_error(sim, n), sweeps=float(np.mean(sim.stats.iterations[-200:])),
-                   transient_sweeps=float(np.mean(sim.stats.iterations[2:200])))
+                   transient_sweeps=float(np.mean(sim.stats.iterations[2:200])),
+                   transient_capped=int(np.sum(np.asarray(sim.stats.iterations[2:200]) >= solver.max_iter)))
         row.update(transient_errors(lambda: gw_scene("tower", dim, n, solver, rec), lambda s: s.step(1),
                                     lambda s: towers.impulse_error(s, n)))
         _done(rows, row)
@@ -227,7 +229,8 @@ def run_tower(dim: int, n: int, gw_settings, mf_tols) -> list:
         mf.step(600)
         last = timed(mf.step, 200)
         row = dict(code="MigFlow", setting=f"tol {tol:g} r", transient_ms=first, settled_ms=last,
-                   error=mf.tower_error(n), sweeps=float("nan"), transient_sweeps=float("nan"))
+                   error=mf.tower_error(n), sweeps=float("nan"), transient_sweeps=float("nan"),
+                   transient_capped=-1)
         row.update(transient_errors(lambda: MigFlowScene("tower", dim, n, tol * R), lambda s: s.step(1),
                                     lambda s: s.tower_error(n)))
         _done(rows, row)
