@@ -45,6 +45,32 @@ def test_tower_at_the_default_settings_gets_k_m_g_dt(dim, n, steps, bound):
 
 
 @DIMS
+def test_a_towers_first_step_solves_its_float32_gaps_not_k_m_g_dt(dim):
+    """A tower placed touching starts with gaps of float32 round-off (a few 1e-9 m at
+    r = 5 mm), and the quasi-inelastic law lets a gap d close at d / dt: at dt = 1e-4 s
+    that is a few % of g dt, so the first step's exact solution (the float64 solve of the
+    engine's own problem, `towers.step_reference`) is not k m g dt. The engine converges to
+    that solution. With r = 0.5 m every centre and gap is exact in float32, and the
+    reference is k m g dt."""
+    n = 10
+    for r, gap_effect in ((0.5, False), (0.005, True)):
+        sim = towers.tower(dim, n, gw.SolverSettings(method="gauss_seidel", tol=1e-6, max_iter=3000),
+                           dt=DT, r=r)
+        ref = towers.step_reference(sim)
+        c = sim.contact_arrays(("body_a", "body_b", "gap"))
+        lower = np.where(c["body_b"] < 0, -1, np.minimum(c["body_a"], c["body_b"]))
+        kmg = (n - 1 - lower) * float(sim.model.body_mass_host[0]) * towers.G * DT
+        sim.step(1)
+        P = sim.contact_arrays(("P",))["P"][:, 0]
+        assert np.max(np.abs(P - ref) / kmg) < 1e-4  # converged to the step's solution
+        if gap_effect:
+            assert np.abs(c["gap"]).max() > 0
+            assert np.max(np.abs(ref - kmg) / kmg) > 0.01
+        else:
+            assert np.all(c["gap"] == 0) and np.max(np.abs(ref - kmg) / kmg) < 1e-6
+
+
+@DIMS
 def test_the_law_residual_shows_what_the_change_test_hides(dim):
     """Stopping on the change between sweeps at tol 1e-4 leaves a 40-tower's impulses off
     while each step 'converges'; the reported law residual says so, and the law test,

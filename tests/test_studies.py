@@ -214,7 +214,8 @@ def test_failure_cases(tmp_path):
 def test_migflow_compare():
     """Against MigFlow (skipped without it): a 10-disk tower, both codes' worst impulse
     error and time per step reported; grainwarp's error at its default law tolerance, at the
-    end and along the transient (every step's exact solution is (mass above) g dt)."""
+    end and along the transient (against (mass above) g dt, and for grainwarp against the float64
+    solution of each step's own problem)."""
     pytest.importorskip("migflow")
     out = studies.run("migflow_compare", ["--scenes", "tower", "--dims", "2", "--tower", "10",
                                           "--gw", "gauss_seidel:1e-3", "--mf", "1e-4"])
@@ -224,6 +225,12 @@ def test_migflow_compare():
     for r in rows:
         assert 0 <= r["transient_error_mean"] <= r["transient_error_max"], r
     assert rows[0]["transient_error_mean"] < 1e-2, rows[0]
+    # grainwarp's steps against the float64 solution of their own problems: closer than
+    # to (mass above) g dt, whose distance from those solutions is reported too
+    g = rows[0]
+    assert 0 <= g["transient_solver_error_mean"] <= g["transient_solver_error_max"] < 1e-2, g
+    assert 0 < g["transient_reference_error_mean"] <= g["transient_reference_error_max"], g
+    assert "transient_solver_error_mean" not in rows[1]
 
 
 def test_sweeps_to_error():

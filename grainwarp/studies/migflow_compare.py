@@ -11,8 +11,12 @@ Scenes (r = 5 mm spheres or disks of density 2500, mu 0.5, dt 1e-4 s, gravity 9.
   relative error of the contact impulses against (mass above) g dt at the end, and the same
   error after each of the first 200 steps (its mean and maximum over steps 3..200: the
   spheres start touching and at rest, so (mass above) g dt is every step's exact solution
-  and the transient's accuracy is measured as well as its time; taken in a second, untimed
-  run of the same deterministic scene); time: the first 200 steps (transient, impulses
+  up to round-off of the positions; taken in a second, untimed run of the same
+  deterministic scene; for grainwarp also the error against the float64 solution of each
+  step's own problem, `towers.step_reference`, and that solution's distance from (mass
+  above) g dt: grainwarp's float32 positions leave gaps of a few 1e-9 m, which the
+  quasi-inelastic law may close within a step, so its first steps' exact solutions are
+  not (mass above) g dt); time: the first 200 steps (transient, impulses
   building up) and the last 200 (settled); grainwarp's rows also give the transient's mean
   sweeps per step and how many of steps 3..200 stopped at the sweep cap (MigFlow: -1);
 - column: --column spheres on a square lattice with 2 % gaps in a box of 12 x 12 (2D: 40
@@ -186,16 +190,28 @@ def _done(rows: list, row: dict):
     print("finished: " + json.dumps(row), flush=True)
 
 
-def transient_errors(make, step, error, steps: int = 200) -> dict:
+def transient_errors(make, step, error, steps: int = 200, reference=None, solver_error=None) -> dict:
     """The tower's worst impulse error after each of the first `steps` steps of a fresh
     scene (untimed): its mean and maximum over steps 3..steps (the first two are the
-    timings' warm-up)."""
-    scene, errors = make(), []
+    timings' warm-up). With `reference(scene)` (the exact solution of the step about to
+    run) and `solver_error(scene, ref)`, also the error against that solution
+    (transient_solver_error_*) and the solution's own distance from (mass above) g dt
+    (transient_reference_error_*): grainwarp's float32 gaps make the two differ."""
+    scene, errors, solver, ref_errors = make(), [], [], []
     for _ in range(steps):
+        ref = reference(scene) if reference else None
         step(scene)
         errors.append(error(scene))
-    e = np.asarray(errors[2:])
-    return dict(transient_error_mean=float(e.mean()), transient_error_max=float(e.max()))
+        if ref is not None:
+            solver.append(solver_error(scene, ref))
+            ref_errors.append(towers.reference_error(scene, ref))
+    out = {}
+    for name, values in (("transient_error", errors), ("transient_solver_error", solver),
+                         ("transient_reference_error", ref_errors)):
+        if values:
+            e = np.asarray(values[2:])
+            out.update({f"{name}_mean": float(e.mean()), f"{name}_max": float(e.max())})
+    return out
 
 
 def parse_setting(text: str) -> tuple:
@@ -220,7 +236,8 @@ def run_tower(dim: int, n: int, gw_settings, mf_tols) -> list:
                    transient_sweeps=float(np.mean(sim.stats.iterations[2:200])),
                    transient_capped=int(np.sum(np.asarray(sim.stats.iterations[2:200]) >= solver.max_iter)))
         row.update(transient_errors(lambda: gw_scene("tower", dim, n, solver, rec), lambda s: s.step(1),
-                                    lambda s: towers.impulse_error(s, n)))
+                                    lambda s: towers.impulse_error(s, n), reference=towers.step_reference,
+                                    solver_error=towers.solver_error))
         _done(rows, row)
     for tol in mf_tols:
         mf = MigFlowScene("tower", dim, n, tol * R)
@@ -298,13 +315,16 @@ def main(argv=None):
             n = a.tower if scene == "tower" else a.column
             rows = (run_tower if scene == "tower" else run_column)(dim, n, gw_settings, mf_tols)
             results[f"{scene}{dim}d"] = rows
-            what = ("worst impulse error at the end | transient error mean | max" if scene == "tower"
+            what = ("worst impulse error at the end | transient error mean | max | against each step's "
+                    "float64 solution, mean | max" if scene == "tower"
                     else "floor reaction error | rain's deepest overlap / r")
             print(f"\n{scene} {dim}D, {n} spheres\n\n| code | setting | ms/step transient | ms/step settled | {what} |"
-                  "\n|---|---|---|---|---|" + ("---|---|" if scene == "tower" else "---|"))
+                  "\n|---|---|---|---|---|" + ("---|---|---|---|" if scene == "tower" else "---|"))
             for r in rows:
+                solver = (f" {r['transient_solver_error_mean']:.2e} | {r['transient_solver_error_max']:.2e} |"
+                          if "transient_solver_error_mean" in r else " - | - |")
                 extra = (f" {r['rain_overlap']:.2e} |" if "rain_overlap" in r else
-                         f" {r['transient_error_mean']:.2e} | {r['transient_error_max']:.2e} |")
+                         f" {r['transient_error_mean']:.2e} | {r['transient_error_max']:.2e} |" + solver)
                 print(f"| {r['code']} | {r['setting']} | {r['transient_ms']:.3f} | {r['settled_ms']:.3f} | "
                       f"{r['error']:.2e} |{extra}", flush=True)
     if a.out:

@@ -47,6 +47,58 @@ def impulse_error(sim: Simulation, n: int) -> float:
     return float(np.max(np.abs(c["P"][:, 0] - expect) / expect))
 
 
+def step_reference(sim: Simulation) -> np.ndarray:
+    """The normal impulses that solve, in float64, the problem of the step about to run
+    (`assemble.assemble`: the engine's own gaps, normals and free velocities), in the
+    contact order of that step. Towers only: every contact on the tower's axis, so the
+    tangential rows carry nothing and the problem is the normal LCP
+    W_nn P + q_n >= 0, P >= 0, complementary. W_nn is symmetric positive definite here
+    (a chain standing on the floor), so the LCP is the bound-constrained minimum of
+    P^T W P / 2 + q^T P, solved exactly by the active-set NNLS of scipy on the Cholesky
+    factor. The first steps of a tower placed touching are not k m g dt: float32 round-off
+    of the positions leaves gaps of a few 1e-9 m, and the quasi-inelastic law lets a gap
+    d close at d / dt within the step, a sizeable share of g dt when dt is small."""
+    from scipy.linalg import cholesky, solve_triangular
+    from scipy.optimize import nnls
+
+    from ..assemble import assemble
+
+    p = assemble(sim)
+    d = p.dim
+    W = p.W[::d, ::d].toarray()
+    q = p.q[::d]
+    L = cholesky(W, lower=False)  # W = L^T L
+    P, _ = nnls(L, -solve_triangular(L, q, trans="T"), maxiter=50 * len(q))
+    return P
+
+
+def _scale(sim: Simulation) -> np.ndarray:
+    """(mass above) g dt of each contact of the last step, in its order."""
+    c = sim.contact_arrays(("body_a", "body_b"))
+    n = sim.model.n_bodies
+    lower = np.where(c["body_b"] < 0, -1, np.minimum(c["body_a"], c["body_b"]))
+    m = sim.model.body_mass_host[:n].astype(np.float64)
+    above = np.concatenate([np.cumsum(m[::-1])[::-1], [0.0]])
+    return above[lower + 1] * G * sim.dt
+
+
+def solver_error(sim: Simulation, ref: np.ndarray) -> float:
+    """Worst |P_n - ref| / ((mass above) g dt) over the last step's contacts: the step's
+    distance from the exact solution of its own problem (ref from `step_reference` before
+    the step)."""
+    P = sim.contact_arrays(("P",))["P"][:, 0].astype(np.float64)
+    if len(P) != len(ref):
+        raise ValueError(f"the step had {len(P)} contacts, its reference {len(ref)}")
+    return float(np.max(np.abs(P - ref) / _scale(sim)))
+
+
+def reference_error(sim: Simulation, ref: np.ndarray) -> float:
+    """Worst |ref - (mass above) g dt| / ((mass above) g dt): how far the step's exact
+    solution lies from the textbook one."""
+    s = _scale(sim)
+    return float(np.max(np.abs(ref - s) / s))
+
+
 def main(argv=None):
     p = Parser(prog="grainwarp study towers", description=__doc__,
                formatter_class=argparse.RawDescriptionHelpFormatter)
