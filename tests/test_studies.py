@@ -211,6 +211,19 @@ def test_failure_cases(tmp_path):
     assert all(c["status"] in fc.CLASSES and c["impulse_error"] < 1e-2 for c in out["cells"]), out["cells"]
 
 
+def test_migflow_compare_settings_are_parsed():
+    """METHOD:TOL[:ORDER][:rFRACTION][:cCAP]: the order, the overlap recovery and the cap in
+    any order after the tolerance; the defaults colour order, no recovery, 200 sweeps."""
+    from grainwarp.studies.migflow_compare import parse_setting
+
+    s, rec = parse_setting("gauss_seidel:5e-1:symmetric:r1:c1000")
+    assert (s.method, s.tol, s.order, s.max_iter, s.stop, rec) == ("gauss_seidel", 0.5, "symmetric", 1000, "law", 1.0)
+    s, rec = parse_setting("nesterov:1e-2")
+    assert (s.method, s.tol, s.order, s.max_iter, rec) == ("nesterov", 1e-2, "color", 200, 0.0)
+    s, rec = parse_setting("gauss_seidel:1e-3:c50:color:r0.2")
+    assert (s.order, s.max_iter, rec) == ("color", 50, 0.2)
+
+
 def test_migflow_compare():
     """Against MigFlow (skipped without it): a 10-disk tower, both codes' worst impulse
     error and time per step reported; grainwarp's error at its default law tolerance, at the

@@ -26,8 +26,9 @@ Scenes (r = 5 mm spheres or disks of density 2500, mu 0.5, dt 1e-4 s, gravity 9.
   (sphere-sphere, floor, walls, from the positions every 10 steps, in r: the quantity
   MigFlow's tolerance bounds), time: each phase.
 
-grainwarp runs its settings (`--gw`: METHOD:TOL[:ORDER][:rFRACTION], stop="law", 200
-sweeps, rFRACTION the Simulation's overlap_recovery, e.g. gauss_seidel:1e-3:symmetric:r1;
+grainwarp runs its settings (`--gw`: METHOD:TOL[:ORDER][:rFRACTION][:cCAP], stop="law",
+CAP sweeps (default 200), rFRACTION the Simulation's overlap_recovery, e.g.
+gauss_seidel:1e-3:symmetric:r1:c1000;
 the step captured as a CPU graph); MigFlow its tolerances (`--mf`: the interpenetration tolerance
 of `ParticleProblem.iterate`, in units of r). Prints one table per scene and dimension and
 writes OUT.json.
@@ -215,11 +216,14 @@ def transient_errors(make, step, error, steps: int = 200, reference=None, solver
 
 
 def parse_setting(text: str) -> tuple:
-    """METHOD:TOL[:ORDER][:rFRACTION] -> (SolverSettings with stop="law", overlap_recovery)."""
+    """METHOD:TOL[:ORDER][:rFRACTION][:cCAP] -> (SolverSettings with stop="law" and max_iter
+    CAP, default 200; overlap_recovery)."""
     method, tol, *rest = text.split(":")
     recovery = [float(x[1:]) for x in rest if x.startswith("r")]
-    order = [x for x in rest if not x.startswith("r")]
-    return (SolverSettings(method=method, tol=float(tol), max_iter=200, stop="law", order=order[0] if order else "color"),
+    cap = [int(x[1:]) for x in rest if x.startswith("c") and x[1:].isdigit()]
+    order = [x for x in rest if not x.startswith("r") and not (x.startswith("c") and x[1:].isdigit())]
+    return (SolverSettings(method=method, tol=float(tol), max_iter=cap[0] if cap else 200, stop="law",
+                           order=order[0] if order else "color"),
             recovery[0] if recovery else 0.0)
 
 
@@ -299,7 +303,7 @@ def main(argv=None):
     p.add_argument("--tower", type=int, default=40)
     p.add_argument("--column", type=int, default=1000, help="spheres (disks) of the lattice column")
     p.add_argument("--gw", default="jacobi:1e-3,gauss_seidel:1e-3,gauss_seidel:1e-4",
-                   help="grainwarp METHOD:TOL[:ORDER][:rFRACTION] settings (stop='law', 200 sweeps; ORDER: "
+                   help="grainwarp METHOD:TOL[:ORDER][:rFRACTION][:cCAP] settings (stop='law', CAP sweeps, default 200; ORDER: "
                         "SolverSettings.order of gauss_seidel, color or symmetric)")
     p.add_argument("--mf", default="1e-4,1e-5,1e-6", help="MigFlow tolerances, in r")
     p.add_argument("--out", default=None)
