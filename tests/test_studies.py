@@ -246,6 +246,21 @@ def test_migflow_compare():
     assert "transient_solver_error_mean" not in rows[1]
 
 
+def test_migflow_compare_column_switches_setting_after_the_rain():
+    """A+B on the lattice column: A's rain, bit for bit, then B's settled phase (a fork of
+    the same state); A+B with the tower scene is refused before anything runs."""
+    pytest.importorskip("migflow")
+    a, b = "gauss_seidel:5e-1:symmetric:r1:c1000", "gauss_seidel:1e-1:symmetric"
+    out = studies.run("migflow_compare", ["--scenes", "column", "--dims", "2", "--column", "80",
+                                          "--gw", f"{a},{a}+{b}", "--mf", "1e-4"])
+    rows = out["column2d"]
+    assert [r["setting"] for r in rows[:2]] == [a, f"{a}+{b}"]
+    assert rows[1]["rain_overlap"] == rows[0]["rain_overlap"] > 0
+    assert rows[1]["error"] != rows[0]["error"]  # the settled phase ran with B
+    with pytest.raises(SystemExit):
+        studies.run("migflow_compare", ["--scenes", "tower", "--gw", f"{a}+{b}", "--mf", "1e-4"])
+
+
 def test_sweeps_to_error():
     """The error of one tower step falls with the sweeps for every method, and the sweeps
     to a target are read off the curve."""

@@ -28,7 +28,9 @@ Scenes (r = 5 mm spheres or disks of density 2500, mu 0.5, dt 1e-4 s, gravity 9.
 
 grainwarp runs its settings (`--gw`: METHOD:TOL[:ORDER][:rFRACTION][:cCAP], stop="law",
 CAP sweeps (default 200), rFRACTION the Simulation's overlap_recovery, e.g.
-gauss_seidel:1e-3:symmetric:r1:c1000;
+gauss_seidel:1e-3:symmetric:r1:c1000; for the column also A+B, A's setting for the
+rain, then the run forked (`Simulation.fork`, the same state) to B's solver and recovery
+for the settled phase, e.g. gauss_seidel:5e-1:symmetric:r1:c1000+gauss_seidel:1e-1:symmetric;
 the step captured as a CPU graph); MigFlow its tolerances (`--mf`: the interpenetration tolerance
 of `ParticleProblem.iterate`, in units of r). Prints one table per scene and dimension and
 writes OUT.json.
@@ -229,7 +231,7 @@ def parse_setting(text: str) -> tuple:
 
 def run_tower(dim: int, n: int, gw_settings, mf_tols) -> list:
     rows = []
-    for text, solver, rec in gw_settings:
+    for text, solver, rec, *_ in gw_settings:
         sim = gw_scene("tower", dim, n, solver, rec)
         sim.step(2)  # the eager step and the capture, outside the timing
         first = timed(sim.step, 198)
@@ -265,7 +267,7 @@ def run_column(dim: int, n: int, gw_settings, mf_tols) -> list:
 
     _, width = lattice(dim, n)
 
-    def measure(code, setting, stepper, floor, positions):
+    def measure(code, setting, stepper, floor, positions, switch=None):
         stepper(2)  # grainwarp: the eager step and the graph capture, outside the timing
         spent, worst, done = 0.0, 0.0, 2
         while done < n_rain:  # the rain, timed in chunks; the overlap checked between them
@@ -276,6 +278,8 @@ def run_column(dim: int, n: int, gw_settings, mf_tols) -> list:
             done += k
             worst = max(worst, max_overlap(positions(), width))
         rain = 1e3 * spent / (n_rain - 2)
+        if switch is not None:  # A+B: the settled phase's own setting from here on
+            switch()
         stepper(n_total - n_rain - 50)
         forces = []
         t = time.perf_counter()
@@ -286,9 +290,16 @@ def run_column(dim: int, n: int, gw_settings, mf_tols) -> list:
         _done(rows, dict(code=code, setting=setting, transient_ms=rain, settled_ms=settled,
                          error=abs(float(np.mean(forces)) - weight) / weight, rain_overlap=worst / R))
 
-    for text, solver, rec in gw_settings:
-        sim = gw_scene("column", dim, n, solver, rec)
-        measure("grainwarp", text, sim.step, lambda: gw_floor_force(sim), lambda: sim.state.body_x.numpy())
+    for text, solver, rec, *then in gw_settings:
+        run = {"sim": gw_scene("column", dim, n, solver, rec)}
+        switch = None
+        if then and then[0] is not None:
+            solver2, rec2 = then[0]
+
+            def switch(run=run, solver2=solver2, rec2=rec2):
+                run["sim"] = run["sim"].fork(solver=solver2, overlap_recovery=rec2)
+        measure("grainwarp", text, lambda k: run["sim"].step(k), lambda: gw_floor_force(run["sim"]),
+                lambda: run["sim"].state.body_x.numpy(), switch)
     for tol in mf_tols:
         mf = MigFlowScene("column", dim, n, tol * R)
         measure("MigFlow", f"tol {tol:g} r", mf.step, mf.floor_force, lambda: np.asarray(mf.p.position()))
@@ -304,14 +315,19 @@ def main(argv=None):
     p.add_argument("--column", type=int, default=1000, help="spheres (disks) of the lattice column")
     p.add_argument("--gw", default="jacobi:1e-3,gauss_seidel:1e-3,gauss_seidel:1e-4",
                    help="grainwarp METHOD:TOL[:ORDER][:rFRACTION][:cCAP] settings (stop='law', CAP sweeps, default 200; ORDER: "
-                        "SolverSettings.order of gauss_seidel, color or symmetric)")
+                        "SolverSettings.order of gauss_seidel, color or symmetric); the column also takes A+B: "
+                        "A for the rain, then the run forked (Simulation.fork) to B's solver and recovery")
     p.add_argument("--mf", default="1e-4,1e-5,1e-6", help="MigFlow tolerances, in r")
     p.add_argument("--out", default=None)
     a = p.parse_args(argv)
     _migflow()
     gw_settings = []
     for item in a.gw.split(","):
-        gw_settings.append((item, *parse_setting(item)))
+        first, *then = item.split("+")
+        if len(then) > 1 or (then and "tower" in a.scenes.split(",")):
+            p.error(f"--gw {item!r}: A+B (setting A for the rain, B from the end of the rain on) is one '+' "
+                    f"and --scenes column only")
+        gw_settings.append((item, *parse_setting(first), parse_setting(then[0]) if then else None))
     mf_tols = [float(x) for x in a.mf.split(",")]
     results = {}
     for scene in a.scenes.split(","):
