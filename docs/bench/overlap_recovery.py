@@ -14,7 +14,6 @@ import argparse
 import json
 import warnings
 
-import numpy as np
 
 from grainwarp.studies import migflow_compare as mc
 
@@ -36,12 +35,7 @@ def main(argv=None):
             text = f"{a.setting}:r{beta:g}"
             solver, rec = mc.parse_setting(text)
             got = mc.run_column(dim, a.column, [(text, solver, rec)], [])[0]
-            sim = mc.gw_scene("column", dim, a.column, solver, rec)  # again, for the sweep counts (deterministic)
-            n_rain, n_total = int(round(0.05 / mc.DT)), int(round(0.3 / mc.DT))
-            sim.step(n_total)
-            it = np.asarray(sim.stats.iterations, dtype=float)
-            row = dict(got, dim=dim, beta=beta, sweeps_rain=float(it[2:n_rain].mean()),
-                       sweeps_settled=float(it[-50:].mean()))
+            row = dict(got, dim=dim, beta=beta)
             rows.append(row)
             print(f"| {dim}D | {a.setting} | {beta:g} | {row['rain_overlap']:.2e} | {row['error']:.2e} | "
                   f"{row['sweeps_rain']:.1f} | {row['sweeps_settled']:.1f} | {row['transient_ms']:.2f} | "

@@ -267,7 +267,7 @@ def run_column(dim: int, n: int, gw_settings, mf_tols) -> list:
 
     _, width = lattice(dim, n)
 
-    def measure(code, setting, stepper, floor, positions, switch=None):
+    def measure(code, setting, stepper, floor, positions, switch=None, sweeps=None):
         stepper(2)  # grainwarp: the eager step and the graph capture, outside the timing
         spent, worst, done = 0.0, 0.0, 2
         while done < n_rain:  # the rain, timed in chunks; the overlap checked between them
@@ -278,6 +278,9 @@ def run_column(dim: int, n: int, gw_settings, mf_tols) -> list:
             done += k
             worst = max(worst, max_overlap(positions(), width))
         rain = 1e3 * spent / (n_rain - 2)
+        extra = {}
+        if sweeps is not None:  # grainwarp: the sweeps per step of each phase
+            extra["sweeps_rain"] = float(np.mean(sweeps()[2:n_rain]))
         if switch is not None:  # A+B: the settled phase's own setting from here on
             switch()
         stepper(n_total - n_rain - 50)
@@ -287,8 +290,10 @@ def run_column(dim: int, n: int, gw_settings, mf_tols) -> list:
             stepper(1)
             forces.append(floor())
         settled = 1e3 * (time.perf_counter() - t) / 50
+        if sweeps is not None:
+            extra["sweeps_settled"] = float(np.mean(sweeps()[-50:]))
         _done(rows, dict(code=code, setting=setting, transient_ms=rain, settled_ms=settled,
-                         error=abs(float(np.mean(forces)) - weight) / weight, rain_overlap=worst / R))
+                         error=abs(float(np.mean(forces)) - weight) / weight, rain_overlap=worst / R, **extra))
 
     for text, solver, rec, *then in gw_settings:
         run = {"sim": gw_scene("column", dim, n, solver, rec)}
@@ -299,7 +304,7 @@ def run_column(dim: int, n: int, gw_settings, mf_tols) -> list:
             def switch(run=run, solver2=solver2, rec2=rec2):
                 run["sim"] = run["sim"].fork(solver=solver2, overlap_recovery=rec2)
         measure("grainwarp", text, lambda k: run["sim"].step(k), lambda: gw_floor_force(run["sim"]),
-                lambda: run["sim"].state.body_x.numpy(), switch)
+                lambda: run["sim"].state.body_x.numpy(), switch, lambda: run["sim"].stats.iterations)
     for tol in mf_tols:
         mf = MigFlowScene("column", dim, n, tol * R)
         measure("MigFlow", f"tol {tol:g} r", mf.step, mf.floor_force, lambda: np.asarray(mf.p.position()))
