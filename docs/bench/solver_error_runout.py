@@ -7,6 +7,7 @@ The difference per seed is the solver's share; the spread over seeds is the pack
 
     python docs/bench/solver_error_runout.py [--seeds 0-7] [--out docs/bench/solver_error_runout.json]
         [--work results/solver_error_runout] [-- extra collapse options]
+    python docs/bench/solver_error_runout.py --merge A.json B.json --out C.json   # seeds run apart, one table
 
 Both collapses start from the placed column (at rest, no warm start), so the comparison
 is between them; the prepared run's own runout (continuing from its settling) is listed
@@ -40,8 +41,13 @@ def main(argv=None):
     p.add_argument("--seeds", default="0-7")
     p.add_argument("--out", default="docs/bench/solver_error_runout.json")
     p.add_argument("--work", default="results/solver_error_runout")
+    p.add_argument("--merge", nargs="+", default=None, help="finished JSON files of this script: one table of their rows")
     p.add_argument("extra", nargs="*", help="options for every collapse (after --)")
     a = p.parse_args(argv)
+    if a.merge:
+        docs = [json.load(open(x)) for x in a.merge]
+        rows = sorted((r for d in docs for r in d["rows"]), key=lambda r: r["seed"])
+        return write(a.out, dict(args=[d["args"] for d in docs], converged=CONVERGED, rows=rows))
     lo, _, hi = a.seeds.partition("-")
     seeds = list(range(int(lo), int(hi or lo) + 1))
     os.makedirs(a.work, exist_ok=True)
@@ -54,19 +60,30 @@ def main(argv=None):
         row["converged"] = collapse(os.path.join(a.work, f"converged_{s}.h5"), [*base, "--column-from", prep, *CONVERGED])
         rows.append(row)
         print(json.dumps(row), flush=True)
+    write(a.out, dict(args=vars(a), converged=CONVERGED, rows=rows))
+
+
+def summarise(rows):
     summary = {}
     for run in ("prepared", "default", "converged"):
         for k in KEYS:
             v = np.array([r[run][k] for r in rows if k in r[run]])
             if len(v):
-                summary[f"{run}_{k}"] = dict(mean=float(v.mean()), std=float(v.std(ddof=1)) if len(v) > 1 else 0.0)
+                summary[f"{run}_{k}"] = dict(mean=float(v.mean()), std=float(v.std(ddof=1)) if len(v) > 1 else 0.0,
+                                             sem=float(v.std(ddof=1) / np.sqrt(len(v))) if len(v) > 1 else 0.0)
     d = np.array([r["converged"]["runout"] - r["default"]["runout"] for r in rows])
-    summary["runout_converged_minus_default"] = dict(mean=float(d.mean()), std=float(d.std(ddof=1)) if len(d) > 1 else 0.0,
-                                                     mean_abs=float(np.abs(d).mean()))
-    with open(a.out, "w") as f:
-        json.dump(dict(args=vars(a), converged=CONVERGED, rows=rows, summary=summary), f, indent=1)
-    print(json.dumps(summary, indent=1))
+    summary["runout_converged_minus_default"] = dict(
+        mean=float(d.mean()), std=float(d.std(ddof=1)) if len(d) > 1 else 0.0,
+        sem=float(d.std(ddof=1) / np.sqrt(len(d))) if len(d) > 1 else 0.0, mean_abs=float(np.abs(d).mean()))
+    summary["seeds"] = len(rows)
+    return summary
 
+
+def write(path, doc):
+    doc["summary"] = summarise(doc["rows"])
+    with open(path, "w") as f:
+        json.dump(doc, f, indent=1)
+    print(json.dumps(doc["summary"], indent=1))
 
 if __name__ == "__main__":
     main()
