@@ -63,18 +63,21 @@ def main(argv=None):
     write(a.out, dict(args=vars(a), converged=CONVERGED, rows=rows))
 
 
+def _stats(v) -> dict:
+    v = np.asarray(v, dtype=float)
+    sd = float(v.std(ddof=1)) if len(v) > 1 else 0.0
+    return dict(mean=float(v.mean()), std=sd, sem=sd / np.sqrt(len(v)))
+
+
 def summarise(rows):
     summary = {}
     for run in ("prepared", "default", "converged"):
         for k in KEYS:
-            v = np.array([r[run][k] for r in rows if k in r[run]])
-            if len(v):
-                summary[f"{run}_{k}"] = dict(mean=float(v.mean()), std=float(v.std(ddof=1)) if len(v) > 1 else 0.0,
-                                             sem=float(v.std(ddof=1) / np.sqrt(len(v))) if len(v) > 1 else 0.0)
+            v = [r[run][k] for r in rows if k in r[run]]
+            if v:
+                summary[f"{run}_{k}"] = _stats(v)
     d = np.array([r["converged"]["runout"] - r["default"]["runout"] for r in rows])
-    summary["runout_converged_minus_default"] = dict(
-        mean=float(d.mean()), std=float(d.std(ddof=1)) if len(d) > 1 else 0.0,
-        sem=float(d.std(ddof=1) / np.sqrt(len(d))) if len(d) > 1 else 0.0, mean_abs=float(np.abs(d).mean()))
+    summary["runout_converged_minus_default"] = dict(_stats(d), mean_abs=float(np.abs(d).mean()))
     summary["seeds"] = len(rows)
     return summary
 
@@ -84,6 +87,7 @@ def write(path, doc):
     with open(path, "w") as f:
         json.dump(doc, f, indent=1)
     print(json.dumps(doc["summary"], indent=1))
+
 
 if __name__ == "__main__":
     main()

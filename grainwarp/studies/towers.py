@@ -39,12 +39,8 @@ def impulse_error(sim: Simulation, n: int) -> float:
     """Worst |P_n - M g dt| / (M g dt) over the tower's contacts, M the mass above the
     contact (k m for the k-th contact from the top of a uniform tower); bodies are
     numbered from the bottom."""
-    c = sim.contact_arrays()
-    lower = np.where(c["body_b"] < 0, -1, np.minimum(c["body_a"], c["body_b"]))
-    m = sim.model.body_mass_host[:n].astype(np.float64)
-    above = np.concatenate([np.cumsum(m[::-1])[::-1], [0.0]])  # above[k] = mass of bodies k .. n-1
-    expect = above[lower + 1] * G * sim.dt
-    return float(np.max(np.abs(c["P"][:, 0] - expect) / expect))
+    expect = _scale(sim, n)
+    return float(np.max(np.abs(sim.contact_arrays(("P",))["P"][:, 0] - expect) / expect))
 
 
 def step_reference(sim: Simulation) -> np.ndarray:
@@ -72,13 +68,14 @@ def step_reference(sim: Simulation) -> np.ndarray:
     return P
 
 
-def _scale(sim: Simulation) -> np.ndarray:
-    """(mass above) g dt of each contact of the last step, in its order."""
+def _scale(sim: Simulation, n: int | None = None) -> np.ndarray:
+    """(mass above) g dt of each contact of the last step, in its order (n: the tower's
+    bodies, numbered from the bottom; default all the model's)."""
     c = sim.contact_arrays(("body_a", "body_b"))
-    n = sim.model.n_bodies
+    n = sim.model.n_bodies if n is None else n
     lower = np.where(c["body_b"] < 0, -1, np.minimum(c["body_a"], c["body_b"]))
     m = sim.model.body_mass_host[:n].astype(np.float64)
-    above = np.concatenate([np.cumsum(m[::-1])[::-1], [0.0]])
+    above = np.concatenate([np.cumsum(m[::-1])[::-1], [0.0]])  # above[k] = mass of bodies k .. n-1
     return above[lower + 1] * G * sim.dt
 
 
