@@ -257,6 +257,7 @@ def test_migflow_compare_column_switches_setting_after_the_rain():
     assert [r["setting"] for r in rows[:2]] == [a, f"{a}+{b}"]
     assert rows[1]["rain_overlap"] == rows[0]["rain_overlap"] > 0
     assert rows[1]["sweeps_rain"] == rows[0]["sweeps_rain"] >= 1 and rows[1]["sweeps_settled"] >= 1
+    assert rows[0]["sweeps_rain"] <= rows[0]["sweeps_rain_max"] <= 1000
     assert "sweeps_rain" not in rows[2]  # MigFlow's
     assert rows[1]["error"] != rows[0]["error"]  # the settled phase ran with B
     with pytest.raises(SystemExit):

@@ -281,6 +281,7 @@ def run_column(dim: int, n: int, gw_settings, mf_tols) -> list:
         extra = {}
         if sweeps is not None:  # grainwarp: the sweeps per step of each phase
             extra["sweeps_rain"] = float(np.mean(sweeps()[2:n_rain]))
+            extra["sweeps_rain_max"] = int(np.max(sweeps()[2:n_rain]))
         if switch is not None:  # A+B: the settled phase's own setting from here on
             switch()
         stepper(n_total - n_rain - 50)
