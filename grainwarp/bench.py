@@ -78,6 +78,7 @@ STAGE_ARRAYS = {
                                              "prev_P_world", "prev_M_world")},
     "snapshot_warm": "warm_start",
     "model": "scene", "state": "scene", "snapshot": "scene",
+    "energy": "checks",  # the energy check's device sums (`grainwarp.energy`)
 }
 
 

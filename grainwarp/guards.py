@@ -10,6 +10,7 @@ import warnings
 import numpy as np
 
 from .checks import InputError
+from .energy import EnergySums, kinetic_and_potential
 from .kernels.enums import PATH_NAMES, FStat, Stat
 from .model import quat_rotate_np
 from .stats import travel
@@ -151,13 +152,17 @@ class RunChecks:
         kinetic, potential = self._energies()
         return kinetic + potential
 
+    def _energy_sums(self) -> np.ndarray:
+        """(n_scenes, 3) float64 sums of the current state, reduced on the device
+        (`grainwarp.energy`): m |v|^2, I w_body^2, m x . g."""
+        es = getattr(self, "_energy_device", None)
+        if es is None or es.model is not self.model:  # made once per model (a re-sort makes a new one)
+            es = self._energy_device = EnergySums(self.model, self.device)
+        return es.scene_sums(self.state, self.settings.gravity)
+
     def _energies(self) -> tuple:
-        """(kinetic, gravitational) energy from one host snapshot of the state."""
-        s = self.state.numpy()
-        m = self.model.body_mass_host
-        kinetic = self._kinetic(s, slice(None))
-        g = np.asarray(self.settings.gravity, dtype=np.float64)
-        return kinetic, -float(np.sum(m * (s["x"].astype(np.float64) @ g)))
+        """(kinetic, gravitational) energy of the current state (float64, summed on the device)."""
+        return kinetic_and_potential(self._energy_sums())
 
     def _energy_baseline(self):
         """Where the energy check starts from: the energy before the first step, and again
@@ -193,14 +198,11 @@ class RunChecks:
                           f"gain energy (dt = {self.dt:g}, {int(self.stats.unconverged.sum())} steps at the cap so far)",
                           RuntimeWarning, stacklevel=4)
 
-    def _kinetic(self, s: dict, sl: slice) -> float:
-        return kinetic_energy(self.model, s, sl)
-
     def scene_kinetic_energies(self) -> np.ndarray:
-        """(n_scenes,) kinetic energy of each scene of an ensemble (float64 on the host)."""
-        s = self.state.numpy()
-        return np.array([self._kinetic(s, self.model.scene_bodies(k)) for k in range(self.model.n_scenes)])
+        """(n_scenes,) kinetic energy of each scene of an ensemble (float64; each scene's
+        what the scene alone gives, bit for bit)."""
+        return np.array([kinetic_and_potential(row)[0] for row in self._energy_sums()])
 
     def kinetic_energy(self) -> float:
-        """Translational + rotational kinetic energy (float64 on the host)."""
+        """Translational + rotational kinetic energy (float64, summed on the device)."""
         return self._energies()[0]

@@ -15,6 +15,7 @@ import warp as wp
 
 from . import stages
 from .checks import F32_TINY, InputError, choice, count as _count, flag, real, vector
+from .energy import EnergySums
 from .ensemble import first_scene, merge_scenes
 from .guards import RunChecks
 from .kernels.coloring import MAX_COLORS
@@ -148,6 +149,7 @@ class Simulation(RunChecks):
         self._energy_min = None
         self._energy_last = None
         self._energy_scale = 0.0
+        self._energy_device = EnergySums(model, self.device)  # the energies' device sums (`grainwarp.energy`)
         self._eager_done = False
         self.checkpoint_extra = {}  # the caller's data of the checkpoint this run was loaded from
         # (n_bodies,) int64: body k of self.model is body body_id[k] of the model the run was
@@ -277,7 +279,7 @@ class Simulation(RunChecks):
         seen, out = set(), {}
         objs = (("model", self.model), ("state", self.state), ("contacts", self.contacts), ("scratch", self.scratch),
                 ("snapshot", self._backup), ("snapshot_warm", self._backup_warm),
-                ("snapshot", {"counter": self._backup_counter}))
+                ("snapshot", {"counter": self._backup_counter}), ("energy", self._energy_device.arrays()))
         for holder, obj in objs:
             items = obj.items() if isinstance(obj, dict) else vars(obj).items()
             for name, x in items:

@@ -662,7 +662,8 @@ def test_the_deposit_rest_test_leaves_out_grains_that_rolled_away(dim):
     w = np.asarray(spin, np.float64)
     roller = 0.5 * model.body_mass_host[4] * 0.2**2 + 0.5 * np.sum(model.body_inertia.numpy()[4] * w**2)
     assert guards.kinetic_energy(model, st, [4]) == pytest.approx(roller, rel=1e-6)  # float32 state
-    assert guards.kinetic_energy(model, st) == sim.kinetic_energy() and guards.kinetic_energy(model, st, [0, 1, 2, 3]) == 0
+    assert guards.kinetic_energy(model, st) == pytest.approx(sim.kinetic_energy(), rel=1e-6)  # float32 squares
+    assert guards.kinetic_energy(model, st, [0, 1, 2, 3]) == 0
     ke = guards.kinetic_energy(model, st)
     g = mainjob.free_grains(model, st)
     ext = analysis.deposit_extent(g["x"], g["r"])
