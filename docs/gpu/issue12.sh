@@ -19,7 +19,7 @@ elif [ "${PART}" = 3 ]; then
   for m in "--stop change --tol 1e-3 --max-iter 100" "--stop law --max-iter 200" \
            "--stop law --max-iter 200 --method nesterov" "--stop law --max-iter 200 --method gauss_seidel"; do
     timeout 140 python3 -m grainwarp.cli collapse --device cuda:0 --grains 20000 --L0 0.4 --width 0.1 \
-        --settle-max 0.4 --run-max 0.3 --quiet $m --out "$OUT/big.h5" >> "$OUT/collapse_20k.txt" 2>&1
+        --settle-max 0.4 --run-max 0.3 --quiet $m --overwrite --out "$OUT/big.h5" >> "$OUT/collapse_20k.txt" 2>&1
   done
   rm -f "$OUT/big.h5" "$OUT/big.png"
 else
@@ -28,7 +28,7 @@ else
       --out "$OUT/speed_accuracy_gpu_2d" > "$OUT/speed_accuracy_gpu_2d.txt" 2>&1
   for m in "--stop change" "--stop law --max-iter 200" "--stop law --max-iter 200 --method nesterov" \
            "--stop law --max-iter 200 --method gauss_seidel"; do
-    timeout 90 python3 -m grainwarp.cli collapse --device cuda:0 --quiet $m --out "$OUT/main.h5" \
+    timeout 90 python3 -m grainwarp.cli collapse --device cuda:0 --quiet $m --overwrite --out "$OUT/main.h5" \
         >> "$OUT/main_cuda.txt" 2>&1
   done
   rm -f "$OUT/main.h5" "$OUT/main.png"

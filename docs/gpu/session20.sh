@@ -1,6 +1,10 @@
 #!/bin/sh
 # The device call of 2026-12-18 (session 20), after `sh .devwarp/b/install.sh` and the Dask
 # wheels. Results in $OUT. Items, in the order ITEMS gives, each cut at its share of DEADLINE_S:
+#   stepgap     (added 2026-12-24) every stage of a step, the host's work after a batch and whole
+#               batches at 1e5, 1e6, 1e7 rods (docs/gpu/step_gap.py): that day's whole steps were 3 to 6
+#               times the stages' sum; the host energy check (since moved to the device) the suspect
+#   bench       (added 2026-12-24) `grainwarp bench` at 1e6 and 1e7 rods: whole steps without it
 #   cudatests   every CUDA test (tests/test_cuda.py, the immersed grains', the checkpoint's):
 #               the contact kernel now shares its pair test with the CPU's cell-list variant
 #   fluidcost   the immersed step's cost split at 1e4, 1e5, 1e6 spheres (issue 17, item 6)
@@ -12,6 +16,8 @@
 #   trees       `grainwarp bench` at 1e5 and 1e6 rods of 04bc286 (.base/04bc286, carried: before the
 #               contact kernel's pair test moved into detection.pair_candidate) and of this tree
 # e.g. ITEMS="cudatests fluidcost solvechoice big shuffle" DEADLINE_S=540 sh docs/gpu/session20.sh
+# next (after 2026-12-24): ITEMS="stepgap bench" DEADLINE_S=540, then ITEMS="fluidcost sweeps" on the warm
+# machine (the CUDA tests compile for about 150 s on a fresh machine; once compiled they took 72 s)
 [ -e grainwarp/kernels ] || ln -s ../kernels grainwarp/kernels
 export PYTHONUNBUFFERED=1 PYTHONPATH=/tmp/site:$PWD
 O=${OUT:-results/gpu20}; mkdir -p $O
@@ -24,7 +30,10 @@ run() {  # seconds name command...: run, log and time it
   timeout $(cap $s) "$@" > $O/$n.txt 2>&1
   echo "$n rc $? at $(( $(date +%s) - t0 )) s" >> $O/times.txt
 }
-cudatests() { run 150 tests_cuda python3 -m pytest -q -o addopts=-ra -p no:cacheprovider tests/test_cuda.py \
+stepgap() { run 240 step_gap python3 docs/gpu/step_gap.py $O/step_gap.json 1e5 1e6 1e7; }
+bench() { run 200 bench_1e6_1e7 python3 -m grainwarp.cli bench --device cuda:0 --sizes 1e6,1e7 --steps 5 --reps 2 \
+            --out $O/bench_1e6_1e7.json; }
+cudatests() { run 330 tests_cuda python3 -m pytest -q -o addopts=-ra -p no:cacheprovider tests/test_cuda.py \
                 tests/test_fluid.py tests/test_fluid_walls.py tests/test_checkpoint.py -k cuda; }
 fluidcost() { run 150 fluid_cost python3 docs/gpu/fluid_cost.py $O/fluid_cost.json 1e4 1e5 1e6; }
 solvechoice() { run 90 pressure_solve python3 docs/bench/pressure_solve_choice.py $O/pressure_solve.json 1e4 1e5 1e6; }
