@@ -335,7 +335,7 @@ class ModelBuilder:
     # ------------------------------------------------------------------ fluid
     def add_fluid(self, density: float, viscosity: float, spacing: float, lo, hi, sides: dict | None = None,
                   inflow: dict | None = None, drag: str = "di_felice", every: int = 1, tol: float = 1e-6,
-                  max_iter: int = 400, coupling: str = "mixture", walls: bool = True,
+                  max_iter: int | None = None, coupling: str = "mixture", walls: bool = True,
                   solver: str = "auto"):
         """Immerse the scene in a fluid filling the box [lo, hi] (3D only): `grainwarp.fluid.Fluid`
         says what each argument is. The grains must lie inside the box (checked by

@@ -66,7 +66,10 @@ class Fluid:
     Sommerfeld 2008, through its equivalent ellipsoid, `grain_shape_factors`, in Di Felice's
     voidage function; shared among its spheres by volume, each at its own slip); every:
     the fluid steps once every `every` grain steps (its time step every * dt); tol and
-    max_iter: the pressure solve's relative residual and cap; coupling: "mixture" (the
+    max_iter: the pressure solve's relative residual and cap (max_iter None, the default:
+    max(400, 10 x the grid's longest side), since the Jacobi-preconditioned CG needs
+    iterations in proportion to the grid's side: 62, 135 and 306 for 9^3, 19^3 and 41^3
+    cells to 1e-6, and more than 400 for 61^3, on an H100, docs/immersed.md section 4); coupling: "mixture" (the
     default: set II, the fluid's momentum carries -grad p, each grain its buoyancy
     -rho_f V g and the drag beta / eps^2 (u_mix - v) toward the mixture's volume flux,
     implicit in its velocity: a packed column held at dt B / m = 27) or "set_i" (the fluid
@@ -92,7 +95,7 @@ class Fluid:
     drag: str = "di_felice"
     every: int = 1
     tol: float = 1e-6
-    max_iter: int = 400
+    max_iter: int | None = None
     coupling: str = "mixture"
     walls: bool = True
     solver: str = "auto"
@@ -130,6 +133,8 @@ class Fluid:
         self.walls = bool(self.walls)
         self.every = count("Fluid.every", self.every, 1, 10**6)
         self.tol = real("Fluid.tol", self.tol, lo=0.0, lo_open=True, hi=1.0)
+        if self.max_iter is None:
+            self.max_iter = max(400, 10 * max(self.shape))
         self.max_iter = count("Fluid.max_iter", self.max_iter, 1, 10**6)
         return self
 

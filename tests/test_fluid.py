@@ -278,6 +278,22 @@ def test_fluid_box_must_contain_the_grains_and_hold_whole_cells():
         ModelBuilder(dim=2).add_fluid(RHO_F, 1e-3, 0.006, [0, 0, 0], [0.018] * 3)
 
 
+def test_the_pressure_solves_cap_follows_the_grid():
+    """Default cap: max(400, 10 x the longest side), since the CG's iterations grow with the
+    grid's side (306 at 41^3 cells, more than 400 at 61^3 on an H100); a cap given is kept,
+    and a bad one is refused by name."""
+    from grainwarp.fluid import Fluid
+
+    def cap(n, **kw):
+        return Fluid(RHO_F, 1e-3, 0.01, (0, 0, 0), tuple(0.01 * k for k in n), **kw).check().max_iter
+
+    assert cap((9, 9, 9)) == 400 and cap((61, 61, 61)) == 610 and cap((10, 10, 120)) == 1200
+    assert cap((61, 61, 61), max_iter=50) == 50
+    with pytest.raises(InputError, match="Fluid.max_iter"):
+        cap((9, 9, 9), max_iter=0)
+    assert immersed([[0.009, 0.009, 0.009]], 0.006, (3, 3, 3)).fluid.max_iter == 400  # through add_fluid
+
+
 def test_explicit_viscous_limit_is_refused_with_the_numbers():
     with pytest.raises(InputError, match="nu dt_f / h"):
         Simulation(immersed([[0.009, 0.009, 0.009]], 0.006, (3, 3, 3), mu_f=100.0), 1e-3)
