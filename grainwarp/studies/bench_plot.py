@@ -1,7 +1,10 @@
-"""Charts and tables of a `grainwarp bench` JSON: time per step against grains (with the
-linear reference), ns per rod-step and each stage's share of the copy bandwidth.
+"""Charts and tables of `grainwarp bench` JSONs: time per step against grains (with the
+linear reference), ns per rod-step (whole steps, and the step summed from its stages:
+the stages once each plus sweeps x one iteration, which no host work between batches
+enters) and each stage's share of the copy bandwidth. Several JSONs (of one card kind)
+are drawn side by side, one marker colour each.
 
-    grainwarp study bench_plot results/gpu/bench_gpu.json docs/bench_scaling.png [--markdown]
+    grainwarp study bench_plot results/gpu/bench_gpu.json [more.json ...] docs/bench_scaling.png [--markdown]
 """
 
 import argparse
@@ -15,48 +18,78 @@ from ..checks import Parser
 def main(argv=None):
     p = Parser(prog="grainwarp study bench_plot", description=__doc__,
                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("src", help="a JSON written by `grainwarp bench --out`")
-    p.add_argument("dst", help="the PNG to write")
+    p.add_argument("paths", nargs="+", metavar="SRC... DST",
+                   help="JSONs written by `grainwarp bench --out`, then the PNG to write")
     p.add_argument("--markdown", action="store_true", help="also print the BENCHMARKS.md tables")
     a = p.parse_args(argv)
-    plot(a.src, a.dst)
+    if len(a.paths) < 2:
+        p.error(f"give at least one bench JSON and the PNG to write, got {len(a.paths)} path")
+    srcs, dst = a.paths[:-1], a.paths[-1]
+    plot(srcs, dst)
     if a.markdown:
-        print(markdown(a.src))
-    return dict(png=a.dst)
+        for src in srcs:
+            print(markdown(src))
+    return dict(png=dst)
 
 
-def plot(src, dst):
+STEP_STAGES = ("positions", "grid_build", "detection", "free_velocities", "assembly", "integrate")
+
+
+def stage_step_seconds(size: dict) -> float:
+    """A step summed from the bench's stages: each once, plus sweeps x one iteration
+    (sweep + gather). What the step costs on the device without the host's work between
+    batches and without the finishing passes the bench does not time alone."""
+    st = size["stages"]
+    return sum(st[k]["seconds"] for k in STEP_STAGES) + size["sweeps_per_step"] * st["iteration_gather"]["seconds"]
+
+
+def plot(srcs, dst):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    r = json.load(open(src))
-    rows = [s for s in r["sizes"] if not s["shuffled"]]
-    n = np.array([s["n_grains"] for s in rows], float)
+    if isinstance(srcs, str):
+        srcs = [srcs]
     fig, ax = plt.subplots(1, 3, figsize=(15, 4.3))
-    for phase, mk in (("settled", "o"), ("collapsing", "s")):
-        t = np.array([1.0 / s[phase]["steps_per_second"] for s in rows])
-        ax[0].loglog(n, 1e3 * t, mk + "-", label=f"{phase} ({rows[0]['sweeps_per_step']} sweeps/step)")
-    t_last = 1e3 / rows[-1]["settled"]["steps_per_second"]
-    ax[0].loglog(n, t_last * n / n[-1], "k:", lw=0.8, label="linear through the largest")
+    titles = []
+    for i, src in enumerate(srcs):
+        r = json.load(open(src))
+        rows = sorted((s for s in r["sizes"] if not s["shuffled"]), key=lambda s: s["n_grains"])
+        n = np.array([s["n_grains"] for s in rows], float)
+        c, tag = f"C{i}", r["date"]
+        for phase, mk in (("settled", "o"), ("collapsing", "s")):
+            t = np.array([1.0 / s[phase]["steps_per_second"] for s in rows])
+            ax[0].loglog(n, 1e3 * t, mk + "-", color=c, label=f"{tag} {phase} ({rows[0]['sweeps_per_step']} sweeps/step)")
+        t_st = np.array([stage_step_seconds(s) for s in rows])
+        ax[0].loglog(n, 1e3 * t_st, "^--", color=c, label=f"{tag} from the stages")
+        ax[1].loglog(n, [1e9 / (s["settled"]["steps_per_second"] * s["n_grains"]) for s in rows], "o-", color=c,
+                     label=f"{tag} whole steps (settled)")
+        ax[1].loglog(n, 1e9 * t_st / n, "^--", color=c, label=f"{tag} from the stages")
+        stages = [k for k, v in rows[-1]["stages"].items() if v.get("fraction_of_copy") is not None]
+        for j, k in enumerate(stages):
+            ax[2].semilogx(n, [100 * s["stages"][k]["fraction_of_copy"] for s in rows], "o-" if i == 0 else "^:", ms=3,
+                           color=f"C{j}", label=k if i == 0 else None)
+        titles.append(f"{tag}: {r['name']}, copy {r['copy_bandwidth'] / 1e9:.0f} GB/s")
+    big = max(max(s["n_grains"] for s in json.load(open(src))["sizes"]) for src in srcs)
+    lo, hi = ax[0].get_xlim()
+    x = np.array([lo, hi])
+    ref = min(stage_step_seconds(s) / s["n_grains"] for src in srcs for s in json.load(open(src))["sizes"]
+              if s["n_grains"] == big and not s["shuffled"])
+    ax[0].loglog(x, 1e3 * ref * x, "k:", lw=0.8, label="linear through the largest (stages)")
     ax[0].set_xlabel("rods (5 spheres each)")
     ax[0].set_ylabel("ms per step")
-    ax[0].legend(fontsize=7)
+    ax[0].legend(fontsize=6)
     ax[0].grid(True, which="both", lw=0.3)
-    per = np.array([1e9 / (s["settled"]["steps_per_second"] * s["n_grains"]) for s in rows])
-    ax[1].semilogx(n, per, "o-")
     ax[1].set_xlabel("rods")
-    ax[1].set_ylabel("ns per rod-step (settled)")
+    ax[1].set_ylabel("ns per rod-step")
+    ax[1].legend(fontsize=6)
     ax[1].grid(True, which="both", lw=0.3)
-    stages = [k for k, v in rows[-1]["stages"].items() if v.get("fraction_of_copy") is not None]
-    for k in stages:
-        ax[2].semilogx(n, [100 * s["stages"][k]["fraction_of_copy"] for s in rows], "o-", ms=3, label=k)
     ax[2].set_xlabel("rods")
     ax[2].set_ylabel("% of measured copy bandwidth (least bytes)")
     ax[2].legend(fontsize=7, ncol=2)
     ax[2].grid(True, which="both", lw=0.3)
-    fig.suptitle(f"{r['name']}, copy bandwidth {r['copy_bandwidth'] / 1e9:.0f} GB/s, {r['date']}", fontsize=10)
+    fig.suptitle(" | ".join(titles), fontsize=9)
     fig.tight_layout()
     fig.savefig(dst, dpi=90)
     plt.close(fig)
