@@ -5,7 +5,7 @@ re-sort of the bodies."""
 import numpy as np
 import pytest
 
-from conftest import DIMS, rod
+from conftest import DIMS, requires_cuda, rod
 
 import grainwarp as gw
 from grainwarp.model import quat_rotate_np
@@ -65,6 +65,18 @@ def test_device_energies_match_a_float64_reference(dim):
     # rotation and the reference's unit-quaternion formula then part at about 1e-11
     ke, pe = reference(model, sim.state.numpy(), g)
     assert sim.kinetic_energy() == pytest.approx(ke, rel=1e-9) and sim.energy() == pytest.approx(ke + pe, rel=1e-9)
+
+
+@requires_cuda
+@DIMS
+def test_cuda_energies_match_the_float64_reference_and_repeat(dim):
+    model = scene(dim, 2).finalize("cuda:0")
+    sim = gw.Simulation(model, dt=1e-4)
+    sim.step(3)
+    g = (0.0, 0.0, -9.81) if dim == 3 else (0.0, -9.81)
+    ke, pe = reference(model, sim.state.numpy(), g)
+    assert sim.kinetic_energy() == pytest.approx(ke, rel=1e-9) and sim.energy() == pytest.approx(ke + pe, rel=1e-9)
+    assert sim.energy() == sim.energy()  # no atomics: the same bits every time
 
 
 @DIMS

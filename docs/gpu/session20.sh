@@ -34,7 +34,7 @@ stepgap() { run 240 step_gap python3 docs/gpu/step_gap.py $O/step_gap.json 1e5 1
 bench() { run 200 bench_1e6_1e7 python3 -m grainwarp.cli bench --device cuda:0 --sizes 1e6,1e7 --steps 5 --reps 2 \
             --out $O/bench_1e6_1e7.json; }
 cudatests() { run 330 tests_cuda python3 -m pytest -q -o addopts=-ra -p no:cacheprovider tests/test_cuda.py \
-                tests/test_fluid.py tests/test_fluid_walls.py tests/test_checkpoint.py -k cuda; }
+                tests/test_fluid.py tests/test_fluid_walls.py tests/test_checkpoint.py tests/test_energy.py -k cuda; }
 fluidcost() { run 150 fluid_cost python3 docs/gpu/fluid_cost.py $O/fluid_cost.json 1e4 1e5 1e6; }
 solvechoice() { run 90 pressure_solve python3 docs/bench/pressure_solve_choice.py $O/pressure_solve.json 1e4 1e5 1e6; }
 big() { run 150 bench_1e7 python3 -m grainwarp.cli bench --device cuda:0 --sizes 1e7 --steps 3 --reps 2 --out $O/bench_1e7.json; }
