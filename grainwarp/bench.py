@@ -145,6 +145,22 @@ STAGES = {  # stage name -> (stage function, what it loops over)
 }
 
 
+STEP_REST = (stages.clear_step_stats, stages.reference_velocity, stages.contact_stats, stages.save_warm_start,
+             stages.body_stats)
+STEP_STAGES = ("positions", "grid_build", "detection", "free_velocities", "assembly", "integrate")
+
+
+def step_from_stages(st: dict, sweeps: int) -> float:
+    """A step's device time summed from `stage_times`: each stage once, sweeps x (one
+    iteration + its convergence check), and the rest of the step (`step_rest`; older
+    JSONs, without it, give the stages and iterations alone). The whole step's time
+    beyond this is the host's work between batches and the launches' gaps."""
+    t = sum(st[k]["seconds"] for k in STEP_STAGES) + sweeps * st["iteration_gather"]["seconds"]
+    if "step_rest" in st:
+        t += st["step_rest"]["seconds"] + sweeps * st["check_convergence"]["seconds"]
+    return t
+
+
 def stage_times(sim: Simulation, reps: int = 10, bandwidth: float | None = None) -> dict:
     """Median time of each stage alone on the simulation's current state."""
     dev = sim.device
@@ -167,6 +183,12 @@ def stage_times(sim: Simulation, reps: int = 10, bandwidth: float | None = None)
     stages.begin_solve(*args)
     out["iteration_gather"] = dict(seconds=_median_time(lambda: (stages.sweep(*args), stages.gather(*args)), dev, reps))
     out["iteration_atomic"] = dict(seconds=_median_time(lambda: stages.scatter_iteration(*args), dev, reps))
+    # the rest of a step, which no stage above times: one convergence check per sweep, and
+    # once a step the statistics' clear, the reference velocity, the contact and body
+    # statistics and the warm start's save (the clock's advance, 1 thread, left out: it
+    # would move the run's clock)
+    out["check_convergence"] = dict(seconds=_median_time(lambda: stages.check_convergence(*args), dev, reps))
+    out["step_rest"] = dict(seconds=_median_time(lambda: [f(*args) for f in STEP_REST], dev, reps))
     # detection in sphere order instead of cell order
     in_sphere_order = replace(sim.settings, cell_order=0)
     out["detection_sphere_order"] = dict(seconds=_median_time(
@@ -241,13 +263,15 @@ def run_size(n_grains: int, device, sweeps: int = 50, steps: int = 20, reps: int
         resorted = dict(reorder_seconds=t_sort, collapsing=step_rate(sim, steps), stages=stage_times(sim, reps, bandwidth))
     mem = (free0 - dev.free_memory) if dev.is_cuda else None
     S, N, C = _counts(sim)
+    from_stages = step_from_stages(stages, sweeps)
     return dict(n_grains=n_grains, n_spheres=S, contacts=C, capacity=sim.contacts.capacity, shuffled=shuffle,
                 allocated_bytes=sim.allocated_bytes(), memory_bytes=sim.memory_bytes(),
                 memory_by_stage=memory_by_stage(sim),
                 host_memory_bytes=sim.memory_bytes(host=True),
                 geometry={k: float(v) for k, v in geo.items()}, build_seconds=build, first_step_seconds=first,
                 graph_capture_seconds=capture, device_memory_bytes=mem, settled=settled, collapsing=collapsing,
-                stages=stages, sweeps_per_step=sweeps, resorted=resorted)
+                stages=stages, sweeps_per_step=sweeps, resorted=resorted, step_from_stages_seconds=from_stages,
+                whole_over_stages=1.0 / (settled["steps_per_second"] * from_stages))
 
 
 def reproducibility(device, n_grains: int = 10000, steps: int = 50) -> dict:
@@ -328,6 +352,10 @@ def _print(r, bw):
         s = r[k]
         print(f"  {k:10s}: {s['steps_per_second']:8.2f} steps/s, {s['contact_iterations_per_second']:.3g} "
               f"contact-iterations/s, {s['simulated_per_wall']:.4f} simulated s per wall s")
+    if r.get("step_from_stages_seconds"):
+        print(f"  step from its stages: {1e3 * r['step_from_stages_seconds']:.2f} ms; the whole settled step "
+              f"{1e3 / r['settled']['steps_per_second']:.2f} ms ({r['whole_over_stages']:.2f} x: the rest is the "
+              "host's work between batches and the launches' gaps)")
     if r.get("resorted"):
         s = r["resorted"]
         print(f"  re-sorted by cell in {s['reorder_seconds']:.2f} s: collapsing {s['collapsing']['steps_per_second']:.2f} "

@@ -43,6 +43,18 @@ def test_bench_memory_per_stage_adds_up_to_the_run(bench_json):
     assert by["assembly"] + by["sweep"] + by["detection"] + by["warm_start"] > 0.7 * r["allocated_bytes"]
 
 
+def test_bench_sums_a_step_from_every_stage_it_runs(bench_json):
+    """The step from its stages counts each stage once, the sweeps' iterations and
+    convergence checks, and the rest of the step (statistics, warm start), each timed."""
+    r = json.load(open(bench_json))["sizes"][0]
+    st, k = r["stages"], r["sweeps_per_step"]
+    parts = ["positions", "grid_build", "detection", "free_velocities", "assembly", "integrate", "step_rest"]
+    assert all(st[p]["seconds"] > 0 for p in parts + ["check_convergence", "iteration_gather"])
+    expect = sum(st[p]["seconds"] for p in parts) + k * (st["iteration_gather"]["seconds"] + st["check_convergence"]["seconds"])
+    assert r["step_from_stages_seconds"] == pytest.approx(expect, rel=1e-12)
+    assert r["whole_over_stages"] == pytest.approx(1.0 / (r["settled"]["steps_per_second"] * expect), rel=1e-12)
+
+
 def test_bench_compare(bench_json):
     out = studies.run("bench_compare", [bench_json, bench_json, "--markdown"])
     assert out["rows"] and all(r["ratio"] == 1.0 for r in out["rows"])

@@ -32,15 +32,12 @@ def main(argv=None):
     return dict(png=dst)
 
 
-STEP_STAGES = ("positions", "grid_build", "detection", "free_velocities", "assembly", "integrate")
-
-
 def stage_step_seconds(size: dict) -> float:
-    """A step summed from the bench's stages: each once, plus sweeps x one iteration
-    (sweep + gather). What the step costs on the device without the host's work between
-    batches and without the finishing passes the bench does not time alone."""
-    st = size["stages"]
-    return sum(st[k]["seconds"] for k in STEP_STAGES) + size["sweeps_per_step"] * st["iteration_gather"]["seconds"]
+    """A step summed from the bench's stages (`bench.step_from_stages`): what the step
+    costs on the device without the host's work between batches."""
+    from ..bench import step_from_stages
+
+    return step_from_stages(size["stages"], size["sweeps_per_step"])
 
 
 def plot(srcs, dst):
