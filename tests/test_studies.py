@@ -369,3 +369,12 @@ def test_million_study_at_the_default_solver_resorts_and_measures_halos(tmp_path
             assert h["bytes_per_sweep_max"] == 24 * h["halo_max"]
         assert c["max_sweeps"] <= 200 and 0.0 <= c["capped"] <= 1.0
     assert os.path.exists(tmp_path / "million.png") and os.path.exists(tmp_path / "million_chunks.json")
+
+
+def test_million_study_stops_before_a_chunk_would_pass_its_wall_limit(tmp_path):
+    """The wall limit counts from the study's start (the scene's build included): past it
+    no further chunk starts, the first one always runs, and the results are written."""
+    res = studies.run("million", ["--device", "cpu", "--grains", "200", "--steps", "31", "--chunk", "10",
+                                  "--wall-limit", "1e-6", "--out", str(tmp_path)])
+    assert res["steps"] == 11 and len(res["chunks"]) == 1
+    assert json.load(open(tmp_path / "million.json"))["steps"] == 11

@@ -43,11 +43,15 @@ def main(argv=None):
     p.add_argument("--reorder-every", type=int, default=0, help="re-sort the grains by cell every N steps (0: never)")
     p.add_argument("--halo-slabs", default="", help="slab counts whose halos are measured per chunk, e.g. 2,4,8")
     p.add_argument("--wall-limit", type=float, default=0.0,
-                   help="stop at the first chunk end past this many wall seconds (0: run every step)")
+                   help="wall seconds since the study started (scene, build and first step included): no chunk "
+                        "starts that, at the last chunk's duration (halos and re-sort included), would end past "
+                        "it (the first always runs), so the results are written inside a job's time limit "
+                        "(0: run every step)")
     p.add_argument("--device", default="cuda:0")
     p.add_argument("--out", default="results/million")
     a = p.parse_args(argv)
     os.makedirs(a.out, exist_ok=True)
+    t_start = time.perf_counter()
     dev = wp.get_device(a.device)
     free0 = dev.free_memory if dev.is_cuda else 0
     t0 = time.perf_counter()
@@ -69,8 +73,9 @@ def main(argv=None):
     chunks = []
     reorder_wall = 0.0
     done = 1
-    t_run = time.perf_counter()
-    while done < a.steps and not (a.wall_limit and time.perf_counter() - t_run > a.wall_limit):
+    last = 0.0  # the last chunk's whole wall time (stepping, re-sort, halos, writing)
+    while done < a.steps and not (a.wall_limit and chunks and time.perf_counter() - t_start + last > a.wall_limit):
+        t_chunk = time.perf_counter()
         k = min(a.chunk, a.steps - done)
         t0 = time.perf_counter()
         sim.step(k)
@@ -101,6 +106,7 @@ def main(argv=None):
               f"front {(c['front'] - geo['L0']) / geo['L0']:+.3f} L0", flush=True)
         with open(os.path.join(a.out, "million_chunks.json"), "w") as f:  # what a cut run keeps
             json.dump(dict(device=dev.name, grains=a.grains, solver=a.solver, chunks=chunks), f, indent=1)
+        last = time.perf_counter() - t_chunk
     mem = (free0 - dev.free_memory) if dev.is_cuda else None
     alloc = sim.allocated_bytes()
     steady = chunks[1:] or chunks
