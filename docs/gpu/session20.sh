@@ -5,6 +5,8 @@
 #               batches at 1e5, 1e6, 1e7 rods (docs/gpu/step_gap.py): that day's whole steps were 3 to 6
 #               times the stages' sum; the host energy check (since moved to the device) the suspect
 #   bench       (added 2026-12-24) `grainwarp bench` at 1e6 and 1e7 rods: whole steps without it
+#   largest     (added 2026-12-24) `grainwarp bench` at the largest column the card holds (issue 16: on an
+#               H200): 0.75 of its memory at 2.95 GiB per million rods (about 2.0e7 on an H100, 3.5e7 on an H200)
 #   cudatests   every CUDA test (tests/test_cuda.py, the immersed grains', the checkpoint's):
 #               the contact kernel now shares its pair test with the CPU's cell-list variant
 #   fluidcost   the immersed step's cost split at 1e4, 1e5, 1e6 spheres (issue 17, item 6)
@@ -33,6 +35,10 @@ run() {  # seconds name command...: run, log and time it
 stepgap() { run 240 step_gap python3 docs/gpu/step_gap.py $O/step_gap.json 1e5 1e6 1e7; }
 bench() { run 200 bench_1e6_1e7 python3 -m grainwarp.cli bench --device cuda:0 --sizes 1e6,1e7 --steps 5 --reps 2 \
             --out $O/bench_1e6_1e7.json; }
+largest() { g=$(nvidia-smi --query-gpu=memory.total --format=csv,noheader,nounits | head -1)
+            n=$(python3 -c "print(int(0.75 * $g / 1024 / 2.95) * 1000000)")
+            run 420 bench_largest python3 -m grainwarp.cli bench --device cuda:0 --sizes $n --steps 2 --reps 1 \
+              --out $O/bench_largest.json; }
 cudatests() { run 330 tests_cuda python3 -m pytest -q -o addopts=-ra -p no:cacheprovider tests/test_cuda.py \
                 tests/test_fluid.py tests/test_fluid_walls.py tests/test_checkpoint.py tests/test_energy.py -k cuda; }
 fluidcost() { run 150 fluid_cost python3 docs/gpu/fluid_cost.py $O/fluid_cost.json 1e4 1e5 1e6; }
