@@ -91,10 +91,13 @@ def parser() -> Parser:
     p.add_argument("--gate", choices=("instant", "lift"), default="instant",
                    help="instant: the gate plane vanishes; lift: a plate of fixed spheres rises at --gate-speed "
                         "(grains leave under its edge, rub on its face) and stops once it has cleared the column")
-    p.add_argument("--rain", choices=("lattice", "random"), default="lattice",
+    p.add_argument("--rain", choices=("lattice", "random", "packed"), default="lattice",
                    help="how the grains start: lattice, a cell as wide as a grain's longest extent each (long rods "
                         "in 3D rain from many times the column's height); random, the same orientations placed one "
-                        "by one at random, none touching, in a box sized for --rain-fraction")
+                        "by one at random, none touching, in a box sized for --rain-fraction; packed, already "
+                        "packed on a lattice of the grains' own boxes with gaps of 0.02 diameters (rods exactly "
+                        "along the flow, across it or standing: --orientation flow, across or standing; spheres; "
+                        "no fall, a short settling: for large columns)")
     p.add_argument("--rain-fraction", type=cli_real(0.0, 0.5, lo_open=True), default=0.25,
                    help="--rain random: the solid fraction the rain's box is first sized for (it grows where the "
                         "grains find no room)")
@@ -286,6 +289,15 @@ def check_room(p, a):
             across = "" if wroom == room else " lying in the flow plane (--orientation given)"
             p.error(f"argument --width: {a.width:g} m holds no grain of length {length:.4g} m{across} on the rain "
                     f"lattice (at least {wroom:.4g} m)")
+        if a.rain == "packed":  # its orientations and room, checked on one grain
+            from dataclasses import replace
+
+            from .scenes import packed_positions
+
+            try:
+                packed_positions(replace(setup, n_grains=1), np.random.default_rng(0))
+            except ValueError as e:
+                p.error(f"argument --rain: {e}")
     spheres = a.grains * a.spheres * a.replicas
     need = spheres * BYTES_PER_SPHERE
     have = device_memory(a.device)

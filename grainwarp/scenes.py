@@ -46,7 +46,9 @@ class ColumnSetup:
     rain: "lattice" (default): the grains start on the lattices above, a cell as wide as a
     grain's longest extent each (for long rods in 3D a rain many times taller than the
     column); "random": the same orientations, the grains placed one by one at random in a
-    box sized for the solid fraction rain_fraction (`rain.random_rain`), none touching."""
+    box sized for the solid fraction rain_fraction (`rain.random_rain`), none touching;
+    "packed": already packed on a lattice of the grains' own boxes, rods exactly along
+    the flow, across it or standing (`packed_positions`), for large columns."""
 
     n_grains: int = 300
     aspect_ratio: float = 3.0
@@ -71,7 +73,7 @@ class ColumnSetup:
     floor_grain: float | None = None  # the glued spheres' diameter (None: diameter)
     floor_length: float | None = None  # the glued layer's length along x from the back wall (None: 12 L0)
     gate: str = "instant"  # "lift": a plate of fixed spheres to be lifted (`gate_plate`) instead of the gate plane
-    rain: str = "lattice"  # "random": each grain's orientation as on the lattice, its place drawn at random (`rain`)
+    rain: str = "lattice"  # "random": each grain's orientation as on the lattice, its place drawn at random (`rain`); "packed"
     rain_fraction: float = 0.25  # rain "random": the solid fraction the rain's box is first sized for
 
     ORIENTATIONS = ("lying", "flow", "across", "standing", "isotropic", "given")
@@ -374,14 +376,71 @@ def rain_positions_2d(setup: ColumnSetup, rng: np.random.Generator):
     return pos, rng.uniform(0, 2 * np.pi, setup.n_grains)
 
 
+PACKED_GAP = 0.02  # rain "packed": the gap between neighbours, in the largest grain diameter
+
+
+def packed_positions(setup: ColumnSetup, rng: np.random.Generator):
+    """Rain "packed": the grains start packed on a lattice whose cell is a grain's own box
+    in its orientation, with gaps of PACKED_GAP largest diameters (for large columns: no
+    fall, a short settling). Rods lie exactly along the flow (x) or across it (y, 3D) or
+    stand (orientation "flow", "across" or "standing"; no tilt); spheres and disks sit on
+    a cubic (square) lattice. Each row along x is shifted by a random fraction of half a
+    cell, and in 3D every other layer by half a cell across, so that no layer stands
+    exactly on the one below (a perfect stack would stand after the gate opens). Every array is built at once. Returns (pos, quat) in 3D, (pos,
+    angle) in 2D, the first layer on the floor (the glued floor's lift is added by the
+    caller)."""
+    rods = setup.shape is None and setup.aspect_ratio > 1
+    if setup.shape is not None:
+        raise ValueError("rain 'packed' places rods, spheres or disks (the rod family), not a given shape; use "
+                         "rain 'lattice' or 'random'")
+    d = setup.max_diameter()
+    length = setup.aspect_ratio * d
+    o = setup.rod_orientation() if rods else "flow"
+    if setup.dim == 2 and o == "lying":  # in the plane, lying is along the flow
+        o = "flow"
+    if o not in ("flow", "across", "standing"):
+        raise ValueError(f"rain 'packed' needs the rods' orientation 'flow', 'across' or 'standing' (an axis of the "
+                         f"lattice), got {o!r}")
+    g = 1.0 + PACKED_GAP
+    box = {"flow": (length, d, d), "across": (d, length, d), "standing": (d, d, length)}[o]
+    if setup.dim == 2:
+        box = (box[0], box[2])
+    pitch = g * np.asarray(box)
+    n = setup.n_grains
+    room = setup.L0 - 0.5 * pitch[0] - PACKED_GAP * d  # the rows' random shift needs half a cell
+    nx = int(room // pitch[0])
+    if nx < 1:
+        raise ValueError(f"rain 'packed': L0 = {setup.L0:g} m holds no row of grains of {pitch[0]:g} m with its "
+                         f"shift (at least {1.5 * pitch[0] + PACKED_GAP * d:g} m)")
+    k = np.arange(n)
+    if setup.dim == 2:
+        ix, iz = k % nx, k // nx
+        shift = rng.uniform(0.0, 0.5 * pitch[0], int(iz.max()) + 1)[iz]
+        pos = np.stack([PACKED_GAP * d + (ix + 0.5) * pitch[0] + shift, (iz + 0.5) * pitch[1]], 1)
+        return pos, np.full(n, 0.5 * np.pi if o == "standing" else 0.0)
+    ny = int((setup.width - PACKED_GAP * d - 0.5 * pitch[1]) // pitch[1])  # with odd layers half a cell over
+    if ny < 1:
+        raise ValueError(f"rain 'packed': width = {setup.width:g} m holds no grain of {pitch[1]:g} m across with "
+                         f"the odd layers' offset (at least {1.5 * pitch[1] + PACKED_GAP * d:g} m)")
+    ix, iy, iz = k % nx, (k // nx) % ny, k // (nx * ny)
+    rows = int(iz.max() + 1) * ny
+    shift = rng.uniform(0.0, 0.5 * pitch[0], rows)[iz * ny + iy]
+    y0 = 0.5 * (setup.width - (ny + 0.5) * pitch[1]) + 0.5 * pitch[1] * (iz % 2)  # bricks: no column of grains
+    pos = np.stack([PACKED_GAP * d + (ix + 0.5) * pitch[0] + shift, y0 + (iy + 0.5) * pitch[1],
+                    (iz + 0.5) * pitch[2]], 1)
+    half = np.sqrt(0.5)
+    q = {"flow": (0.0, 0.0, 0.0, 1.0), "across": (0.0, 0.0, half, half), "standing": (0.0, -half, 0.0, half)}[o]
+    return pos, np.tile(q, (n, 1))
+
+
 def _rain_places(setup, pos, turns, lo, hi, rng):
     """(pos, classes): the lattice's positions and classes left to `_add_cyclic` (rain
     "lattice"), or the grains' classes drawn and their places drawn at random (rain
     "random", `rain.random_rain`) with the lattice's orientations."""
-    if setup.rain == "lattice":
+    if setup.rain in ("lattice", "packed"):
         return pos, None
     if setup.rain != "random":
-        raise ValueError(f"rain must be 'lattice' or 'random', got {setup.rain!r}")
+        raise ValueError(f"rain must be 'lattice', 'random' or 'packed', got {setup.rain!r}")
     from .rain import random_rain
 
     classes = grain_classes(setup, len(pos), rng)
@@ -407,7 +466,10 @@ def column_collapse(setup: ColumnSetup):
     b = ModelBuilder(dim=3, mu=setup.mu, mu_r=setup.mu_r)
     wm = dict(mu=setup.mu_wall, mu_r=setup.mu_r_wall)
     rods = setup.shape is None and setup.aspect_ratio > 1
-    pos, quat = rain_positions(setup, rng) if rods else rain_positions_shape(setup, rng)
+    if setup.rain == "packed":
+        pos, quat = packed_positions(setup, rng)
+    else:
+        pos, quat = rain_positions(setup, rng) if rods else rain_positions_shape(setup, rng)
     pos, classes = _rain_places(setup, pos, quat, (0.0, 0.0), (setup.L0, setup.width), rng)
     pos[:, 2] += _lift(setup)
     _add_cyclic(b, setup, pos, rng, classes, quat=quat)
@@ -438,7 +500,7 @@ def column_ensemble(setup: ColumnSetup, seeds):
 def _column_collapse_2d(setup: ColumnSetup, rng):
     b = ModelBuilder(dim=2, mu=setup.mu, mu_r=setup.mu_r)
     wm = dict(mu=setup.mu_wall, mu_r=setup.mu_r_wall)
-    pos, angle = rain_positions_2d(setup, rng)
+    pos, angle = packed_positions(setup, rng) if setup.rain == "packed" else rain_positions_2d(setup, rng)
     pos, classes = _rain_places(setup, pos, angle, (0.0,), (setup.L0,), rng)
     pos[:, 1] += _lift(setup)
     _add_cyclic(b, setup, pos, rng, classes, angle=angle)

@@ -336,6 +336,57 @@ def test_a_random_rain_keeps_the_lattices_orientations_and_gaps_in_a_lower_box(d
         column_collapse(ColumnSetup(rain="random", rain_fraction=0.8, **base))
 
 
+@pytest.mark.parametrize("dim,aspect,orientation", [(3, 3.0, "flow"), (3, 3.0, "across"), (3, 3.0, "standing"),
+                                                    (3, 1.0, None), (2, 3.0, "lying"), (2, 3.0, "standing"),
+                                                    (2, 1.0, None)])
+def test_a_packed_rain_places_the_grains_packed_along_an_axis_none_touching(dim, aspect, orientation):
+    """ColumnSetup.rain = "packed": every grain placed, exactly along the axis asked for,
+    every sphere pair of two grains at least the 2 % gap apart (brute force), inside the walls
+    and the box behind the gate, from the floor up; the rods fill more than 0.4 of the box
+    they stand in, 1.5 times the lattice rain's fraction or more (2D: 1.2); the rows are shifted so
+    that no two layers line up; the same seed gives the same bits (a resumed run rebuilds
+    it); rods lying at random azimuths (3D) or isotropic refused."""
+    from grainwarp.scenes import PACKED_GAP, ColumnSetup, column_collapse
+
+    d = 0.005
+    base = dict(n_grains=600, aspect_ratio=aspect, n_spheres=5 if aspect > 1 else 1, diameter=d, L0=0.12,
+                width=0.08, dim=dim, orientation=orientation, seed=3)
+    model = column_collapse(ColumnSetup(rain="packed", **base))[0].finalize("cpu", overlap_tol=0.0)
+    assert model.n_bodies == 600
+    again = column_collapse(ColumnSetup(rain="packed", **base))[0].finalize("cpu")  # a resume rebuilds it
+    np.testing.assert_array_equal(again.x0, model.x0)
+    ax = model.body_axes(model.q0)
+    want = {"flow": 0, "lying": 0, "across": 1, "standing": dim - 1}.get(orientation)
+    if want is not None:
+        np.testing.assert_allclose(np.abs(ax[:, want]), 1.0, atol=1e-6)
+    x = model.sphere_world(model.x0, model.q0)[:, :dim].astype(np.float64)
+    r = model.sphere_radius.numpy().astype(np.float64)
+    body = model.sphere_body.numpy()
+    dist = np.linalg.norm(x[:, None] - x[None], axis=-1) - r[:, None] - r[None]
+    other = body[:, None] != body[None]
+    assert dist[other].min() >= PACKED_GAP * d * (1 - 1e-3)
+    assert (x[:, 0] - r).min() > 0 and (x[:, 0] + r).max() < 0.12 and (x[:, -1] - r).min() >= -1e-9
+    if dim == 3:
+        assert (x[:, 1] - r).min() > 0 and (x[:, 1] + r).max() < 0.08
+    if aspect > 1:  # grains' volume over the box they fill
+        vol = float(np.sum([model.templates[t].mass / model.templates[t].density for t in model.body_template]))
+        top = float((x[:, -1] + r).max())
+        box = 0.12 * top * (0.08 if dim == 3 else 1.0)
+        lat = column_collapse(ColumnSetup(**base))[0].finalize("cpu")
+        xl = lat.sphere_world(lat.x0, lat.q0)[:, :dim].astype(np.float64)
+        box_lat = 0.12 * float((xl[:, -1] + r).max()) * (0.08 if dim == 3 else 1.0)
+        assert vol / box > 0.4 and vol / box > (1.5 if dim == 3 else 1.2) * vol / box_lat
+    layer = np.round(model.x0[:, dim - 1] / (model.x0[:, dim - 1].min() * 2), 0)
+    firsts = [model.x0[layer == k, 0].min() for k in np.unique(layer)[:4]]
+    assert len(set(np.round(firsts, 6))) > 1  # the rows are shifted
+    with pytest.raises(ValueError, match="packed"):
+        if dim == 3 and aspect > 1:
+            column_collapse(ColumnSetup(rain="packed", **{**base, "orientation": "lying"}))
+        else:
+            column_collapse(ColumnSetup(rain="packed", **{**base, "orientation": "isotropic", "aspect_ratio": 3.0,
+                                                          "n_spheres": 3}))
+
+
 def test_size_spread_is_checked():
     from grainwarp import shapes
     from grainwarp.scenes import ColumnSetup, column_collapse

@@ -129,6 +129,9 @@ def run_cli(*args, cwd=None):
     (["collapse", "--dim", "2", "--L0", "0.01"], "--L0: 0.01 m holds no grain of length 0.015 m"),
     (["collapse", "--grains", "100000000"], "need about 1.2e+03 GB; cpu has"),
     (["collapse", "--out", os.path.abspath(__file__)], "exists; give --overwrite to replace it"),
+    (["collapse", "--rain", "packed"], "--rain: rain 'packed' needs the rods' orientation 'flow', 'across' or "
+     "'standing' (an axis of the lattice), got 'lying'"),
+    (["collapse", "--rain", "packed", "--orientation", "across", "--width", "0.02"], "--rain: rain 'packed': width"),
     (["collapse", "--gate-speed", "2"], "--gate-speed: 2 m/s lifts a gate; add --gate lift"),
     (["collapse", "--restitution", "0.5"], "--restitution: 0.5 needs --law restitution"),
     (["collapse", "--orientation-a", "0.5"], "they shape the given P(theta); add --orientation given"),

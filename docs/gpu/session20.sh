@@ -15,11 +15,17 @@
 #   shuffle     1e6 rods, lattice and shuffled numbering, the shuffled run re-sorted (issue 16)
 #   target      issue 12's 20,000-rod collapse target (docs/gpu/issue12.sh PART=3)
 #   sweeps      issue 15's 3D validation sweep (docs/gpu/validation_3d.toml) until the deadline
+#   bigcollapse (added 2026-12-25) issue 15 item 6: `grainwarp collapse` of 10^6 rods to rest, packed along
+#               the flow (--rain packed), L0 1.2 m, channel 0.4 m (a about 0.7), in chunks: the run lives in
+#               /tmp/bigcollapse on the machine; each call runs it (or resumes it from its checkpoint,
+#               --resume) until its share of DEADLINE_S, stops it with SIGTERM (the run checkpoints at its
+#               next frame) and copies its log, PNGs and summary to $OUT. Call again at once (the machine
+#               stays warm for 30 s) until the log says "at rest"
 #   trees       `grainwarp bench` at 1e5 and 1e6 rods of 04bc286 (.base/04bc286, carried: before the
 #               contact kernel's pair test moved into detection.pair_candidate) and of this tree
 # e.g. ITEMS="cudatests fluidcost solvechoice big shuffle" DEADLINE_S=540 sh docs/gpu/session20.sh
 # next (after 2026-12-24): ITEMS="stepgap bench" DEADLINE_S=540, then ITEMS="fluidcost sweeps" on the warm
-# machine (the CUDA tests compile for about 150 s on a fresh machine; once compiled they took 72 s)
+# machine; with a whole session's device time, ITEMS="bigcollapse" DEADLINE_S=590 in calls one after the other (the CUDA tests compile for about 150 s on a fresh machine; once compiled they took 72 s)
 [ -e grainwarp/kernels ] || ln -s ../kernels grainwarp/kernels
 export PYTHONUNBUFFERED=1 PYTHONPATH=/tmp/site:$PWD
 O=${OUT:-results/gpu20}; mkdir -p $O
@@ -51,6 +57,17 @@ sweeps() { w=$(( $(left) - 30 )); [ $w -gt 60 ] && run $w sweep_validation_3d py
              docs/gpu/validation_3d.toml --out /tmp/validation_3d --workers 2;
            [ -d /tmp/validation_3d ] && python3 docs/gpu/gather_points.py /tmp/validation_3d $O/points_validation_3d.h5 >> $O/times.txt 2>&1;
            for f in sweep.csv sweep_summary.csv; do [ -f /tmp/validation_3d/$f ] && cp /tmp/validation_3d/$f $O/validation_3d_$f; done; }
+bigcollapse() {
+  B=/tmp/bigcollapse; mkdir -p $B
+  r=$( [ -e $B/run.ckpt.h5 ] && echo --resume )
+  l=$(( $(left) - 60 )); [ $l -lt 60 ] && return
+  timeout -k 90 -s TERM $l python3 -m grainwarp.cli collapse --device cuda:0 --grains 1000000 --aspect 3 --spheres 5 \
+    --diameter 0.005 --orientation flow --rain packed --L0 1.2 --width 0.4 --settle-max 0.5 --run-max 4 \
+    --frame-every 0.05 --checkpoint-every 2 --out $B/run.h5 $r >> $B/log.txt 2>&1
+  echo "bigcollapse rc $? ($r) at $(( $(date +%s) - t0 )) s" >> $O/times.txt
+  cp $B/log.txt $O/bigcollapse_log.txt; for f in $B/*.png $B/*.json; do [ -f $f ] && cp $f $O/; done
+  ls -la $B >> $O/times.txt
+}
 trees() {
   for t in 04bc286 . 04bc286 .; do
     n=$( [ $t = . ] && echo head || echo $t ); d=$( [ $t = . ] && echo . || echo .base/$t )
