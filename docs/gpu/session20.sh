@@ -15,8 +15,10 @@
 #   shuffle     1e6 rods, lattice and shuffled numbering, the shuffled run re-sorted (issue 16)
 #   target      issue 12's 20,000-rod collapse target (docs/gpu/issue12.sh PART=3)
 #   sweeps      issue 15's 3D validation sweep (docs/gpu/validation_3d.toml) until the deadline
-#   bigcollapse (added 2026-12-25) issue 15 item 6: `grainwarp collapse` of 10^6 rods to rest, packed along
-#               the flow (--rain packed), L0 1.2 m, channel 0.4 m (a about 0.7), in chunks: the run lives in
+#   bigcollapse (added 2026-12-25) issue 15 item 6: `grainwarp collapse` of 10^6 rods to rest, packed across
+#               the flow (--rain packed --orientation across: a log pile 0.52 m tall; rods packed along the
+#               flow interlock and can stand, BENCHMARKS "A packed start"), L0 1.0 m, channel 0.8 m (a
+#               about 0.5: about 8,000 steps to rest, two calls), in chunks: the run lives in
 #               /tmp/bigcollapse on the machine; each call runs it (or resumes it from its checkpoint,
 #               --resume) until its share of DEADLINE_S, stops it with SIGTERM (the run checkpoints at its
 #               next frame) and copies its log, PNGs and summary to $OUT. Call again at once (the machine
@@ -59,10 +61,11 @@ sweeps() { w=$(( $(left) - 30 )); [ $w -gt 60 ] && run $w sweep_validation_3d py
            for f in sweep.csv sweep_summary.csv; do [ -f /tmp/validation_3d/$f ] && cp /tmp/validation_3d/$f $O/validation_3d_$f; done; }
 bigcollapse() {
   B=/tmp/bigcollapse; mkdir -p $B
+  [ -e $B/run.h5 ] && { echo "bigcollapse: finished already ($B/run.h5)" >> $O/times.txt; return; }
   r=$( [ -e $B/run.ckpt.h5 ] && echo --resume )
   l=$(( $(left) - 60 )); [ $l -lt 60 ] && return
   timeout -k 90 -s TERM $l python3 -m grainwarp.cli collapse --device cuda:0 --grains 1000000 --aspect 3 --spheres 5 \
-    --diameter 0.005 --orientation flow --rain packed --L0 1.2 --width 0.4 --settle-max 0.5 --run-max 4 \
+    --diameter 0.005 --orientation across --rain packed --L0 1.0 --width 0.8 --settle-max 0.5 --run-max 4 \
     --frame-every 0.05 --checkpoint-every 2 --out $B/run.h5 $r >> $B/log.txt 2>&1
   echo "bigcollapse rc $? ($r) at $(( $(date +%s) - t0 )) s" >> $O/times.txt
   cp $B/log.txt $O/bigcollapse_log.txt; for f in $B/*.png $B/*.json; do [ -f $f ] && cp $f $O/; done
