@@ -348,9 +348,13 @@ class RunWriter:
                 t = f.create_group(group)
                 for k, v in arrays.items():
                     t[k] = np.asarray(v)
+        from . import xdmf
+
         if status == "complete":
             os.replace(self.tmp, self.path)
-        from . import xdmf
+            stale = xdmf.sidecar_path(self.tmp)  # an interrupted chunk's sidecar names a file now gone
+            if os.path.exists(stale):
+                os.remove(stale)
 
         self.sidecar = xdmf.write(self.path if status == "complete" else self.tmp)
 

@@ -126,7 +126,7 @@ def test_a_killed_or_stopped_main_job_resumes_to_the_same_bits(how, tmp_path):
     """After SIGKILL every flushed frame opens and /progress says how far the run got;
     after SIGTERM the partial file is closed cleanly with its summary. Either way the older
     result stays until the resumed run completes, and the resumed run's result equals an
-    uninterrupted run's, bit for bit."""
+    uninterrupted run's, bit for bit; the partial file's ParaView sidecar goes with it."""
     import signal
 
     from grainwarp.io import open_run
@@ -159,6 +159,8 @@ def test_a_killed_or_stopped_main_job_resumes_to_the_same_bits(how, tmp_path):
     code, err = run_main_job(out, extra=["--resume"])
     assert code == 0, err
     assert not os.path.exists(out + ".partial") and not os.path.exists(str(tmp_path / "run.ckpt.h5"))
+    assert not os.path.exists(str(tmp_path / "run.partial.xmf"))  # the stopped chunk's sidecar goes with it
+    assert os.path.exists(str(tmp_path / "run.xmf"))
     with h5py.File(ref) as a, h5py.File(out) as b:
         for name in ("final/x", "final/q", "final/v", "final/w", "frames/x", "frames/time", "stats/iterations",
                      "stats/law_residual"):

@@ -60,14 +60,15 @@ sweeps() { w=$(( $(left) - 30 )); [ $w -gt 60 ] && run $w sweep_validation_3d py
            [ -d /tmp/validation_3d ] && python3 docs/gpu/gather_points.py /tmp/validation_3d $O/points_validation_3d.h5 >> $O/times.txt 2>&1;
            for f in sweep.csv sweep_summary.csv; do [ -f /tmp/validation_3d/$f ] && cp /tmp/validation_3d/$f $O/validation_3d_$f; done; }
 bigcollapse() {
-  B=/tmp/bigcollapse; mkdir -p $B
+  B=${BIG_DIR:-/tmp/bigcollapse}; mkdir -p $B  # BIG_*: a small trial, e.g. on the CPU
   [ -e $B/run.h5 ] && { echo "bigcollapse: finished already ($B/run.h5)" >> $O/times.txt; return; }
   r=$( [ -e $B/run.ckpt.h5 ] && echo --resume )
   l=$(( $(left) - 100 )); [ $l -lt 60 ] && return  # SIGTERM then: the run stops at its next frame (0.05 s,
   # about 250 steps) and checkpoints; SIGKILL 60 s later, still inside the call's limit
   (while sleep 15; do nvidia-smi --query-gpu=memory.used --format=csv,noheader >> $B/memory.txt; done) & m=$!
-  timeout -k 60 -s TERM $l python3 -m grainwarp.cli collapse --device cuda:0 --grains 1000000 --aspect 3 --spheres 5 \
-    --diameter 0.005 --orientation across --rain packed --L0 1.0 --width 0.8 --settle-max 0.5 --run-max 4 \
+  timeout -k 60 -s TERM $l python3 -m grainwarp.cli collapse --device ${BIG_DEVICE:-cuda:0} --grains ${BIG_GRAINS:-1000000} \
+    --aspect 3 --spheres 5 --diameter 0.005 --orientation across --rain packed --L0 ${BIG_L0:-1.0} --width ${BIG_WIDTH:-0.8} \
+    --settle-max 0.5 --run-max 4 \
     --frame-every 0.05 --checkpoint-every 2 --out $B/run.h5 $r >> $B/log.txt 2>&1
   echo "bigcollapse rc $? ($r) at $(( $(date +%s) - t0 )) s" >> $O/times.txt; kill $m
   cp $B/log.txt $O/bigcollapse_log.txt; cp $B/memory.txt $O/bigcollapse_memory.txt; for f in $B/*.png $B/*.json; do [ -f $f ] && cp $f $O/; done
