@@ -50,7 +50,7 @@ class EnergySums:
         out = np.zeros((m.n_scenes, 3))
         for s, (a, b) in enumerate(self.scene_chunks):
             if b > a:
-                out[s] = np.sum(p[a:b].copy(), axis=0)
+                out[s] = np.sum(p[a:b], axis=0)
         return out
 
 

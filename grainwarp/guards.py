@@ -10,7 +10,7 @@ import warnings
 import numpy as np
 
 from .checks import InputError
-from .energy import EnergySums, kinetic_and_potential
+from .energy import kinetic_and_potential
 from .kernels.enums import PATH_NAMES, FStat, Stat
 from .model import quat_rotate_np
 from .stats import travel
@@ -155,10 +155,7 @@ class RunChecks:
     def _energy_sums(self) -> np.ndarray:
         """(n_scenes, 3) float64 sums of the current state, reduced on the device
         (`grainwarp.energy`): m |v|^2, I w_body^2, m x . g."""
-        es = getattr(self, "_energy_device", None)
-        if es is None or es.model is not self.model:  # made once per model (a re-sort makes a new one)
-            es = self._energy_device = EnergySums(self.model, self.device)
-        return es.scene_sums(self.state, self.settings.gravity)
+        return self._energy_device.scene_sums(self.state, self.settings.gravity)
 
     def _energies(self) -> tuple:
         """(kinetic, gravitational) energy of the current state (float64, summed on the device)."""

@@ -617,6 +617,7 @@ class Simulation(RunChecks):
         if self.scratch.fluid is not None:  # the fluid's per-grain constants follow the grains
             self.scratch.fluid.permute(order, old._sphere_permutation(order))
         self.model = new
+        self._energy_device = EnergySums(new, self.device)  # the masses in the new numbering
         self.body_id = self.body_id[order]
         self.scratch.launch.clear()
         self._graph = None
