@@ -376,7 +376,7 @@ def test_a_packed_rain_places_the_grains_packed_along_an_axis_none_touching(dim,
         xl = lat.sphere_world(lat.x0, lat.q0)[:, :dim].astype(np.float64)
         box_lat = 0.12 * float((xl[:, -1] + r).max()) * (0.08 if dim == 3 else 1.0)
         assert vol / box > 0.4 and vol / box > (1.5 if dim == 3 else 1.2) * vol / box_lat
-    layer = np.round(model.x0[:, dim - 1] / (model.x0[:, dim - 1].min() * 2), 0)
+    layer = np.floor(model.x0[:, dim - 1] / (2 * model.x0[:, dim - 1].min()) + 1e-6)  # centres at (k + 1/2) pitches
     firsts = [model.x0[layer == k, 0].min() for k in np.unique(layer)[:4]]
     assert len(set(np.round(firsts, 6))) > 1  # the rows are shifted
     with pytest.raises(ValueError, match="packed"):
