@@ -221,6 +221,19 @@ def step_rate(sim: Simulation, steps: int) -> dict:
                 iterations_mean=float(a["iterations"][n0:].mean()))
 
 
+LAYER_RODS = 40  # the bench column's rods across (packed_column's width_rods) up to TALLEST_GRAINS
+TALLEST_GRAINS = 10_000_000  # 5,000 layers of 50 x 40 rods: 25.5 m tall
+
+
+def bench_width_rods(n_grains: int) -> int:
+    """Rods across the bench column's layers. Up to 10^7 rods the layer is 50 x 40 rods (the
+    column of every earlier figure: at 10^7 it stands 25.5 m tall, where float32 positions
+    are 1.9e-6 m apart, 0.076 % of a sphere radius); above, the layer widens by whole
+    multiples of 40 so that the column stays within that height and inside the guards'
+    0.1 % rule (a 2 x 10^7-rod column 51 m tall broke it: 0.15 %)."""
+    return LAYER_RODS * max(1, -(-int(n_grains) // TALLEST_GRAINS))
+
+
 def run_size(n_grains: int, device, sweeps: int = 50, steps: int = 20, reps: int = 10, bandwidth=None,
              shuffle: bool = False, seed: int = 0) -> dict:
     """Build a packed column of n_grains rods on `device`, warm it up, time its stages and
@@ -228,7 +241,7 @@ def run_size(n_grains: int, device, sweeps: int = 50, steps: int = 20, reps: int
     dev = wp.get_device(device)
     free0 = dev.free_memory if dev.is_cuda else None
     t0 = time.perf_counter()
-    b, walls, geo = packed_column(n_grains, seed=seed, shuffle=shuffle)
+    b, walls, geo = packed_column(n_grains, width_rods=bench_width_rods(n_grains), seed=seed, shuffle=shuffle)
     model = b.finalize(dev, overlap_tol=float("inf"))
     build = time.perf_counter() - t0
     # a first guess near the packed column's 1.7 contacts per sphere (it regrows if short):

@@ -55,6 +55,23 @@ def test_bench_sums_a_step_from_every_stage_it_runs(bench_json):
     assert r["whole_over_stages"] == pytest.approx(1.0 / (r["settled"]["steps_per_second"] * expect), rel=1e-12)
 
 
+@pytest.mark.parametrize("n", [10**6, 10**7, 2 * 10**7, 36 * 10**6, 10**8])
+def test_bench_column_stays_where_float32_resolves_its_gaps(n):
+    """Above 10^7 rods the bench widens its layers, so the column's top stays where float32
+    positions are at most 0.1 % of a sphere radius apart (the guards' rule); at and below
+    10^7 it is the 50 x 40-rod layer of every earlier figure."""
+    from grainwarp.guards import RunChecks
+    from grainwarp.scenes import packed_column_positions
+
+    w = bench.bench_width_rods(n)
+    assert w == 40 if n <= 10**7 else w > 40
+    d, gap, per_layer = 0.005, 0.02, 50 * w
+    top = -(-n // per_layer) * (1 + gap) * d  # the lattice's layers times the pitch
+    assert np.spacing(np.float32(top)) <= RunChecks.EXTENT_WARN * 0.5 * d
+    pos, iz = packed_column_positions(per_layer * 2 + 3, width_rods=w)  # the same lattice, three layers
+    assert iz.max() == 2 and np.isclose(pos[:, 2].max(), 2.5 * (1 + gap) * d)
+
+
 def test_bench_compare(bench_json):
     out = studies.run("bench_compare", [bench_json, bench_json, "--markdown"])
     assert out["rows"] and all(r["ratio"] == 1.0 for r in out["rows"])
