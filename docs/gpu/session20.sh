@@ -17,6 +17,7 @@
 #   sweeps      issue 15's 3D validation sweep (docs/gpu/validation_3d.toml) until the deadline
 #   shape3d     (added 2026-12-25) issue 15's 3D shape study at a = 4 (docs/gpu/shape_3d_a4.toml: 9 points of 8
 #               replicas) until the deadline; call again on the warm machine to resume it
+#   dim60       (added 2026-12-25) the dimension study's 60 mm channel (docs/gpu/dimension_60mm.toml, one point)
 #   bigcollapse (added 2026-12-25) issue 15 item 6: `grainwarp collapse` of 10^6 rods to rest, packed across
 #               the flow (--rain packed --orientation across: a log pile 0.52 m tall; rods packed along the
 #               flow interlock and can stand, BENCHMARKS "A packed start"), L0 1.0 m, channel 0.8 m (a
@@ -65,6 +66,10 @@ shape3d() { w=$(( $(left) - 30 )); [ $w -gt 60 ] && run $w sweep_shape_3d_a4 pyt
              docs/gpu/shape_3d_a4.toml --out /tmp/shape_3d_a4 --workers 2;
            [ -d /tmp/shape_3d_a4 ] && python3 docs/gpu/gather_points.py /tmp/shape_3d_a4 $O/points_shape_3d_a4.h5 >> $O/times.txt 2>&1;
            for f in sweep.csv sweep_summary.csv; do [ -f /tmp/shape_3d_a4/$f ] && cp /tmp/shape_3d_a4/$f $O/shape_3d_a4_$f; done; }
+dim60() { w=$(( $(left) - 30 )); [ $w -gt 60 ] && run $w sweep_dimension_60mm python3 -m grainwarp.cli sweep \
+           docs/gpu/dimension_60mm.toml --out /tmp/dimension_60mm --workers 1;
+         [ -d /tmp/dimension_60mm ] && python3 docs/gpu/gather_points.py /tmp/dimension_60mm $O/points_dimension_60mm.h5 >> $O/times.txt 2>&1;
+         [ -f /tmp/dimension_60mm/sweep.csv ] && cp /tmp/dimension_60mm/sweep.csv $O/dimension_60mm_sweep.csv; }
 bigcollapse() {
   B=${BIG_DIR:-/tmp/bigcollapse}; mkdir -p $B  # BIG_*: a small trial, e.g. on the CPU
   [ -e $B/run.h5 ] && { echo "bigcollapse: finished already ($B/run.h5)" >> $O/times.txt; return; }
