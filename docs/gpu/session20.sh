@@ -78,7 +78,7 @@ bigcollapse() {
   # about 250 steps) and checkpoints; SIGKILL 60 s later, still inside the call's limit
   (while sleep 15; do nvidia-smi --query-gpu=memory.used --format=csv,noheader >> $B/memory.txt; done) & m=$!
   timeout -k 60 -s TERM $l python3 -m grainwarp.cli collapse --device ${BIG_DEVICE:-cuda:0} --grains ${BIG_GRAINS:-1000000} \
-    --aspect 3 --spheres 5 --diameter 0.005 --orientation across --rain packed --L0 ${BIG_L0:-1.0} --width ${BIG_WIDTH:-0.8} \
+    --aspect 3 --spheres ${BIG_SPHERES:-5} --diameter 0.005 --orientation across --rain packed --L0 ${BIG_L0:-1.0} --width ${BIG_WIDTH:-0.8} \
     --settle-max 0.5 --run-max 4 \
     --frame-every 0.05 --checkpoint-every 2 --out $B/run.h5 $r >> $B/log.txt 2>&1
   echo "bigcollapse rc $? ($r) at $(( $(date +%s) - t0 )) s" >> $O/times.txt; kill $m
