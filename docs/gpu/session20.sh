@@ -29,8 +29,10 @@
 #   trees       `grainwarp bench` at 1e5 and 1e6 rods of 04bc286 (.base/04bc286, carried: before the
 #               contact kernel's pair test moved into detection.pair_candidate) and of this tree
 # e.g. ITEMS="cudatests fluidcost solvechoice big shuffle" DEADLINE_S=540 sh docs/gpu/session20.sh
-# next (after 2026-12-24): ITEMS="stepgap bench" DEADLINE_S=540, then ITEMS="fluidcost sweeps" on the warm
-# machine; with a whole session's device time, ITEMS="bigcollapse" DEADLINE_S=590 in calls one after the other (the CUDA tests compile for about 150 s on a fresh machine; once compiled they took 72 s)
+# next (after 2026-12-25; the earlier items ran that day): on an H200 (needs_h200; issue 16's last figure),
+# ITEMS="largest shape3d" DEADLINE_S=590, then ITEMS="shape3d dim60" on the warm machine until done (issue 15).
+# bigcollapse does not fit one session's device time (BENCHMARKS "The million-rod grainwarp collapse"):
+# 4.1 steps/s on an H100, and the 0.52 m column needs of the order of 15,000 steps to rest
 [ -e grainwarp/kernels ] || ln -s ../kernels grainwarp/kernels
 export PYTHONUNBUFFERED=1 PYTHONPATH=/tmp/site:$PWD
 O=${OUT:-results/gpu20}; mkdir -p $O
