@@ -21,7 +21,8 @@
 #   bigcollapse (added 2026-12-25) issue 15 item 6: `grainwarp collapse` of 10^6 rods to rest, packed across
 #               the flow (--rain packed --orientation across: a log pile 0.52 m tall; rods packed along the
 #               flow interlock and can stand, BENCHMARKS "A packed start"), L0 1.0 m, channel 0.8 m (a
-#               about 0.5: about 8,000 steps to rest, two calls), in chunks: the run lives in
+#               about 0.5: 15,000 to 23,000 steps to rest, more than a session's device time; see below), in
+#               chunks: the run lives in
 #               /tmp/bigcollapse on the machine; each call runs it (or resumes it from its checkpoint,
 #               --resume) until its share of DEADLINE_S, stops it with SIGTERM (the run checkpoints at its
 #               next frame) and copies its log, PNGs and summary to $OUT. Call again at once (the machine
@@ -60,18 +61,15 @@ big() { run 150 bench_1e7 python3 -m grainwarp.cli bench --device cuda:0 --sizes
 shuffle() { run 70 bench_1e6 python3 -m grainwarp.cli bench --device cuda:0 --sizes 1e6 --shuffle-at 1e6 --steps 5 --reps 3 \
               --out $O/bench_1e6.json; }
 target() { mkdir -p $O/issue12; (export OUT=$O/issue12 PART=3; run 570 issue12_target sh docs/gpu/issue12.sh); }
-sweeps() { w=$(( $(left) - 30 )); [ $w -gt 60 ] && run $w sweep_validation_3d python3 -m grainwarp.cli sweep \
-             docs/gpu/validation_3d.toml --out /tmp/validation_3d --workers 2;
-           [ -d /tmp/validation_3d ] && python3 docs/gpu/gather_points.py /tmp/validation_3d $O/points_validation_3d.h5 >> $O/times.txt 2>&1;
-           for f in sweep.csv sweep_summary.csv; do [ -f /tmp/validation_3d/$f ] && cp /tmp/validation_3d/$f $O/validation_3d_$f; done; }
-shape3d() { w=$(( $(left) - 30 )); [ $w -gt 60 ] && run $w sweep_shape_3d_a4 python3 -m grainwarp.cli sweep \
-             docs/gpu/shape_3d_a4.toml --out /tmp/shape_3d_a4 --workers 2;
-           [ -d /tmp/shape_3d_a4 ] && python3 docs/gpu/gather_points.py /tmp/shape_3d_a4 $O/points_shape_3d_a4.h5 >> $O/times.txt 2>&1;
-           for f in sweep.csv sweep_summary.csv; do [ -f /tmp/shape_3d_a4/$f ] && cp /tmp/shape_3d_a4/$f $O/shape_3d_a4_$f; done; }
-dim60() { w=$(( $(left) - 30 )); [ $w -gt 60 ] && run $w sweep_dimension_60mm python3 -m grainwarp.cli sweep \
-           docs/gpu/dimension_60mm.toml --out /tmp/dimension_60mm --workers 1;
-         [ -d /tmp/dimension_60mm ] && python3 docs/gpu/gather_points.py /tmp/dimension_60mm $O/points_dimension_60mm.h5 >> $O/times.txt 2>&1;
-         [ -f /tmp/dimension_60mm/sweep.csv ] && cp /tmp/dimension_60mm/sweep.csv $O/dimension_60mm_sweep.csv; }
+sweep_item() {  # name toml workers: a sweep until the deadline (it resumes when called again), its tables to $O
+  w=$(( $(left) - 30 )); d=/tmp/$1
+  [ $w -gt 60 ] && run $w sweep_$1 python3 -m grainwarp.cli sweep $2 --out $d --workers $3
+  [ -d $d ] && python3 docs/gpu/gather_points.py $d $O/points_$1.h5 >> $O/times.txt 2>&1
+  for f in sweep.csv sweep_summary.csv; do [ -f $d/$f ] && cp $d/$f $O/$1_$f; done
+}
+sweeps() { sweep_item validation_3d docs/gpu/validation_3d.toml 2; }
+shape3d() { sweep_item shape_3d_a4 docs/gpu/shape_3d_a4.toml 2; }
+dim60() { sweep_item dimension_60mm docs/gpu/dimension_60mm.toml 1; }
 bigcollapse() {
   B=${BIG_DIR:-/tmp/bigcollapse}; mkdir -p $B  # BIG_*: a small trial, e.g. on the CPU
   [ -e $B/run.h5 ] && { echo "bigcollapse: finished already ($B/run.h5)" >> $O/times.txt; return; }
