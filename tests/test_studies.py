@@ -64,7 +64,7 @@ def test_bench_column_stays_where_float32_resolves_its_gaps(n):
     from grainwarp.scenes import packed_column_positions
 
     w = bench.bench_width_rods(n)
-    assert w == 40 if n <= 10**7 else w > 40
+    assert (w == 40) if n <= 10**7 else (w > 40)
     d, gap, per_layer = 0.005, 0.02, 50 * w
     top = -(-n // per_layer) * (1 + gap) * d  # the lattice's layers times the pitch
     assert np.spacing(np.float32(top)) <= RunChecks.EXTENT_WARN * 0.5 * d
