@@ -84,6 +84,27 @@ def test_bench_plot(bench_json, tmp_path):
     assert png.stat().st_size > 1000
 
 
+def test_bench_plot_series_join_one_cards_calls(tmp_path):
+    """Bench JSONs of one card and date are one series (a size per call at the large sizes),
+    sorted by rods, a size run twice keeping its later run; another card is its own series."""
+    from grainwarp.studies.bench_plot import series
+
+    def write(name, card, sizes):
+        p = tmp_path / name
+        rows = [dict(n_grains=n, shuffled=False, tag=tag) for n, tag in sizes] + [dict(n_grains=5, shuffled=True, tag="x")]
+        p.write_text(json.dumps(dict(date="2026-12-25", name=card, copy_bandwidth=bw, sizes=rows)))
+        return str(p)
+
+    bw = 3e12
+    a = write("a.json", "H100", [(10, "a"), (1000, "a")])
+    b = write("b.json", "H100", [(100, "b"), (10, "b")])
+    bw = 4e12
+    c = write("c.json", "H200", [(100, "c")])
+    got = series([a, c, b])
+    assert [(g[1], g[2], [(r["n_grains"], r["tag"]) for r in g[3]]) for g in got] == [
+        ("H100", [3e12, 3e12], [(10, "b"), (100, "b"), (1000, "a")]), ("H200", [4e12], [(100, "c")])]
+
+
 def test_column_solvers(tmp_path):
     out = studies.run("column_solvers", ["--grains", "24", "--settle-max", "0.02", "--tol", "1e-3", "--max-iter", "30",
                                          "--gs-max-iter", "30", "--out", str(tmp_path / "cs")])

@@ -1,8 +1,8 @@
 """Charts and tables of `grainwarp bench` JSONs: time per step against grains (with the
 linear reference), ns per rod-step (whole steps, and the step summed from its stages:
 the stages once each plus sweeps x one iteration, which no host work between batches
-enters) and each stage's share of the copy bandwidth. Several JSONs (of one card kind)
-are drawn side by side, one marker colour each.
+enters) and each stage's share of the copy bandwidth. JSONs of one card and date are drawn as
+one series (one bench call a size is how the large sizes are run); each series has its colour.
 
     grainwarp study bench_plot results/gpu/bench_gpu.json [more.json ...] docs/bench_scaling.png [--markdown]
 """
@@ -40,6 +40,21 @@ def stage_step_seconds(size: dict) -> float:
     return step_from_stages(size["stages"], size["sweeps_per_step"])
 
 
+def series(srcs):
+    """The JSONs grouped by (date, card), in the order first seen: [(date, card, copy bandwidths,
+    rows sorted by rods)]. A size given twice in a group keeps its later run; shuffled runs
+    are left out."""
+    groups = {}
+    for src in srcs:
+        r = json.load(open(src))
+        g = groups.setdefault((r["date"], r["name"]), dict(bw=[], rows={}))
+        g["bw"].append(r["copy_bandwidth"])
+        for s in r["sizes"]:
+            if not s["shuffled"]:
+                g["rows"][s["n_grains"]] = s
+    return [(date, name, g["bw"], [g["rows"][k] for k in sorted(g["rows"])]) for (date, name), g in groups.items()]
+
+
 def plot(srcs, dst):
     import matplotlib
 
@@ -50,11 +65,9 @@ def plot(srcs, dst):
         srcs = [srcs]
     fig, ax = plt.subplots(1, 3, figsize=(15, 4.3))
     titles = []
-    for i, src in enumerate(srcs):
-        r = json.load(open(src))
-        rows = sorted((s for s in r["sizes"] if not s["shuffled"]), key=lambda s: s["n_grains"])
+    for i, (date, name, bws, rows) in enumerate(series(srcs)):
         n = np.array([s["n_grains"] for s in rows], float)
-        c, tag = f"C{i}", r["date"]
+        c, tag = f"C{i}", f"{date} {name.split()[1] if len(name.split()) > 1 else name}"
         for phase, mk in (("settled", "o"), ("collapsing", "s")):
             t = np.array([1.0 / s[phase]["steps_per_second"] for s in rows])
             ax[0].loglog(n, 1e3 * t, mk + "-", color=c, label=f"{tag} {phase} ({rows[0]['sweeps_per_step']} sweeps/step)")
@@ -65,9 +78,11 @@ def plot(srcs, dst):
         ax[1].loglog(n, 1e9 * t_st / n, "^--", color=c, label=f"{tag} from the stages")
         stages = [k for k, v in rows[-1]["stages"].items() if v.get("fraction_of_copy") is not None]
         for j, k in enumerate(stages):
-            ax[2].semilogx(n, [100 * s["stages"][k]["fraction_of_copy"] for s in rows], "o-" if i == 0 else "^:", ms=3,
-                           color=f"C{j}", label=k if i == 0 else None)
-        titles.append(f"{tag}: {r['name']}, copy {r['copy_bandwidth'] / 1e9:.0f} GB/s")
+            ax[2].semilogx(n, [100 * s["stages"][k]["fraction_of_copy"] for s in rows], ("o-", "^:", "s--")[i % 3],
+                           ms=3, color=f"C{j}", label=k if i == 0 else None)
+        bw = f"{min(bws) / 1e9:.0f}" if round(min(bws) / 1e9) == round(max(bws) / 1e9) else \
+            f"{min(bws) / 1e9:.0f}-{max(bws) / 1e9:.0f}"
+        titles.append(f"{date}: {name}, copy {bw} GB/s ({('o-', '^:', 's--')[i % 3]} in the right panel)")
     big = max(max(s["n_grains"] for s in json.load(open(src))["sizes"]) for src in srcs)
     lo, hi = ax[0].get_xlim()
     x = np.array([lo, hi])
