@@ -4,6 +4,7 @@ the seed's claim that the orientation goes to one configuration whatever the sta
 
     python docs/bench/orientation_compare.py results/shape_2d/points/p-*/run.h5 \
         --json orientation.json --out orientation.png
+    python docs/bench/orientation_compare.py gathered.h5 ...   # docs/gpu/gather_points.py's files
 
 For each run (a `grainwarp collapse --replicas` file): theta in [0, 180) deg of every free
 grain's axis in the plane of the flow (2D: the plane; 3D: x-z), in each replica's frame at
@@ -42,6 +43,22 @@ def _local_axes(q0, axis0, dim):
 
 def _world_axes(q, local, dim):
     return rotate_2d_np(q, local) if dim == 2 else quat_rotate_np(q, local)
+
+
+def read_gathered(path):
+    """The runs of a file of docs/gpu/gather_points.py (a GPU sweep brought back): each
+    point's angles as read() gives them, path "FILE:p-HASH"."""
+    runs = []
+    with h5py.File(path, "r") as f:
+        for key, g in f["points"].items():
+            if "orientation" not in g:
+                continue
+            o = g["orientation"]
+            get = lambda name: [o[name][k][()].astype(np.float64) for k in sorted(o[name], key=int)]  # noqa: E731
+            runs.append(dict(path=f"{path}:{key}", dim=int(g.attrs["dim"]), aspect=float(g.attrs["aspect"]),
+                             grain=str(o.attrs["grain"]), orientation=str(o.attrs["start"]),
+                             settled=get("settled"), final=get("final")))
+    return runs
 
 
 def read(path):
@@ -105,7 +122,11 @@ def main(argv=None):
     p.add_argument("--json", default=None)
     p.add_argument("--out", default="orientation_compare.png")
     a = p.parse_args(argv)
-    runs = [read(f) for f in a.files]
+    runs = []
+    for f in a.files:
+        with h5py.File(f, "r") as h:
+            gathered = "points" in h and "model" not in h
+        runs += read_gathered(f) if gathered else [read(f)]
     grains = sorted({r["grain"] for r in runs}, key=lambda g: (g.split()[0] != "rods", g.split()[0],
                                                                   float(g.split()[1]) if " " in g else 1.0))
     starts = sorted({r["orientation"] for r in runs})

@@ -2,6 +2,7 @@
 
     python docs/bench/points_table.py results/dimension results/dimension_walls
     python docs/bench/points_table.py results/shape_2d_a4 --orientation docs/bench/shape_2d_a4_orientation.json
+    python docs/bench/points_table.py --gathered points.h5 sweep.csv   # a GPU sweep brought back by gather_points.py
 
 Per point (each `OUT/points/p-*/result.json` with its run.h5; unfinished points skipped):
 dimension, width, mu_wall, grains (spheres) per replica, settled H0/L0, packing, runout and
@@ -49,9 +50,31 @@ def row(rj, tv=None):
     return "| " + " | ".join(cells) + " |"
 
 
+def gathered_row(g, x):
+    """A row as row()'s (without the TV column) from a point of docs/gpu/gather_points.py's
+    file (its attributes and /replicas) and the point's line of the sweep's sweep.csv, x
+    (steps and wall seconds). The means are the replicas' own."""
+    at, r = g.attrs, g["replicas"]
+    dim, n, sph, dt = int(at["dim"]), int(at["grains"]), int(at["spheres"]), float(at["dt"])
+    v = {k: r[k][()] for k in ("runout", "H0_over_L0", "H_inf_over_L0", "packing_fraction", "at_rest",
+                                "orientation_a_settled", "orientation_a_final", "orientation_theta_star_final")}
+    ratio, ts = v["runout"] / v["H0_over_L0"], v["orientation_theta_star_final"]
+    theta = np.degrees(np.mod(0.5 * np.arctan2(np.sin(2 * ts).mean(), np.cos(2 * ts).mean()), np.pi))
+    width = "-" if dim == 2 else f"{float(at['width']) * 1e3:.1f} mm"
+    steps, wall = float(x["steps"]), float(x["wall_seconds"])
+    ms = lambda q, f: f"{v[q].mean():{f}} +- {v[q].std(ddof=1):{f}}"  # noqa: E731
+    cells = [f"{dim}D", width, f"{float(at['mu_wall']):g}", f"{n} ({n * sph:,})", f"{v['H0_over_L0'].mean():.2f}",
+             f"{v['packing_fraction'].mean():.3f}", ms("runout", ".3f"), ms("H_inf_over_L0", ".2f"),
+             f"{ratio.mean():.2f} +- {ratio.std(ddof=1):.2f}", ms("orientation_a_settled", ".2f"),
+             f"{ms('orientation_a_final', '.2f')}, {theta:.0f}", f"{int(v['at_rest'].sum())}/{len(ratio)}",
+             f"{int(steps):,}", f"{wall:.0f} s", f"{wall / (steps * dt):.0f}"]
+    return "| " + " | ".join(cells) + " |"
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("sweeps", nargs="+", help="sweep output folders")
+    p.add_argument("sweeps", nargs="+", help="sweep output folders (with --gathered: the gathered H5 and its sweep.csv)")
+    p.add_argument("--gathered", action="store_true", help="read gather_points.py's H5 and the sweep's CSV")
     p.add_argument("--orientation", default=None, help="orientation_compare.py's JSON, for the TV column")
     a = p.parse_args(argv)
     tv = None
@@ -62,8 +85,20 @@ def main(argv=None):
             "s per simulated s"]
     if tv is not None:
         head = ["grains", "rain"] + head + ["TV to the other starts (noise)"]
+    if a.gathered:
+        head = ["grains, start"] + head
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
+    if a.gathered:
+        import csv
+
+        h5, table = a.sweeps
+        lines = {f"p-{x['point']}": x for x in csv.DictReader(open(table))}
+        with h5py.File(h5, "r") as f:
+            for k, g in f["points"].items():
+                if g.attrs.get("status") == "complete":
+                    print(f"| {g.attrs['shape']} {g.attrs['aspect']:g}, {g.attrs['orientation']} " + gathered_row(g, lines[k]))
+        return
     for s in a.sweeps:
         for rj in sorted(glob.glob(os.path.join(s, "points", "p-*", "result.json"))):
             if json.load(open(rj))["results"].get("status") == "complete":

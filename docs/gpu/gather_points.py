@@ -1,7 +1,11 @@
 """Gathers a sweep's per-point results into one small HDF5 file (no frames): for each
 point folder OUT/points/p-HASH/, its run.h5's root attributes and /replicas table and its
-result.json's argv and status, as group /points/p-HASH. `docs/bench/runout_fit.py` reads
-the gathered file like the run files themselves.
+result.json's argv and status, as group /points/p-HASH; the engine's warnings from the
+point's log.txt (attribute "warnings"); and where the run's grains have an axis, each
+replica's theta of its free grains' axes settled and deposited (datasets
+orientation/settled/K and orientation/final/K, as docs/bench/orientation_compare.py reads
+them from a run file). `docs/bench/runout_fit.py`, `points_table.py --gathered` and
+`orientation_compare.py` read the gathered file like the run files themselves.
 
     python docs/gpu/gather_points.py results/validation_3d gathered_3d.h5
     python docs/gpu/gather_points.py results/a results/b gathered.h5     # several sweeps into one file
@@ -9,9 +13,37 @@ the gathered file like the run files themselves.
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import h5py
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+
+
+def warnings_of(log: Path, most: int = 40) -> str:
+    """The lines of a point's log that carry a warning (at most `most` of them)."""
+    if not log.exists():
+        return ""
+    lines = [x for x in log.read_text(errors="replace").splitlines() if "Warning" in x or "warning:" in x]
+    return "\n".join(lines[:most])
+
+
+def orientations(run: Path, grp) -> None:
+    """Each replica's settled and deposited axis angles (orientation_compare.read) into grp."""
+    from orientation_compare import read
+
+    try:
+        r = read(str(run))
+    except (KeyError, ValueError, IndexError):  # spheres without an axis, or a run without frames
+        return
+    o = grp.create_group("orientation")
+    o.attrs["grain"], o.attrs["start"] = r["grain"], r["orientation"]
+    for name in ("settled", "final"):
+        g = o.create_group(name)
+        for k, th in enumerate(r[name]):
+            g[str(k)] = np.asarray(th, np.float32)
 
 
 def gather(sweep_dirs, dest: Path) -> int:
@@ -29,6 +61,7 @@ def gather(sweep_dirs, dest: Path) -> int:
             g = grp.create_group(point.name)
             g.attrs["argv"] = json.dumps(rec.get("argv", []))
             g.attrs["status"] = rec.get("status", "")
+            g.attrs["warnings"] = warnings_of(point / "log.txt")
             with h5py.File(run, "r") as f:
                 for k, v in f.attrs.items():
                     g.attrs[k] = v
@@ -37,6 +70,7 @@ def gather(sweep_dirs, dest: Path) -> int:
                     for k, v in f["replicas"].items():
                         if isinstance(v, h5py.Dataset) and v.ndim <= 1:
                             t[k] = v[()]
+            orientations(run, g)
             n += 1
     return n
 

@@ -18,6 +18,8 @@
 #   shape3d     (added 2026-12-25) issue 15's 3D shape study at a = 4 (docs/gpu/shape_3d_a4.toml: 9 points of 8
 #               replicas) until the deadline; call again on the warm machine to resume it
 #   dim60       (added 2026-12-25) the dimension study's 60 mm channel (docs/gpu/dimension_60mm.toml, one point)
+#   starts      (added 2026-12-25) shape3d's three starts of rods of aspect 3 again (docs/gpu/shape_3d_a4_starts.toml):
+#               their axis angles for the deposits' TV, and the first run's results bit for bit on a second machine
 #   bigcollapse (added 2026-12-25) issue 15 item 6: `grainwarp collapse` of 10^6 rods to rest, packed across
 #               the flow (--rain packed --orientation across: a log pile 0.52 m tall; rods packed along the
 #               flow interlock and can stand, BENCHMARKS "A packed start"), L0 1.0 m, channel 0.8 m (a
@@ -31,7 +33,7 @@
 #               contact kernel's pair test moved into detection.pair_candidate) and of this tree
 # e.g. ITEMS="cudatests fluidcost solvechoice big shuffle" DEADLINE_S=540 sh docs/gpu/session20.sh
 # next (after 2026-12-25; the earlier items ran that day): on an H200 (needs_h200; issue 16's last figure),
-# ITEMS="largest shape3d" DEADLINE_S=590, then ITEMS="shape3d dim60" on the warm machine until done (issue 15).
+# ITEMS="largest shape3d" DEADLINE_S=590 (SHAPE3D_WORKERS=4: four points at once on the card), then ITEMS="shape3d dim60" on the warm machine until done (issue 15).
 # bigcollapse does not fit one session's device time (BENCHMARKS "The million-rod grainwarp collapse"):
 # 4.1 steps/s on an H100, and the 0.52 m column needs of the order of 15,000 steps to rest
 [ -e grainwarp/kernels ] || ln -s ../kernels grainwarp/kernels
@@ -68,8 +70,9 @@ sweep_item() {  # name toml workers: a sweep until the deadline (it resumes when
   for f in sweep.csv sweep_summary.csv; do [ -f $d/$f ] && cp $d/$f $O/$1_$f; done
 }
 sweeps() { sweep_item validation_3d docs/gpu/validation_3d.toml 2; }
-shape3d() { sweep_item shape_3d_a4 docs/gpu/shape_3d_a4.toml 2; }
+shape3d() { sweep_item shape_3d_a4 docs/gpu/shape_3d_a4.toml ${SHAPE3D_WORKERS:-2}; }
 dim60() { sweep_item dimension_60mm docs/gpu/dimension_60mm.toml 1; }
+starts() { sweep_item shape_3d_a4_starts docs/gpu/shape_3d_a4_starts.toml 1; }
 bigcollapse() {
   B=${BIG_DIR:-/tmp/bigcollapse}; mkdir -p $B  # BIG_*: a small trial, e.g. on the CPU
   [ -e $B/run.h5 ] && { echo "bigcollapse: finished already ($B/run.h5)" >> $O/times.txt; return; }
