@@ -21,21 +21,24 @@
 #   starts      (added 2026-12-25) shape3d's three starts of rods of aspect 3 again (docs/gpu/shape_3d_a4_starts.toml):
 #               their axis angles for the deposits' TV, and the first run's results bit for bit on a second machine
 #   bigcollapse (added 2026-12-25) issue 15 item 6: `grainwarp collapse` of 10^6 rods to rest, packed across
-#               the flow (--rain packed --orientation across: a log pile 0.52 m tall; rods packed along the
-#               flow interlock and can stand, BENCHMARKS "A packed start"), L0 1.0 m, channel 0.8 m (a
-#               about 0.5: 15,000 to 23,000 steps to rest, more than a session's device time; see below), in
-#               chunks: the run lives in
+#               the flow (--rain packed --orientation across: a log pile; rods packed along the flow
+#               interlock and can stand, BENCHMARKS "A packed start"). Since 2026-12-25 (the second
+#               session that day) its defaults are the run that fits one session's device time: rods of 3
+#               spheres, L0 0.24 m, a = 0.5 (--column-aspect), channel 11.76 m wide with frictionless
+#               side walls: 1,000,456 rods, 0.145 m tall, the wide twin of the 5,104-rod slice of
+#               BENCHMARKS "The million-rod collapse: a run that fits" (same L0, a, walls and solver;
+#               the slice reached rest on the CPU, so its steps size the device run). The run lives in
 #               /tmp/bigcollapse on the machine; each call runs it (or resumes it from its checkpoint,
 #               --resume) until its share of DEADLINE_S, stops it with SIGTERM (the run checkpoints at its
 #               next frame) and copies its log, PNGs and summary to $OUT. Call again at once (the machine
-#               stays warm for 30 s) until the log says "at rest"
+#               stays warm for 30 s) until the log says "at rest". BIG_* override (the old L0 1.0 m run:
+#               BIG_L0=1.0 BIG_WIDTH=0.8 BIG_SPHERES=5 BIG_GRAINS=1000000, 15,000 to 23,000 steps)
 #   trees       `grainwarp bench` at 1e5 and 1e6 rods of 04bc286 (.base/04bc286, carried: before the
 #               contact kernel's pair test moved into detection.pair_candidate) and of this tree
 # e.g. ITEMS="cudatests fluidcost solvechoice big shuffle" DEADLINE_S=540 sh docs/gpu/session20.sh
-# next (after 2026-12-25; the earlier items ran that day): on an H200 (needs_h200; issue 16's last figure),
-# ITEMS="largest shape3d" DEADLINE_S=590 (SHAPE3D_WORKERS=4: four points at once on the card), then ITEMS="shape3d dim60" on the warm machine until done (issue 15).
-# bigcollapse does not fit one session's device time (BENCHMARKS "The million-rod grainwarp collapse"):
-# 4.1 steps/s on an H100, and the 0.52 m column needs of the order of 15,000 steps to rest
+# next (after the second session of 2026-12-25; every other item has run): the large run, issue 15's last item, on a
+# fresh machine (either card): ITEMS=bigcollapse DEADLINE_S=585 after the two install calls, then ITEMS=bigcollapse
+# DEADLINE_S=585 again on the warm machine (within 30 s of each reply) until its log says "at rest".
 [ -e grainwarp/kernels ] || ln -s ../kernels grainwarp/kernels
 export PYTHONUNBUFFERED=1 PYTHONPATH=/tmp/site:$PWD
 O=${OUT:-results/gpu20}; mkdir -p $O
@@ -80,9 +83,10 @@ bigcollapse() {
   l=$(( $(left) - 100 )); [ $l -lt 60 ] && return  # SIGTERM then: the run stops at its next frame (0.05 s,
   # about 250 steps) and checkpoints; SIGKILL 60 s later, still inside the call's limit
   (while sleep 15; do nvidia-smi --query-gpu=memory.used --format=csv,noheader >> $B/memory.txt; done) & m=$!
-  timeout -k 60 -s TERM $l python3 -m grainwarp.cli collapse --device ${BIG_DEVICE:-cuda:0} --grains ${BIG_GRAINS:-1000000} \
-    --aspect 3 --spheres ${BIG_SPHERES:-5} --diameter 0.005 --orientation across --rain packed --L0 ${BIG_L0:-1.0} --width ${BIG_WIDTH:-0.8} \
-    --settle-max 0.5 --run-max 4 \
+  n=$( [ -n "${BIG_GRAINS:-}" ] && echo --grains $BIG_GRAINS || echo --column-aspect ${BIG_ASPECT:-0.5} )
+  timeout -k 60 -s TERM $l python3 -m grainwarp.cli collapse --device ${BIG_DEVICE:-cuda:0} $n \
+    --aspect 3 --spheres ${BIG_SPHERES:-3} --diameter 0.005 --orientation across --rain packed --L0 ${BIG_L0:-0.24} \
+    --width ${BIG_WIDTH:-11.76} --mu-wall ${BIG_MU_WALL:-0} --settle-max 0.5 --run-max ${BIG_RUN_MAX:-6} \
     --frame-every 0.05 --checkpoint-every 2 --out $B/run.h5 $r >> $B/log.txt 2>&1
   echo "bigcollapse rc $? ($r) at $(( $(date +%s) - t0 )) s" >> $O/times.txt; kill $m
   cp $B/log.txt $O/bigcollapse_log.txt; cp $B/memory.txt $O/bigcollapse_memory.txt; for f in $B/*.png $B/*.json; do [ -f $f ] && cp $f $O/; done

@@ -1,0 +1,223 @@
+"""A prototype for issue 12's chain-coupling solve, on the engine's own assembled step
+problems (`assemble.assemble`, float64): rounds of Jacobi sweeps (the engine's exact local
+solves and mass-split blocks), each followed by one linear solve on the active set of the
+natural map at the current impulses (`active_set`): a sticking contact's velocity set to 0
+in all its rows; a sliding one's normal velocity set to 0 with r_t = mu r_n t, its direction
+t frozen; an open one left at 0. With no sliding contact the system is a principal block of
+W (symmetric PSD: CG, which solves a chain of N contacts in about N products where Jacobi
+needs about N^2); with sliding ones it is not symmetric (GMRES). The result is projected on
+the cones, a backtracking line search on the FCLIB error keeps it only when the error falls,
+and the sweeps go on from there.
+
+Cost is counted in products with W (a Jacobi sweep, a CG or GMRES iteration, a line-search
+trial: each reads every block once).
+
+    python docs/bench/active_set_cg.py [--json docs/bench/active_set_cg.json] [--sweeps 5,20]
+
+Problems: the 40- and 80-sphere towers' step 201 (3D and 2D; r = 5 mm, dt = 1e-4 s), the
+main job's column (3D, 300 rods) settled and 0.05 s after the gate opened; each solved from
+zero and from the engine's warm start. Reported: W-products to the FCLIB error 1e-4 and 1e-6
+(cap 20,000) for the engine's Jacobi and for the alternation (BENCHMARKS.md, "Active-set
+Krylov steps between Jacobi sweeps").
+"""
+
+import argparse
+import json
+import time
+import warnings
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from grainwarp import fclib_solvers
+from grainwarp.assemble import assemble, diag_blocks
+from grainwarp.problems import error
+from grainwarp.simulation import SolverSettings
+
+EPS_STICK = 1e-3
+
+
+def jacobi(problem, D, r, sweeps):
+    """`sweeps` of the engine's Jacobi (exact local solves, blocks D) from r."""
+    res = fclib_solvers.solve(problem, "jacobi", 0.0, sweeps, 1.0, sweeps, "cpu", r, D, safeguard=False)
+    return res.r
+
+
+def active_set(problem, r):
+    """The active set of the natural map at r (rho_c = 1 / W_nn,c, z = r - rho u): a contact
+    is closed when z_n > 0 (pressed, or closing though its impulse is still 0), sticking when
+    also |z_t| < mu z_n, else sliding along t = z_t / |z_t|. Returns the map T from the
+    reduced unknowns x to r (a sticking contact: its d impulse components; a sliding one:
+    r_n, with r_t = mu r_n t), the rows E whose velocity the step sets to 0 (a sticking
+    contact: all d; a sliding one: its normal), and the counts."""
+    d, n = problem.dim, problem.n_contacts
+    u = (problem.W @ r + problem.q).reshape(n, d)
+    R = r.reshape(n, d)
+    rho = 1.0 / problem.W.diagonal()[::d]
+    Z = R - rho[:, None] * u
+    zn, zt = Z[:, 0], np.linalg.norm(Z[:, 1:], axis=1)
+    closed = zn > 0
+    stick = closed & (zt < (1 - EPS_STICK) * problem.mu * zn)
+    slide = closed & ~stick
+    ti, tj, tv, rows = [], [], [], []
+    col = 0
+    for c in np.nonzero(closed)[0]:
+        if stick[c]:
+            for k in range(d):
+                ti.append(d * c + k); tj.append(col); tv.append(1.0); rows.append(d * c + k); col += 1
+        else:
+            t = Z[c, 1:] / zt[c]
+            ti.append(d * c); tj.append(col); tv.append(1.0)
+            for k in range(d - 1):
+                ti.append(d * c + 1 + k); tj.append(col); tv.append(problem.mu[c] * t[k])
+            rows.append(d * c); col += 1
+    T = sp.csr_matrix((tv, (ti, tj)), shape=(d * n, col))
+    return T, np.array(rows, dtype=int), int(stick.sum()), int(slide.sum())
+
+
+def cg(A, b, x0, tol, maxit):
+    """Plain CG on a symmetric PSD matrix; returns x and the iterations used."""
+    x = x0.copy()
+    res = b - A @ x
+    p = res.copy()
+    rr = res @ res
+    b_norm = max(np.linalg.norm(b), 1e-300)
+    for k in range(maxit):
+        if np.sqrt(rr) <= tol * b_norm:
+            return x, k
+        Ap = A @ p
+        pAp = p @ Ap
+        if pAp <= 0:
+            return x, k
+        alpha = rr / pAp
+        x += alpha * p
+        res -= alpha * Ap
+        rr_new = res @ res
+        p = res + (rr_new / rr) * p
+        rr = rr_new
+    return x, maxit
+
+
+def project(problem, r):
+    from grainwarp.local import project_cone
+
+    d = problem.dim
+    R = r.reshape(-1, d)
+    Z = R if d == 3 else np.concatenate([R, np.zeros((len(R), 1))], 1)
+    return project_cone(Z, problem.mu)[:, :d].ravel()
+
+
+def alternate(problem, D, targets, sweeps=10, cg_tol=1e-10, cg_max=400, cap=20000, r0=None,
+              line_search=True):
+    """Rounds of `sweeps` Jacobi sweeps then one active-set CG; W-products to each target."""
+    d, m = problem.dim, problem.W.shape[0]
+    r = np.zeros(m) if r0 is None else r0.copy()
+    best, best_r = error(problem, r), r.copy()
+    spent, rounds, cg_total = 0, 0, 0
+    reached = {}
+    while spent < cap and len(reached) < len(targets):
+        r = jacobi(problem, D, r, sweeps)
+        spent += sweeps
+        e = error(problem, r)
+        for t in targets:
+            if e <= t and t not in reached:
+                reached[t] = spent
+        T, rows, n_stick, n_slide = active_set(problem, r)
+        if len(rows):
+            # r = r_free + T x, with r_free the impulses the active set does not solve for
+            # (open contacts' zeros); the closed rows' velocities set to 0. With no sliding
+            # contact the matrix is a principal block of W (symmetric PSD: CG); with sliding
+            # ones it is not symmetric (Coulomb's law is not associated): GMRES.
+            keep = np.asarray(abs(T).sum(axis=1)).ravel() == 0
+            r_free = np.where(keep, r, 0.0)
+            A = (problem.W @ T)[rows]
+            b = -(problem.q[rows] + (problem.W @ r_free)[rows])
+            x0 = r[rows]
+            if n_slide == 0:
+                x, k = cg(A, b, x0, cg_tol, cg_max)
+            else:
+                count = [0]
+                x, _ = spla.gmres(A, b, x0=x0, rtol=cg_tol, restart=cg_max, maxiter=1,
+                                  callback=lambda _: count.__setitem__(0, count[0] + 1),
+                                  callback_type="pr_norm")
+                k = count[0]
+            spent += k
+            cg_total += k
+            step = project(problem, r_free + T @ x) - r
+            for alpha in (1.0, 0.5, 0.25, 0.125)[: 4 if line_search else 1]:  # backtracking on the error
+                trial = project(problem, r + alpha * step)
+                et = error(problem, trial)
+                spent += alpha < 1.0  # each extra trial costs one product with W
+                if et < e:
+                    r, e = trial, et
+                    break
+        rounds += 1
+        if e < best:
+            best, best_r = e, r.copy()
+        for t in targets:
+            if best <= t and t not in reached:
+                reached[t] = spent
+    return dict(products={str(t): reached.get(t) for t in targets}, rounds=rounds, cg_iterations=cg_total,
+                error=best, stick=n_stick, slide=n_slide)
+
+
+def plain(problem, D, targets, cap=20000, check=10, r0=None):
+    res = fclib_solvers.solve(problem, "jacobi", min(targets), cap, 1.0, check, "cpu", r0, D, safeguard=False)
+    got = {}
+    for it, e, _ in res.history:
+        for t in targets:
+            if e <= t and t not in got:
+                got[t] = it
+    return dict(products={str(t): got.get(t) for t in targets}, error=res.error)
+
+
+def problems():
+    from grainwarp.studies import towers
+
+    for dim in (3, 2):
+        for n in (40, 80):
+            sim = towers.tower(dim, n, SolverSettings(), dt=1e-4, r=0.005)
+            sim.step(200)  # the first step's problem has contacts the float32 gaps leave open
+            yield f"tower {n}, {dim}D, step 201", sim
+    from grainwarp import collapse
+    from grainwarp.mainjob import open_gate
+
+    a = collapse.parse(["--out", "/tmp/active_set_cg_unused.h5", "--overwrite", "--quiet"])
+    sim, walls = collapse.build(a)
+    sim.step(2500)  # the main job settles in about 0.5 s (2,500 steps)
+    yield "main job column, settled (t = 0.5 s)", sim
+    open_gate(a, sim, walls)
+    sim.step(int(round(0.05 / a.dt)))
+    yield "main job column, 0.05 s after the gate opened", sim
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--json", default=None)
+    p.add_argument("--sweeps", default="5,20")
+    a = p.parse_args(argv)
+    warnings.simplefilter("ignore")
+    targets = (1e-4, 1e-6)
+    rows = []
+    for name, sim in problems():
+        prob = assemble(sim)
+        D = diag_blocks(sim)
+        t = time.perf_counter()
+        nc = prob.n_contacts
+        warm = sim.contacts.P.numpy()[:nc, : prob.dim].astype(np.float64).ravel()  # the engine's warm start
+        row = dict(problem=name, contacts=nc, warm_start_error=error(prob, warm))
+        for start, r0 in (("zero", None), ("warm", warm)):
+            row[f"jacobi_{start}"] = plain(prob, D, targets, r0=r0)
+            for s in (int(x) for x in a.sweeps.split(",")):
+                row[f"alternate_{s}_{start}"] = alternate(prob, D, targets, sweeps=s, r0=r0)
+        row["seconds"] = time.perf_counter() - t
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(rows, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
