@@ -104,7 +104,7 @@ def parser() -> Parser:
     p.add_argument("--gate-speed", type=cli_real(0.0, lo_open=True), default=None,
                    help="lifting speed of --gate lift, m/s (default 1)")
     p.add_argument("--mu", type=cli_real(0.0, 10.0), default=0.4, help="grain-grain friction")
-    p.add_argument("--mu-wall", type=cli_real(0.0, 10.0), default=0.4, help="grain-wall friction")
+    p.add_argument("--mu-wall", type=cli_real(0.0, 10.0), default=0.4, help="grain-wall friction: the side walls, the back wall, the gate and a smooth floor (0 lets grains slide on a smooth floor for ever)")
     p.add_argument("--prepare-mu", type=cli_real(0.0, 10.0), default=None,
                    help="grain-grain friction while the column rains and settles, --mu from the gate's opening on "
                         "(default: --mu); low packs the column dense, high packs it loose (docs/immersed.md)")

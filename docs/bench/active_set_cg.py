@@ -38,19 +38,22 @@ from grainwarp.simulation import SolverSettings
 EPS_STICK = 1e-3
 
 
-def jacobi(problem, D, r, sweeps):
-    """`sweeps` of the engine's Jacobi (exact local solves, blocks D) from r."""
-    res = fclib_solvers.solve(problem, "jacobi", 0.0, sweeps, 1.0, sweeps, "cpu", r, D, safeguard=False)
+def jacobi(problem, D, r, sweeps, method="jacobi"):
+    """`sweeps` of the engine's Jacobi (exact local solves, blocks D) from r, or of its
+    accelerated form (method "nesterov", restarted from r)."""
+    res = fclib_solvers.solve(problem, method, 0.0, sweeps, 1.0, sweeps, "cpu", r, D, safeguard=False)
     return res.r
 
 
-def active_set(problem, r):
+def active_set(problem, r, mode="substitute"):
     """The active set of the natural map at r (rho_c = 1 / W_nn,c, z = r - rho u): a contact
     is closed when z_n > 0 (pressed, or closing though its impulse is still 0), sticking when
     also |z_t| < mu z_n, else sliding along t = z_t / |z_t|. Returns the map T from the
     reduced unknowns x to r (a sticking contact: its d impulse components; a sliding one:
     r_n, with r_t = mu r_n t), the rows E whose velocity the step sets to 0 (a sticking
-    contact: all d; a sliding one: its normal), and the counts."""
+    contact: all d; a sliding one: its normal), and the counts. mode "normal": a sliding
+    contact's r_n alone, its r_t held (a symmetric system); "stick": the sticking contacts
+    alone, every other impulse held."""
     d, n = problem.dim, problem.n_contacts
     u = (problem.W @ r + problem.q).reshape(n, d)
     R = r.reshape(n, d)
@@ -66,25 +69,28 @@ def active_set(problem, r):
         if stick[c]:
             for k in range(d):
                 ti.append(d * c + k); tj.append(col); tv.append(1.0); rows.append(d * c + k); col += 1
-        else:
+        elif mode not in ("stick", "stick_pcg"):
             t = Z[c, 1:] / zt[c]
             ti.append(d * c); tj.append(col); tv.append(1.0)
-            for k in range(d - 1):
-                ti.append(d * c + 1 + k); tj.append(col); tv.append(problem.mu[c] * t[k])
+            if mode == "substitute":
+                for k in range(d - 1):
+                    ti.append(d * c + 1 + k); tj.append(col); tv.append(problem.mu[c] * t[k])
             rows.append(d * c); col += 1
     T = sp.csr_matrix((tv, (ti, tj)), shape=(d * n, col))
     return T, np.array(rows, dtype=int), int(stick.sum()), int(slide.sum())
 
 
-def cg(A, b, x0, tol, maxit):
-    """Plain CG on a symmetric PSD matrix; returns x and the iterations used."""
+def cg(A, b, x0, tol, maxit, M=None):
+    """CG on a symmetric PSD matrix, preconditioned by M (a matrix applied to the residual)
+    when given; returns x and the iterations used."""
     x = x0.copy()
     res = b - A @ x
-    p = res.copy()
-    rr = res @ res
+    z = res if M is None else M @ res
+    p = z.copy()
+    rr = res @ z
     b_norm = max(np.linalg.norm(b), 1e-300)
     for k in range(maxit):
-        if np.sqrt(rr) <= tol * b_norm:
+        if k == 0 and np.linalg.norm(res) <= tol * b_norm:
             return x, k
         Ap = A @ p
         pAp = p @ Ap
@@ -93,8 +99,11 @@ def cg(A, b, x0, tol, maxit):
         alpha = rr / pAp
         x += alpha * p
         res -= alpha * Ap
-        rr_new = res @ res
-        p = res + (rr_new / rr) * p
+        if np.linalg.norm(res) <= tol * b_norm:
+            return x, k + 1
+        z = res if M is None else M @ res
+        rr_new = res @ z
+        p = z + (rr_new / rr) * p
         rr = rr_new
     return x, maxit
 
@@ -109,7 +118,7 @@ def project(problem, r):
 
 
 def alternate(problem, D, targets, sweeps=10, cg_tol=1e-10, cg_max=400, cap=20000, r0=None,
-              line_search=True):
+              line_search=True, mode="substitute", sweep_method="jacobi"):
     """Rounds of `sweeps` Jacobi sweeps then one active-set CG; W-products to each target."""
     d, m = problem.dim, problem.W.shape[0]
     r = np.zeros(m) if r0 is None else r0.copy()
@@ -117,25 +126,31 @@ def alternate(problem, D, targets, sweeps=10, cg_tol=1e-10, cg_max=400, cap=2000
     spent, rounds, cg_total = 0, 0, 0
     reached = {}
     while spent < cap and len(reached) < len(targets):
-        r = jacobi(problem, D, r, sweeps)
+        r = jacobi(problem, D, r, sweeps, sweep_method)
         spent += sweeps
         e = error(problem, r)
         for t in targets:
             if e <= t and t not in reached:
                 reached[t] = spent
-        T, rows, n_stick, n_slide = active_set(problem, r)
+        T, rows, n_stick, n_slide = active_set(problem, r, mode)
         if len(rows):
             # r = r_free + T x, with r_free the impulses the active set does not solve for
             # (open contacts' zeros); the closed rows' velocities set to 0. With no sliding
             # contact the matrix is a principal block of W (symmetric PSD: CG); with sliding
             # ones it is not symmetric (Coulomb's law is not associated): GMRES.
             keep = np.asarray(abs(T).sum(axis=1)).ravel() == 0
-            r_free = np.where(keep, r, 0.0)
+            r_free = np.where(keep, r, 0.0)  # held: open contacts' zeros, and what `mode` holds
             A = (problem.W @ T)[rows]
             b = -(problem.q[rows] + (problem.W @ r_free)[rows])
             x0 = r[rows]
-            if n_slide == 0:
-                x, k = cg(A, b, x0, cg_tol, cg_max)
+            if n_slide == 0 or mode != "substitute":
+                M = None
+                if mode == "stick_pcg":  # the inverse of each sticking contact's own 3x3 (2x2) block of W
+                    nb = len(rows) // d
+                    Ab = sp.csr_matrix(A)
+                    inv = [np.linalg.pinv(Ab[d * i:d * i + d, d * i:d * i + d].toarray()) for i in range(nb)]
+                    M = sp.block_diag(inv, format="csr") if inv else None
+                x, k = cg(A, b, x0, cg_tol, cg_max, M)
             else:
                 count = [0]
                 x, _ = spla.gmres(A, b, x0=x0, rtol=cg_tol, restart=cg_max, maxiter=1,
@@ -162,8 +177,10 @@ def alternate(problem, D, targets, sweeps=10, cg_tol=1e-10, cg_max=400, cap=2000
                 error=best, stick=n_stick, slide=n_slide)
 
 
-def plain(problem, D, targets, cap=20000, check=10, r0=None):
-    res = fclib_solvers.solve(problem, "jacobi", min(targets), cap, 1.0, check, "cpu", r0, D, safeguard=False)
+def plain(problem, D, targets, cap=20000, check=10, r0=None, method="jacobi"):
+    """The engine's sweeps alone (Warp's float32 kernels, as in the engine; the Krylov
+    steps above run in float64): products to each target, checked every `check` sweeps."""
+    res = fclib_solvers.solve(problem, method, min(targets), cap, 1.0, check, "cpu", r0, D, safeguard=False)
     got = {}
     for it, e, _ in res.history:
         for t in targets:
@@ -192,15 +209,63 @@ def problems():
     yield "main job column, 0.05 s after the gate opened", sim
 
 
+def diagnose(sweeps=3000):
+    """Why the column is not helped: from the settled column's warm start and `sweeps`
+    Jacobi sweeps, the sticking block of the natural map's active set, its spectrum, CG
+    on it (and proximal CG, (A + eps mean(diag A) I) dx = b - A x0), and the cones the exact
+    linear solution leaves."""
+    for name, sim in problems():
+        if "settled" in name:
+            break
+    prob, D = assemble(sim), diag_blocks(sim)
+    d, nc = prob.dim, prob.n_contacts
+    r = jacobi(prob, D, sim.contacts.P.numpy()[:nc, :d].astype(np.float64).ravel(), sweeps)
+    T, rows, n_stick, n_slide = active_set(prob, r, "stick")
+    r_free = np.where(np.asarray(abs(T).sum(axis=1)).ravel() == 0, r, 0.0)
+    A = (prob.W @ T)[rows].tocsr()
+    b = -(prob.q[rows] + (prob.W @ r_free)[rows])
+    x0 = r[rows]
+    ev = np.linalg.eigvalsh(A.toarray())
+    null = ev < 1e-10 * ev.max()
+    out = dict(problem=name, jacobi_sweeps=sweeps, jacobi_error=error(prob, r), stick=n_stick, slide=n_slide,
+               rows=len(rows), null_directions=int(null.sum()), cond_nonzero=float(ev[~null].max() / ev[~null].min()))
+    x, k = cg(A, b, x0, 1e-12, 4000)
+    R = (r_free + T @ x).reshape(-1, d)
+    out.update(cg_iterations=k, cg_error_projected=error(prob, project(prob, R.ravel())),
+               negative_normals=int((R[:, 0] < 0).sum()),
+               outside_cone=int((np.linalg.norm(R[:, 1:], axis=1) > prob.mu * R[:, 0] * (1 + 1e-9)).sum()))
+    mean = A.diagonal().mean()
+    prox = {}
+    for eps in (1e-6, 1e-4, 1e-3, 1e-2):
+        dx, k = cg(A + eps * mean * sp.identity(A.shape[0], format="csr"), b - A @ x0, np.zeros_like(x0), 1e-10, 4000)
+        prox[f"{eps:g}"] = dict(iterations=k, error=error(prob, project(prob, r_free + T @ (x0 + dx))))
+    out["proximal"] = prox
+    return out
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--json", default=None)
     p.add_argument("--sweeps", default="5,20")
+    p.add_argument("--modes", default="substitute", help="comma-separated: substitute, normal, stick (active_set)")
+    p.add_argument("--only", default=None, help="run the problems whose name contains this")
+    p.add_argument("--diagnose", action="store_true", help="only `diagnose()` on the settled column")
+    p.add_argument("--hybrid", action="store_true", help="also rounds of 20 Nesterov sweeps and a preconditioned CG "
+                   "on the sticking block of at most 100 iterations (`hybrid_*`)")
     a = p.parse_args(argv)
     warnings.simplefilter("ignore")
+    if a.diagnose:
+        out = diagnose()
+        print(json.dumps(out, indent=1))
+        if a.json:
+            with open(a.json, "w") as f:
+                json.dump(out, f, indent=1)
+        return
     targets = (1e-4, 1e-6)
     rows = []
     for name, sim in problems():
+        if a.only and a.only not in name:
+            continue
         prob = assemble(sim)
         D = diag_blocks(sim)
         t = time.perf_counter()
@@ -209,8 +274,14 @@ def main(argv=None):
         row = dict(problem=name, contacts=nc, warm_start_error=error(prob, warm))
         for start, r0 in (("zero", None), ("warm", warm)):
             row[f"jacobi_{start}"] = plain(prob, D, targets, r0=r0)
+            row[f"nesterov_{start}"] = plain(prob, D, targets, r0=r0, method="nesterov")
             for s in (int(x) for x in a.sweeps.split(",")):
-                row[f"alternate_{s}_{start}"] = alternate(prob, D, targets, sweeps=s, r0=r0)
+                for mode in [m for m in a.modes.split(",") if m]:
+                    key = f"alternate_{s}_{start}" + ("" if mode == "substitute" else f"_{mode}")
+                    row[key] = alternate(prob, D, targets, sweeps=s, r0=r0, mode=mode)
+            if a.hybrid:
+                row[f"hybrid_{start}"] = alternate(prob, D, targets, sweeps=20, r0=r0, mode="stick_pcg",
+                                                   sweep_method="nesterov", cg_max=100)
         row["seconds"] = time.perf_counter() - t
         rows.append(row)
         print(json.dumps(row), flush=True)

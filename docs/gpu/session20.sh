@@ -24,10 +24,11 @@
 #               the flow (--rain packed --orientation across: a log pile; rods packed along the flow
 #               interlock and can stand, BENCHMARKS "A packed start"). Since 2026-12-25 (the second
 #               session that day) its defaults are the run that fits one session's device time: rods of 3
-#               spheres, L0 0.24 m, a = 0.5 (--column-aspect), channel 11.76 m wide with frictionless
-#               side walls: 1,000,456 rods, 0.145 m tall, the wide twin of the 5,104-rod slice of
-#               BENCHMARKS "The million-rod collapse: a run that fits" (same L0, a, walls and solver;
-#               the slice reached rest on the CPU, so its steps size the device run). The run lives in
+#               spheres, L0 0.24 m, a = 0.5 (--column-aspect), channel 11.76 m wide (smooth floor and
+#               walls at mu_wall 0.4, as every validation run; --mu-wall sets the floor's friction too,
+#               so 0 would let the rods slide for ever): 1,000,456 rods, 0.145 m tall, the wide twin of
+#               the 5,104-rod, 0.06 m slice of BENCHMARKS "The million-rod collapse: a run that fits"
+#               (same L0, a and solver; its steps size the device run). The run lives in
 #               /tmp/bigcollapse on the machine; each call runs it (or resumes it from its checkpoint,
 #               --resume) until its share of DEADLINE_S, stops it with SIGTERM (the run checkpoints at its
 #               next frame) and copies its log, PNGs and summary to $OUT. Call again at once (the machine
@@ -86,7 +87,7 @@ bigcollapse() {
   n=$( [ -n "${BIG_GRAINS:-}" ] && echo --grains $BIG_GRAINS || echo --column-aspect ${BIG_ASPECT:-0.5} )
   timeout -k 60 -s TERM $l python3 -m grainwarp.cli collapse --device ${BIG_DEVICE:-cuda:0} $n \
     --aspect 3 --spheres ${BIG_SPHERES:-3} --diameter 0.005 --orientation across --rain packed --L0 ${BIG_L0:-0.24} \
-    --width ${BIG_WIDTH:-11.76} --mu-wall ${BIG_MU_WALL:-0} --settle-max 0.5 --run-max ${BIG_RUN_MAX:-6} \
+    --width ${BIG_WIDTH:-11.76} --mu-wall ${BIG_MU_WALL:-0.4} --settle-max 0.5 --run-max ${BIG_RUN_MAX:-6} \
     --frame-every 0.05 --checkpoint-every 2 --out $B/run.h5 $r >> $B/log.txt 2>&1
   echo "bigcollapse rc $? ($r) at $(( $(date +%s) - t0 )) s" >> $O/times.txt; kill $m
   cp $B/log.txt $O/bigcollapse_log.txt; cp $B/memory.txt $O/bigcollapse_memory.txt; for f in $B/*.png $B/*.json; do [ -f $f ] && cp $f $O/; done
