@@ -17,8 +17,8 @@ trial: each reads every block once).
 Problems: the 40- and 80-sphere towers' step 201 (3D and 2D; r = 5 mm, dt = 1e-4 s), the
 main job's column (3D, 300 rods) settled and 0.05 s after the gate opened; each solved from
 zero and from the engine's warm start. Reported: W-products to the FCLIB error 1e-4 and 1e-6
-(cap 20,000) for the engine's Jacobi and for the alternation (BENCHMARKS.md, "Active-set
-Krylov steps between Jacobi sweeps").
+(cap 20,000) for the engine's Jacobi and Nesterov and for the alternation (BENCHMARKS.md,
+"Krylov steps on the step problems").
 """
 
 import argparse
