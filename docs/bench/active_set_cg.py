@@ -262,31 +262,40 @@ def main(argv=None):
                 json.dump(out, f, indent=1)
         return
     targets = (1e-4, 1e-6)
-    rows = []
-    for name, sim in problems():
-        if a.only and a.only not in name:
-            continue
-        prob = assemble(sim)
-        D = diag_blocks(sim)
+
+    def row(name, prob, D, warm):
+        out = dict(problem=name, contacts=prob.n_contacts, warm_start_error=error(prob, warm))
         t = time.perf_counter()
-        nc = prob.n_contacts
-        warm = sim.contacts.P.numpy()[:nc, : prob.dim].astype(np.float64).ravel()  # the engine's warm start
-        row = dict(problem=name, contacts=nc, warm_start_error=error(prob, warm))
         for start, r0 in (("zero", None), ("warm", warm)):
-            row[f"jacobi_{start}"] = plain(prob, D, targets, r0=r0)
-            row[f"nesterov_{start}"] = plain(prob, D, targets, r0=r0, method="nesterov")
+            out[f"jacobi_{start}"] = plain(prob, D, targets, r0=r0)
+            out[f"nesterov_{start}"] = plain(prob, D, targets, r0=r0, method="nesterov")
             for s in (int(x) for x in a.sweeps.split(",")):
                 for mode in [m for m in a.modes.split(",") if m]:
                     key = f"alternate_{s}_{start}" + ("" if mode == "substitute" else f"_{mode}")
-                    row[key] = alternate(prob, D, targets, sweeps=s, r0=r0, mode=mode)
+                    out[key] = alternate(prob, D, targets, sweeps=s, r0=r0, mode=mode)
             if a.hybrid:
-                row[f"hybrid_{start}"] = alternate(prob, D, targets, sweeps=20, r0=r0, mode="stick_pcg",
+                out[f"hybrid_{start}"] = alternate(prob, D, targets, sweeps=20, r0=r0, mode="stick_pcg",
                                                    sweep_method="nesterov", cg_max=100)
-        row["seconds"] = time.perf_counter() - t
-        rows.append(row)
-        print(json.dumps(row), flush=True)
-    if a.json:
-        with open(a.json, "w") as f:
+        out["seconds"] = time.perf_counter() - t
+        return out
+
+    report(row, a.only, a.json)
+
+
+def report(row, only=None, path=None):
+    """row(name, problem, diag_blocks, warm_start) for each of `problems()` whose name
+    contains `only`: printed a line each as JSON, and all written to `path`."""
+    rows = []
+    for name, sim in problems():
+        if only and only not in name:
+            continue
+        prob = assemble(sim)
+        nc = prob.n_contacts
+        warm = sim.contacts.P.numpy()[:nc, : prob.dim].astype(np.float64).ravel()  # the engine's warm start
+        rows.append(row(name, prob, diag_blocks(sim), warm))
+        print(json.dumps(rows[-1]), flush=True)
+    if path:
+        with open(path, "w") as f:
             json.dump(rows, f, indent=1)
 
 

@@ -208,8 +208,7 @@ def main(argv=None):
     import sys
 
     sys.path.insert(0, "docs/bench")
-    from active_set_cg import plain, problems
-    from grainwarp.assemble import assemble, diag_blocks
+    from active_set_cg import plain, report
     from grainwarp.problems import error
 
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -219,29 +218,22 @@ def main(argv=None):
     a = p.parse_args(argv)
     warnings.simplefilter("ignore")
     targets = (1e-4, 1e-6)
-    rows = []
-    for name, sim in problems():
-        if a.only and a.only not in name:
-            continue
-        prob = assemble(sim)
-        D = diag_blocks(sim)
-        nc = prob.n_contacts
-        warm = sim.contacts.P.numpy()[:nc, : prob.dim].astype(np.float64).ravel()
-        row = dict(problem=name, contacts=nc, warm_start_error=error(prob, warm))
+
+    def counted(**kw):
+        for k in STEPS:
+            STEPS[k] = 0
+        return dict(solve(**kw), steps=dict(STEPS))
+
+    def row(name, prob, D, warm):
+        out = dict(problem=name, contacts=prob.n_contacts, warm_start_error=error(prob, warm))
         for start, r0 in (("zero", None), ("warm", warm)):
-            row[f"nesterov_{start}"] = plain(prob, D, targets, r0=r0, method="nesterov", cap=a.cap)
-            for k in STEPS:
-                STEPS[k] = 0
-            row[f"mpgp_{start}"] = dict(solve(prob, targets, r0=r0, cap=a.cap), steps=dict(STEPS))
-            for k in STEPS:
-                STEPS[k] = 0
-            row[f"mpgp_projected_{start}"] = dict(solve(prob, targets, r0=r0, cap=a.cap, precondition=True,
-                                                        project_full=True), steps=dict(STEPS))
-        rows.append(row)
-        print(json.dumps(row), flush=True)
-    if a.json:
-        with open(a.json, "w") as f:
-            json.dump(rows, f, indent=1)
+            out[f"nesterov_{start}"] = plain(prob, D, targets, r0=r0, method="nesterov", cap=a.cap)
+            out[f"mpgp_{start}"] = counted(problem=prob, targets=targets, r0=r0, cap=a.cap)
+            out[f"mpgp_projected_{start}"] = counted(problem=prob, targets=targets, r0=r0, cap=a.cap,
+                                                     precondition=True, project_full=True)
+        return out
+
+    report(row, a.only, a.json)
 
 
 if __name__ == "__main__":
