@@ -122,7 +122,7 @@ def alternate(problem, D, targets, sweeps=10, cg_tol=1e-10, cg_max=400, cap=2000
     """Rounds of `sweeps` Jacobi sweeps then one active-set CG; W-products to each target."""
     d, m = problem.dim, problem.W.shape[0]
     r = np.zeros(m) if r0 is None else r0.copy()
-    best, best_r = error(problem, r), r.copy()
+    best = error(problem, r)
     spent, rounds, cg_total = 0, 0, 0
     reached = {}
     while spent < cap and len(reached) < len(targets):
@@ -169,7 +169,7 @@ def alternate(problem, D, targets, sweeps=10, cg_tol=1e-10, cg_max=400, cap=2000
                     break
         rounds += 1
         if e < best:
-            best, best_r = e, r.copy()
+            best = e
         for t in targets:
             if best <= t and t not in reached:
                 reached[t] = spent

@@ -31,7 +31,6 @@ steps preconditioned by the inverses of each free contact's own block of the sca
 """
 
 import argparse
-import json
 import warnings
 
 import numpy as np
