@@ -263,7 +263,7 @@ def main(argv=None):
         return
     targets = (1e-4, 1e-6)
 
-    def row(name, prob, D, warm):
+    def row(name, prob, D, warm, sim):
         out = dict(problem=name, contacts=prob.n_contacts, warm_start_error=error(prob, warm))
         t = time.perf_counter()
         for start, r0 in (("zero", None), ("warm", warm)):
@@ -283,8 +283,8 @@ def main(argv=None):
 
 
 def report(row, only=None, path=None):
-    """row(name, problem, diag_blocks, warm_start) for each of `problems()` whose name
-    contains `only`: printed a line each as JSON, and all written to `path`."""
+    """row(name, problem, diag_blocks, warm_start, simulation) for each of `problems()` whose
+    name contains `only`: printed a line each as JSON, and all written to `path`."""
     rows = []
     for name, sim in problems():
         if only and only not in name:
@@ -292,7 +292,7 @@ def report(row, only=None, path=None):
         prob = assemble(sim)
         nc = prob.n_contacts
         warm = sim.contacts.P.numpy()[:nc, : prob.dim].astype(np.float64).ravel()  # the engine's warm start
-        rows.append(row(name, prob, diag_blocks(sim), warm))
+        rows.append(row(name, prob, diag_blocks(sim), warm, sim))
         print(json.dumps(rows[-1]), flush=True)
     if path:
         with open(path, "w") as f:

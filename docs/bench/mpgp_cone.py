@@ -223,7 +223,7 @@ def main(argv=None):
             STEPS[k] = 0
         return dict(solve(**kw), steps=dict(STEPS))
 
-    def row(name, prob, D, warm):
+    def row(name, prob, D, warm, sim):
         out = dict(problem=name, contacts=prob.n_contacts, warm_start_error=error(prob, warm))
         for start, r0 in (("zero", None), ("warm", warm)):
             out[f"nesterov_{start}"] = plain(prob, D, targets, r0=r0, method="nesterov", cap=a.cap)

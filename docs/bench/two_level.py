@@ -1,0 +1,117 @@
+"""A prototype for issue 12: a two-level solve on the engine's own assembled step problems
+(`assemble.assemble`, float64), the direction the Krylov tries point to (BENCHMARKS.md,
+"Krylov steps on the step problems"): the engine's sweeps as the smoother, and a coarse
+correction that carries load across many contacts at once.
+
+Cycle: one coarse correction, then s sweeps (Jacobi or Nesterov, the engine's exact local
+solves). The coarse space holds one normal-impulse mode per aggregate: the contacts
+closed at the current impulses (natural map, z_n > 0) are grouped by the cell of size h
+their point falls in, and a mode raises every normal impulse of its group by one unit.
+With Q those modes (columns), the correction c solves the Galerkin system
+Q'WQ c = -Q'u_closed (the closed contacts' mean approach velocity per group set to 0,
+least squares on a singular Q'WQ). The corrected impulses are projected on the cones and
+always kept (`coarse_correction`); the best error reached counts.
+
+Cost in products with W: a sweep or the coarse right-hand side one each, Q'WQ one (W Q
+is one pass over the blocks). The coarse solve is dense and small here (one unknown per
+aggregate); a solver would recurse on it (more levels) instead.
+
+    python docs/bench/two_level.py [--json docs/bench/two_level.json] [--h 2,4,8] [--sweeps 10]
+"""
+
+import argparse
+import warnings
+
+import numpy as np
+import scipy.sparse as sp
+
+from grainwarp.problems import error
+
+
+def closed_groups(problem, r, points, h):
+    """(contact index, group index) of the closed contacts, grouped by cells of size h."""
+    d, n = problem.dim, problem.n_contacts
+    u = (problem.W @ r + problem.q).reshape(n, d)
+    rho = 1.0 / problem.W.diagonal()[::d]
+    zn = r.reshape(n, d)[:, 0] - rho * u[:, 0]
+    closed = np.nonzero(zn > 0)[0]
+    cells = np.floor(points[closed] / h).astype(np.int64)
+    _, group = np.unique(cells, axis=0, return_inverse=True)
+    return closed, group.ravel()
+
+
+def coarse_correction(problem, r, points, h):
+    """r after one coarse correction, projected on the cones, and the products spent. It is
+    always taken, as a multigrid cycle takes its coarse correction: the error measured
+    right after it is larger than after the next sweeps (the aggregates' piecewise-constant
+    modes leave jumps at their edges, which the sweeps smooth), so judging it there would
+    reject the corrections that help."""
+    d, n = problem.dim, problem.n_contacts
+    closed, group = closed_groups(problem, r, points, h)
+    if len(closed) == 0:
+        return r, 0
+    m = group.max() + 1
+    Q = sp.csr_matrix((np.ones(len(closed)), (d * closed, group)), shape=(d * n, m))
+    u = problem.W @ r + problem.q
+    WQ = problem.W @ Q
+    A = (Q.T @ WQ).toarray()
+    b = -(Q.T @ u)
+    c = np.linalg.lstsq(A, b, rcond=1e-12)[0]
+    from active_set_cg import project
+
+    return project(problem, r + Q @ c), 2
+
+
+def two_level(problem, D, points, targets, h, sweeps=10, method="jacobi", r0=None, cap=20000):
+    """Cycles of `sweeps` sweeps and a coarse correction: products to each target."""
+    from active_set_cg import jacobi
+
+    r = np.zeros(problem.W.shape[0]) if r0 is None else r0.copy()
+    best = error(problem, r)
+    reached = {t: 0 for t in targets if best <= t}
+    spent, cycles = 0, 0
+    while spent < cap and len(reached) < len(targets):
+        r, k = coarse_correction(problem, r, points, h)
+        r = jacobi(problem, D, r, sweeps, method)
+        spent += k + sweeps
+        best = min(best, error(problem, r))
+        cycles += 1
+        for t in targets:
+            if best <= t and t not in reached:
+                reached[t] = spent
+    return dict(products={str(t): reached.get(t) for t in targets}, cycles=cycles, error=best)
+
+
+def main(argv=None):
+    import sys
+
+    sys.path.insert(0, "docs/bench")
+    from active_set_cg import plain, report
+
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--json", default=None)
+    p.add_argument("--only", default=None)
+    p.add_argument("--h", default="2,4,8", help="aggregate cell sizes, in grain diameters (comma-separated)")
+    p.add_argument("--sweeps", type=int, default=10, help="sweeps between coarse corrections")
+    p.add_argument("--cap", type=int, default=20000)
+    a = p.parse_args(argv)
+    warnings.simplefilter("ignore")
+    targets = (1e-4, 1e-6)
+
+    def row(name, prob, D, warm, sim):
+        pts = np.asarray(sim.contact_arrays()["point"], dtype=np.float64)[: prob.n_contacts]
+        size = 2.0 * float(sim.model.r_max)
+        out = dict(problem=name, contacts=prob.n_contacts, warm_start_error=error(prob, warm))
+        for start, r0 in (("zero", None), ("warm", warm)):
+            for method in ("jacobi", "nesterov"):
+                out[f"{method}_{start}"] = plain(prob, D, targets, r0=r0, method=method, cap=a.cap)
+                for hh in (float(x) for x in a.h.split(",")):
+                    out[f"{method}_two_level_h{hh:g}_{start}"] = two_level(
+                        prob, D, pts, targets, hh * size, a.sweeps, method, r0, a.cap)
+        return out
+
+    report(row, a.only, a.json)
+
+
+if __name__ == "__main__":
+    main()
