@@ -23,25 +23,33 @@ import h5py
 import numpy as np
 
 
+def _cells(at, r, s, steps, wall):
+    """The columns shared by both sources: at, the run's attributes; r, its /replicas table
+    (arrays); s, the ensemble's H0_over_L0, packing_fraction, runout, H_inf_over_L0 (means)
+    with runout_std, H_inf_over_L0_std and at_rest (replicas at rest)."""
+    dim, g, sph, dt = int(at["dim"]), int(at["grains"]), int(at["spheres"]), float(at["dt"])
+    a_set, a_fin, ts = (np.asarray(r[k]) for k in ("orientation_a_settled", "orientation_a_final",
+                                                    "orientation_theta_star_final"))
+    ratio = np.asarray(r["runout"]) / np.asarray(r["H0_over_L0"])
+    width = "-" if dim == 2 else f"{float(at['width']) * 1e3:.1f} mm"
+    theta = np.degrees(np.mod(0.5 * np.arctan2(np.sin(2 * ts).mean(), np.cos(2 * ts).mean()), np.pi))
+    return [f"{dim}D", width, f"{float(at['mu_wall']):g}", f"{g} ({g * sph:,})", f"{s['H0_over_L0']:.2f}",
+            f"{s['packing_fraction']:.3f}", f"{s['runout']:.3f} +- {s['runout_std']:.3f}",
+            f"{s['H_inf_over_L0']:.2f} +- {s['H_inf_over_L0_std']:.2f}",
+            f"{ratio.mean():.2f} +- {ratio.std(ddof=1):.2f}",
+            f"{a_set.mean():.2f} +- {a_set.std(ddof=1):.2f}", f"{a_fin.mean():.2f} +- {a_fin.std(ddof=1):.2f}, {theta:.0f}",
+            f"{s['at_rest']}/{len(ratio)}", f"{int(steps):,}", f"{wall:.0f} s", f"{wall / (steps * dt):.0f}"]
+
+
 def row(rj, tv=None):
     x = json.load(open(rj))["results"]
     with h5py.File(os.path.join(os.path.dirname(rj), "run.h5"), "r") as f:
-        at, r = f.attrs, f["replicas"]
-        dim, g, sph, dt = int(at["dim"]), int(at["grains"]), int(at["spheres"]), float(at["dt"])
-        a_set, a_fin, ts = (r[k][()] for k in ("orientation_a_settled", "orientation_a_final",
-                                                "orientation_theta_star_final"))
-        ratio = r["runout"][()] / r["H0_over_L0"][()]
-        width = "-" if dim == 2 else f"{float(at['width']) * 1e3:.1f} mm"
-        muw = float(at["mu_wall"])
-    theta = np.degrees(np.mod(0.5 * np.arctan2(np.sin(2 * ts).mean(), np.cos(2 * ts).mean()), np.pi))
-    steps, wall = float(x["steps"]), float(x["wall_seconds"])
-    cells = [f"{dim}D", width, f"{muw:g}", f"{g} ({g * sph:,})", f"{x['H0_over_L0_mean']:.2f}",
-             f"{x['packing_fraction_mean']:.3f}", f"{x['runout_mean']:.3f} +- {x['runout_std']:.3f}",
-             f"{x['H_inf_over_L0_mean']:.2f} +- {x['H_inf_over_L0_std']:.2f}",
-             f"{ratio.mean():.2f} +- {ratio.std(ddof=1):.2f}",
-             f"{a_set.mean():.2f} +- {a_set.std(ddof=1):.2f}", f"{a_fin.mean():.2f} +- {a_fin.std(ddof=1):.2f}, {theta:.0f}",
-             f"{int(round(x['at_rest_mean'] * len(ratio)))}/{len(ratio)}", f"{int(steps):,}", f"{wall:.0f} s",
-             f"{wall / (steps * dt):.0f}"]
+        at = dict(f.attrs)
+        r = {k: v[()] for k, v in f["replicas"].items() if isinstance(v, h5py.Dataset)}
+    s = {k: x[f"{k}_mean"] for k in ("H0_over_L0", "packing_fraction", "runout", "H_inf_over_L0")}
+    s.update(runout_std=x["runout_std"], H_inf_over_L0_std=x["H_inf_over_L0_std"],
+             at_rest=int(round(x["at_rest_mean"] * len(r["runout"]))))
+    cells = _cells(at, r, s, float(x["steps"]), float(x["wall_seconds"]))
     if tv is not None:
         t = tv.get(os.path.basename(os.path.dirname(rj)))
         other = ", ".join(f"{k} {v:.2f}" for k, v in sorted(t.get("tv_to_other_starts", {}).items())) if t else ""
@@ -54,21 +62,11 @@ def gathered_row(g, x):
     """A row as row()'s (without the TV column) from a point of docs/gpu/gather_points.py's
     file (its attributes and /replicas) and the point's line of the sweep's sweep.csv, x
     (steps and wall seconds). The means are the replicas' own."""
-    at, r = g.attrs, g["replicas"]
-    dim, n, sph, dt = int(at["dim"]), int(at["grains"]), int(at["spheres"]), float(at["dt"])
-    v = {k: r[k][()] for k in ("runout", "H0_over_L0", "H_inf_over_L0", "packing_fraction", "at_rest",
-                                "orientation_a_settled", "orientation_a_final", "orientation_theta_star_final")}
-    ratio, ts = v["runout"] / v["H0_over_L0"], v["orientation_theta_star_final"]
-    theta = np.degrees(np.mod(0.5 * np.arctan2(np.sin(2 * ts).mean(), np.cos(2 * ts).mean()), np.pi))
-    width = "-" if dim == 2 else f"{float(at['width']) * 1e3:.1f} mm"
-    steps, wall = float(x["steps"]), float(x["wall_seconds"])
-    ms = lambda q, f: f"{v[q].mean():{f}} +- {v[q].std(ddof=1):{f}}"  # noqa: E731
-    cells = [f"{dim}D", width, f"{float(at['mu_wall']):g}", f"{n} ({n * sph:,})", f"{v['H0_over_L0'].mean():.2f}",
-             f"{v['packing_fraction'].mean():.3f}", ms("runout", ".3f"), ms("H_inf_over_L0", ".2f"),
-             f"{ratio.mean():.2f} +- {ratio.std(ddof=1):.2f}", ms("orientation_a_settled", ".2f"),
-             f"{ms('orientation_a_final', '.2f')}, {theta:.0f}", f"{int(v['at_rest'].sum())}/{len(ratio)}",
-             f"{int(steps):,}", f"{wall:.0f} s", f"{wall / (steps * dt):.0f}"]
-    return "| " + " | ".join(cells) + " |"
+    r = {k: v[()] for k, v in g["replicas"].items()}
+    s = {k: float(np.mean(r[k])) for k in ("H0_over_L0", "packing_fraction", "runout", "H_inf_over_L0")}
+    s.update(runout_std=float(np.std(r["runout"], ddof=1)), H_inf_over_L0_std=float(np.std(r["H_inf_over_L0"], ddof=1)),
+             at_rest=int(np.sum(r["at_rest"])))
+    return "| " + " | ".join(_cells(g.attrs, r, s, float(x["steps"]), float(x["wall_seconds"]))) + " |"
 
 
 def main(argv=None):
