@@ -31,7 +31,9 @@ steps preconditioned by the inverses of each free contact's own block of the sca
 """
 
 import argparse
+import sys
 import warnings
+from pathlib import Path
 
 import numpy as np
 
@@ -204,9 +206,7 @@ def solve(problem, targets, r0=None, cap=20000, inner_tol=0.1, precondition=Fals
 
 
 def main(argv=None):
-    import sys
-
-    sys.path.insert(0, "docs/bench")
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
     from active_set_cg import plain, report
     from grainwarp.problems import error
 

@@ -22,18 +22,24 @@ aggregate); a solver would recurse on it (more levels) instead.
 import argparse
 import warnings
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import scipy.sparse as sp
 
 from grainwarp.problems import error
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from active_set_cg import jacobi, plain, project, report  # noqa: E402
 
-def closed_groups(problem, r, points, h):
-    """(contact index, group index) of the closed contacts, grouped by cells of size h."""
+
+def closed_groups(problem, r, u, points, h):
+    """(contact index, group index) of the contacts closed at impulses r and velocities u,
+    grouped by cells of size h."""
     d, n = problem.dim, problem.n_contacts
-    u = (problem.W @ r + problem.q).reshape(n, d)
     rho = 1.0 / problem.W.diagonal()[::d]
-    zn = r.reshape(n, d)[:, 0] - rho * u[:, 0]
+    zn = r.reshape(n, d)[:, 0] - rho * u.reshape(n, d)[:, 0]
     closed = np.nonzero(zn > 0)[0]
     cells = np.floor(points[closed] / h).astype(np.int64)
     _, group = np.unique(cells, axis=0, return_inverse=True)
@@ -47,25 +53,21 @@ def coarse_correction(problem, r, points, h):
     modes leave jumps at their edges, which the sweeps smooth), so judging it there would
     reject the corrections that help."""
     d, n = problem.dim, problem.n_contacts
-    closed, group = closed_groups(problem, r, points, h)
+    u = problem.W @ r + problem.q
+    closed, group = closed_groups(problem, r, u, points, h)
     if len(closed) == 0:
-        return r, 0
+        return r, 1
     m = group.max() + 1
     Q = sp.csr_matrix((np.ones(len(closed)), (d * closed, group)), shape=(d * n, m))
-    u = problem.W @ r + problem.q
     WQ = problem.W @ Q
     A = (Q.T @ WQ).toarray()
     b = -(Q.T @ u)
     c = np.linalg.lstsq(A, b, rcond=1e-12)[0]
-    from active_set_cg import project
-
     return project(problem, r + Q @ c), 2
 
 
 def two_level(problem, D, points, targets, h, sweeps=10, method="jacobi", r0=None, cap=20000):
-    """Cycles of `sweeps` sweeps and a coarse correction: products to each target."""
-    from active_set_cg import jacobi
-
+    """Cycles of a coarse correction and `sweeps` sweeps: products to each target."""
     r = np.zeros(problem.W.shape[0]) if r0 is None else r0.copy()
     best = error(problem, r)
     reached = {t: 0 for t in targets if best <= t}
@@ -83,11 +85,6 @@ def two_level(problem, D, points, targets, h, sweeps=10, method="jacobi", r0=Non
 
 
 def main(argv=None):
-    import sys
-
-    sys.path.insert(0, "docs/bench")
-    from active_set_cg import plain, report
-
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--json", default=None)
     p.add_argument("--only", default=None)
