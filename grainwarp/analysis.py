@@ -69,28 +69,58 @@ def orientation_in_plane(axes: np.ndarray, plane=None) -> dict:
             "a_stderr": float(np.sqrt(2.0 * np.sum(w * w)) / w.sum())}
 
 
-def deposit_extent(sphere_x: np.ndarray, sphere_r: np.ndarray, max_gap: float | None = None) -> dict:
+STRIP_DIAMETERS = 20.0  # a wide channel's deposit is measured in strips this many mean diameters wide
+
+
+def _front_1d(lo: np.ndarray, hi: np.ndarray, max_gap: float) -> float:
+    """The end of the connected run of the intervals [lo, hi] merged from the smallest lo
+    on, a gap wider than max_gap ending it."""
+    order = np.argsort(lo, kind="stable")
+    reach = np.maximum.accumulate(hi[order])
+    cut = np.nonzero(lo[order][1:] - reach[:-1] > max_gap)[0]
+    return float(reach[cut[0]]) if len(cut) else float(reach[-1])
+
+
+def deposit_extent(sphere_x: np.ndarray, sphere_r: np.ndarray, max_gap: float | None = None,
+                   strip: float | None = None) -> dict:
     """Extent of the deposit along the flow (x) and its height (the last coordinate: z in
     3D, y in 2D).
 
     front: end of the connected deposit. The x-intervals [x - r, x + r] of the spheres are
     merged from the smallest x on; a gap wider than max_gap (default: the mean sphere
-    diameter) ends the deposit, so grains that rolled away alone do not count.
-    front_max: the largest x + r of any sphere. height: the largest z + r.
+    diameter) ends the deposit, so grains that rolled away alone do not count. A wide 3D
+    channel is cut across (along y) into strips of width `strip` (default STRIP_DIAMETERS
+    mean diameters; one strip where the spheres span less than two), each strip's front
+    found so, and front is their median: over a channel hundreds of grains wide, the few
+    grains that rolled away would fill every gap of the x-intervals of all the spheres.
+    front_strips: each strip's front (one entry: a narrow channel's, or 2D); front_iqr: their
+    interquartile range. beyond: (spheres,) bool, the spheres past their strip's front.
+    front_max: the largest x + r of any sphere. height: the largest z + r. detached: the
+    number of spheres beyond.
     """
     x = np.asarray(sphere_x, dtype=np.float64)
     r = np.asarray(sphere_r, dtype=np.float64)
+    d = 2.0 * float(r.mean())
     if max_gap is None:
-        max_gap = 2.0 * float(r.mean())
-    lo = x[:, 0] - r
-    hi = x[:, 0] + r
-    order = np.argsort(lo, kind="stable")
-    reach = np.maximum.accumulate(hi[order])
-    gaps = lo[order][1:] - reach[:-1]
-    cut = np.nonzero(gaps > max_gap)[0]
-    front = float(reach[cut[0]]) if len(cut) else float(reach[-1])
-    return {"front": front, "front_max": float(hi.max()), "height": float((x[:, -1] + r).max()),
-            "detached": int(len(x) - (cut[0] + 1 if len(cut) else len(x)))}
+        max_gap = d
+    lo, hi = x[:, 0] - r, x[:, 0] + r
+    k = np.zeros(len(x), dtype=np.int64)
+    n = 1
+    if x.shape[1] == 3:
+        width = STRIP_DIAMETERS * d if strip is None else float(strip)
+        y0, y1 = float((x[:, 1] - r).min()), float((x[:, 1] + r).max())
+        n = max(int((y1 - y0) / width), 1)
+        if n > 1:
+            k = np.clip(((x[:, 1] - y0) / ((y1 - y0) / n)).astype(np.int64), 0, n - 1)
+    order = np.argsort(k, kind="stable")  # the strips' spheres in turn, each strip's in input order
+    bounds = np.searchsorted(k[order], np.arange(n + 1))
+    fronts = np.array([_front_1d(lo[order[i:j]], hi[order[i:j]], max_gap) if j > i else np.nan
+                       for i, j in zip(bounds[:-1], bounds[1:])])
+    beyond = lo > fronts[k]
+    q1, q3 = np.nanpercentile(fronts, [25.0, 75.0])
+    return {"front": float(np.nanmedian(fronts)) if n > 1 else float(fronts[0]), "front_max": float(hi.max()),
+            "height": float((x[:, -1] + r).max()), "detached": int(beyond.sum()), "beyond": beyond,
+            "front_strips": fronts, "front_iqr": float(q3 - q1)}
 
 
 def surface_angle(sphere_x: np.ndarray, sphere_r: np.ndarray, lo: float = 0.2, hi: float = 0.8,

@@ -33,7 +33,7 @@ from .signals import Interrupts
 from .scenes import ColumnSetup, column_collapse
 from .mainjob import (REST_QUANTILE, aspect_note, checkpoint_path, close_stopped, column_setup,  # noqa: F401
                       deposit_rest, describe, free_grains, free_masses, lift_step, open_gate, packing_fraction,
-                      phase_end, rest_energy, resume, save_checkpoint, simulation)
+                      phase_end, rest_energy, rest_test, resume, save_checkpoint, simulation)
 
 
 def option_defaults(a) -> dict:
@@ -504,7 +504,8 @@ def grain_speed(sim, limit: float, q: float = REST_QUANTILE) -> float:
 
 def advance(sim, run, a, chunk, rest_e, gate, rest_v=float("inf")):
     """One chunk of steps, then the phase's end test: rest (kinetic energy below
-    rest_e after 0.1 s, and 99 % of the grains slower than rest_v: `rest_speed`) or the
+    rest_e after 0.1 s, of the grains that touch others where at most 1 % move alone:
+    `mainjob.rest_test`; and 99 % of the grains slower than rest_v: `rest_speed`) or the
     phase's time limit. Settling ends by opening the gate (or the run, with
     --settle-only); a lifted gate stops once it has cleared the column.
     gate: the column's walls (`build`; a wall id in checkpoints of older runs)."""
@@ -513,7 +514,8 @@ def advance(sim, run, a, chunk, rest_e, gate, rest_v=float("inf")):
     lift_step(a, sim, walls, run.get("lift"))
     elapsed = sim.time - run["phase_start"]
     t_max = a.settle_max if run["phase"] == "settle" else a.run_max
-    rest, over = phase_end(elapsed, sim.kinetic_energy(), rest_e, t_max, sim.dt, grain_speed(sim, rest_v), rest_v)
+    rt = rest_test(sim, a.rest, a.diameter, sim.kinetic_energy(), rest_e)  # lone movers left out
+    rest, over = phase_end(elapsed, rt["kinetic"], rt["threshold"], t_max, sim.dt, grain_speed(sim, rest_v), rest_v)
     if not over:
         return
     if run["phase"] == "settle":
@@ -677,7 +679,8 @@ def summarize(sim, run, a, chunk, rest_e, wall, rest_v=float("inf")):
     contact_iters = float(np.sum(stats["contacts"].astype(np.float64) * stats["iterations"]))
     sp = free_speeds(sim)  # the final state, one read
     p99, fastest = (float(x) for x in np.percentile(sp, [REST_QUANTILE, 100.0])) if len(sp) else (0.0, 0.0)
-    dep = deposit_rest(model, st, g, ext["front"], a.rest, a.diameter, rest_v)
+    dep = deposit_rest(model, st, g, ext["front"], a.rest, a.diameter, rest_v, beyond=ext["beyond"])
+    rt = rest_test(sim, a.rest, a.diameter, sim.kinetic_energy(), rest_e)
     results = {
         "H0": H0,
         "L0": a.L0,
@@ -685,6 +688,9 @@ def summarize(sim, run, a, chunk, rest_e, wall, rest_v=float("inf")):
         "packing_fraction": packing_fraction(a, model, H0),
         "L_inf": ext["front"],
         "L_inf_max": ext["front_max"],
+        # a wide channel's front: the median of its strips' (`analysis.deposit_extent`), their number and spread
+        "front_strips": int(len(ext["front_strips"])),
+        "L_inf_strip_iqr": ext["front_iqr"],
         "detached_spheres": ext["detached"],
         "H_inf": ext["height"],
         "runout": (ext["front"] - a.L0) / a.L0,
@@ -713,7 +719,12 @@ def summarize(sim, run, a, chunk, rest_e, wall, rest_v=float("inf")):
         "contact_iterations_per_second": contact_iters / wall,
         "settled_iterations_mean": settled_stats["iterations_mean"],
         "settled_residual_max": settled_stats["residual_max"],
-        "at_rest": bool(sim.kinetic_energy() < rest_e and p99 < rest_v),
+        "at_rest": bool(rt["kinetic"] < rt["threshold"] and p99 < rest_v),
+        # grains moving alone (touching no other grain: rolling on the floor, say) at the end, left out
+        # of the rest test where at most 1 % of the grains (`mainjob.rest_test`); their fastest speed
+        "lone_moving_grains": rt["lone_moving"],
+        "lone_moving_left_out": rt["left_out"],
+        "lone_fastest_speed": rt["lone_fastest"],
         # the rest test of the connected deposit alone (`mainjob.deposit_rest`): True where only
         # grains that rolled away from it still move
         "deposit_at_rest": dep["at_rest"],
@@ -779,7 +790,9 @@ def summarize(sim, run, a, chunk, rest_e, wall, rest_v=float("inf")):
         f"{sim.steps_done} steps in {wall:.1f} s: {results['steps_per_second']:.1f} steps/s, "
         f"{results['contact_iterations_per_second']:.3g} contact-iterations/s; at rest: {results['at_rest']}"
         + ("" if results["at_rest"] or not dep["at_rest"] else
-           f" (the connected deposit is: only {dep['detached']} grains detached from it still move)"),
+           f" (the connected deposit is: only {dep['detached']} grains detached from it still move)")
+        + (f"; {rt['lone_moving']} grains moving alone (touching no other grain, fastest {rt['lone_fastest']:.3g} m/s)"
+           + (" left out of the rest test" if rt["left_out"] else "") if rt["lone_moving"] else ""),
         *([f"glued floor: {int(model.body_fixed.sum())} fixed grains of {a.floor_grain or a.diameter:g} m, heights "
            f"from its top, counted as walls in the network measures; the front "
            f"{'stayed on' if results['front_on_glued_floor'] else 'ran past'} it"] if a.floor == "glued" else []),

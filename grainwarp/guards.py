@@ -16,6 +16,19 @@ from .model import quat_rotate_np
 from .stats import travel
 
 
+def body_kinetic_energies(model, s: dict, rows) -> np.ndarray:
+    """(len(rows),) translational + rotational kinetic energy of each body of `rows` (an
+    index array) of the snapshot s (float64, the terms of `kinetic_energy`)."""
+    m = model.body_mass_host[rows]
+    inertia = model.body_inertia.numpy()[rows].astype(np.float64)
+    w = s["w"][rows].astype(np.float64)
+    if model.dim == 2:
+        rot = inertia * w**2
+    else:
+        rot = np.sum(inertia * quat_rotate_np(s["q"][rows] * np.array([-1, -1, -1, 1.0]), w) ** 2, axis=1)
+    return 0.5 * m * np.sum(s["v"][rows].astype(np.float64) ** 2, axis=1) + 0.5 * rot
+
+
 def kinetic_energy(model, s: dict, rows=slice(None)) -> float:
     """Translational + rotational kinetic energy (float64) of the bodies `rows` (a slice or
     an index array) of the state snapshot s, whose rows are in model's numbering: a

@@ -161,18 +161,76 @@ def rest_energy(rest: float, masses, diameter: float) -> float:
     return rest * len(masses) * float(np.mean(masses)) * 9.81 * diameter
 
 
+LONE_SHARE = 0.01  # at most this share of a run's free grains may move alone when it is at rest
+
+
+def lone_grains(sim) -> np.ndarray:
+    """(n_bodies,) bool, in the simulation's numbering: the free grains with no contact
+    (of the last step's list, force-bearing or not) with another free grain: alone on a
+    wall, the floor, a glued floor's grains or in the air (`kernels.network.grain_neighbours`)."""
+    import warp as wp
+
+    from .kernels import network as kn
+
+    m, c = sim.model, sim.contacts
+    with wp.ScopedDevice(m.device):
+        n = wp.zeros(m.n_bodies, dtype=int)
+        wp.launch(kn.grain_neighbours, m.n_bodies, [m.body_inv_mass, c.body_start, c.body_count, c.body_list,
+                                                    c.body_a, c.body_b, n])
+        return (n.numpy() == 0) & ~m.body_fixed
+
+
+def rest_test(sim, rest: float, diameter: float, kinetic: float, threshold: float,
+              bodies=slice(None), st: dict | None = None, lone: np.ndarray | None = None) -> dict:
+    """The kinetic energy and threshold the rest test compares (`phase_end`), of the free
+    grains of `bodies` (a scene's; all) in the simulation's numbering.
+
+    A lone grain (`lone_grains`) moves when its kinetic energy is above rest x its mass x g
+    x diameter, the test's mean per grain. A rod rolling alone on a frictional floor keeps
+    rolling without rolling resistance, so a few of them would keep a large run from ever
+    coming to rest while every grain that touches another has stopped. Where at most
+    LONE_SHARE of the free grains move alone, they are left out: the test compares the
+    others' kinetic energy with the threshold of their number. Else (more alone: a rain, a
+    flight) and where none moves alone, it compares kinetic and threshold, the whole
+    run's. st, lone: the state snapshot and `lone_grains`, where the caller has them.
+    {kinetic, threshold, lone_moving (grains), lone_fastest (m/s), left_out (bool)}."""
+    from .guards import body_kinetic_energies, kinetic_energy
+
+    m = sim.model
+    rows = np.arange(m.n_bodies)[bodies]
+    rows = rows[~m.body_fixed[rows]]
+    out = dict(kinetic=kinetic, threshold=threshold, lone_moving=0, lone_fastest=0.0, left_out=False)
+    lone = rows[(lone_grains(sim) if lone is None else lone)[rows]]
+    if len(lone) == 0:
+        return out
+    st = sim.state.numpy() if st is None else st
+    e = body_kinetic_energies(m, st, lone)
+    moving = lone[e > rest * m.body_mass_host[lone] * 9.81 * diameter]
+    if len(moving) == 0:
+        return out
+    out.update(lone_moving=int(len(moving)),
+               lone_fastest=float(np.sqrt(np.sum(st["v"][moving].astype(np.float64) ** 2, axis=1)).max()))
+    if len(moving) <= LONE_SHARE * len(rows):
+        keep = np.setdiff1d(rows, moving)
+        out.update(kinetic=kinetic_energy(m, st, keep), threshold=rest_energy(rest, m.body_mass_host[keep], diameter),
+                   left_out=True)
+    return out
+
+
 REST_QUANTILE = 99.0  # percent of the free grains that must be slower than the rest speed
 
 
 def deposit_rest(model, st: dict, g: dict, front: float, rest: float, diameter: float,
-                 rest_speed: float = float("inf")) -> dict:
+                 rest_speed: float = float("inf"), beyond: np.ndarray | None = None) -> dict:
     """The rest test applied to the connected deposit alone: the free grains of g (`free_grains`)
     none of whose spheres starts beyond front (`analysis.deposit_extent`), with the rest
     energy of their number (`rest_energy`) and, where rest_speed is finite, 99 % of them
     slower than it. Grains that rolled away from the deposit keep a dry run without rolling
     resistance from ever coming to rest as a whole, while the deposit, and every measure
-    taken of it, has stopped. {at_rest, detached (grains), kinetic (the deposit's, J)}."""
-    off = np.unique(g["sphere_body"][g["x"][:, 0] - g["r"] > front])
+    taken of it, has stopped. beyond: the spheres past the front (`deposit_extent`'s, whose
+    front in a wide channel is each strip's); default those past front.
+    {at_rest, detached (grains), kinetic (the deposit's, J)}."""
+    off = np.unique(g["sphere_body"][g["x"][:, 0] - g["r"] > front if beyond is None else beyond])
     dep = np.setdiff1d(g["bodies"], off)
     if len(dep) == 0:
         return dict(at_rest=False, detached=int(len(off)), kinetic=0.0)

@@ -51,7 +51,8 @@ MEASURES = ("runout", "H_inf_over_L0", "H0_over_L0", "packing_fraction", "t_sett
             "orientation_theta_star_final", "orientation_a_in_plane_settled", "orientation_a_in_plane_final",
             "orientation_theta_star_in_plane_final", "axes_out_of_plane_settled", "axes_out_of_plane_final",
             "z_final", "z_no_rattlers_final", "fabric_anisotropy_final",
-            "sliding_fraction_final", "surface_angle_final", "at_rest", "deposit_at_rest", "front_on_glued_floor")
+            "sliding_fraction_final", "surface_angle_final", "at_rest", "deposit_at_rest", "front_on_glued_floor",
+            "lone_moving_grains")
 
 
 def profile(x: np.ndarray, r: np.ndarray, L0: float) -> np.ndarray:
@@ -157,9 +158,11 @@ def run(a, defaults: dict) -> dict:
                 st = sim.state.numpy()
                 m = measure(st)
                 ke = sim.scene_kinetic_energies()
+                lone = mainjob.lone_grains(sim)
                 for k in np.flatnonzero(phase < 2):
                     t_max = a.settle_max if phase[k] == 0 else a.run_max
-                    at_rest, over = mainjob.phase_end(sim.time - start[k], ke[k], rest[k], t_max, a.dt)
+                    rt = mainjob.rest_test(sim, a.rest, a.diameter, ke[k], rest[k], model.scene_bodies(k), st, lone)
+                    at_rest, over = mainjob.phase_end(sim.time - start[k], rt["kinetic"], rt["threshold"], t_max, a.dt)
                     if not over:
                         continue
                     ext, fit, plane, g = m["ext"][k]
@@ -180,8 +183,9 @@ def run(a, defaults: dict) -> dict:
                         on_floor = ext["front"] <= (a.floor_length or 12.0 * a.L0) if a.floor == "glued" else np.nan
                         rec[k].update(t_run=elapsed, runout=(ext["front"] - a.L0) / a.L0, front_on_glued_floor=on_floor,
                                       H_inf_over_L0=ext["height"] / a.L0, at_rest=bool(at_rest),
+                                      lone_moving_grains=rt["lone_moving"], lone_moving_left_out=rt["left_out"],
                                       deposit_at_rest=mainjob.deposit_rest(model, st, g, ext["front"], a.rest,
-                                                                           a.diameter)["at_rest"],
+                                                                           a.diameter, beyond=ext["beyond"])["at_rest"],
                                       orientation_a_final=fit["a"], orientation_theta_star_final=fit["theta_star"],
                                       orientation_a_in_plane_final=plane["a"],
                                       orientation_theta_star_in_plane_final=plane["theta_star"],

@@ -12,7 +12,10 @@ atomics), so a large run copies O(bodies) numbers to the host instead of its con
   count, the sum of P_n, n n of the grain-grain ones (fabric), those at the Coulomb limit;
 - rattlers: rounds of `rattler_round` remove the grains with fewer than min_neighbours
   living neighbours (walls included), all at once per round, until none is left;
-- `force_histogram`: P(f / <f>) per scene with integer atomics (order-free).
+- `force_histogram`: P(f / <f>) per scene with integer atomics (order-free);
+- `grain_neighbours`: per body, its contacts (any listed pair, force-bearing or not) with
+  free grains: 0 for a grain alone, touching only walls, a glued floor or nothing (the rest
+  test's lone grains, `mainjob.rest_test`).
 """
 
 from typing import Any
@@ -248,6 +251,28 @@ def force_histogram(
     if x <= wp.float64(f_max):
         k = wp.min(int(x / wp.float64(f_max) * wp.float64(bins)), bins - 1)
         wp.atomic_add(hist, sc, k, 1)
+
+
+@wp.kernel
+def grain_neighbours(
+    body_inv_mass: wp.array(dtype=float),  # 0: a fixed grain (a glued floor's), no neighbour
+    body_start: wp.array(dtype=int),
+    body_count: wp.array(dtype=int),
+    body_list: wp.array(dtype=int),
+    c_body_a: wp.array(dtype=int),
+    c_body_b: wp.array(dtype=int),
+    # Out, per body: its listed contacts with free grains
+    n_free: wp.array(dtype=int),
+):
+    b = wp.tid()
+    s = body_start[b]
+    n = int(0)
+    for k in range(s, s + body_count[b]):
+        p = other_body(body_list[k], c_body_a, c_body_b)
+        if p >= 0:
+            if body_inv_mass[p] > 0.0:
+                n += 1
+    n_free[b] = n
 
 
 for _k in (scene_max_pn, body_network, rattler_round, force_histogram):

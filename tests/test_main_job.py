@@ -682,6 +682,82 @@ def test_the_deposit_rest_test_leaves_out_grains_that_rolled_away(dim):
     assert not mainjob.deposit_rest(model, st, g, ext["front"], rest, 3 * d, rest_speed=5e-5)["at_rest"]
 
 
+@DIMS
+def test_the_rest_test_leaves_out_a_few_grains_moving_alone(dim):
+    """A row of 100 rods lying end to end on the floor (each within the alert gap of the
+    next), one rod far beyond them thrown along the floor, spinning, and one lying alone at rest:
+    the lone grains are the two alone (`mainjob.lone_grains`); the rest test leaves out
+    the roller (1 of 102 grains moving alone, at most 1 %) and compares the row's kinetic
+    energy with the rest energy of the 101 others, so 0.1 s later the run is at rest
+    while its whole kinetic energy, the roller's, is far above the threshold; a second
+    roller (2 of 102, above 1 %) and the test is the whole run's again."""
+    from grainwarp import guards, mainjob
+
+    d, n, rest, v = 0.004, 100, 1e-4, 0.5
+    up = dim - 1
+
+    def run(rollers):
+        b = gw.ModelBuilder(dim=dim, mu=0.5)
+        t = b.add_shape(rod(dim, 3.0, d, 3), 2500.0)
+        for i in range(n + 3):
+            p = np.zeros(dim)
+            p[0], p[up] = 0.006 + 0.0121 * i + (0.2 if i >= n else 0.0) + 0.1 * (i - n) * (i >= n), 0.5 * d
+            roll = n <= i < n + rollers  # thrown along +x, spun end over end
+            b.add_grain(t, p, vel=np.eye(dim)[0] * (v if roll else 0.0),
+                        omega=((0.0, v / (0.5 * d), 0.0) if dim == 3 else -v / (0.5 * d)) if roll else None)
+            if i == n + 1 and rollers == 1:
+                break  # rollers 1: the row, the roller and one rod alone at rest
+        add_floor(b, mu=0.5)
+        sim = gw.Simulation(b.finalize("cpu"), dt=1e-4)
+        sim.step(1000)
+        return sim
+
+    sim = run(1)
+    m = sim.model
+    assert m.n_bodies == n + 2
+    lone = mainjob.lone_grains(sim)
+    assert np.flatnonzero(lone).tolist() == [n, n + 1]
+    ke, threshold = sim.kinetic_energy(), mainjob.rest_energy(rest, m.body_mass_host, 3 * d)
+    assert ke > 10 * threshold  # the roller keeps the run as a whole from rest
+    rt = mainjob.rest_test(sim, rest, 3 * d, ke, threshold)
+    row = np.arange(n + 2) != n
+    assert rt["left_out"] and rt["lone_moving"] == 1 and 0.5 * v < rt["lone_fastest"] < 2 * v
+    st = sim.state.numpy()
+    assert rt["kinetic"] == guards.kinetic_energy(m, st, np.flatnonzero(row))
+    assert rt["threshold"] == pytest.approx(threshold * (n + 1) / (n + 2))
+    assert mainjob.phase_end(0.1, rt["kinetic"], rt["threshold"], 1.0, 1e-4) == (True, True)
+    assert mainjob.phase_end(0.1, ke, threshold, 1.0, 1e-4) == (False, False)
+    two = run(2)
+    rt2 = mainjob.rest_test(two, rest, 3 * d, two.kinetic_energy(), 1.0)
+    assert rt2["lone_moving"] == 2 and not rt2["left_out"] and (rt2["kinetic"], rt2["threshold"]) == (two.kinetic_energy(), 1.0)
+
+
+def test_a_wide_channels_front_is_the_median_of_its_strips_and_ignores_scattered_rollers():
+    """A deposit 0.2 m long across a channel 1 m wide (20,000 spheres of 5 mm) and 2,000
+    grains that rolled away, scattered over the next 1.8 m: over the whole width their
+    x-intervals leave no gap a diameter wide, so one strip finds the front at the last of
+    them; in strips 20 diameters wide (10 of them) the rollers are 9 mm apart on average,
+    so each strip's front stops a few of them past the deposit's edge and the median is
+    within 3 cm of it, with nearly all the rollers past it and no sphere of the deposit. A
+    channel narrower than two strips is one strip: the same front, bits and all."""
+    from grainwarp import analysis
+
+    rng = np.random.default_rng(7)
+    d, n, m = 0.005, 20000, 2000
+    x = np.vstack([np.c_[rng.uniform(0.0, 0.2, n), rng.uniform(0.0, 1.0, n), rng.uniform(0.0, 0.03, n)],
+                   np.c_[rng.uniform(0.2, 2.0, m), rng.uniform(0.0, 1.0, m), np.full(m, 0.5 * d)]])
+    r = np.full(n + m, 0.5 * d)
+    one = analysis.deposit_extent(x, r, strip=10.0)
+    assert len(one["front_strips"]) == 1 and one["front"] > 1.9 and one["front"] == one["front_max"]
+    ext = analysis.deposit_extent(x, r)
+    assert len(ext["front_strips"]) == 10 and np.all((ext["front_strips"] > 0.2) & (ext["front_strips"] < 0.3))
+    assert 0.2 < ext["front"] < 0.23 and ext["front_iqr"] < 0.05
+    assert ext["detached"] > 0.95 * m and ext["detached"] == ext["beyond"][n:].sum() and not ext["beyond"][:n].any()
+    narrow = x[x[:, 1] < 0.05]
+    a, b = analysis.deposit_extent(narrow, r[: len(narrow)]), analysis.deposit_extent(narrow, r[: len(narrow)], strip=10.0)
+    assert len(a["front_strips"]) == 1 and a["front"] == b["front"] and a["detached"] == b["detached"]
+
+
 def test_the_alert_gap_reaches_the_simulation_and_bad_values_are_refused(tmp_path, capsys):
     """--alert (solver.alert in a scene file) is the simulation's contact gap; the default is
     0.1 of the smallest sphere radius; a negative one is refused before any run."""
