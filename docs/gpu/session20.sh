@@ -27,7 +27,7 @@
 #               spheres, L0 0.24 m, a = 0.5 (--column-aspect), channel 11.76 m wide (smooth floor and
 #               walls at mu_wall 0.4, as every validation run; --mu-wall sets the floor's friction too,
 #               so 0 would let the rods slide for ever): 1,000,456 rods, 0.145 m tall, the wide twin of
-#               the 5,104-rod, 0.06 m slice of BENCHMARKS "The million-rod collapse: a run that fits"
+#               the 5,104-rod, 0.06 m slice of BENCHMARKS "The million-rod collapse: a run that fits"; --run-max 2
 #               (same L0, a and solver; its steps size the device run). The run lives in
 #               /tmp/bigcollapse on the machine; each call runs it (or resumes it from its checkpoint,
 #               --resume) until its share of DEADLINE_S, stops it with SIGTERM (the run checkpoints at its
@@ -37,9 +37,14 @@
 #   trees       `grainwarp bench` at 1e5 and 1e6 rods of 04bc286 (.base/04bc286, carried: before the
 #               contact kernel's pair test moved into detection.pair_candidate) and of this tree
 # e.g. ITEMS="cudatests fluidcost solvechoice big shuffle" DEADLINE_S=540 sh docs/gpu/session20.sh
-# next (after the second session of 2026-12-25; every other item has run): the large run, issue 15's last item, on a
+# next (after the third session of 2026-12-25; every other item has run): the large run, issue 15's last item, on a
 # fresh machine (either card): ITEMS=bigcollapse DEADLINE_S=585 after the two install calls, then ITEMS=bigcollapse
-# DEADLINE_S=585 again on the warm machine (within 30 s of each reply) until its log says "at rest".
+# DEADLINE_S=585 again on the warm machine (within 30 s of each reply) until its log says "at rest" or the run ends.
+# The third session's run (tree a00cd07, H100) reached t = 3.55 s in three calls, 17,750 steps, its deposit still
+# and some 600 rods rolling alone on the floor: the rest test of 629cd0b leaves those out, and --run-max 2 (the
+# gate opens near t = 0.15 s) ends the run with its summary inside one session's device time even if it does not
+# rest (BENCHMARKS "The million-rod collapse on an H100"). Then `python docs/bench/bigcollapse_state.py` is not
+# needed: the run's summary is in the log.
 [ -e grainwarp/kernels ] || ln -s ../kernels grainwarp/kernels
 export PYTHONUNBUFFERED=1 PYTHONPATH=/tmp/site:$PWD
 O=${OUT:-results/gpu20}; mkdir -p $O
@@ -87,10 +92,12 @@ bigcollapse() {
   n=$( [ -n "${BIG_GRAINS:-}" ] && echo --grains $BIG_GRAINS || echo --column-aspect ${BIG_ASPECT:-0.5} )
   timeout -k 60 -s TERM $l python3 -m grainwarp.cli collapse --device ${BIG_DEVICE:-cuda:0} $n \
     --aspect 3 --spheres ${BIG_SPHERES:-3} --diameter 0.005 --orientation across --rain packed --L0 ${BIG_L0:-0.24} \
-    --width ${BIG_WIDTH:-11.76} --mu-wall ${BIG_MU_WALL:-0.4} --settle-max 0.5 --run-max ${BIG_RUN_MAX:-6} \
+    --width ${BIG_WIDTH:-11.76} --mu-wall ${BIG_MU_WALL:-0.4} --settle-max 0.5 --run-max ${BIG_RUN_MAX:-2} \
     --frame-every 0.05 --checkpoint-every 2 --out $B/run.h5 $r >> $B/log.txt 2>&1
   echo "bigcollapse rc $? ($r) at $(( $(date +%s) - t0 )) s" >> $O/times.txt; kill $m
   cp $B/log.txt $O/bigcollapse_log.txt; cp $B/memory.txt $O/bigcollapse_memory.txt; for f in $B/*.png $B/*.json; do [ -f $f ] && cp $f $O/; done
+  [ -e $B/run.ckpt.h5 ] && python3 docs/bench/bigcollapse_state.py $B/run.ckpt.h5 --L0 ${BIG_L0:-0.24} \
+    --json $O/bigcollapse_state.json > /dev/null 2>> $O/times.txt  # where a stopped run stands
   ls -la $B >> $O/times.txt
 }
 trees() {
