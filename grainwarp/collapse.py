@@ -660,6 +660,18 @@ def main(argv=None):
     return results
 
 
+def memory_peaks(device) -> dict:
+    """{host_peak_mib: this process's peak resident memory, device_pool_peak_mib: the peak
+    of Warp's memory pool on a CUDA device (0 on the CPU)}."""
+    import resource
+
+    import warp as wp
+
+    dev = wp.get_device(device)
+    pool = wp.get_mempool_used_mem_high(dev) / 2**20 if dev.is_cuda and wp.is_mempool_enabled(dev) else 0.0
+    return {"host_peak_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, "device_pool_peak_mib": float(pool)}
+
+
 def summarize(sim, run, a, chunk, rest_e, wall, rest_v=float("inf")):
     """(results dictionary, the deposit's extent and orientation fits, printed summary) of
     a finished run."""
@@ -744,6 +756,9 @@ def summarize(sim, run, a, chunk, rest_e, wall, rest_v=float("inf")):
         if len(stats["iterations"]) > run["settle_steps"] else 0.0,
         "collapse_wall_per_simulated_second": (wall - run.get("settle_wall", wall)) / run["t_run"]
         if run["t_run"] > 0 else 0.0,
+        # peak memory of this process (a resumed run: of its last chunk): resident on the host, and
+        # Warp's memory pool on a CUDA device (0 on the CPU), MiB
+        **memory_peaks(sim.model.device),
         "status": "complete",
         "floor": a.floor,
         "front_on_glued_floor": bool(a.floor == "glued" and ext["front"] <= (a.floor_length or 12.0 * a.L0)),
@@ -788,7 +803,9 @@ def summarize(sim, run, a, chunk, rest_e, wall, rest_v=float("inf")):
         f"max {law.max():.2e} (units of " + ("g dt)" if a.reference == "gravity" else "each step's v_ref = g dt + the "
         f"grains' mean speed, {np.mean(stats['v_ref']) / (9.81 * a.dt):.3g} g dt on average)"),
         f"{sim.steps_done} steps in {wall:.1f} s: {results['steps_per_second']:.1f} steps/s, "
-        f"{results['contact_iterations_per_second']:.3g} contact-iterations/s; at rest: {results['at_rest']}"
+        f"{results['contact_iterations_per_second']:.3g} contact-iterations/s; peak memory {results['host_peak_mib']:.0f} "
+        f"MiB on the host" + (f", {results['device_pool_peak_mib']:.0f} MiB of the device's pool"
+                              if results["device_pool_peak_mib"] else "") + f"; at rest: {results['at_rest']}"
         + ("" if results["at_rest"] or not dep["at_rest"] else
            f" (the connected deposit is: only {dep['detached']} grains detached from it still move)")
         + (f"; {rt['lone_moving']} grains moving alone (touching no other grain, fastest {rt['lone_fastest']:.3g} m/s)"

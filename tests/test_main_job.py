@@ -29,6 +29,10 @@ def test_main_job_runs_and_writes_its_results(dim, tmp_path):
     res = collapse.main(args)
     assert res["H0"] > 0 and np.isfinite(res["runout"]) and res["orientation_n"] == n
     assert res["deposit_at_rest"] or not res["at_rest"]  # at rest as a whole: the deposit is too
+    import resource
+
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # this process's, read after the run's
+    assert 0 < res["host_peak_mib"] <= peak and res["device_pool_peak_mib"] == 0.0  # no pool on the CPU
     assert 0 <= res["orientation_a_in_plane_final"] <= 2
     if dim == 2:  # axes in the plane: the tensor's fit is the projected one, nothing out of the plane
         assert res["orientation_a_in_plane_final"] == pytest.approx(res["orientation_a_final"], abs=1e-12)

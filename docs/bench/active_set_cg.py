@@ -189,7 +189,11 @@ def plain(problem, D, targets, cap=20000, check=10, r0=None, method="jacobi"):
     return dict(products={str(t): got.get(t) for t in targets}, error=res.error)
 
 
-def problems():
+def problems(grains=(300,)):
+    """The towers, then for each count of `grains` the main job's column of that many rods
+    (300: the main job's), settled and 0.05 s after its gate opened. A column other than
+    the main job's settles for 2,500 steps and then 500 at a time until the main job's rest
+    energy (1e-4 m g d a grain) is reached, at most 10,000 steps."""
     from grainwarp.studies import towers
 
     for dim in (3, 2):
@@ -200,13 +204,20 @@ def problems():
     from grainwarp import collapse
     from grainwarp.mainjob import open_gate
 
-    a = collapse.parse(["--out", "/tmp/active_set_cg_unused.h5", "--overwrite", "--quiet"])
-    sim, walls = collapse.build(a)
-    sim.step(2500)  # the main job settles in about 0.5 s (2,500 steps)
-    yield "main job column, settled (t = 0.5 s)", sim
-    open_gate(a, sim, walls)
-    sim.step(int(round(0.05 / a.dt)))
-    yield "main job column, 0.05 s after the gate opened", sim
+    from grainwarp.mainjob import free_masses, rest_energy
+
+    for n in grains:
+        a = collapse.parse(["--out", "/tmp/active_set_cg_unused.h5", "--overwrite", "--quiet", "--grains", str(n)])
+        sim, walls = collapse.build(a)
+        sim.step(2500)  # the main job settles in about 0.5 s (2,500 steps)
+        rest = rest_energy(a.rest, free_masses(sim.model), a.diameter)
+        while n != 300 and sim.kinetic_energy() > rest and sim.steps_done < 10000:
+            sim.step(500)
+        label = "main job column" if n == 300 else f"column of {n} rods"
+        yield f"{label}, settled (t = {sim.time:.1f} s)" if n == 300 else f"{label}, settled (t = {sim.time:.2f} s)", sim
+        open_gate(a, sim, walls)
+        sim.step(int(round(0.05 / a.dt)))
+        yield f"{label}, 0.05 s after the gate opened", sim
 
 
 def diagnose(sweeps=3000):
@@ -282,11 +293,11 @@ def main(argv=None):
     report(row, a.only, a.json)
 
 
-def report(row, only=None, path=None):
-    """row(name, problem, diag_blocks, warm_start, simulation) for each of `problems()` whose
-    name contains `only`: printed a line each as JSON, and all written to `path`."""
+def report(row, only=None, path=None, grains=(300,)):
+    """row(name, problem, diag_blocks, warm_start, simulation) for each of `problems(grains)`
+    whose name contains `only`: printed a line each as JSON, and all written to `path`."""
     rows = []
-    for name, sim in problems():
+    for name, sim in problems(grains):
         if only and only not in name:
             continue
         prob = assemble(sim)

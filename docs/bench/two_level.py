@@ -17,6 +17,7 @@ is one pass over the blocks). The coarse solve is dense and small here (one unkn
 aggregate); a solver would recurse on it (more levels) instead.
 
     python docs/bench/two_level.py [--json docs/bench/two_level.json] [--h 2,4,8] [--sweeps 10]
+        [--grains 300,1200 --only "rods"] [--methods jacobi]
 """
 
 import argparse
@@ -91,6 +92,8 @@ def main(argv=None):
     p.add_argument("--h", default="2,4,8", help="aggregate cell sizes, in grain diameters (comma-separated)")
     p.add_argument("--sweeps", type=int, default=10, help="sweeps between coarse corrections")
     p.add_argument("--cap", type=int, default=20000)
+    p.add_argument("--grains", default="300", help="rods of the columns (comma-separated; 300: the main job's)")
+    p.add_argument("--methods", default="jacobi,nesterov", help="smoothers (comma-separated)")
     a = p.parse_args(argv)
     warnings.simplefilter("ignore")
     targets = (1e-4, 1e-6)
@@ -100,14 +103,14 @@ def main(argv=None):
         size = 2.0 * float(sim.model.r_max)
         out = dict(problem=name, contacts=prob.n_contacts, warm_start_error=error(prob, warm))
         for start, r0 in (("zero", None), ("warm", warm)):
-            for method in ("jacobi", "nesterov"):
+            for method in a.methods.split(","):
                 out[f"{method}_{start}"] = plain(prob, D, targets, r0=r0, method=method, cap=a.cap)
                 for hh in (float(x) for x in a.h.split(",")):
                     out[f"{method}_two_level_h{hh:g}_{start}"] = two_level(
                         prob, D, pts, targets, hh * size, a.sweeps, method, r0, a.cap)
         return out
 
-    report(row, a.only, a.json)
+    report(row, a.only, a.json, tuple(int(g) for g in a.grains.split(",")))
 
 
 if __name__ == "__main__":
