@@ -6,8 +6,9 @@ for several solver settings forked from one prepared packing at the moment the g
         --settle-max 0.4 --settings change:1e-3:100=0.3,law:1e-3:200=0.3,law:1e-3:200:gauss_seidel=0.05 \
         --json out.json
 
-Each setting is STOP:TOL:MAX_ITER[:RELAXATION][:METHOD]=SECONDS (simulated seconds of
-collapse from the gate opening). The main job's options (grains, L0, width, dt, ...) build
+Each setting is STOP:TOL:MAX_ITER[:RELAXATION][:METHOD][@DT]=SECONDS (simulated seconds of
+collapse from the gate opening; @DT: the fork's own time step, default the run's --dt, so
+that a smaller step's cheaper problems can be weighed against its more steps). The main job's options (grains, L0, width, dt, ...) build
 and settle the column with the main job's default solver and rest test. Wall time counts
 steps only (no frames), synchronised on the device after each chunk of 50 steps.
 """
@@ -52,9 +53,13 @@ def main(argv=None):
           flush=True)
     for item in settings.split(","):
         text, seconds = item.split("=")
+        text, _, dt_text = text.partition("@")
+        dt = float(dt_text) if dt_text else a.dt
+        if not dt > 0:
+            raise SystemExit(f"collapse_target: the time step of {item!r} must be > 0, got {dt_text}")
         solver = parse_setting(text)
-        f = sim.fork(solver=solver)
-        n = int(round(float(seconds) / a.dt))
+        f = sim.fork(solver=solver, dt=dt)
+        n = int(round(float(seconds) / dt))
         f.step(min(10, n))  # the fork's first steps record its graph
         wp.synchronize_device(f.model.device)
         done, wall = min(10, n), 0.0
@@ -70,16 +75,16 @@ def main(argv=None):
             rms.append(float(np.sqrt(2.0 * f.kinetic_energy() / mass)))
         st = f.stats.arrays()
         timed = slice(min(10, n), None)
-        r = dict(setting=text, simulated=n * a.dt, steps=n, timed_steps=n - min(10, n), wall=wall,
-                 wall_per_simulated_second=wall / ((n - min(10, n)) * a.dt),
+        r = dict(setting=text, dt=dt, simulated=n * dt, steps=n, timed_steps=n - min(10, n), wall=wall,
+                 wall_per_simulated_second=wall / ((n - min(10, n)) * dt),
                  converged_fraction=float(1.0 - np.mean(st["unconverged"])),
                  sweeps_mean=float(np.mean(st["iterations"])), sweeps_timed_mean=float(np.mean(st["iterations"][timed])),
                  law_residual_median=float(np.median(st["law_residual"])),  # in the steps' v_ref
                  law_residual_p99=float(np.quantile(st["law_residual"], 0.99)),
                  contacts_mean=float(np.mean(st["contacts"])), ill_posed=int(np.sum(st["ill_posed"])),
                  unresolved=int(np.sum(st["unresolved"])), kinetic_end=float(f.kinetic_energy()),
-                 g_dt=9.81 * a.dt, v_ref_mean=float(np.mean(st["v_ref"])),
-                 law_residual_gdt_median=float(np.median(st["law_residual"] * st["v_ref"] / (9.81 * a.dt))), rms_speed_per_chunk=rms,
+                 g_dt=9.81 * dt, v_ref_mean=float(np.mean(st["v_ref"])),
+                 law_residual_gdt_median=float(np.median(st["law_residual"] * st["v_ref"] / (9.81 * dt))), rms_speed_per_chunk=rms,
                  law_residual=[float(x) for x in st["law_residual"]], iterations=[int(x) for x in st["iterations"]])
         rec["settings"].append(r)
         print(json.dumps({k: v for k, v in r.items() if not isinstance(v, list)}), flush=True)
