@@ -691,8 +691,9 @@ def summarize(sim, run, a, chunk, rest_e, wall, rest_v=float("inf")):
     contact_iters = float(np.sum(stats["contacts"].astype(np.float64) * stats["iterations"]))
     sp = free_speeds(sim)  # the final state, one read
     p99, fastest = (float(x) for x in np.percentile(sp, [REST_QUANTILE, 100.0])) if len(sp) else (0.0, 0.0)
-    dep = deposit_rest(model, st, g, ext["front"], a.rest, a.diameter, rest_v, beyond=ext["beyond"])
     rt = rest_test(sim, a.rest, a.diameter, sim.kinetic_energy(), rest_e)
+    dep = deposit_rest(model, st, g, ext["front"], a.rest, a.diameter, rest_v, beyond=ext["beyond"],
+                       alone=sim.body_id[rt["moving"]] if rt["left_out"] else None)  # build numbering
     results = {
         "H0": H0,
         "L0": a.L0,

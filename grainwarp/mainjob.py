@@ -193,13 +193,15 @@ def rest_test(sim, rest: float, diameter: float, kinetic: float, threshold: floa
     others' kinetic energy with the threshold of their number. Else (more alone: a rain, a
     flight) and where none moves alone, it compares kinetic and threshold, the whole
     run's. st, lone: the state snapshot and `lone_grains`, where the caller has them.
-    {kinetic, threshold, lone_moving (grains), lone_fastest (m/s), left_out (bool)}."""
+    {kinetic, threshold, lone_moving (grains), lone_fastest (m/s), left_out (bool), moving
+    (their ids, the simulation's numbering)}."""
     from .guards import body_kinetic_energies, kinetic_energy
 
     m = sim.model
     rows = np.arange(m.n_bodies)[bodies]
     rows = rows[~m.body_fixed[rows]]
-    out = dict(kinetic=kinetic, threshold=threshold, lone_moving=0, lone_fastest=0.0, left_out=False)
+    out = dict(kinetic=kinetic, threshold=threshold, lone_moving=0, lone_fastest=0.0, left_out=False,
+               moving=np.zeros(0, dtype=np.int64))
     lone = rows[(lone_grains(sim) if lone is None else lone)[rows]]
     if len(lone) == 0:
         return out
@@ -208,7 +210,7 @@ def rest_test(sim, rest: float, diameter: float, kinetic: float, threshold: floa
     moving = lone[e > rest * m.body_mass_host[lone] * 9.81 * diameter]
     if len(moving) == 0:
         return out
-    out.update(lone_moving=int(len(moving)),
+    out.update(lone_moving=int(len(moving)), moving=moving,
                lone_fastest=float(np.sqrt(np.sum(st["v"][moving].astype(np.float64) ** 2, axis=1)).max()))
     if len(moving) <= LONE_SHARE * len(rows):
         keep = np.setdiff1d(rows, moving)
@@ -221,24 +223,30 @@ REST_QUANTILE = 99.0  # percent of the free grains that must be slower than the 
 
 
 def deposit_rest(model, st: dict, g: dict, front: float, rest: float, diameter: float,
-                 rest_speed: float = float("inf"), beyond: np.ndarray | None = None) -> dict:
+                 rest_speed: float = float("inf"), beyond: np.ndarray | None = None,
+                 alone: np.ndarray | None = None) -> dict:
     """The rest test applied to the connected deposit alone: the free grains of g (`free_grains`)
     none of whose spheres starts beyond front (`analysis.deposit_extent`), with the rest
     energy of their number (`rest_energy`) and, where rest_speed is finite, 99 % of them
     slower than it. Grains that rolled away from the deposit keep a dry run without rolling
     resistance from ever coming to rest as a whole, while the deposit, and every measure
     taken of it, has stopped. beyond: the spheres past the front (`deposit_extent`'s, whose
-    front in a wide channel is each strip's); default those past front.
+    front in a wide channel is each strip's); default those past front. alone: bodies of
+    model's numbering left out too, the lone movers `rest_test` left out of the whole run's
+    test (so that a run at rest as a whole has its deposit at rest); not counted as detached.
     {at_rest, detached (grains), kinetic (the deposit's, J)}."""
     off = np.unique(g["sphere_body"][g["x"][:, 0] - g["r"] > front if beyond is None else beyond])
+    detached = len(off)
+    if alone is not None and len(alone):
+        off = np.union1d(off, alone)
     dep = np.setdiff1d(g["bodies"], off)
     if len(dep) == 0:
-        return dict(at_rest=False, detached=int(len(off)), kinetic=0.0)
+        return dict(at_rest=False, detached=int(detached), kinetic=0.0)
     kinetic = kinetic_energy(model, st, dep)
     ok = kinetic < rest_energy(rest, model.body_mass_host[dep], diameter)
     if np.isfinite(rest_speed):
         ok = ok and float(np.percentile(np.linalg.norm(st["v"][dep].astype(np.float64), axis=1), REST_QUANTILE)) < rest_speed
-    return dict(at_rest=bool(ok), detached=int(len(off)), kinetic=kinetic)
+    return dict(at_rest=bool(ok), detached=int(detached), kinetic=kinetic)
 
 
 def phase_end(elapsed: float, kinetic: float, rest: float, t_max: float, dt: float, speed: float = 0.0,

@@ -184,8 +184,9 @@ def run(a, defaults: dict) -> dict:
                         rec[k].update(t_run=elapsed, runout=(ext["front"] - a.L0) / a.L0, front_on_glued_floor=on_floor,
                                       H_inf_over_L0=ext["height"] / a.L0, at_rest=bool(at_rest),
                                       lone_moving_grains=rt["lone_moving"], lone_moving_left_out=rt["left_out"],
-                                      deposit_at_rest=mainjob.deposit_rest(model, st, g, ext["front"], a.rest,
-                                                                           a.diameter, beyond=ext["beyond"])["at_rest"],
+                                      deposit_at_rest=mainjob.deposit_rest(
+                                          model, st, g, ext["front"], a.rest, a.diameter, beyond=ext["beyond"],
+                                          alone=rt["moving"] if rt["left_out"] else None)["at_rest"],
                                       orientation_a_final=fit["a"], orientation_theta_star_final=fit["theta_star"],
                                       orientation_a_in_plane_final=plane["a"],
                                       orientation_theta_star_in_plane_final=plane["theta_star"],

@@ -731,6 +731,13 @@ def test_the_rest_test_leaves_out_a_few_grains_moving_alone(dim):
     assert rt["threshold"] == pytest.approx(threshold * (n + 1) / (n + 2))
     assert mainjob.phase_end(0.1, rt["kinetic"], rt["threshold"], 1.0, 1e-4) == (True, True)
     assert mainjob.phase_end(0.1, ke, threshold, 1.0, 1e-4) == (False, False)
+    # the deposit's test leaves the same grain out: with every grain inside the front, the
+    # roller keeps the deposit from rest unless it is passed as alone (not counted as detached)
+    g = mainjob.free_grains(m, st)
+    assert not mainjob.deposit_rest(m, st, g, 10.0, rest, 3 * d)["at_rest"]
+    assert mainjob.deposit_rest(m, st, g, 10.0, rest, 3 * d, alone=rt["moving"]) == dict(
+        at_rest=True, detached=0, kinetic=rt["kinetic"])
+    assert rt["moving"].tolist() == [n]
     two = run(2)
     rt2 = mainjob.rest_test(two, rest, 3 * d, two.kinetic_energy(), 1.0)
     assert rt2["lone_moving"] == 2 and not rt2["left_out"] and (rt2["kinetic"], rt2["threshold"]) == (two.kinetic_energy(), 1.0)
