@@ -17,8 +17,8 @@ from .stats import travel
 
 
 def body_kinetic_energies(model, s: dict, rows) -> np.ndarray:
-    """(len(rows),) translational + rotational kinetic energy of each body of `rows` (an
-    index array) of the snapshot s (float64, the terms of `kinetic_energy`)."""
+    """(len(rows),) translational + rotational kinetic energy of each body of `rows` (a
+    slice or an index array) of the snapshot s (float64; 3D: the spin in the body's frame)."""
     m = model.body_mass_host[rows]
     inertia = model.body_inertia.numpy()[rows].astype(np.float64)
     w = s["w"][rows].astype(np.float64)
@@ -33,15 +33,8 @@ def kinetic_energy(model, s: dict, rows=slice(None)) -> float:
     """Translational + rotational kinetic energy (float64) of the bodies `rows` (a slice or
     an index array) of the state snapshot s, whose rows are in model's numbering: a
     scene's is what the same scene alone gives, bit for bit (the same sums over the same
-    rows)."""
-    m = model.body_mass_host[rows]
-    inertia = model.body_inertia.numpy()[rows].astype(np.float64)
-    if model.dim == 2:
-        rot = np.sum(inertia * s["w"][rows] ** 2)
-    else:
-        wb = quat_rotate_np(s["q"][rows] * np.array([-1, -1, -1, 1.0]), s["w"][rows])  # body-frame spin
-        rot = np.sum(inertia * wb**2)
-    return float(0.5 * np.sum(m * np.sum(s["v"][rows] ** 2, 1)) + 0.5 * rot)
+    rows). The sum of `body_kinetic_energies`."""
+    return float(np.sum(body_kinetic_energies(model, s, rows)))
 
 
 class RunChecks:
