@@ -118,7 +118,7 @@ def deposit_extent(sphere_x: np.ndarray, sphere_r: np.ndarray, max_gap: float | 
                        for i, j in zip(bounds[:-1], bounds[1:])])
     beyond = lo > fronts[k]
     q1, q3 = np.nanpercentile(fronts, [25.0, 75.0])
-    return {"front": float(np.nanmedian(fronts)) if n > 1 else float(fronts[0]), "front_max": float(hi.max()),
+    return {"front": float(np.nanmedian(fronts)), "front_max": float(hi.max()),
             "height": float((x[:, -1] + r).max()), "detached": int(beyond.sum()), "beyond": beyond,
             "front_strips": fronts, "front_iqr": float(q3 - q1)}
 

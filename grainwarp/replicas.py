@@ -183,7 +183,7 @@ def run(a, defaults: dict) -> dict:
                         on_floor = ext["front"] <= (a.floor_length or 12.0 * a.L0) if a.floor == "glued" else np.nan
                         rec[k].update(t_run=elapsed, runout=(ext["front"] - a.L0) / a.L0, front_on_glued_floor=on_floor,
                                       H_inf_over_L0=ext["height"] / a.L0, at_rest=bool(at_rest),
-                                      lone_moving_grains=rt["lone_moving"], lone_moving_left_out=rt["left_out"],
+                                      lone_moving_grains=rt["lone_moving"],
                                       deposit_at_rest=mainjob.deposit_rest(
                                           model, st, g, ext["front"], a.rest, a.diameter, beyond=ext["beyond"],
                                           alone=rt["moving"] if rt["left_out"] else None)["at_rest"],
