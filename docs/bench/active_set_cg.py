@@ -129,9 +129,7 @@ def alternate(problem, D, targets, sweeps=10, cg_tol=1e-10, cg_max=400, cap=2000
         r = jacobi(problem, D, r, sweeps, sweep_method)
         spent += sweeps
         e = error(problem, r)
-        for t in targets:
-            if e <= t and t not in reached:
-                reached[t] = spent
+        mark_reached(reached, e, spent, targets)
         T, rows, n_stick, n_slide = active_set(problem, r, mode)
         if len(rows):
             # r = r_free + T x, with r_free the impulses the active set does not solve for
@@ -170,11 +168,16 @@ def alternate(problem, D, targets, sweeps=10, cg_tol=1e-10, cg_max=400, cap=2000
         rounds += 1
         if e < best:
             best = e
-        for t in targets:
-            if best <= t and t not in reached:
-                reached[t] = spent
+        mark_reached(reached, best, spent, targets)
     return dict(products={str(t): reached.get(t) for t in targets}, rounds=rounds, cg_iterations=cg_total,
                 error=best, stick=n_stick, slide=n_slide)
+
+
+def mark_reached(reached: dict, err: float, spent: int, targets) -> None:
+    """Record in `reached` the products `spent` at which each target error is first met."""
+    for t in targets:
+        if err <= t and t not in reached:
+            reached[t] = spent
 
 
 def plain(problem, D, targets, cap=20000, check=10, r0=None, method="jacobi"):

@@ -39,6 +39,9 @@ import numpy as np
 
 from grainwarp.local import project_cone
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from active_set_cg import mark_reached  # noqa: E402
+
 
 def _cones(x, d):
     """(n, 3) view of the contacts' impulses (2D: a zero third component)."""
@@ -199,14 +202,11 @@ def solve(problem, targets, r0=None, cap=20000, inner_tol=0.1, precondition=Fals
         r = S * y
         e = error(problem, r)
         outer += 1
-        for t in targets:
-            if e <= t and t not in reached:
-                reached[t] = spent
+        mark_reached(reached, e, spent, targets)
     return dict(products={str(t): reached.get(t) for t in targets}, outer=outer, error=e)
 
 
 def main(argv=None):
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
     from active_set_cg import plain, report
     from grainwarp.problems import error
 

@@ -32,7 +32,7 @@ import scipy.sparse as sp
 from grainwarp.problems import error
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from active_set_cg import jacobi, plain, project, report  # noqa: E402
+from active_set_cg import jacobi, mark_reached, plain, project, report  # noqa: E402
 
 
 def closed_groups(problem, r, u, points, h):
@@ -79,9 +79,7 @@ def two_level(problem, D, points, targets, h, sweeps=10, method="jacobi", r0=Non
         spent += k + sweeps
         best = min(best, error(problem, r))
         cycles += 1
-        for t in targets:
-            if best <= t and t not in reached:
-                reached[t] = spent
+        mark_reached(reached, best, spent, targets)
     return dict(products={str(t): reached.get(t) for t in targets}, cycles=cycles, error=best)
 
 
