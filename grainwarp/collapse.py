@@ -615,10 +615,11 @@ def main(argv=None):
                 if a.reorder_every and out.frames % a.reorder_every == 0 and run["phase"] != "done":
                     sim.reorder()  # after the frame: its measures read the last step's contacts
                 if bar is not None:
-                    bar.set_description(run["phase"])
-                    bar.update(chunk)
+                    # one refresh, by update: the phase, count and postfix of the same chunk on one line
+                    bar.set_description(run["phase"], refresh=False)
                     bar.set_postfix(t=f"{sim.time:.3f}", contacts=int(sim.stats.contacts[-1]),
-                                    iters=int(sim.stats.iterations[-1]))
+                                    iters=int(sim.stats.iterations[-1]), refresh=False)
+                    bar.update(chunk)
         except (KeyboardInterrupt, FloatingPointError) as e:
             # stopped (Ctrl-C, SIGTERM) or failed (diverged, grains through each other): the
             # simulation is back at the start of its last batch; keep everything so far
@@ -802,7 +803,9 @@ def summarize(sim, run, a, chunk, rest_e, wall, rest_v=float("inf")):
         f"steps ending at the {a.max_iter}-sweep cap without meeting tol: {summ['unconverged_steps']} of "
         f"{summ['steps']}; contact-law residual of the steps' results: median {np.median(law):.2e}, "
         f"max {law.max():.2e} (units of " + ("g dt)" if a.reference == "gravity" else "each step's v_ref = g dt + the "
-        f"grains' mean speed, {np.mean(stats['v_ref']) / (9.81 * a.dt):.3g} g dt on average)"),
+        f"grains' mean speed, {np.mean(stats['v_ref']) / (9.81 * a.dt):.3g} g dt on average)")
+        + (f"; deepest overlap {summ['max_overlap'] / (2 * model.r_min):.1%} of the smallest sphere diameter, "
+           f"beyond 1 % in {summ['overlap_steps']} steps" if summ.get("overlap_steps") else ""),
         f"{sim.steps_done} steps in {wall:.1f} s: {results['steps_per_second']:.1f} steps/s, "
         f"{results['contact_iterations_per_second']:.3g} contact-iterations/s; peak memory {results['host_peak_mib']:.0f} "
         f"MiB on the host" + (f", {results['device_pool_peak_mib']:.0f} MiB of the device's pool"

@@ -37,10 +37,43 @@ def kinetic_energy(model, s: dict, rows=slice(None)) -> float:
     return float(np.sum(body_kinetic_energies(model, s, rows)))
 
 
+OVERLAP_WARN = 0.01  # of the smallest sphere diameter
+
+
+def overlap_warning(overlaps: np.ndarray, start: int, travel: np.ndarray, d_min: float, warned: float,
+                    dt: float, alert: float, capped: int):
+    """The overlap warning a batch of steps is due, as (its depth, its text), or None.
+
+    Due when a pushing contact overlaps by more than OVERLAP_WARN of the smallest sphere
+    diameter d_min (the time step is too large for the impacts, or the steps end
+    unconverged: `grainwarp study failure_map`), and again each time the deepest overlap
+    has doubled since the depth last warned about (`warned`, 0 for none), so that one that
+    keeps growing is not silent: a million-rod collapse whose steps ended at the sweep cap
+    grew from 1.5 % to 7.1 % of a diameter after its one warning. overlaps, travel: the
+    batch's per-step deepest overlap and the time-step rule's measure (`RunChecks.travel`),
+    whose breach the text names with the dt the rule asks for; start: the batch's first
+    step; capped: the run's steps at the sweep cap so far."""
+    limit = max(OVERLAP_WARN * d_min, 2.0 * warned)
+    worst = float(np.max(overlaps, initial=0.0))
+    if worst <= limit:
+        return None
+    first = start + int(np.argmax(overlaps > limit))
+    cause = f"dt = {dt:g} is too large for these impacts or the steps end unconverged ({capped} so far at the cap)"
+    k = int(np.argmax(travel))
+    if travel[k] > alert:
+        cause += (f"; the fastest grain moved {travel[k]:.3g} in one step, more than the alert gap {alert:.3g} within "
+                  f"which contacts are found (the rule (|v| + |w| R) dt <= alert asks for dt <= {dt * alert / travel[k]:.3g}, "
+                  "or a larger alert, whose early contacts may stop fast-turning grains that would pass each other: "
+                  "check it against a smaller dt)")
+    grew = " (more than twice the last warning's)" if warned > 0 else ""
+    return worst, (f"overlap {worst:.3g} (= {worst / d_min:.1%} of the smallest sphere diameter){grew} by step "
+                   f"{first}: {cause}")
+
+
 class RunChecks:
     """The guards' thresholds and checks (mixed into Simulation)."""
 
-    OVERLAP_WARN = 0.01  # of the smallest sphere diameter
+    OVERLAP_WARN = OVERLAP_WARN  # of the smallest sphere diameter (`overlap_warning`)
     OVERLAP_ERROR = 0.5  # of the smallest sphere diameter: an error (the batch is rolled back)
     CAP_WARN = 0.1  # fraction of a batch's steps ending at max_iter
     EXTENT_WARN = 1e-3  # float32 spacing of the largest coordinate, in smallest radii
@@ -119,26 +152,12 @@ class RunChecks:
     ENERGY_WARN = 0.01  # of the grains' weight times the smallest sphere diameter
 
     def _check_overlap(self, overlaps: np.ndarray, start: int, travel: np.ndarray):
-        """Warn (once per simulation) when a pushing contact overlaps by more than
-        OVERLAP_WARN of the smallest sphere diameter: the time step is too large for the
-        impacts, or the steps end unconverged (`grainwarp study failure_map`). When the
-        batch also broke the time-step rule (`_check_guards`), the warning says so and
-        gives the dt the rule asks for."""
-        limit = self.OVERLAP_WARN * 2.0 * self.model.r_min
-        worst = float(np.max(overlaps, initial=0.0))
-        if worst > limit and not self._overlap_warned:
-            self._overlap_warned = True
-            first = start + int(np.argmax(overlaps > limit))
-            cause = (f"dt = {self.dt:g} is too large for these impacts or the steps end unconverged "
-                     f"({int(self.stats.unconverged.sum())} so far at the cap)")
-            k = int(np.argmax(travel))
-            if travel[k] > self.alert:
-                cause += (f"; the fastest grain moved {travel[k]:.3g} in one step, more than the alert gap "
-                          f"{self.alert:.3g} within which contacts are found (the rule (|v| + |w| R) dt <= alert asks "
-                          f"for dt <= {self.dt * self.alert / travel[k]:.3g}, or a larger alert, whose early contacts may stop "
-                          "fast-turning grains that would pass each other: check it against a smaller dt)")
-            warnings.warn(f"overlap {worst:.3g} (= {worst / (2.0 * self.model.r_min):.1%} of the smallest sphere "
-                          f"diameter) by step {first}: {cause}", RuntimeWarning, stacklevel=4)  # the caller of step()
+        """`overlap_warning` of a batch; the depth it warned about is kept (and checkpointed)."""
+        due = overlap_warning(overlaps, start, travel, 2.0 * self.model.r_min, float(self._overlap_warned),
+                              self.dt, self.alert, int(self.stats.unconverged.sum()))
+        if due is not None:
+            self._overlap_warned, text = due
+            warnings.warn(text, RuntimeWarning, stacklevel=4)  # the caller of step()
 
     def _check_ill_posed(self, counts: np.ndarray, start: int):
         """Warn (once per simulation) at the first step with a contact whose block is

@@ -143,7 +143,7 @@ class Simulation(RunChecks):
         self._allocate_contacts(int(cap))
         self._graph = None
         self._fluid_graphs, self._fluid_eager = {}, set()
-        self._overlap_warned = False
+        self._overlap_warned = 0.0  # the deepest overlap warned about (`_check_overlap`)
         self._ill_posed_warned = False
         self._energy_warned = False
         self._energy_min = None
@@ -688,6 +688,8 @@ class Simulation(RunChecks):
     def set_warning_state(self, d: dict):
         for k in self.RUN_STATE:
             v = d[k]
+            if k == "_overlap_warned" and isinstance(v, bool):  # older checkpoints: whether, not how deep
+                v = self.OVERLAP_WARN * 2.0 * self.model.r_min if v else 0.0
             setattr(self, k, float(v) if isinstance(v, str) else v)
         self._warned = set(d.get("warned", ()))
 

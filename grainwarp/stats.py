@@ -131,6 +131,7 @@ class StepStats:
         g = self.guards
         if g:  # the run-time guards' counts (Simulation.GUARDS)
             out["overlap_steps"] = int(np.sum(a["max_overlap"][sl] > g["overlap"]))
+            out["max_overlap"] = float(a["max_overlap"][sl].max()) if len(it) else 0.0
             moved = travel(a["max_speed"][sl], a["max_spin"][sl], g["reach"], g["dt"])
             out["fast_steps"] = int(np.sum(moved > g["alert"]))
         return out

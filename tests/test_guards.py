@@ -49,6 +49,35 @@ def test_too_large_a_time_step_is_reported_with_its_rule():
     assert s["fast_steps"] > 0 and s["overlap_steps"] > 0 and s["unconverged_steps"] > 0
 
 
+def test_a_growing_overlap_is_warned_about_each_time_it_doubles():
+    """Deepest overlaps of successive batches, in % of a 1 cm diameter: 0.5 is not warned
+    about, 1.5 is (above 1 %), 2.5 not (under twice 1.5), 3.5 is, 6 not, 7.5 is; each later
+    warning says it grew, and a batch that broke the time-step rule names the dt it asks
+    for. A checkpoint's older `True` resumes as a warning at 1 %."""
+    from grainwarp.guards import overlap_warning
+
+    d, warned, said = 0.01, 0.0, []
+    for pct in (0.5, 1.5, 2.5, 3.5, 6.0, 7.5):
+        due = overlap_warning(np.array([0.0, pct / 100 * d, 0.0]), 40, np.zeros(3), d, warned, 2e-4, 5e-4, 7)
+        said.append(due is not None)
+        if due is not None:
+            assert due[0] == pytest.approx(pct / 100 * d)
+            assert f"{pct:.1f}% of the smallest sphere diameter" in due[1] and "by step 41" in due[1]
+            assert "(7 so far at the cap)" in due[1] and "asks for dt" not in due[1]
+            assert ("more than twice the last warning's" in due[1]) == (warned > 0)
+            warned = due[0]
+    assert said == [False, True, False, True, False, True]
+    due = overlap_warning(np.array([0.02 * d]), 0, np.array([1e-3]), d, 0.0, 2e-4, 5e-4, 0)
+    assert "asks for dt <= 0.0001" in due[1]
+
+    sim = gw.Simulation(stack(), dt=2e-4)
+    assert sim.warning_state()["_overlap_warned"] == 0.0
+    state = sim.warning_state()
+    state["_overlap_warned"] = True
+    sim.set_warning_state(state)
+    assert sim.warning_state()["_overlap_warned"] == pytest.approx(0.01 * 2 * sim.model.r_min)
+
+
 def test_the_time_step_rule_is_counted_and_the_main_job_scene_gets_no_overlap_warning():
     """The rain of the main job's scene breaks the (conservative) rule in some steps with
     overlaps below the warning level: counted, not warned about (its steps at the sweep

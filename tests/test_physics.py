@@ -386,8 +386,9 @@ def test_atomic_accumulation_solves_the_same_problem(dim, rng):
 @DIMS
 def test_deep_overlaps_are_reported(dim):
     """A step 10x the main job's lets raining grains sink into each other by several % of
-    their size (`grainwarp study failure_map`): the run warns, once, naming dt. At the
-    main job's step the same rain stays below the 1 % threshold."""
+    their size (`grainwarp study failure_map`): the run warns, naming dt, and again only
+    once the deepest overlap has doubled since. At the main job's step the same rain stays
+    below the 1 % threshold."""
     import warnings
 
     from conftest import small_column
@@ -396,9 +397,17 @@ def test_deep_overlaps_are_reported(dim):
     coarse = sim.fork(dt=2e-3)
     with pytest.warns(RuntimeWarning, match="overlap .* dt = 0.002"):
         coarse.step(60)
+    warned = coarse.warning_state()["_overlap_warned"]
+    assert warned == pytest.approx(float(np.max(coarse.stats.max_overlap)))
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        coarse.step(10)
+    again = [x for x in w if "overlap" in str(x.message)]
+    deeper = float(np.max(coarse.stats.max_overlap[-10:])) > 2 * warned
+    assert len(again) == int(deeper)
+    assert all("more than twice the last warning's" in str(x.message) for x in again)
     with warnings.catch_warnings():
         warnings.filterwarnings("error", message="overlap")
-        coarse.step(10)  # once per simulation
         sim.step(600)
     assert np.max(sim.stats.max_overlap) < 0.01 * 0.005
 

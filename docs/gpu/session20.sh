@@ -37,14 +37,10 @@
 #   trees       `grainwarp bench` at 1e5 and 1e6 rods of 04bc286 (.base/04bc286, carried: before the
 #               contact kernel's pair test moved into detection.pair_candidate) and of this tree
 # e.g. ITEMS="cudatests fluidcost solvechoice big shuffle" DEADLINE_S=540 sh docs/gpu/session20.sh
-# next (after the third session of 2026-12-25; every other item has run): the large run, issue 15's last item, on a
-# fresh machine (either card): ITEMS=bigcollapse DEADLINE_S=585 after the two install calls, then ITEMS=bigcollapse
-# DEADLINE_S=585 again on the warm machine (within 30 s of each reply) until its log says "at rest" or the run ends.
-# The third session's run (tree a00cd07, H100) reached t = 3.55 s in three calls, 17,750 steps, its deposit still
-# and some 600 rods rolling alone on the floor: the rest test of 629cd0b leaves those out, and --run-max 2 (the
-# gate opens near t = 0.15 s) ends the run with its summary inside one session's device time even if it does not
-# rest (BENCHMARKS "The million-rod collapse on an H100"). Then `python docs/bench/bigcollapse_state.py` is not
-# needed: the run's summary is in the log.
+# Every item has run. bigcollapse came to rest on an H100 in the fourth session of 2026-12-25 (tree f181eff): the
+# two install calls, then one more ITEMS=bigcollapse DEADLINE_S=585 call; at rest at t = 0.95 s after 4,750 steps
+# (BENCHMARKS "The million-rod collapse to rest"). Its summary is in the log; bigcollapse_state.json holds
+# docs/bench/bigcollapse_state.py's reads of the checkpoint (a stopped run) or of run.h5 (a finished one).
 [ -e grainwarp/kernels ] || ln -s ../kernels grainwarp/kernels
 export PYTHONUNBUFFERED=1 PYTHONPATH=/tmp/site:$PWD
 O=${OUT:-results/gpu20}; mkdir -p $O
@@ -84,7 +80,11 @@ dim60() { sweep_item dimension_60mm docs/gpu/dimension_60mm.toml 1; }
 starts() { sweep_item shape_3d_a4_starts docs/gpu/shape_3d_a4_starts.toml 1; }
 bigcollapse() {
   B=${BIG_DIR:-/tmp/bigcollapse}; mkdir -p $B  # BIG_*: a small trial, e.g. on the CPU
-  [ -e $B/run.h5 ] && { echo "bigcollapse: finished already ($B/run.h5)" >> $O/times.txt; return; }
+  bigstate() {  # where the run stands: its checkpoint's state, or the finished file's final state and results
+    f=$( [ -e $B/run.h5 ] && echo $B/run.h5 || echo $B/run.ckpt.h5 ); [ -e $f ] || return 0
+    python3 docs/bench/bigcollapse_state.py $f --L0 ${BIG_L0:-0.24} --json $O/bigcollapse_state.json > /dev/null 2>> $O/times.txt
+  }
+  [ -e $B/run.h5 ] && { echo "bigcollapse: finished already ($B/run.h5)" >> $O/times.txt; bigstate; return; }
   r=$( [ -e $B/run.ckpt.h5 ] && echo --resume )
   l=$(( $(left) - 100 )); [ $l -lt 60 ] && return  # SIGTERM then: the run stops at its next frame (0.05 s,
   # about 250 steps) and checkpoints; SIGKILL 60 s later, still inside the call's limit
@@ -96,8 +96,7 @@ bigcollapse() {
     --frame-every 0.05 --checkpoint-every 2 --out $B/run.h5 $r >> $B/log.txt 2>&1
   echo "bigcollapse rc $? ($r) at $(( $(date +%s) - t0 )) s" >> $O/times.txt; kill $m
   cp $B/log.txt $O/bigcollapse_log.txt; cp $B/memory.txt $O/bigcollapse_memory.txt; for f in $B/*.png $B/*.json; do [ -f $f ] && cp $f $O/; done
-  [ -e $B/run.ckpt.h5 ] && python3 docs/bench/bigcollapse_state.py $B/run.ckpt.h5 --L0 ${BIG_L0:-0.24} \
-    --json $O/bigcollapse_state.json > /dev/null 2>> $O/times.txt  # where a stopped run stands
+  bigstate
   ls -la $B >> $O/times.txt
 }
 trees() {
