@@ -10,14 +10,17 @@ their point falls in, and a mode raises every normal impulse of its group by one
 With Q those modes (columns), the correction c solves the Galerkin system
 Q'WQ c = -Q'u_closed (the closed contacts' mean approach velocity per group set to 0,
 least squares on a singular Q'WQ). The corrected impulses are projected on the cones and
-always kept (`coarse_correction`); the best error reached counts.
+always kept (`coarse_correction`); the best error reached counts. `--modes linear` adds,
+per aggregate, one mode per coordinate that raises its normal impulses in proportion to
+the contact point's offset from the aggregate's centroid (`coarse_modes`): a load that
+grows with depth is then in the coarse space, where the constant modes leave steps.
 
 Cost in products with W: a sweep or the coarse right-hand side one each, Q'WQ one (W Q
 is one pass over the blocks). The coarse solve is dense and small here (one unknown per
 aggregate); a solver would recurse on it (more levels) instead.
 
     python docs/bench/two_level.py [--json docs/bench/two_level.json] [--h 2,4,8] [--sweeps 10]
-        [--grains 300,1200 --only "rods"] [--methods jacobi]
+        [--grains 300,1200 --only "rods"] [--methods jacobi] [--modes const|linear]
 """
 
 import argparse
@@ -47,7 +50,26 @@ def closed_groups(problem, r, u, points, h):
     return closed, group.ravel()
 
 
-def coarse_correction(problem, r, points, h):
+def coarse_modes(closed, group, points, h, d, n, modes):
+    """Q: the coarse modes as columns over the d n impulse components, on the normal
+    impulses of the closed contacts. "const": one per aggregate (each of its normal impulses
+    raised by one unit); "linear": also one per coordinate, the normal impulses raised in
+    proportion to the contact point's offset from the aggregate's centroid (in units of h),
+    so that a load growing with depth, as under a column's weight, is in the coarse space."""
+    m = group.max() + 1
+    rows, cols, vals = [d * closed], [group], [np.ones(len(closed))]
+    if modes == "linear":
+        p = points[closed]
+        count = np.bincount(group, minlength=m)
+        for k in range(p.shape[1]):
+            off = (p[:, k] - np.bincount(group, p[:, k], minlength=m)[group] / count[group]) / h
+            rows.append(d * closed), cols.append(m * (k + 1) + group), vals.append(off)
+    Q = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(d * n, m * (1 + (points.shape[1] if modes == "linear" else 0))))
+    return Q
+
+
+def coarse_correction(problem, r, points, h, modes="const"):
     """r after one coarse correction, projected on the cones, and the products spent. It is
     always taken, as a multigrid cycle takes its coarse correction: the error measured
     right after it is larger than after the next sweeps (the aggregates' piecewise-constant
@@ -58,8 +80,7 @@ def coarse_correction(problem, r, points, h):
     closed, group = closed_groups(problem, r, u, points, h)
     if len(closed) == 0:
         return r, 1
-    m = group.max() + 1
-    Q = sp.csr_matrix((np.ones(len(closed)), (d * closed, group)), shape=(d * n, m))
+    Q = coarse_modes(closed, group, points, h, d, n, modes)
     WQ = problem.W @ Q
     A = (Q.T @ WQ).toarray()
     b = -(Q.T @ u)
@@ -67,14 +88,14 @@ def coarse_correction(problem, r, points, h):
     return project(problem, r + Q @ c), 2
 
 
-def two_level(problem, D, points, targets, h, sweeps=10, method="jacobi", r0=None, cap=20000):
+def two_level(problem, D, points, targets, h, sweeps=10, method="jacobi", r0=None, cap=20000, modes="const"):
     """Cycles of a coarse correction and `sweeps` sweeps: products to each target."""
     r = np.zeros(problem.W.shape[0]) if r0 is None else r0.copy()
     best = error(problem, r)
     reached = {t: 0 for t in targets if best <= t}
     spent, cycles = 0, 0
     while spent < cap and len(reached) < len(targets):
-        r, k = coarse_correction(problem, r, points, h)
+        r, k = coarse_correction(problem, r, points, h, modes)
         r = jacobi(problem, D, r, sweeps, method)
         spent += k + sweeps
         best = min(best, error(problem, r))
@@ -92,6 +113,8 @@ def main(argv=None):
     p.add_argument("--cap", type=int, default=20000)
     p.add_argument("--grains", default="300", help="rods of the columns (comma-separated; 300: the main job's)")
     p.add_argument("--methods", default="jacobi,nesterov", help="smoothers (comma-separated)")
+    p.add_argument("--modes", default="const", choices=("const", "linear"),
+                   help="coarse modes per aggregate: one constant, or also linear in the contact point")
     a = p.parse_args(argv)
     warnings.simplefilter("ignore")
     targets = (1e-4, 1e-6)
@@ -105,7 +128,7 @@ def main(argv=None):
                 out[f"{method}_{start}"] = plain(prob, D, targets, r0=r0, method=method, cap=a.cap)
                 for hh in (float(x) for x in a.h.split(",")):
                     out[f"{method}_two_level_h{hh:g}_{start}"] = two_level(
-                        prob, D, pts, targets, hh * size, a.sweeps, method, r0, a.cap)
+                        prob, D, pts, targets, hh * size, a.sweeps, method, r0, a.cap, a.modes)
         return out
 
     report(row, a.only, a.json, tuple(int(g) for g in a.grains.split(",")))
