@@ -16,11 +16,12 @@ the contact point's offset from the aggregate's centroid (`coarse_modes`): a loa
 grows with depth is then in the coarse space, where the constant modes leave steps.
 
 Cost in products with W: a sweep or the coarse right-hand side one each, Q'WQ one (W Q
-is one pass over the blocks). The coarse solve is dense and small here (one unknown per
-aggregate); a solver would recurse on it (more levels) instead.
+is one pass over the blocks). The coarse solve is dense least squares by default (one
+unknown per mode), or with `--coarse sparse` least squares by LSMR on the sparse Q'WQ,
+for columns whose coarse systems are too large to solve densely each cycle; a solver would recurse on it (more levels) instead.
 
     python docs/bench/two_level.py [--json docs/bench/two_level.json] [--h 2,4,8] [--sweeps 10]
-        [--grains 300,1200 --only "rods"] [--methods jacobi] [--modes const|linear]
+        [--grains 300,1200 --only "rods"] [--methods jacobi] [--modes const|linear] [--coarse dense|sparse]
 """
 
 import argparse
@@ -31,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 from grainwarp.problems import error
 
@@ -69,7 +71,7 @@ def coarse_modes(closed, group, points, h, d, n, modes):
     return Q
 
 
-def coarse_correction(problem, r, points, h, modes="const"):
+def coarse_correction(problem, r, points, h, modes="const", coarse="dense"):
     """r after one coarse correction, projected on the cones, and the products spent. It is
     always taken, as a multigrid cycle takes its coarse correction: the error measured
     right after it is larger than after the next sweeps (the aggregates' piecewise-constant
@@ -82,20 +84,24 @@ def coarse_correction(problem, r, points, h, modes="const"):
         return r, 1
     Q = coarse_modes(closed, group, points, h, d, n, modes)
     WQ = problem.W @ Q
-    A = (Q.T @ WQ).toarray()
+    A = (Q.T @ WQ).tocsc()
     b = -(Q.T @ u)
-    c = np.linalg.lstsq(A, b, rcond=1e-12)[0]
+    if coarse == "dense":
+        c = np.linalg.lstsq(A.toarray(), b, rcond=1e-12)[0]
+    else:  # least squares by LSMR on the sparse Q'WQ (singular where modes repeat: its least-norm solution)
+        c = spla.lsmr(A, b, atol=1e-12, btol=1e-12, maxiter=4 * A.shape[0])[0]
     return project(problem, r + Q @ c), 2
 
 
-def two_level(problem, D, points, targets, h, sweeps=10, method="jacobi", r0=None, cap=20000, modes="const"):
+def two_level(problem, D, points, targets, h, sweeps=10, method="jacobi", r0=None, cap=20000, modes="const",
+              coarse="dense"):
     """Cycles of a coarse correction and `sweeps` sweeps: products to each target."""
     r = np.zeros(problem.W.shape[0]) if r0 is None else r0.copy()
     best = error(problem, r)
     reached = {t: 0 for t in targets if best <= t}
     spent, cycles = 0, 0
     while spent < cap and len(reached) < len(targets):
-        r, k = coarse_correction(problem, r, points, h, modes)
+        r, k = coarse_correction(problem, r, points, h, modes, coarse)
         r = jacobi(problem, D, r, sweeps, method)
         spent += k + sweeps
         best = min(best, error(problem, r))
@@ -115,6 +121,8 @@ def main(argv=None):
     p.add_argument("--methods", default="jacobi,nesterov", help="smoothers (comma-separated)")
     p.add_argument("--modes", default="const", choices=("const", "linear"),
                    help="coarse modes per aggregate: one constant, or also linear in the contact point")
+    p.add_argument("--coarse", default="dense", choices=("dense", "sparse"),
+                   help="the coarse solve: dense least squares, or LSMR on the sparse Q'WQ")
     a = p.parse_args(argv)
     warnings.simplefilter("ignore")
     targets = (1e-4, 1e-6)
@@ -128,7 +136,7 @@ def main(argv=None):
                 out[f"{method}_{start}"] = plain(prob, D, targets, r0=r0, method=method, cap=a.cap)
                 for hh in (float(x) for x in a.h.split(",")):
                     out[f"{method}_two_level_h{hh:g}_{start}"] = two_level(
-                        prob, D, pts, targets, hh * size, a.sweeps, method, r0, a.cap, a.modes)
+                        prob, D, pts, targets, hh * size, a.sweeps, method, r0, a.cap, a.modes, a.coarse)
         return out
 
     report(row, a.only, a.json, tuple(int(g) for g in a.grains.split(",")))
