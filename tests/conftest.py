@@ -30,6 +30,18 @@ def has_cuda():
 requires_cuda = pytest.mark.skipif(not has_cuda(), reason="no CUDA device")
 
 
+def doc_script(rel: str):
+    """A script of the repository's docs/ (not a package), loaded as a module from its path
+    relative to the repository root, e.g. "docs/bench/residual_where.py"."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location(Path(rel).stem, Path(__file__).resolve().parents[1] / rel)
+    m = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(m)
+    return m
+
+
 def flat_clump(radii=(0.006, 0.004, 0.005), spread=0.03):
     """Three unequal spheres in a wide triangle, bottoms on one plane (z = 0 of the shape
     frame): the centre of mass is off the centroid of the contacts (coupled W) but far

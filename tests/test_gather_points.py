@@ -2,25 +2,16 @@
 the gathered file carries what the docs' tables and orientation comparison read from the
 points' own run files, and gives them the same numbers."""
 
-import importlib.util
 import os
-from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
 
+from conftest import doc_script
 from grainwarp import sweep
 
 pytest.importorskip("distributed")
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def _module(rel):
-    spec = importlib.util.spec_from_file_location(Path(rel).stem, ROOT / rel)
-    m = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(m)
-    return m
 
 
 def test_a_gathered_sweep_gives_the_run_files_numbers(tmp_path, capsys):
@@ -30,10 +21,10 @@ def test_a_gathered_sweep_gives_the_run_files_numbers(tmp_path, capsys):
                     '"column.L0" = 0.03\n"run.settle_max" = 0.06\n"run.run_max" = 0.04\n"run.frame_every" = 0.01\n'
                     '"run.replicas" = 2\n[table]\n"grains.orientation" = ["isotropic", "standing"]\n')
     assert sweep.main([str(toml), "--out", str(out), "--workers", "1", "--quiet"])["exit_code"] == 0
-    gather = _module("docs/gpu/gather_points.py")
+    gather = doc_script("docs/gpu/gather_points.py")
     dest = tmp_path / "g.h5"
     assert gather.gather(out, dest) == 2
-    oc = _module("docs/bench/orientation_compare.py")
+    oc = doc_script("docs/bench/orientation_compare.py")
     got = {r["path"].split(":")[-1]: r for r in oc.read_gathered(str(dest))}
     assert len(got) == 2
     for point in sorted((out / "points").glob("p-*")):
@@ -49,7 +40,7 @@ def test_a_gathered_sweep_gives_the_run_files_numbers(tmp_path, capsys):
             assert p.attrs["status"] == "complete" and isinstance(p.attrs["warnings"], str)
             assert np.array_equal(p["replicas/runout"][()], r["replicas/runout"][()])
     # the docs' table from the gathered file and the sweep's CSV: one row a point, its runout the replicas' mean
-    table = _module("docs/bench/points_table.py")
+    table = doc_script("docs/bench/points_table.py")
     table.main(["--gathered", str(dest), str(out / "sweep.csv")])
     rows = [x for x in capsys.readouterr().out.splitlines() if x.startswith("| rod 3")]
     assert len(rows) == 2
