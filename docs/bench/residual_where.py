@@ -121,10 +121,9 @@ def clusters(adj, mask):
     return int(k), int(np.bincount(labels).max())
 
 
-def local_repair(prob, D, r, bad, adj, rings, cap=5000):
-    """Solve the sub-problem of `bad` and `rings` rings of its neighbours again, every other
-    impulse held; return (contacts solved, max residual over all contacts after, in the
-    problem's velocity units)."""
+def sub_problem(prob, r, bad, adj, rings):
+    """The contacts of `bad` and `rings` rings of their neighbours, as a problem of its own
+    with every other impulse held at r: (contacts, their rows, Problem)."""
     d = prob.dim
     S = bad.copy()
     for _ in range(rings):
@@ -133,9 +132,15 @@ def local_repair(prob, D, r, bad, adj, rings, cap=5000):
     rows = (d * idx[:, None] + np.arange(d)).ravel()
     keep = np.ones(prob.W.shape[0], bool)
     keep[rows] = False
-    W_SS = prob.W[rows][:, rows].tocsr()
     q_S = prob.q[rows] + prob.W[rows][:, keep] @ r[keep]
-    sub = Problem(d, W_SS, q_S, prob.mu[idx])
+    return idx, rows, Problem(d, prob.W[rows][:, rows].tocsr(), q_S, prob.mu[idx])
+
+
+def local_repair(prob, D, r, bad, adj, rings, cap=5000):
+    """Solve the sub-problem of `bad` and `rings` rings of its neighbours again, every other
+    impulse held; return (contacts solved, max residual over all contacts after, in the
+    problem's velocity units)."""
+    idx, rows, sub = sub_problem(prob, r, bad, adj, rings)
     r_new = r.copy()
     res = fclib_solvers.solve(sub, "nesterov", 1e-9, cap, 1.0, 10, DEVICE, r[rows], D[idx], safeguard=False)
     r_new[rows] = np.asarray(res.r, dtype=np.float64).ravel()
@@ -171,26 +176,17 @@ def tail(prob, D, warm, gdt, adj, pairs, sweeps_gs=10000, iters=50000):
     """The contacts still above TOL after `sweeps_gs` Gauss-Seidel sweeps: how many contacts
     their bodies share, and a float64 fixed point on them (and on them with one ring of
     neighbours), every other impulse held: the largest residual inside and outside after."""
-    d = prob.dim
     r = sweeps(prob, D, warm, sweeps_gs, "gauss_seidel")
     res = residuals(prob, r) / gdt
     bad = res > TOL
     out = dict(sweeps=sweeps_gs, max=float(res.max()), above_tol=int(bad.sum()),
                pair_sizes=sorted(int(x) for x in pairs[bad]))
     for rings in (0, 1):
-        S = bad.copy()
-        for _ in range(rings):
-            S = S | (adj @ S.astype(float) > 0)
-        idx = np.nonzero(S)[0]
-        if len(idx) == 0:
-            continue
-        rows = (d * idx[:, None] + np.arange(d)).ravel()
-        keep = np.ones(prob.W.shape[0], bool)
-        keep[rows] = False
-        W_SS = prob.W[rows][:, rows].tocsr()
-        q_S = prob.q[rows] + prob.W[rows][:, keep] @ r[keep]
+        if not bad.any():
+            break
+        idx, rows, sub = sub_problem(prob, r, bad, adj, rings)
         r_new = r.copy()
-        r_new[rows] = fixed_point64(W_SS, q_S, prob.mu[idx], r[rows], iters, d)
+        r_new[rows] = fixed_point64(sub.W, sub.q, sub.mu, r[rows], iters, prob.dim)
         res2 = residuals(prob, r_new) / gdt
         out[f"float64_rings_{rings}"] = dict(contacts=len(idx), iterations=iters, max_inside=float(res2[idx].max()),
                                              max_outside=float(np.delete(res2, idx).max()))
