@@ -772,10 +772,10 @@ def summarize(sim, run, a, chunk, rest_e, wall, rest_v=float("inf")):
         warnings.warn(note, RuntimeWarning, stacklevel=2)
     if "column_from_settle_time" in run:  # --column-from: the earlier run's settling
         results["column_from_settle_time"] = run["column_from_settle_time"]
-    for k, v in sim.stats.summary().items():
+    summ = sim.stats.summary()
+    for k, v in summ.items():
         results[f"stats_{k}"] = v
     part = "spheres" if a.dim == 3 else "disks"
-    summ = sim.stats.summary()
     law = stats["law_residual"]
     plane = "x-z" if a.dim == 3 else "x-y"
     text = "\n".join([
