@@ -57,6 +57,27 @@ def test_main_job_runs_and_writes_its_results(dim, tmp_path):
     assert os.path.getsize(str(tmp_path / "col.png")) > 10000
 
 
+def test_a_run_with_deep_overlaps_names_the_deepest_in_its_summary(tmp_path, capsys):
+    """At ten times the main job's step a small 2D column sinks its disks into each other:
+    the results carry the deepest overlap of all steps (`stats_max_overlap`, the largest of
+    the per-step record), and the summary line gives it in smallest sphere diameters with
+    the count of steps beyond 1 %, as `stats_overlap_steps` counts them."""
+    import warnings
+
+    out = str(tmp_path / "deep.h5")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the overlap and cap warnings: asserted elsewhere
+        res = collapse.main(["--dim", "2", "--grains", "24", "--L0", "0.05", "--dt", "2e-3", "--settle-max", "0.3",
+                             "--run-max", "0.1", "--frame-every", "0.02", "--out", out])
+    with h5py.File(out) as f:
+        deepest = float(np.max(f["stats/max_overlap"][()]))
+        d_min = 2.0 * float(f["model/sphere_radius"][()].min())
+    assert res["stats_max_overlap"] == pytest.approx(deepest, rel=1e-6) and deepest > 0.01 * d_min
+    text = capsys.readouterr().out
+    assert (f"deepest overlap {deepest / d_min:.1%} of the smallest sphere diameter, beyond 1 % in "
+            f"{res['stats_overlap_steps']} steps") in text
+
+
 def test_grainwarp_collapse_command_line(tmp_path, capsys):
     out = str(tmp_path / "c.h5")
     assert cli(["collapse", "--grains", "12", "--settle-max", "0.01", "--settle-only", "--out", out, "--quiet"]) == 0
